@@ -1,0 +1,454 @@
+//! Spec to files: the generated crate as a list of `(path, contents)`.
+//!
+//! Generation is a pure function of the spec and the templates: no clock, no
+//! absolute paths, no hash-map order, so generating twice gives the same
+//! bytes. Crate skeleton files (Cargo.toml, lib.rs, constants, README) come
+//! from the tera templates in `templates/`, which receive finished strings
+//! (numbers formatted by [`numfmt`]); code bodies come from quote and are
+//! pretty-printed by prettyplease.
+
+pub mod code;
+pub mod dynamics;
+pub mod numfmt;
+pub mod residual;
+pub mod rk4;
+
+use crate::model::{Model, NX};
+use crate::spec::{Spec, ThrusterLayout, STATE_NAMES};
+use code::MathUse;
+use proc_macro2::{Ident, Span, TokenStream};
+use quote::quote;
+use serde::Serialize;
+use std::path::PathBuf;
+
+/// One file of the generated crate.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct GeneratedFile {
+    /// Path relative to the crate's root folder.
+    pub path: PathBuf,
+    /// Full contents.
+    pub contents: String,
+}
+
+/// Why generation failed. These are bugs or template problems, not spec
+/// errors: the spec was validated before.
+#[derive(Debug, thiserror::Error)]
+pub enum GenerateError {
+    /// A NaN reached a constant.
+    #[error(transparent)]
+    Nan(#[from] numfmt::NanConstant),
+    /// A template failed to render.
+    #[error("template `{name}` failed: {source}")]
+    Template {
+        /// Which template.
+        name: String,
+        /// Tera's error, with its chain.
+        source: tera::Error,
+    },
+    /// quote produced tokens syn cannot parse: a generator bug.
+    #[error("generated `{file}` does not parse as Rust: {source}")]
+    Syntax {
+        /// Which file.
+        file: String,
+        /// syn's error.
+        source: syn::Error,
+    },
+}
+
+/// What every emitter needs.
+pub struct Context<'s> {
+    /// The validated spec.
+    pub spec: &'s Spec,
+    /// Its model graph.
+    pub model: Model,
+    /// Number of inputs.
+    pub nu: usize,
+    /// Identifier of each graph variable in generated code.
+    pub var_idents: Vec<Ident>,
+}
+
+const TEMPLATES: &[(&str, &str)] = &[
+    ("Cargo.toml", include_str!("../../../templates/Cargo.toml.tera")),
+    ("README.md", include_str!("../../../templates/README.md.tera")),
+    ("lib.rs", include_str!("../../../templates/lib.rs.tera")),
+    ("consts.rs", include_str!("../../../templates/consts.rs.tera")),
+];
+
+/// The codegen version written into file headers.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// Generates the crate for a validated spec.
+pub fn generate(spec: &Spec) -> Result<Vec<GeneratedFile>, GenerateError> {
+    let model = Model::build(spec);
+    let var_idents = spec.variable_names().into_iter().map(|(n, _)| Ident::new(&n, Span::call_site())).collect();
+    let ctx = Context { spec, model, nu: spec.nu(), var_idents };
+    let mut math = MathUse::new();
+
+    let (model_tokens, pattern_q, pattern_f) = dynamics::emit(&ctx, &mut math)?;
+    let rk4_tokens = rk4::emit(spec.residual.is_some(), ctx.nu, &pattern_q, &pattern_f)?;
+    let residual_tokens = spec.residual.as_ref().map(|r| residual::emit(r, &mut math));
+    let math_tokens = math_module(&math);
+
+    let header = header(spec);
+    let tera = templates()?;
+    let context = tera::Context::from_serialize(template_context(&ctx)?)
+        .map_err(|source| GenerateError::Template { name: "context".into(), source })?;
+    let render = |name: &str| {
+        tera.render(name, &context).map_err(|source| GenerateError::Template { name: name.to_string(), source })
+    };
+
+    let mut files = vec![
+        GeneratedFile { path: "Cargo.toml".into(), contents: render("Cargo.toml")? },
+        GeneratedFile { path: "README.md".into(), contents: render("README.md")? },
+        GeneratedFile { path: "src/lib.rs".into(), contents: format!("{header}{}", render("lib.rs")?) },
+        rust_file("src/consts.rs", &header, syn::parse_file(&render("consts.rs")?), "consts.rs")?,
+        rust_file("src/math.rs", &header, syn::parse2(math_tokens), "math.rs")?,
+        rust_file("src/model.rs", &header, syn::parse2(plain_indices(model_tokens)), "model.rs")?,
+        rust_file("src/rk4.rs", &header, syn::parse2(plain_indices(rk4_tokens)), "rk4.rs")?,
+    ];
+    if let Some(t) = residual_tokens {
+        files.push(rust_file("src/residual.rs", &header, syn::parse2(plain_indices(t)), "residual.rs")?);
+    }
+    files.sort_by(|a, b| a.path.cmp(&b.path));
+    Ok(files)
+}
+
+fn rust_file(
+    path: &str,
+    header: &str,
+    parsed: syn::Result<syn::File>,
+    name: &str,
+) -> Result<GeneratedFile, GenerateError> {
+    let file = parsed.map_err(|source| GenerateError::Syntax { file: name.to_string(), source })?;
+    Ok(GeneratedFile { path: path.into(), contents: format!("{header}{}", space_items(&prettyplease::unparse(&file))) })
+}
+
+/// `quote!` writes integers as `3usize`; indices read better plain. Rewrites
+/// every suffixed `usize` literal in the tokens (recursively) without the suffix.
+fn plain_indices(tokens: TokenStream) -> TokenStream {
+    use proc_macro2::{Group, Literal, TokenTree};
+    tokens
+        .into_iter()
+        .map(|t| match t {
+            TokenTree::Group(g) => {
+                let mut ng = Group::new(g.delimiter(), plain_indices(g.stream()));
+                ng.set_span(g.span());
+                TokenTree::Group(ng)
+            }
+            TokenTree::Literal(l) => match l.to_string().strip_suffix("usize").and_then(|d| d.parse::<usize>().ok()) {
+                Some(v) => TokenTree::Literal(Literal::usize_unsuffixed(v)),
+                None => TokenTree::Literal(l),
+            },
+            other => other,
+        })
+        .collect()
+}
+
+/// prettyplease puts top-level items on consecutive lines; a blank line after
+/// each top-level item and after the imports makes the files read like
+/// hand-written ones.
+fn space_items(src: &str) -> String {
+    let lines: Vec<&str> = src.lines().collect();
+    let mut out = String::with_capacity(src.len() + 256);
+    for (i, line) in lines.iter().enumerate() {
+        out.push_str(line);
+        out.push('\n');
+        let Some(next) = lines.get(i + 1) else { continue };
+        let item_end = *line == "}" || (line.ends_with(';') && !line.starts_with(' '));
+        let imports_end = line.starts_with("use ") && !next.starts_with("use ");
+        let module_doc_end = line.starts_with("//!") && !next.starts_with("//!");
+        let consecutive_uses = line.starts_with("use ") && next.starts_with("use ");
+        // Methods inside an impl: `    }` followed by the next method's docs or signature.
+        let indent = line.len() - line.trim_start().len();
+        let next_indent = next.len() - next.trim_start().len();
+        let method_end = indent > 0
+            && line.trim() == "}"
+            && next_indent == indent
+            && ["///", "#[", "pub ", "fn ", "const "].iter().any(|p| next.trim_start().starts_with(p));
+        if method_end {
+            out.push('\n');
+            continue;
+        }
+        if (item_end || imports_end || module_doc_end) && !next.is_empty() && !consecutive_uses {
+            if !(line.ends_with(';')
+                && !line.starts_with("use ")
+                && is_single_line_item(line)
+                && is_single_line_item(next))
+            {
+                out.push('\n');
+            }
+        }
+    }
+    out
+}
+
+/// A one-line item such as a constant with its doc on the previous line is kept
+/// in a block with its neighbours.
+fn is_single_line_item(line: &str) -> bool {
+    line.starts_with("pub const ") || line.starts_with("pub type ") || line.starts_with("const ")
+}
+
+fn header(spec: &Spec) -> String {
+    format!(
+        "// @generated by codegen {VERSION} from {} (spec hash {:#018x}). Do not edit:\n\
+         // change the spec or templates/ and run `cargo run -p codegen -- {}`.\n\n",
+        spec.source_name, spec.source_hash, spec.source_name
+    )
+}
+
+fn templates() -> Result<tera::Tera, GenerateError> {
+    let mut tera = tera::Tera::default();
+    for (name, src) in TEMPLATES {
+        tera.add_raw_template(name, src)
+            .map_err(|source| GenerateError::Template { name: name.to_string(), source })?;
+    }
+    tera.autoescape_on(vec![]);
+    Ok(tera)
+}
+
+/// The scalar math the code uses, on `libm` so the crate stays `no_std`.
+fn math_module(math: &MathUse) -> TokenStream {
+    let fns = math.iter().map(|&name| {
+        let f = Ident::new(name, Span::call_site());
+        match name {
+            "sign" => quote! {
+                /// -1, 0 or 1 by the sign of `x` (0 for 0 and NaN).
+                #[inline(always)]
+                pub(crate) fn sign(x: f64) -> f64 {
+                    if x > 0.0 { 1.0 } else if x < 0.0 { -1.0 } else { 0.0 }
+                }
+            },
+            "powi" => quote! {
+                /// `x^n` for a small integer `n`, by binary powering.
+                #[inline(always)]
+                pub(crate) fn powi(x: f64, n: i32) -> f64 {
+                    let mut base = x;
+                    let mut e = n.unsigned_abs();
+                    let mut acc = 1.0;
+                    while e > 0 {
+                        if e & 1 == 1 {
+                            acc *= base;
+                        }
+                        e >>= 1;
+                        if e > 0 {
+                            base *= base;
+                        }
+                    }
+                    if n < 0 { 1.0 / acc } else { acc }
+                }
+            },
+            "atan2" | "pow" => {
+                let doc = format!(" `libm::{name}`.");
+                quote! {
+                    #[doc = #doc]
+                    #[inline(always)]
+                    pub(crate) fn #f(a: f64, b: f64) -> f64 {
+                        libm::#f(a, b)
+                    }
+                }
+            }
+            _ => {
+                let lib = Ident::new(if name == "abs" { "fabs" } else { name }, Span::call_site());
+                let doc = format!(" `libm::{lib}`.");
+                quote! {
+                    #[doc = #doc]
+                    #[inline(always)]
+                    pub(crate) fn #f(x: f64) -> f64 {
+                        libm::#lib(x)
+                    }
+                }
+            }
+        }
+    });
+    quote! {
+        //! Scalar math for `no_std`: `libm` underneath, and `sign` and `powi` as the
+        //! generator defines them. Only the functions the model uses are here.
+        #(#fns)*
+    }
+}
+
+#[derive(Serialize)]
+struct ParamCtx {
+    name: String,
+    constant: String,
+    index: usize,
+    default: String,
+    doc: String,
+}
+
+#[derive(Serialize)]
+struct ForceCtx {
+    axis: String,
+    expr: String,
+    label: String,
+}
+
+#[derive(Serialize)]
+struct ResidualCtx {
+    history_seconds: String,
+    history: usize,
+    features: usize,
+    feature_names: String,
+    inputs: usize,
+    hidden: String,
+    hidden_len: usize,
+    outputs: usize,
+    output_rows: String,
+    output_names: String,
+    weights: usize,
+    activation: String,
+    shape: String,
+}
+
+#[derive(Serialize)]
+struct TemplateCtx {
+    version: String,
+    name: String,
+    source: String,
+    hash: String,
+    horizon: usize,
+    dt: String,
+    substeps: usize,
+    nu: usize,
+    np: usize,
+    state_names: String,
+    input_names: String,
+    param_names: String,
+    param_defaults: String,
+    params: Vec<ParamCtx>,
+    mass: String,
+    mass_diagonal: bool,
+    damping: String,
+    damping_quadratic: String,
+    thrust_matrix: String,
+    thrusters: String,
+    forces: Vec<ForceCtx>,
+    weight_state: String,
+    weight_input: String,
+    weight_terminal: String,
+    input_lower: String,
+    input_upper: String,
+    state_bounds: bool,
+    state_lower: String,
+    state_upper: String,
+    state_penalty: String,
+    residual: Option<ResidualCtx>,
+}
+
+fn quoted_list<S: AsRef<str>>(items: impl IntoIterator<Item = S>) -> String {
+    let items: Vec<String> = items.into_iter().map(|s| format!("{:?}", s.as_ref())).collect();
+    format!("[{}]", items.join(", "))
+}
+
+fn matrix(rows: &[&[f64]], what: &str) -> Result<String, numfmt::NanConstant> {
+    let rows: Result<Vec<String>, _> = rows.iter().map(|r| numfmt::float_array(r, what)).collect();
+    Ok(format!("[{}]", rows?.join(", ")))
+}
+
+fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
+    let spec = ctx.spec;
+    let f = |v: f64, what: &str| numfmt::float(v, what);
+    let arr = |v: &[f64], what: &str| numfmt::float_array(v, what);
+    let names_all: Vec<String> = STATE_NAMES.iter().map(|s| s.to_string()).chain(spec.input_names()).collect();
+    let residual = match &spec.residual {
+        None => None,
+        Some(r) => {
+            let weights: usize = {
+                let mut sizes = vec![r.inputs()];
+                sizes.extend(&r.hidden);
+                sizes.push(r.outputs.len());
+                sizes.windows(2).map(|w| w[1] * (w[0] + 1)).sum()
+            };
+            Some(ResidualCtx {
+                history_seconds: f(r.history_seconds, "residual.history")?,
+                history: r.history_samples,
+                features: r.features.len(),
+                feature_names: quoted_list(r.features.iter().map(|&i| names_all[i].as_str())),
+                inputs: r.inputs(),
+                hidden: format!("[{}]", r.hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join(", ")),
+                hidden_len: r.hidden.len(),
+                outputs: r.outputs.len(),
+                output_rows: format!(
+                    "[{}]",
+                    r.outputs.iter().map(|a| (3 + a.index()).to_string()).collect::<Vec<_>>().join(", ")
+                ),
+                output_names: quoted_list(r.outputs.iter().map(|a| a.name())),
+                weights,
+                activation: r.activation.name().to_string(),
+                shape: std::iter::once(r.inputs())
+                    .chain(r.hidden.iter().copied())
+                    .chain(std::iter::once(r.outputs.len()))
+                    .map(|n| n.to_string())
+                    .collect::<Vec<_>>()
+                    .join("-"),
+            })
+        }
+    };
+    let sb = spec.state_bounds.as_ref();
+    let thrust_rows: Vec<&[f64]> = spec.thrust_matrix.iter().map(Vec::as_slice).collect();
+    let mass_rows: Vec<&[f64]> = spec.mass.iter().map(|r| r.as_slice()).collect();
+    Ok(TemplateCtx {
+        version: VERSION.to_string(),
+        name: spec.name.clone(),
+        source: spec.source_name.clone(),
+        hash: format!("{:#018x}", spec.source_hash),
+        horizon: spec.horizon,
+        dt: f(spec.dt, "solver.dt")?,
+        substeps: spec.substeps,
+        nu: ctx.nu,
+        np: spec.parameters.len(),
+        state_names: quoted_list(STATE_NAMES),
+        input_names: quoted_list(spec.input_names()),
+        param_names: quoted_list(spec.parameters.iter().map(|p| p.name.as_str())),
+        param_defaults: arr(&spec.parameters.iter().map(|p| p.default).collect::<Vec<_>>(), "parameter defaults")?,
+        params: spec
+            .parameters
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                Ok(ParamCtx {
+                    name: p.name.clone(),
+                    constant: p.name.to_uppercase(),
+                    index: i,
+                    default: f(p.default, "parameter default")?,
+                    doc: match (&p.doc, &p.unit) {
+                        (Some(d), Some(u)) => format!("{d} [{u}]"),
+                        (Some(d), None) => d.clone(),
+                        (None, Some(u)) => format!("Runtime parameter `{}` [{u}].", p.name),
+                        (None, None) => format!("Runtime parameter `{}`.", p.name),
+                    },
+                })
+            })
+            .collect::<Result<_, numfmt::NanConstant>>()?,
+        mass: matrix(&mass_rows, "vehicle mass")?,
+        mass_diagonal: spec.mass_is_diagonal(),
+        damping: arr(&spec.damping, "vehicle.damping")?,
+        damping_quadratic: arr(&spec.damping_quadratic, "vehicle.damping_quadratic")?,
+        thrust_matrix: matrix(&thrust_rows, "thruster matrix")?,
+        thrusters: match spec.thruster_layout {
+            ThrusterLayout::Paper { a, b } => {
+                format!("the paper's four fixed thrusters (eq. 2) with a = {} m, b = {} m", f(a, "a")?, f(b, "b")?)
+            }
+            ThrusterLayout::Matrix => format!("an explicit 3 x {} allocation matrix", ctx.nu),
+        },
+        forces: spec
+            .forces
+            .iter()
+            .map(|fo| ForceCtx {
+                axis: fo.axis.name().to_string(),
+                expr: fo.source.clone(),
+                label: fo.label.clone().unwrap_or_default(),
+            })
+            .collect(),
+        weight_state: arr(&spec.weight_state, "cost.state")?,
+        weight_input: arr(&spec.weight_input, "cost.input")?,
+        weight_terminal: arr(&spec.weight_terminal, "cost.terminal")?,
+        input_lower: arr(&spec.input_lower, "bounds.input.lower")?,
+        input_upper: arr(&spec.input_upper, "bounds.input.upper")?,
+        state_bounds: sb.is_some(),
+        state_lower: arr(&sb.map_or([f64::NEG_INFINITY; NX], |b| b.lower), "bounds.state.lower")?,
+        state_upper: arr(&sb.map_or([f64::INFINITY; NX], |b| b.upper), "bounds.state.upper")?,
+        state_penalty: f(sb.map_or(0.0, |b| b.penalty), "bounds.state.penalty")?,
+        residual,
+    })
+}

@@ -1,0 +1,72 @@
+//! `codegen`: from an `asv.toml` spec to a specialised, allocation-free Rust crate.
+//!
+//! The pipeline reads as stages, each a module with one job:
+//!
+//! 1. [`spec`]: TOML to serde mirror structs to a validated [`Spec`], with every
+//!    problem reported at its file, line and column;
+//! 2. [`model`]: the vessel's equations as a hash-consed [`graph`] of scalar
+//!    operations (common subexpressions shared, constants folded), symbolically
+//!    differentiated into the continuous-time Jacobians;
+//! 3. [`emit`]: the graph and the spec to the files of the generated crate: tera
+//!    templates for the skeleton, quote and prettyplease for code;
+//! 4. [`output`]: writing those files, touching only the ones that changed, or
+//!    checking that a checked-in crate is up to date.
+//!
+//! [`expr`] is the expression language of `[[vehicle.force]]` terms and
+//! [`diagnostics`] the error rendering. Generation ([`generate`]) is a pure
+//! function from spec text to files.
+#![deny(missing_docs)]
+
+pub mod diagnostics;
+pub mod emit;
+pub mod expr;
+pub mod graph;
+pub mod model;
+pub mod output;
+pub mod spec;
+
+pub use emit::{GenerateError, GeneratedFile};
+pub use spec::Spec;
+
+use diagnostics::SourceErrors;
+
+/// Everything that can stop a generation.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The spec has errors; render them for the user.
+    #[error("{0}")]
+    Spec(#[from] SourceErrors),
+    /// A file could not be read or written.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// The generator itself failed (a bug, not a spec problem).
+    #[error("internal generator error: {0}")]
+    Generate(#[from] GenerateError),
+}
+
+impl Error {
+    /// Whether the user can fix this by changing their input (exit code 2), as
+    /// opposed to a generator failure (exit code 1).
+    pub fn is_user_error(&self) -> bool {
+        matches!(self, Error::Spec(_) | Error::Io { .. })
+    }
+}
+
+/// Parses, validates and generates from spec text; `file` names it in errors
+/// and in the generated headers.
+pub fn generate(src: &str, file: &str) -> Result<(Spec, Vec<GeneratedFile>), Error> {
+    let spec = Spec::parse(src, file)?;
+    let files = emit::generate(&spec)?;
+    Ok((spec, files))
+}
+
+/// Reads a spec file and generates from it.
+pub fn generate_file(path: &std::path::Path) -> Result<(Spec, Vec<GeneratedFile>), Error> {
+    let src = std::fs::read_to_string(path).map_err(|source| Error::Io { path: path.display().to_string(), source })?;
+    generate(&src, &path.display().to_string())
+}
