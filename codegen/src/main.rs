@@ -15,7 +15,8 @@ use std::time::Instant;
 struct Args {
     /// The spec file, e.g. asv.toml.
     spec: PathBuf,
-    /// Folder of the generated crate. Default: `generated/<solver.name>` next to the spec.
+    /// Folder of the generated crate. Default: `generated/<solver.name>` in the cargo
+    /// workspace that holds the spec, or next to the spec outside a workspace.
     #[arg(long)]
     out: Option<PathBuf>,
     /// Only compare: exit 1 if the folder is not what generation would produce.
@@ -33,10 +34,7 @@ fn main() -> ExitCode {
         Ok(x) => x,
         Err(e) => return fail(&e),
     };
-    let out = args.out.clone().unwrap_or_else(|| {
-        let base = args.spec.parent().map(PathBuf::from).unwrap_or_default();
-        base.join("generated").join(&spec.name)
-    });
+    let out = args.out.clone().unwrap_or_else(|| codegen::output::default_dir(&args.spec, &spec.name));
     let report = if args.check { codegen::output::check(&out, &files) } else { codegen::output::write(&out, &files) };
     let report = match report {
         Ok(r) => r,

@@ -33,6 +33,32 @@ fn io(path: &Path) -> impl FnOnce(std::io::Error) -> Error + '_ {
     move |source| Error::Io { path: path.display().to_string(), source }
 }
 
+/// Where a spec's crate goes by default: `generated/<name>` at the root of the
+/// cargo workspace holding the spec (the nearest ancestor whose Cargo.toml has a
+/// `[workspace]` table), or next to the spec when there is none.
+pub fn default_dir(spec: &Path, name: &str) -> PathBuf {
+    let spec_dir = match spec.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let start = std::fs::canonicalize(&spec_dir).unwrap_or_else(|_| spec_dir.clone());
+    let root = start
+        .ancestors()
+        .find(|d| {
+            std::fs::read_to_string(d.join("Cargo.toml")).is_ok_and(|t| t.lines().any(|l| l.trim() == "[workspace]"))
+        })
+        .map(Path::to_path_buf);
+    match root {
+        Some(r) => {
+            // Keep the path relative when the workspace is the current folder, for tidy messages.
+            let cwd = std::env::current_dir().ok().and_then(|c| std::fs::canonicalize(c).ok());
+            let base = if cwd.as_deref() == Some(r.as_path()) { PathBuf::new() } else { r };
+            base.join("generated").join(name)
+        }
+        None => spec_dir.join("generated").join(name),
+    }
+}
+
 /// Compares `files` with the folder `dir` without writing anything.
 pub fn check(dir: &Path, files: &[GeneratedFile]) -> Result<Report, Error> {
     let mut report = Report::default();

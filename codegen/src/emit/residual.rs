@@ -74,13 +74,10 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
         });
     }
 
-    if res.activation == Activation::Tanh {
-        math.insert("tanh");
-    }
-    let act = |s: TokenStream| match res.activation {
-        Activation::Tanh => quote!(tanh(#s)),
-        Activation::Relu => quote!(if #s > 0.0 { #s } else { 0.0 }),
-    };
+    // The activation's value and slope; tanh is the one the spec language offers.
+    let Activation::Tanh = res.activation;
+    math.insert("tanh");
+    let act = |s: TokenStream| quote!(tanh(#s));
     // Forward pass; `slopes` also records the activation derivative per unit.
     let forward_layers = |slopes: bool, act: &dyn Fn(TokenStream) -> TokenStream| {
         let mut code = Vec::new();
@@ -94,10 +91,7 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
                 quote!(weights.#b[i] + dot(&weights.#w[i], &#prev))
             };
             let value = act(quote!(s));
-            let slope = match res.activation {
-                Activation::Tanh => quote!(1.0 - t * t),
-                Activation::Relu => quote!(if s > 0.0 { 1.0 } else { 0.0 }),
-            };
+            let slope = quote!(1.0 - t * t);
             if slopes {
                 code.push(quote! {
                     let mut #a = [0.0; #rows];
@@ -174,12 +168,9 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
         });
     }
 
-    let math_use = match res.activation {
-        Activation::Tanh => quote!(
-            use crate::math::tanh;
-        ),
-        Activation::Relu => quote!(),
-    };
+    let math_use = quote!(
+        use crate::math::tanh;
+    );
     let hist_rows = quote!(RESIDUAL_HIDDEN[0]);
     quote! {
         //! The MLP residual (section IV-A): layout of the runtime weights, the history term

@@ -92,8 +92,6 @@ pub struct Parameter {
 pub enum Activation {
     /// Hyperbolic tangent (the paper's).
     Tanh,
-    /// max(0, x).
-    Relu,
 }
 
 impl Activation {
@@ -101,7 +99,6 @@ impl Activation {
     pub fn name(self) -> &'static str {
         match self {
             Activation::Tanh => "tanh",
-            Activation::Relu => "relu",
         }
     }
 }
@@ -672,10 +669,13 @@ impl Validator<'_> {
         }
         let activation = match r.activation.as_ref().map(|a| a.get_ref().as_str()) {
             None | Some("tanh") => Activation::Tanh,
-            Some("relu") => Activation::Relu,
             Some(other) => {
                 let a = r.activation.as_ref().map(|a| a.span()).unwrap_or(0..0);
-                self.err_help(a, format!("unknown activation `{other}`"), "activation is \"tanh\" or \"relu\"");
+                self.err_help(
+                    a,
+                    format!("unknown activation `{other}`"),
+                    "the supported activation is \"tanh\" (section IV-A)",
+                );
                 Activation::Tanh
             }
         };

@@ -1,0 +1,253 @@
+//! The generated crates against independent truths, at 1000 random points each:
+//!
+//! - values of the dynamics and the RK4 step against the hand-written reference
+//!   model of `common` (eq. 5 written directly from the paper);
+//! - the exact sensitivities `A = dq+/dq`, `B = dq+/df` against forward-mode AD
+//!   (num-dual) of that reference, and against central finite differences of
+//!   the generated step itself.
+//!
+//! Errors are `|a - b| / (1 + |b|)` per entry (see `common::rel`).
+
+mod common;
+
+use common::{random_input, random_state, rel, rng, Mlp, Vessel};
+use rand::rngs::StdRng;
+use rand::Rng;
+
+const POINTS: usize = 1000;
+
+/// Largest errors seen, for the report and the assertions.
+#[derive(Default, Debug)]
+struct Worst {
+    dynamics: f64,
+    dynamics_jac_ad: f64,
+    step: f64,
+    step_jac_ad: f64,
+    step_jac_fd: f64,
+}
+
+/// Adapters from a generated crate's fixed-size API to one the checks can share.
+struct Generated<'a, const NU: usize, const NP: usize> {
+    dynamics: &'a dyn Fn(&[f64; 6], &[f64; NU], &[f64; NP]) -> [f64; 6],
+    dynamics_jac: &'a dyn Fn(&[f64; 6], &[f64; NU], &[f64; NP]) -> ([f64; 6], [[f64; 6]; 6], [[f64; NU]; 6]),
+    step: &'a dyn Fn(&[f64; 6], &[f64; NU], &[f64; NP]) -> [f64; 6],
+    step_jac: &'a dyn Fn(&[f64; 6], &[f64; NU], &[f64; NP]) -> ([f64; 6], [[f64; 6]; 6], [[f64; NU]; 6]),
+}
+
+fn max_err_jac<const NU: usize>(a: &[[f64; 6]; 6], b: &[[f64; NU]; 6], reference: &[Vec<f64>]) -> f64 {
+    let mut worst: f64 = 0.0;
+    for i in 0..6 {
+        for j in 0..6 {
+            worst = worst.max(rel(a[i][j], reference[i][j]));
+        }
+        for k in 0..NU {
+            worst = worst.max(rel(b[i][k], reference[i][6 + k]));
+        }
+    }
+    worst
+}
+
+fn check<const NU: usize, const NP: usize>(
+    name: &str,
+    vessel: &Vessel,
+    mlp: Option<&Mlp>,
+    gen: Generated<NU, NP>,
+    rng: &mut StdRng,
+    params: impl Fn(&mut StdRng) -> [f64; NP],
+) -> Worst {
+    let mut w = Worst::default();
+    for _ in 0..POINTS {
+        let q = random_state(rng);
+        let f: [f64; NU] = random_input(rng);
+        let p = params(rng);
+
+        // Continuous dynamics and their Jacobians.
+        let qdot = (gen.dynamics)(&q, &f, &p);
+        let reference = vessel.dynamics(&q, &f, &p, mlp);
+        let (qdot2, jq, jf) = (gen.dynamics_jac)(&q, &f, &p);
+        let (_, jac_ad) = vessel.jacobian(&q, &f, &p, mlp, false);
+        for i in 0..6 {
+            w.dynamics = w.dynamics.max(rel(qdot[i], reference[i])).max(rel(qdot2[i], reference[i]));
+        }
+        w.dynamics_jac_ad = w.dynamics_jac_ad.max(max_err_jac(&jq, &jf, &jac_ad));
+
+        // One RK4 step and its sensitivities.
+        let next = (gen.step)(&q, &f, &p);
+        let reference = vessel.rk4(&q, &f, &p, mlp);
+        let (next2, a, b) = (gen.step_jac)(&q, &f, &p);
+        for i in 0..6 {
+            w.step = w.step.max(rel(next[i], reference[i])).max(rel(next2[i], reference[i]));
+        }
+        let (_, step_ad) = vessel.jacobian(&q, &f, &p, mlp, true);
+        w.step_jac_ad = w.step_jac_ad.max(max_err_jac(&a, &b, &step_ad));
+
+        // Central differences of the generated step.
+        let mut fd = vec![vec![0.0; 6 + NU]; 6];
+        for j in 0..6 + NU {
+            let x = if j < 6 { q[j] } else { f[j - 6] };
+            let h = 1e-6 * (1.0 + x.abs());
+            let (mut qp, mut qm, mut fp, mut fm) = (q, q, f, f);
+            if j < 6 {
+                qp[j] += h;
+                qm[j] -= h;
+            } else {
+                fp[j - 6] += h;
+                fm[j - 6] -= h;
+            }
+            let (plus, minus) = ((gen.step)(&qp, &fp, &p), (gen.step)(&qm, &fm, &p));
+            for i in 0..6 {
+                fd[i][j] = (plus[i] - minus[i]) / (2.0 * h);
+            }
+        }
+        w.step_jac_fd = w.step_jac_fd.max(max_err_jac(&a, &b, &fd));
+    }
+    eprintln!("{name}: worst errors over {POINTS} points: {w:?}");
+    assert!(w.dynamics < 1e-12, "{name}: dynamics differ from the reference: {w:?}");
+    assert!(w.step < 1e-12, "{name}: RK4 step differs from the reference: {w:?}");
+    assert!(w.dynamics_jac_ad < 1e-10, "{name}: dynamics Jacobians differ from forward AD: {w:?}");
+    assert!(w.step_jac_ad < 1e-10, "{name}: RK4 sensitivities differ from forward AD: {w:?}");
+    assert!(w.step_jac_fd < 1e-6, "{name}: RK4 sensitivities differ from finite differences: {w:?}");
+    w
+}
+
+#[test]
+fn nominal_paper_model() {
+    use asv_nominal as g;
+    let vessel = Vessel::paper_model();
+    let gen = Generated::<{ g::NU }, { g::NP }> {
+        dynamics: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::dynamics(q, f, p, &mut out);
+            out
+        },
+        dynamics_jac: &|q, f, p| {
+            let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::dynamics_jac(q, f, p, &mut out, &mut jq, &mut jf);
+            (out, jq, jf)
+        },
+        step: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::rk4_step(q, f, p, &mut out);
+            out
+        },
+        step_jac: &|q, f, p| {
+            let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::rk4_step_jac(q, f, p, &mut out, &mut a, &mut b);
+            (out, a, b)
+        },
+    };
+    check("asv_nominal", &vessel, None, gen, &mut rng(1), |_| []);
+}
+
+/// The paper's model with its 161-64-64-3 tanh residual and random weights.
+#[test]
+fn paper_model_with_mlp_residual() {
+    use asv as g;
+    let vessel = Vessel::paper_model();
+    let mut r = rng(2);
+    let mlp = Mlp::random(&mut r, vec![3, 4, 5, 6, 7, 8, 9], g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, vec![3, 4, 5]);
+    let mut weights = Box::new(g::ResidualWeights::ZERO);
+    weights.copy_from_flat(&mlp.flat).expect("reference and generated weight counts agree");
+    let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
+    let (w, h) = (&*weights, &history);
+    let gen = Generated::<{ g::NU }, { g::NP }> {
+        dynamics: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::dynamics(q, f, p, w, h, &mut out);
+            out
+        },
+        dynamics_jac: &|q, f, p| {
+            let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::dynamics_jac(q, f, p, w, h, &mut out, &mut jq, &mut jf);
+            (out, jq, jf)
+        },
+        step: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::rk4_step(q, f, p, w, h, &mut out);
+            out
+        },
+        step_jac: &|q, f, p| {
+            let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::rk4_step_jac(q, f, p, w, h, &mut out, &mut a, &mut b);
+            (out, a, b)
+        },
+    };
+    check("asv", &vessel, Some(&mlp), gen, &mut r, |_| []);
+}
+
+/// Coupled mass matrix, quadratic damping, three thrusters, parameters, force
+/// expressions, two RK4 substeps and a 9-12-2 residual.
+#[test]
+fn coupled_model_with_forces_parameters_and_residual() {
+    use asv_coupled as g;
+    let vessel = Vessel::coupled();
+    let mut r = rng(3);
+    let mlp = Mlp::random(&mut r, vec![3, 5, 8], g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, vec![4, 5]);
+    let mut weights = Box::new(g::ResidualWeights::ZERO);
+    weights.copy_from_flat(&mlp.flat).expect("reference and generated weight counts agree");
+    let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
+    let (w, h) = (&*weights, &history);
+    let gen = Generated::<{ g::NU }, { g::NP }> {
+        dynamics: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::dynamics(q, f, p, w, h, &mut out);
+            out
+        },
+        dynamics_jac: &|q, f, p| {
+            let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::dynamics_jac(q, f, p, w, h, &mut out, &mut jq, &mut jf);
+            (out, jq, jf)
+        },
+        step: &|q, f, p| {
+            let mut out = [0.0; 6];
+            g::rk4_step(q, f, p, w, h, &mut out);
+            out
+        },
+        step_jac: &|q, f, p| {
+            let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+            g::rk4_step_jac(q, f, p, w, h, &mut out, &mut a, &mut b);
+            (out, a, b)
+        },
+    };
+    let params = |r: &mut StdRng| {
+        let pi = std::f64::consts::PI;
+        [r.random_range(0.0..0.5), r.random_range(-pi..pi), r.random_range(0.0..6.0), r.random_range(-pi..pi)]
+    };
+    check("asv_coupled", &vessel, Some(&mlp), gen, &mut r, params);
+}
+
+/// With all weights zero the residual adds nothing: the augmented model is the
+/// nominal one, bit for bit.
+#[test]
+fn zero_weights_give_the_nominal_model() {
+    let weights = Box::new(asv::ResidualWeights::ZERO);
+    let history = [[0.3; asv::RESIDUAL_FEATURES]; asv::RESIDUAL_HISTORY];
+    let mut r = rng(4);
+    for _ in 0..100 {
+        let q = random_state(&mut r);
+        let f: [f64; 4] = random_input(&mut r);
+        let (mut a, mut b) = ([0.0; 6], [0.0; 6]);
+        asv::rk4_step(&q, &f, &[], &weights, &history, &mut a);
+        asv_nominal::rk4_step(&q, &f, &[], &mut b);
+        assert_eq!(a, b);
+    }
+}
+
+/// The flat weight layout round-trips and wrong lengths are refused.
+#[test]
+fn flat_weights_round_trip() {
+    let mut r = rng(5);
+    let flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-1.0..1.0)).collect();
+    let mut weights = Box::new(asv::ResidualWeights::ZERO);
+    weights.copy_from_flat(&flat).unwrap();
+    assert_eq!(weights.w0[1][0], flat[asv::RESIDUAL_INPUTS], "rows are contiguous, `[out][in]`");
+    assert_eq!(weights.b0[0], flat[asv::RESIDUAL_INPUTS * asv::RESIDUAL_HIDDEN[0]], "biases follow the weights");
+    let mut back = vec![0.0; asv::RESIDUAL_WEIGHTS];
+    weights.write_flat(&mut back).unwrap();
+    assert_eq!(back, flat);
+    let err = weights.copy_from_flat(&flat[1..]).unwrap_err();
+    assert_eq!((err.expected, err.found), (asv::RESIDUAL_WEIGHTS, asv::RESIDUAL_WEIGHTS - 1));
+    // 161-64-64-3: 64*162 + 64*65 + 3*65.
+    assert_eq!(asv::RESIDUAL_INPUTS, 161);
+    assert_eq!(asv::RESIDUAL_WEIGHTS, 64 * 162 + 64 * 65 + 3 * 65);
+}
