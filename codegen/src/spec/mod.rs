@@ -260,6 +260,12 @@ fn toml_error(e: &toml::de::Error) -> Diagnostic {
                 .with_help(format!("add `{name} = ...`; every key is described in the README's spec reference"));
         }
     }
+    // serde names Rust types; spec authors think in TOML's.
+    let msg = msg
+        .replace("expected i64", "expected an integer")
+        .replace("expected f64", "expected a number")
+        .replace("expected a sequence", "expected an array")
+        .replace("invalid type: ", "wrong type: ");
     Diagnostic::new(msg, span)
 }
 
@@ -645,7 +651,7 @@ impl Validator<'_> {
                     format!(
                         "residual.history = {history_seconds} s is not a whole number of control periods (dt = {dt} s)"
                     ),
-                    format!("use {} s or {} s", n.floor() * dt, n.ceil() * dt),
+                    format!("use {} s or {} s", tidy(n.floor() * dt), tidy(n.ceil() * dt)),
                 );
             } else if n.round() > 1000.0 {
                 self.err(r.history.span(), "residual.history spans more than 1000 samples");
@@ -737,6 +743,11 @@ impl Validator<'_> {
         };
         Residual { history_seconds, history_samples, hidden, activation, features, outputs }
     }
+}
+
+/// A product like `23 * 0.1` printed as people write it (2.3, not 2.3000000000000003).
+fn tidy(x: f64) -> f64 {
+    (x * 1e9).round() / 1e9
 }
 
 /// Cholesky factor of a 3x3 symmetric matrix, or `None` if it is not positive definite.

@@ -1,0 +1,199 @@
+//! Every class of bad input gets an error that names the file, the line and
+//! column of the offending text, and what was expected.
+
+use codegen::Spec;
+
+const BASE: &str = include_str!("../../asv.toml");
+
+/// Replaces `from` (which must occur once) in the default spec and returns the
+/// new text and the 1-based line and column of `marker` in it.
+fn edit(from: &str, to: &str, marker: &str) -> (String, usize, usize) {
+    assert_eq!(BASE.matches(from).count(), 1, "`{from}` must occur once in asv.toml");
+    let src = BASE.replacen(from, to, 1);
+    // The marker is looked for from where the edit starts.
+    let start = BASE.find(from).unwrap();
+    let at = start + src[start..].find(marker).unwrap_or_else(|| panic!("marker `{marker}` not in edited spec"));
+    let line = src[..at].matches('\n').count() + 1;
+    let col = at - src[..at].rfind('\n').map_or(0, |i| i + 1) + 1;
+    (src, line, col)
+}
+
+/// Parses `src`, expecting failure; returns the rendered errors.
+fn errors(src: &str) -> String {
+    match Spec::parse(src, "asv.toml") {
+        Ok(_) => panic!("spec was accepted:\n{src}"),
+        Err(e) => e.render(),
+    }
+}
+
+fn assert_error(from: &str, to: &str, marker: &str, expect: &[&str]) {
+    let (src, line, col) = edit(from, to, marker);
+    let out = errors(&src);
+    let at = format!("asv.toml:{line}:{col}");
+    assert!(out.contains(&at), "expected location {at} in:\n{out}");
+    for e in expect {
+        assert!(out.contains(e), "expected `{e}` in:\n{out}");
+    }
+}
+
+#[test]
+fn the_default_spec_is_valid() {
+    let spec = Spec::parse(BASE, "asv.toml").unwrap();
+    assert_eq!(spec.horizon, 40);
+    assert_eq!(spec.residual.as_ref().unwrap().history_samples, 22);
+}
+
+#[test]
+fn unknown_key_suggests_the_closest_name() {
+    assert_error("damping = [4.0", "dampng = [4.0", "dampng", &["unknown key `dampng`", "did you mean `damping`?"]);
+    assert_error(
+        "[residual]\n",
+        "[residual]\nhiden = [3]\n",
+        "hiden",
+        &["unknown key `hiden`", "did you mean `hidden`?"],
+    );
+    assert_error("[solver]\n", "[solver]\nintegratr = \"rk4\"\n", "integratr", &["did you mean `integrator`?"]);
+}
+
+#[test]
+fn unknown_table_is_reported() {
+    assert_error("[cost]\n", "[costs]\nx = 1\n[cost]\n", "costs", &["unknown key `costs`", "did you mean `cost`?"]);
+}
+
+#[test]
+fn missing_key_is_named() {
+    let (src, _, _) = edit("dt = 0.1 ", "", "#");
+    let out = errors(&src);
+    assert!(out.contains("missing key `dt`"), "{out}");
+    assert!(out.contains("asv.toml:"), "{out}");
+}
+
+#[test]
+fn wrong_vector_length() {
+    assert_error(
+        "mass = [18.0, 36.0, 2.25]",
+        "mass = [18.0, 36.0]",
+        "[18.0, 36.0]",
+        &["mass needs 3 numbers, found 2"],
+    );
+    assert_error(
+        "state = [20.0, 20.0, 5.0, 40.0, 40.0, 20.0]",
+        "state = [20.0, 20.0, 5.0, 40.0, 40.0]",
+        "[20.0, 20.0, 5.0, 40.0, 40.0]",
+        &["cost.state needs 6 numbers, found 5"],
+    );
+    assert_error(
+        "input = [1.0, 1.0, 1.0, 1.0]",
+        "input = [1.0, 1.0, 1.0]",
+        "[1.0, 1.0, 1.0]",
+        &["cost.input needs 4 numbers, found 3"],
+    );
+}
+
+#[test]
+fn non_positive_and_non_finite_masses() {
+    assert_error("mass = [18.0, 36.0, 2.25]", "mass = [18.0, -36.0, 2.25]", "-36.0", &["mass[1] must be positive"]);
+    assert_error("mass = [18.0, 36.0, 2.25]", "mass = [18.0, 36.0, nan]", "nan", &["mass[2] must be a finite number"]);
+    assert_error("mass = [18.0, 36.0, 2.25]", "mass = [0.0, 36.0, 2.25]", "0.0, 36.0", &["mass[0] must be positive"]);
+}
+
+#[test]
+fn mass_matrix_must_be_symmetric_positive_definite() {
+    assert_error(
+        "mass = [18.0, 36.0, 2.25]",
+        "mass_matrix = [[18.0, 0.0, 0.0], [0.0, 36.0, 40.0], [0.0, 40.0, 2.25]]",
+        "[[18.0",
+        &["mass_matrix is not positive definite"],
+    );
+    assert_error(
+        "mass = [18.0, 36.0, 2.25]",
+        "mass_matrix = [[18.0, 0.0, 0.0], [0.0, 36.0, 1.0], [0.0, 2.0, 2.25]]",
+        "[[18.0",
+        &["mass_matrix must be symmetric"],
+    );
+    assert_error(
+        "mass = [18.0, 36.0, 2.25]",
+        "mass_matrix = [[18.0, 0.0, 0.0], [0.0, 36.0, 1.0]]",
+        "[[18.0",
+        &["mass_matrix needs 3 rows, found 2"],
+    );
+}
+
+#[test]
+fn negative_weights() {
+    assert_error(
+        "terminal = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0]",
+        "terminal = [100.0, 100.0, -25.0, 200.0, 200.0, 100.0]",
+        "-25.0",
+        &["cost.terminal[2] = -25 is negative"],
+    );
+}
+
+#[test]
+fn zero_horizon() {
+    assert_error("horizon = 40", "horizon = 0", "0 ", &["horizon must be at least 1, found 0", "N = 40"]);
+}
+
+#[test]
+fn wrong_types_are_reported_where_they_are() {
+    assert_error("horizon = 40", "horizon = \"forty\"", "\"forty\"", &["integer"]);
+}
+
+#[test]
+fn toml_syntax_errors_have_a_position() {
+    assert_error("dt = 0.1 ", "dt = = 0.1 ", "= 0.1 ", &["error:"]);
+}
+
+#[test]
+fn unparseable_expression_points_into_the_expression() {
+    let force = "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"-7.5*abs(u)*u + (v\"\n\n[cost]";
+    assert_error("[cost]", force, "\"\n\n[cost]", &["in force expression: expected `)` to close the parenthesis"]);
+    let force = "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"-7.5*abs(u)*u $ 2\"\n\n[cost]";
+    assert_error("[cost]", force, "$", &["unexpected character `$`"]);
+}
+
+#[test]
+fn unknown_variable_in_expression() {
+    let force = "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"-7.5*abs(uu)*u\"\n\n[cost]";
+    assert_error("[cost]", force, "uu", &["unknown variable `uu`", "did you mean `u`?"]);
+    let force = "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"2*sinh(psi)\"\n\n[cost]";
+    assert_error("[cost]", force, "sinh", &["unknown function `sinh`", "did you mean `sin`?"]);
+    let force = "[[vehicle.force]]\naxis = \"heave\"\nexpr = \"u\"\n\n[cost]";
+    assert_error("[cost]", force, "\"heave\"", &["unknown axis `heave`"]);
+}
+
+#[test]
+fn parameters_are_usable_in_expressions_and_checked() {
+    let src = BASE.replacen(
+        "[cost]",
+        "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"-2*(u - current)\"\n\n[parameters]\ncurrent = { default = 0.1 }\n\n[cost]",
+        1,
+    );
+    let spec = Spec::parse(&src, "asv.toml").unwrap();
+    assert_eq!(spec.parameters[0].name, "current");
+    assert_error(
+        "[cost]",
+        "[parameters]\nu = { default = 0.0 }\n\n[cost]",
+        "u = {",
+        &["parameter name `u` is already"],
+    );
+}
+
+#[test]
+fn residual_history_must_be_whole_periods() {
+    assert_error(
+        "history = 2.2",
+        "history = 2.25",
+        "2.25",
+        &["not a whole number of control periods", "use 2.2 s or 2.3 s"],
+    );
+    assert_error("[\"u\", \"v\", \"r\", \"f1\"", "[\"u\", \"w\", \"r\", \"f1\"", "\"w\"", &["unknown feature `w`"]);
+}
+
+#[test]
+fn several_errors_are_reported_together() {
+    let src = BASE.replacen("horizon = 40", "horizon = 0", 1).replacen("dt = 0.1", "dt = -0.1", 1);
+    let out = errors(&src);
+    assert!(out.contains("horizon must be at least 1") && out.contains("dt must be a positive"), "{out}");
+    assert!(out.contains("has 2 errors"), "{out}");
+}

@@ -1,0 +1,92 @@
+//! The generated crates never touch the heap: a counting global allocator
+//! sees zero allocations across thousands of calls of every public function.
+
+use std::alloc::{GlobalAlloc, Layout, System};
+use std::cell::Cell;
+
+struct Counting;
+
+thread_local! {
+    // Per thread, so the test harness's own threads do not count.
+    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+}
+
+fn note_allocation() {
+    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+}
+
+unsafe impl GlobalAlloc for Counting {
+    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+        note_allocation();
+        unsafe { System.alloc(layout) }
+    }
+    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        unsafe { System.dealloc(ptr, layout) }
+    }
+    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+        note_allocation();
+        unsafe { System.realloc(ptr, layout, new_size) }
+    }
+}
+
+#[global_allocator]
+static GLOBAL: Counting = Counting;
+
+/// Allocations this thread made while running `f`.
+fn count(f: impl FnOnce()) -> usize {
+    let before = ALLOCATIONS.with(Cell::get);
+    f();
+    ALLOCATIONS.with(Cell::get) - before
+}
+
+const CALLS: usize = 2000;
+
+#[test]
+fn generated_code_makes_no_heap_allocation() {
+    // Setup may allocate: the weights are boxed here, as a caller would.
+    let mut weights = Box::new(asv::ResidualWeights::ZERO);
+    let flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|i| ((i % 17) as f64 - 8.0) * 0.01).collect();
+    let history = [[0.1; asv::RESIDUAL_FEATURES]; asv::RESIDUAL_HISTORY];
+    let mut coupled_weights = Box::new(asv_coupled::ResidualWeights::ZERO);
+    let coupled_flat: Vec<f64> = (0..asv_coupled::RESIDUAL_WEIGHTS).map(|i| (i % 5) as f64 * 0.02).collect();
+    let coupled_history = [[0.2; asv_coupled::RESIDUAL_FEATURES]; asv_coupled::RESIDUAL_HISTORY];
+    let mut flat_out = vec![0.0; asv::RESIDUAL_WEIGHTS];
+
+    let mut checksum = 0.0;
+    let n = count(|| {
+        weights.copy_from_flat(&flat).unwrap();
+        weights.write_flat(&mut flat_out).unwrap();
+        coupled_weights.copy_from_flat(&coupled_flat).unwrap();
+        let (mut qdot, mut jq, mut q_next, mut a) = ([0.0; 6], [[0.0; 6]; 6], [0.0; 6], [[0.0; 6]; 6]);
+        let (mut jf, mut b) = ([[0.0; 4]; 6], [[0.0; 4]; 6]);
+        let (mut jf3, mut b3) = ([[0.0; 3]; 6], [[0.0; 3]; 6]);
+        let mut term = [0.0; asv::RESIDUAL_HIDDEN[0]];
+        let (mut y, mut dy) = ([0.0; 3], [[0.0; 7]; 3]);
+        for i in 0..CALLS {
+            let s = i as f64 * 1e-3;
+            let q = [s, -s, 0.3 + s, 0.2, -0.1, 0.05];
+            let f = [1.0, -0.5, 0.25 + s, 2.0];
+            asv::dynamics(&q, &f, &[], &weights, &history, &mut qdot);
+            asv::dynamics_jac(&q, &f, &[], &weights, &history, &mut qdot, &mut jq, &mut jf);
+            asv::rk4_step(&q, &f, &[], &weights, &history, &mut q_next);
+            asv::rk4_step_jac(&q, &f, &[], &weights, &history, &mut q_next, &mut a, &mut b);
+            asv::residual::history_term(&weights, &history, &mut term);
+            asv::residual::forward_jac(&weights, &term, &[0.1; 7], &mut y, &mut dy);
+            checksum += q_next[0] + a[0][2] + b[3][0] + dy[0][0];
+
+            asv_nominal::dynamics_jac(&q, &f, &[], &mut qdot, &mut jq, &mut jf);
+            asv_nominal::rk4_step_jac(&q, &f, &[], &mut q_next, &mut a, &mut b);
+            checksum += q_next[1] + b[5][3];
+
+            let f3 = [f[0], f[1], f[2]];
+            let p = [0.3, 0.5, 4.0, -1.0];
+            asv_coupled::dynamics_jac(&q, &f3, &p, &coupled_weights, &coupled_history, &mut qdot, &mut jq, &mut jf3);
+            asv_coupled::rk4_step_jac(&q, &f3, &p, &coupled_weights, &coupled_history, &mut q_next, &mut a, &mut b3);
+            checksum += q_next[2] + b3[4][2];
+        }
+    });
+    assert!(checksum.is_finite());
+    // The counter itself works: a Vec allocates once.
+    assert_eq!(count(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);
+    assert_eq!(n, 0, "generated code allocated {n} times in {CALLS} rounds of calls");
+}
