@@ -110,6 +110,36 @@ fn check<const NU: usize, const NP: usize>(
     w
 }
 
+/// The adapter for a generated crate with a residual: the same calls with the
+/// weights and history passed through.
+macro_rules! with_residual {
+    ($g:ident, $w:expr, $h:expr) => {{
+        let (w, h) = ($w, $h);
+        Generated::<{ $g::NU }, { $g::NP }> {
+            dynamics: &move |q, f, p| {
+                let mut out = [0.0; 6];
+                $g::dynamics(q, f, p, w, h, &mut out);
+                out
+            },
+            dynamics_jac: &move |q, f, p| {
+                let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; $g::NU]; 6]);
+                $g::dynamics_jac(q, f, p, w, h, &mut out, &mut jq, &mut jf);
+                (out, jq, jf)
+            },
+            step: &move |q, f, p| {
+                let mut out = [0.0; 6];
+                $g::rk4_step(q, f, p, w, h, &mut out);
+                out
+            },
+            step_jac: &move |q, f, p| {
+                let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; $g::NU]; 6]);
+                $g::rk4_step_jac(q, f, p, w, h, &mut out, &mut a, &mut b);
+                (out, a, b)
+            },
+        }
+    }};
+}
+
 #[test]
 fn nominal_paper_model() {
     use asv_nominal as g;
@@ -149,29 +179,7 @@ fn paper_model_with_mlp_residual() {
     let mut weights = Box::new(g::ResidualWeights::ZERO);
     weights.copy_from_flat(&mlp.flat).expect("reference and generated weight counts agree");
     let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
-    let (w, h) = (&*weights, &history);
-    let gen = Generated::<{ g::NU }, { g::NP }> {
-        dynamics: &|q, f, p| {
-            let mut out = [0.0; 6];
-            g::dynamics(q, f, p, w, h, &mut out);
-            out
-        },
-        dynamics_jac: &|q, f, p| {
-            let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
-            g::dynamics_jac(q, f, p, w, h, &mut out, &mut jq, &mut jf);
-            (out, jq, jf)
-        },
-        step: &|q, f, p| {
-            let mut out = [0.0; 6];
-            g::rk4_step(q, f, p, w, h, &mut out);
-            out
-        },
-        step_jac: &|q, f, p| {
-            let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
-            g::rk4_step_jac(q, f, p, w, h, &mut out, &mut a, &mut b);
-            (out, a, b)
-        },
-    };
+    let gen = with_residual!(g, &*weights, &history);
     check("asv", &vessel, Some(&mlp), gen, &mut r, |_| []);
 }
 
@@ -186,29 +194,7 @@ fn coupled_model_with_forces_parameters_and_residual() {
     let mut weights = Box::new(g::ResidualWeights::ZERO);
     weights.copy_from_flat(&mlp.flat).expect("reference and generated weight counts agree");
     let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
-    let (w, h) = (&*weights, &history);
-    let gen = Generated::<{ g::NU }, { g::NP }> {
-        dynamics: &|q, f, p| {
-            let mut out = [0.0; 6];
-            g::dynamics(q, f, p, w, h, &mut out);
-            out
-        },
-        dynamics_jac: &|q, f, p| {
-            let (mut out, mut jq, mut jf) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
-            g::dynamics_jac(q, f, p, w, h, &mut out, &mut jq, &mut jf);
-            (out, jq, jf)
-        },
-        step: &|q, f, p| {
-            let mut out = [0.0; 6];
-            g::rk4_step(q, f, p, w, h, &mut out);
-            out
-        },
-        step_jac: &|q, f, p| {
-            let (mut out, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
-            g::rk4_step_jac(q, f, p, w, h, &mut out, &mut a, &mut b);
-            (out, a, b)
-        },
-    };
+    let gen = with_residual!(g, &*weights, &history);
     let params = |r: &mut StdRng| {
         let pi = std::f64::consts::PI;
         [r.random_range(0.0..0.5), r.random_range(-pi..pi), r.random_range(0.0..6.0), r.random_range(-pi..pi)]
