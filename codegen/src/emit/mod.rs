@@ -72,6 +72,7 @@ const TEMPLATES: &[(&str, &str)] = &[
     ("README.md", include_str!("../../../templates/README.md.tera")),
     ("lib.rs", include_str!("../../../templates/lib.rs.tera")),
     ("consts.rs", include_str!("../../../templates/consts.rs.tera")),
+    ("ocp.rs", include_str!("../../../templates/ocp.rs.tera")),
 ];
 
 /// The codegen version written into file headers.
@@ -103,6 +104,7 @@ pub fn generate(spec: &Spec) -> Result<Vec<GeneratedFile>, GenerateError> {
         GeneratedFile { path: "src/lib.rs".into(), contents: format!("{header}{}", render("lib.rs")?) },
         rust_file("src/consts.rs", &header, syn::parse_file(&render("consts.rs")?), "consts.rs")?,
         rust_file("src/math.rs", &header, syn::parse2(math_tokens), "math.rs")?,
+        rust_file("src/ocp.rs", &header, syn::parse_file(&render("ocp.rs")?), "ocp.rs")?,
         rust_file("src/model.rs", &header, syn::parse2(plain_indices(model_tokens)), "model.rs")?,
         rust_file("src/rk4.rs", &header, syn::parse2(plain_indices(rk4_tokens)), "rk4.rs")?,
     ];
@@ -332,6 +334,9 @@ struct TemplateCtx {
     state_lower: String,
     state_upper: String,
     state_penalty: String,
+    state_bound_index: String,
+    state_bound_count: usize,
+    qp_kib: usize,
     residual: Option<ResidualCtx>,
 }
 
@@ -385,6 +390,9 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
         }
     };
     let sb = spec.state_bounds.as_ref();
+    // Components with a finite soft bound get QP rows.
+    let bounded: Vec<usize> =
+        sb.map_or(vec![], |b| (0..NX).filter(|&i| b.lower[i].is_finite() || b.upper[i].is_finite()).collect());
     let thrust_rows: Vec<&[f64]> = spec.thrust_matrix.iter().map(Vec::as_slice).collect();
     let mass_rows: Vec<&[f64]> = spec.mass.iter().map(|r| r.as_slice()).collect();
     Ok(TemplateCtx {
@@ -449,6 +457,13 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
         state_lower: arr(&sb.map_or([f64::NEG_INFINITY; NX], |b| b.lower), "bounds.state.lower")?,
         state_upper: arr(&sb.map_or([f64::INFINITY; NX], |b| b.upper), "bounds.state.upper")?,
         state_penalty: f(sb.map_or(0.0, |b| b.penalty), "bounds.state.penalty")?,
+        state_bound_index: format!("[{}]", bounded.iter().map(|i| i.to_string()).collect::<Vec<_>>().join(", ")),
+        state_bound_count: bounded.len(),
+        qp_kib: {
+            let nv = spec.horizon * ctx.nu;
+            let rows = spec.horizon * bounded.len();
+            (8 * (nv * nv + nv * (NX + 3) + rows * (nv + NX + 3))).div_ceil(1024)
+        },
         residual,
     })
 }

@@ -11,6 +11,8 @@
 //!   and its exact Jacobians (symbolic differentiation at generation time);
 //! - [`rk4_step`] and [`rk4_step_jac`]: one RK4 step of [`DT`] seconds and its exact
 //!   forward sensitivities `A = d q+ / d q`, `B = d q+ / d f`;
+//! - [`ocp`]: the least-squares cost of eq. 11 with its Gauss-Newton pieces, the
+//!   linearisation of the horizon and its condensing into a dense QP over the inputs;
 //! - the constants of the spec: sizes, horizon, weights, bounds, residual layout.
 //!
 //! Vessel: an explicit 3 x 3 allocation matrix; coupled (added-mass) mass matrix; 3 extra force term(s).
@@ -29,6 +31,8 @@ mod consts;
 mod math;
 #[rustfmt::skip]
 pub mod model;
+#[rustfmt::skip]
+pub mod ocp;
 #[rustfmt::skip]
 pub mod residual;
 #[rustfmt::skip]
