@@ -86,13 +86,17 @@ fn render_one(out: &mut String, file: &str, src: &str, d: &Diagnostic) {
     let (line, col) = line_col(src, d.span.start);
     let _ = writeln!(out, "error: {}", d.message);
     let _ = writeln!(out, "  --> {file}:{line}:{col}");
-    let text = src.lines().nth(line - 1).unwrap_or("");
+    let text = src.lines().nth(line - 1).unwrap_or("").trim_end_matches('\r');
     let gutter = line.to_string().len();
     let _ = writeln!(out, "{:gutter$} |", "");
     let _ = writeln!(out, "{line} | {text}");
     // Underline to the end of the span or of the line, whichever comes first.
     let (end_line, end_col) = line_col(src, d.span.end.max(d.span.start + 1));
-    let width = if end_line == line { end_col.saturating_sub(col).max(1) } else { text.chars().count() + 1 - col };
+    let width = if end_line == line {
+        end_col.saturating_sub(col).max(1)
+    } else {
+        (text.chars().count() + 1).saturating_sub(col)
+    };
     let _ = writeln!(out, "{:gutter$} | {:pad$}{}", "", "", "^".repeat(width.max(1)), pad = col - 1);
     if let Some(help) = &d.help {
         let _ = writeln!(out, "{:gutter$} = help: {help}", "");

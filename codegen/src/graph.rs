@@ -7,6 +7,11 @@
 //! `x * 0`, `--x`), and commutative operands are ordered so `a * b` and `b * a`
 //! are the same node.
 //!
+//! The identities assume finite operands, as a physics model's are: `x * 0`
+//! is 0 and `x - x` is 0 even though IEEE arithmetic says NaN for infinite `x`,
+//! and the sign of a zero is not preserved. Constant factors are combined
+//! (`c1 * (c2 * x)` becomes `(c1 c2) * x`), which may change the last bit.
+//!
 //! Node ids grow in creation order and children always exist before their
 //! parents, so id order is a topological order; the emitter relies on it.
 //!
@@ -45,6 +50,8 @@ pub enum Unary {
     Tanh,
     /// `sign(a)`: -1, 0 or 1.
     Sign,
+    /// `a^n` for a small integer constant `n`, by binary powering.
+    Powi(i32),
 }
 
 /// Functions of two arguments.
@@ -112,6 +119,7 @@ fn apply_unary(op: Unary, a: f64) -> f64 {
         Unary::Cos => a.cos(),
         Unary::Tanh => a.tanh(),
         Unary::Sign => sign(a),
+        Unary::Powi(n) => powi(a, n),
     }
 }
 
@@ -121,23 +129,25 @@ fn apply_binary(op: Binary, a: f64, b: f64) -> f64 {
         Binary::Sub => a - b,
         Binary::Mul => a * b,
         Binary::Div => a / b,
-        Binary::Pow => pow(a, b),
+        Binary::Pow => a.powf(b),
         Binary::Atan2 => a.atan2(b),
     }
 }
 
-/// `a ^ b` as the generated code computes it: integer exponents by repeated
-/// multiplication (exact for negative bases), others through `pow`.
-pub fn pow(a: f64, b: f64) -> f64 {
-    if let Some(n) = small_integer(b) {
-        powi(a, n)
+/// The exponent as an `i32` when it is an integer the emitter expands into
+/// multiplications ([`Unary::Powi`]).
+pub fn small_integer(b: f64) -> Option<i32> {
+    if b.fract() == 0.0 && b.abs() <= 16.0 {
+        Some(b as i32)
     } else {
-        a.powf(b)
+        None
     }
 }
 
 /// `a ^ n` by binary powering, the same sequence of multiplications the
 /// generated `powi` performs, so interpreter and generated code agree bit for bit.
+/// (`a ^ b` with a non-constant exponent is `powf` here and `libm::pow` there,
+/// which may differ in the last place.)
 pub fn powi(a: f64, n: i32) -> f64 {
     let mut base = a;
     let mut e = n.unsigned_abs();
@@ -155,16 +165,6 @@ pub fn powi(a: f64, n: i32) -> f64 {
         1.0 / acc
     } else {
         acc
-    }
-}
-
-/// The exponent as an `i32` when it is an integer the emitter expands into
-/// multiplications.
-pub fn small_integer(b: f64) -> Option<i32> {
-    if b.fract() == 0.0 && b.abs() <= 16.0 {
-        Some(b as i32)
-    } else {
-        None
     }
 }
 
@@ -360,6 +360,10 @@ impl Graph {
                 if self.is_const(b, 0.0) {
                     return self.constant(1.0);
                 }
+                // Integer exponents multiply, exactly and for negative bases too.
+                if let Some(n) = self.as_const(b).and_then(small_integer) {
+                    return self.unary(Unary::Powi(n), a);
+                }
             }
             Binary::Atan2 => {}
         }
@@ -450,6 +454,11 @@ impl Graph {
                         }
                         // sign is piecewise constant; its derivative is 0 almost everywhere.
                         Unary::Sign => self.constant(0.0),
+                        Unary::Powi(n) => {
+                            // n a^(n-1)
+                            let lower = if n - 1 == 0 { self.constant(1.0) } else { self.unary(Unary::Powi(n - 1), a) };
+                            self.scale(n as f64, lower)
+                        }
                     };
                     self.mul(outer, da)
                 }
@@ -472,21 +481,14 @@ impl Graph {
                         self.div(num, b)
                     }
                     Binary::Pow => {
-                        if let Some(c) = self.as_const(b) {
-                            // c a^(c-1) da
-                            let cm1 = self.constant(c - 1.0);
-                            let p = self.binary(Binary::Pow, a, cm1);
-                            let cp = self.scale(c, p);
-                            self.mul(cp, da)
-                        } else {
-                            // a^b (db ln a + b da / a)
-                            let ln = self.unary(Unary::Log, a);
-                            let t1 = self.mul(db, ln);
-                            let bda = self.mul(b, da);
-                            let t2 = self.div(bda, a);
-                            let s = self.add(t1, t2);
-                            self.mul(f, s)
-                        }
+                        // a^b (db ln a + b da / a); integer constant exponents are Powi nodes.
+                        // (Defined where a^b is real and differentiable, i.e. for a > 0.)
+                        let ln = self.unary(Unary::Log, a);
+                        let t1 = self.mul(db, ln);
+                        let bda = self.mul(b, da);
+                        let t2 = self.div(bda, a);
+                        let s = self.add(t1, t2);
+                        self.mul(f, s)
                     }
                     Binary::Atan2 => {
                         // d atan2(a, b) = (b da - a db) / (a^2 + b^2)

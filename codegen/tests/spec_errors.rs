@@ -197,3 +197,54 @@ fn several_errors_are_reported_together() {
     assert!(out.contains("horizon must be at least 1") && out.contains("dt must be a positive"), "{out}");
     assert!(out.contains("has 2 errors"), "{out}");
 }
+
+#[test]
+fn parameter_names_the_generated_code_uses_are_refused() {
+    for (name, expect) in [
+        ("t0", "is reserved"),
+        ("qdot", "is reserved"),
+        ("type", "is reserved"),
+        ("pow", "is reserved"),
+        ("psi", "is already a state"),
+        ("sin", "is already a state, input, function"),
+    ] {
+        let table = format!("[parameters]\n{name} = {{ default = 0.0 }}\n\n[cost]");
+        assert_error("[cost]", &table, &format!("{name} = {{"), &[expect]);
+    }
+    let table = "[parameters]\nk = { default = 0.0 }\nK = { default = 1.0 }\n\n[cost]";
+    assert_error("[cost]", table, "K = {", &["differ only in case"]);
+}
+
+#[test]
+fn near_singular_mass_matrix_is_refused() {
+    assert_error(
+        "mass = [18.0, 36.0, 2.25]",
+        "mass_matrix = [[1e-110, 1e-112, 0.0], [1e-112, 1e-110, 0.0], [0.0, 0.0, 1e-110]]",
+        "[[1e-110",
+        &["too close to singular"],
+    );
+}
+
+#[test]
+fn oversized_residual_is_refused() {
+    assert_error("hidden = [64, 64]", "hidden = [4096, 4096]", "[4096, 4096]", &["more than the supported"]);
+}
+
+#[test]
+fn windows_line_endings_render_without_panicking() {
+    let src = BASE.replace('\n', "\r\n").replacen("name = \"asv\"", "name = \"asv", 1);
+    let out = errors(&src);
+    assert!(out.contains("asv.toml:"), "{out}");
+}
+
+#[test]
+fn parameter_docs_with_control_characters_generate_valid_code() {
+    let src = BASE.replacen(
+        "[cost]",
+        "[parameters]\nc = { default = 0.5, doc = \"tab\\there \\u0001 \\\"quoted\\\"\" }\n\n[cost]",
+        1,
+    );
+    let (_, files) = codegen::generate(&src, "asv.toml").expect("generates");
+    let consts = files.iter().find(|f| f.path.ends_with("consts.rs")).unwrap();
+    assert!(consts.contents.contains("pub const C: usize = 0;"));
+}

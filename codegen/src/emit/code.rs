@@ -9,7 +9,7 @@
 //! parentheses so the generated code rounds exactly as the graph evaluates.
 
 use super::numfmt::{self, NanConstant};
-use crate::graph::{self, Binary, Graph, Node, NodeId, Unary};
+use crate::graph::{Binary, Graph, Node, NodeId, Unary};
 use proc_macro2::{Ident, Span, TokenStream};
 use quote::quote;
 use std::collections::{BTreeSet, HashMap};
@@ -113,6 +113,19 @@ impl<'g> StraightLine<'g> {
                 let (a, _) = self.operand(a, UNARY, math)?;
                 (quote!(-#a), UNARY)
             }
+            Node::Unary(Unary::Powi(2), a)
+                if self.bound.contains_key(&a) || matches!(self.graph.node(a), Node::Var(_)) =>
+            {
+                // Squares of names are common (quadratic terms); `x * x` is what powi(x, 2) computes.
+                let (base, _) = self.operand(a, ATOM, math)?;
+                (quote!(#base * #base), PRODUCT)
+            }
+            Node::Unary(Unary::Powi(n), a) => {
+                math.insert("powi");
+                let (base, _) = self.operand(a, 0, math)?;
+                let n = proc_macro2::Literal::i32_unsuffixed(n);
+                (quote!(powi(#base, #n)), ATOM)
+            }
             Node::Unary(op, a) => {
                 let name = match op {
                     Unary::Abs => "abs",
@@ -123,7 +136,7 @@ impl<'g> StraightLine<'g> {
                     Unary::Cos => "cos",
                     Unary::Tanh => "tanh",
                     Unary::Sign => "sign",
-                    Unary::Neg => unreachable!("handled above"),
+                    Unary::Neg | Unary::Powi(_) => unreachable!("handled above"),
                 };
                 math.insert(name);
                 let f = Ident::new(name, Span::call_site());
@@ -144,23 +157,10 @@ impl<'g> StraightLine<'g> {
                     (t, prec)
                 }
                 Binary::Pow => {
+                    math.insert("pow");
                     let (base, _) = self.operand(a, 0, math)?;
-                    match self.graph.as_const(b).and_then(graph::small_integer) {
-                        Some(2) if self.bound.contains_key(&a) || matches!(self.graph.node(a), Node::Var(_)) => {
-                            // Squares of names are common (quadratic terms); `x * x` is what powi(x, 2) computes.
-                            (quote!(#base * #base), PRODUCT)
-                        }
-                        Some(k) => {
-                            math.insert("powi");
-                            let k = proc_macro2::Literal::i32_unsuffixed(k);
-                            (quote!(powi(#base, #k)), ATOM)
-                        }
-                        None => {
-                            math.insert("pow");
-                            let (e, _) = self.operand(b, 0, math)?;
-                            (quote!(pow(#base, #e)), ATOM)
-                        }
-                    }
+                    let (e, _) = self.operand(b, 0, math)?;
+                    (quote!(pow(#base, #e)), ATOM)
                 }
                 Binary::Atan2 => {
                     math.insert("atan2");

@@ -164,6 +164,8 @@ pub fn emit(
                     }
                 })
                 .collect();
+            let feat_q = if res.features.iter().any(|&z| z < NX) { ident("q") } else { ident("_q") };
+            let feat_f = if res.features.iter().any(|&z| z >= NX) { ident("f") } else { ident("_f") };
             let mut add_y = Vec::new();
             let mut add_jac = Vec::new();
             for (o, axis) in res.outputs.iter().enumerate() {
@@ -182,7 +184,7 @@ pub fn emit(
                 /// The residual's per-sample features at `(q, f)`: the newest sample of the
                 /// MLP input window (`[residual] features`).
                 #[inline]
-                pub fn residual_features(q: &[f64; NX], f: &[f64; NU]) -> [f64; RESIDUAL_FEATURES] {
+                pub fn residual_features(#feat_q: &[f64; NX], #feat_f: &[f64; NU]) -> [f64; RESIDUAL_FEATURES] {
                     [#(#feats),*]
                 }
 

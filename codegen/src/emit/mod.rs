@@ -358,12 +358,7 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
     let residual = match &spec.residual {
         None => None,
         Some(r) => {
-            let weights: usize = {
-                let mut sizes = vec![r.inputs()];
-                sizes.extend(&r.hidden);
-                sizes.push(r.outputs.len());
-                sizes.windows(2).map(|w| w[1] * (w[0] + 1)).sum()
-            };
+            let weights = crate::spec::residual_weight_count(r);
             Some(ResidualCtx {
                 history_seconds: f(r.history_seconds, "residual.history")?,
                 history: r.history_samples,
@@ -419,12 +414,16 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
                     constant: p.name.to_uppercase(),
                     index: i,
                     default: f(p.default, "parameter default")?,
-                    doc: match (&p.doc, &p.unit) {
-                        (Some(d), Some(u)) => format!("{d} [{u}]"),
-                        (Some(d), None) => d.clone(),
-                        (None, Some(u)) => format!("Runtime parameter `{}` [{u}].", p.name),
-                        (None, None) => format!("Runtime parameter `{}`.", p.name),
-                    },
+                    // A Rust string literal, escaped by Rust's own Debug formatting.
+                    doc: format!(
+                        "{:?}",
+                        match (&p.doc, &p.unit) {
+                            (Some(d), Some(u)) => format!(" {d} [{u}]"),
+                            (Some(d), None) => format!(" {d}"),
+                            (None, Some(u)) => format!(" Runtime parameter `{}` [{u}].", p.name),
+                            (None, None) => format!(" Runtime parameter `{}`.", p.name),
+                        }
+                    ),
                 })
             })
             .collect::<Result<_, numfmt::NanConstant>>()?,

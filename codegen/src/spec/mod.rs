@@ -127,6 +127,18 @@ impl Residual {
     }
 }
 
+/// The largest MLP the generator accepts: its weights live in one fixed-size
+/// struct (8 MB at this size), which callers must be able to hold.
+pub const MAX_RESIDUAL_WEIGHTS: usize = 1 << 20;
+
+/// Number of weights and biases of the residual MLP.
+pub fn residual_weight_count(r: &Residual) -> usize {
+    let mut sizes = vec![r.inputs()];
+    sizes.extend(&r.hidden);
+    sizes.push(r.outputs.len());
+    sizes.windows(2).map(|w| w[1] * (w[0] + 1)).sum()
+}
+
 /// Optional soft state bounds.
 #[derive(Clone, Debug, PartialEq)]
 pub struct StateBounds {
@@ -406,8 +418,9 @@ impl Validator<'_> {
             (Some(m), None) => {
                 let d = self.three(m, "mass");
                 for (i, x) in m.get_ref().iter().enumerate().take(3) {
-                    if !(*x.get_ref() > 0.0) {
-                        self.err(x.span(), format!("mass[{i}] must be positive, found {}", x.get_ref()));
+                    let v = *x.get_ref();
+                    if v.is_finite() && !(v.is_normal() && v > 0.0) {
+                        self.err(x.span(), format!("mass[{i}] must be positive, found {v}"));
                     }
                 }
                 for i in 0..3 {
@@ -432,6 +445,11 @@ impl Validator<'_> {
                             mm.span(),
                             "mass_matrix is not positive definite",
                             "the diagonal must dominate the coupling terms; check signs and units (kg, kg m, kg m^2)",
+                        );
+                    } else if !well_conditioned(&mass) {
+                        self.err(
+                            mm.span(),
+                            "mass_matrix is too close to singular to invert reliably (condition number above 1e12)",
                         );
                     }
                 }
@@ -497,7 +515,7 @@ impl Validator<'_> {
         let reserved: Vec<String> = variable_names(nu, std::iter::empty()).into_iter().map(|(n, _)| n).collect();
         for (key, p) in &raw.parameters {
             let pname = key.get_ref();
-            if !is_ident(pname) {
+            if !is_ident(pname) || pname == "_" {
                 self.err(key.span(), format!("parameter name `{pname}` must be an identifier (letters, digits, `_`)"));
             } else if reserved.iter().any(|r| r == pname)
                 || expr::FUNCTIONS.iter().any(|(f, _)| f == pname)
@@ -506,6 +524,22 @@ impl Validator<'_> {
                 self.err(
                     key.span(),
                     format!("parameter name `{pname}` is already a state, input, function or constant name"),
+                );
+            } else if is_generated_name(pname) {
+                self.err_help(
+                    key.span(),
+                    format!("parameter name `{pname}` is reserved: the generated code uses it"),
+                    "rename it; reserved are Rust keywords, q, f, p, qdot, jac_q, jac_f, param, pow, powi, and t0, t1, ...",
+                );
+            } else if let Some(other) =
+                parameters.iter().find(|o: &&Parameter| o.name.to_uppercase() == pname.to_uppercase())
+            {
+                self.err(
+                    key.span(),
+                    format!(
+                        "parameter `{pname}` and `{}` differ only in case; their constants would clash",
+                        other.name
+                    ),
                 );
             }
             let p = p.get_ref();
@@ -563,8 +597,9 @@ impl Validator<'_> {
         let input_upper = self.vector(&ib.upper, nu, "bounds.input.upper");
         for i in 0..nu {
             if input_lower[i] > input_upper[i] {
+                let span = ib.lower.get_ref().get(i).map_or(ib.lower.span(), |x| x.span());
                 self.err(
-                    ib.lower.span(),
+                    span,
                     format!("bounds.input.lower[{i}] = {} exceeds upper = {}", input_lower[i], input_upper[i]),
                 );
             }
@@ -575,10 +610,8 @@ impl Validator<'_> {
             let upper = self.bound_six(&sb.upper, "bounds.state.upper");
             for i in 0..6 {
                 if lower[i] > upper[i] {
-                    self.err(
-                        sb.lower.span(),
-                        format!("bounds.state.lower[{i}] = {} exceeds upper = {}", lower[i], upper[i]),
-                    );
+                    let span = sb.lower.get_ref().get(i).map_or(sb.lower.span(), |x| x.span());
+                    self.err(span, format!("bounds.state.lower[{i}] = {} exceeds upper = {}", lower[i], upper[i]));
                 }
             }
             let penalty = sb.penalty.as_ref().map_or(1e3, |p| *p.get_ref());
@@ -741,13 +774,32 @@ impl Validator<'_> {
                 out
             }
         };
-        Residual { history_seconds, history_samples, hidden, activation, features, outputs }
+        let residual = Residual { history_seconds, history_samples, hidden, activation, features, outputs };
+        let weights = residual_weight_count(&residual);
+        if weights > MAX_RESIDUAL_WEIGHTS {
+            self.err_help(
+                r.hidden.span(),
+                format!("the residual MLP has {weights} weights, more than the supported {MAX_RESIDUAL_WEIGHTS}"),
+                "use narrower layers or a shorter history; the paper's 161-64-64-3 network has 14,787",
+            );
+        }
+        residual
     }
 }
 
 /// A product like `23 * 0.1` printed as people write it (2.3, not 2.3000000000000003).
 fn tidy(x: f64) -> f64 {
     (x * 1e9).round() / 1e9
+}
+
+/// Whether a positive-definite M can be inverted without the inverse overflowing
+/// or losing all precision: the ratio of the largest to the smallest Cholesky
+/// pivot squared bounds the condition number from below.
+fn well_conditioned(m: &[[f64; 3]; 3]) -> bool {
+    let Some(l) = cholesky3(m) else { return false };
+    let pivots = [l[0][0] * l[0][0], l[1][1] * l[1][1], l[2][2] * l[2][2]];
+    let (lo, hi) = pivots.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &p| (lo.min(p), hi.max(p)));
+    lo.is_normal() && hi / lo < 1e12 && crate::model::inverse3(m).iter().flatten().all(|v| v.is_finite())
 }
 
 /// Cholesky factor of a 3x3 symmetric matrix, or `None` if it is not positive definite.
@@ -784,6 +836,14 @@ const RUST_KEYWORDS: &[&str] = &[
     "final", "macro", "override", "priv", "typeof", "unsized", "virtual", "yield", "try", "gen", "core", "std",
     "alloc", "test",
 ];
+
+/// Names the generated code binds itself, which a parameter must not shadow.
+fn is_generated_name(s: &str) -> bool {
+    const GENERATED: &[&str] =
+        &["q", "f", "p", "qdot", "jac_q", "jac_f", "param", "pow", "powi", "weights", "history", "term", "y", "dy"];
+    let temporary = s.strip_prefix('t').is_some_and(|d| !d.is_empty() && d.chars().all(|c| c.is_ascii_digit()));
+    GENERATED.contains(&s) || RUST_KEYWORDS.contains(&s) || temporary
+}
 
 fn is_crate_ident(s: &str) -> bool {
     s.chars().next().is_some_and(|c| c.is_ascii_lowercase())

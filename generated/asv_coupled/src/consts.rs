@@ -38,13 +38,13 @@ pub const PARAM_DEFAULTS: [f64; NP] = [0.0, 0.0, 0.0, 0.0];
 
 /// Index of each runtime parameter in `p`.
 pub mod param {
-    ///Current speed [m/s]
+    /// Current speed [m/s]
     pub const CURRENT: usize = 0;
-    ///Direction the current flows towards, inertial frame [rad]
+    /// Direction the current flows towards, inertial frame [rad]
     pub const BETA: usize = 1;
-    ///Wind speed [m/s]
+    /// Wind speed [m/s]
     pub const WIND: usize = 2;
-    ///Direction the wind blows towards [rad]
+    /// Direction the wind blows towards [rad]
     pub const WIND_DIR: usize = 3;
 }
 

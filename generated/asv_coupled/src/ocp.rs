@@ -33,7 +33,7 @@ use crate::{STATE_LOWER, STATE_UPPER};
 /// Number of QP variables: the input corrections of the whole horizon.
 pub const NV: usize = N * NU;
 
-/// State components with a finite soft bound (`[bounds.state]`).
+/// State components with a finite soft bound (`[bounds.state]`; none without it).
 pub const STATE_BOUND_INDEX: [usize; NSB_STAGE] = [3, 4, 5];
 
 /// Bounded components per stage.
@@ -479,6 +479,296 @@ pub fn rollout(
         dx = next;
         for i in 0..NX {
             x[k + 1][i] = lin.x[k + 1][i] + dx[i];
+        }
+    }
+}
+
+/// The box-QP active set the Riccati solver respects: per stage and input, 0 when
+/// free, -1 when held at its lower bound, +1 at its upper bound.
+pub type ActiveSet = [[i8; NU]; N];
+
+/// The backward Riccati pass of the QP for one active set: with it,
+/// `du_k = K_k dx_k + k_k`, fixed inputs having `K = 0` and `k` at their bound.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Riccati {
+    /// Feedback gains `K_k`.
+    pub gain: [[[f64; NX]; NU]; N],
+    /// Feedforward terms `k_k`.
+    pub feedforward: [[f64; NU]; N],
+}
+
+impl Riccati {
+    /// All zeros.
+    pub const ZERO: Self = Self {
+        gain: [[[0.0; NX]; NU]; N],
+        feedforward: [[0.0; NU]; N],
+    };
+}
+
+/// In-place Cholesky of a small SPD matrix and solve of `m x = rhs` for several
+/// right-hand sides stored as rows of `rhs` (length `NU` each). `None` when a pivot
+/// is not positive.
+#[inline(always)]
+fn small_cholesky(m: &mut [[f64; NU]; NU]) -> Option<()> {
+    for j in 0..NU {
+        let mut d = m[j][j];
+        for k in 0..j {
+            d -= m[j][k] * m[j][k];
+        }
+        if !(d > 1e-12) {
+            return None;
+        }
+        let d = libm::sqrt(d);
+        m[j][j] = d;
+        for i in j + 1..NU {
+            let mut s = m[i][j];
+            for k in 0..j {
+                s -= m[i][k] * m[j][k];
+            }
+            m[i][j] = s / d;
+        }
+    }
+    Some(())
+}
+
+/// Solves `L L' x = b` in place with the factor of [`small_cholesky`].
+#[inline(always)]
+fn small_solve(l: &[[f64; NU]; NU], b: &mut [f64; NU]) {
+    for i in 0..NU {
+        let mut s = b[i];
+        for k in 0..i {
+            s -= l[i][k] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+    for i in (0..NU).rev() {
+        let mut s = b[i];
+        for k in i + 1..NU {
+            s -= l[k][i] * b[k];
+        }
+        b[i] = s / l[i][i];
+    }
+}
+
+/// The backward Riccati recursion of the QP (the same QP [`condense`] builds, in its
+/// multiple-shooting form) for the active set `active`: inputs held at their bounds
+/// are eliminated, the free ones get `du = K dx + k`. `O(N (NX + NU)^3)`, no dense
+/// `NV x NV` matrix. `Err(k)` if the free-input Hessian of stage `k` is not positive
+/// definite.
+pub fn riccati_factor(
+    lin: &Linearization,
+    x_ref: &[[f64; NX]; N + 1],
+    u_ref: &[[f64; NU]; N],
+    active: &ActiveSet,
+    ric: &mut Riccati,
+) -> Result<(), usize> {
+    let mut p_mat = [[0.0; NX]; NX];
+    let mut p_vec = [0.0; NX];
+    let rho = state_residual(&lin.x[N], &x_ref[N]);
+    for i in 0..NX {
+        p_mat[i][i] = HESSIAN_TERMINAL[i];
+        p_vec[i] = HESSIAN_TERMINAL[i] * rho[i];
+    }
+    for k in (0..N).rev() {
+        let (a, b, d) = (&lin.a[k], &lin.b[k], &lin.defect[k]);
+        let mut pb = [[0.0; NU]; NX];
+        let mut pa = [[0.0; NX]; NX];
+        let mut s = p_vec;
+        for i in 0..NX {
+            for l in 0..NX {
+                let pil = p_mat[i][l];
+                for c in 0..NU {
+                    pb[i][c] += pil * b[l][c];
+                }
+                for c in 0..NX {
+                    pa[i][c] += pil * a[l][c];
+                }
+                s[i] += pil * d[l];
+            }
+        }
+        let mut quu = [[0.0; NU]; NU];
+        let mut qux = [[0.0; NX]; NU];
+        let mut qu = [0.0; NU];
+        for r in 0..NU {
+            for l in 0..NX {
+                let blr = b[l][r];
+                for c in 0..NU {
+                    quu[r][c] += blr * pb[l][c];
+                }
+                for c in 0..NX {
+                    qux[r][c] += blr * pa[l][c];
+                }
+                qu[r] += blr * s[l];
+            }
+            quu[r][r] += HESSIAN_INPUT[r];
+            qu[r] += HESSIAN_INPUT[r] * (lin.u[k][r] - u_ref[k][r]);
+        }
+        let mut beta = [0.0; NU];
+        let mut fixed = [false; NU];
+        for r in 0..NU {
+            if active[k][r] != 0 {
+                fixed[r] = true;
+                beta[r] = if active[k][r] < 0 {
+                    INPUT_LOWER[r] - lin.u[k][r]
+                } else {
+                    INPUT_UPPER[r] - lin.u[k][r]
+                };
+            }
+        }
+        let mut qxx = [[0.0; NX]; NX];
+        let mut qx = [0.0; NX];
+        let rho = state_residual(&lin.x[k], &x_ref[k]);
+        for i in 0..NX {
+            for l in 0..NX {
+                let ali = a[l][i];
+                for c in 0..NX {
+                    qxx[i][c] += ali * pa[l][c];
+                }
+                qx[i] += ali * s[l];
+            }
+            qxx[i][i] += HESSIAN_STATE[i];
+            qx[i] += HESSIAN_STATE[i] * rho[i];
+            for r in 0..NU {
+                if fixed[r] {
+                    qx[i] += qux[r][i] * beta[r];
+                }
+            }
+        }
+        let mut m = quu;
+        let mut rhs_u = qu;
+        for r in 0..NU {
+            if fixed[r] {
+                continue;
+            }
+            for c in 0..NU {
+                if fixed[c] {
+                    rhs_u[r] += quu[r][c] * beta[c];
+                }
+            }
+        }
+        for r in 0..NU {
+            if fixed[r] {
+                for c in 0..NU {
+                    m[r][c] = 0.0;
+                    m[c][r] = 0.0;
+                }
+                m[r][r] = 1.0;
+                rhs_u[r] = -beta[r];
+                qux[r] = [0.0; NX];
+            }
+        }
+        if small_cholesky(&mut m).is_none() {
+            return Err(k);
+        }
+        let mut kff = rhs_u;
+        small_solve(&m, &mut kff);
+        for r in 0..NU {
+            kff[r] = -kff[r];
+        }
+        let mut gain = [[0.0; NX]; NU];
+        for c in 0..NX {
+            let mut col = [0.0; NU];
+            for r in 0..NU {
+                col[r] = qux[r][c];
+            }
+            small_solve(&m, &mut col);
+            for r in 0..NU {
+                gain[r][c] = -col[r];
+            }
+        }
+        ric.gain[k] = gain;
+        ric.feedforward[k] = kff;
+        for i in 0..NX {
+            for c in 0..NX {
+                let mut v = qxx[i][c];
+                for r in 0..NU {
+                    v += qux[r][i] * gain[r][c];
+                }
+                p_mat[i][c] = v;
+            }
+            let mut v = qx[i];
+            for r in 0..NU {
+                v += qux[r][i] * kff[r];
+            }
+            p_vec[i] = v;
+        }
+        for i in 0..NX {
+            for c in 0..i {
+                let v = 0.5 * (p_mat[i][c] + p_mat[c][i]);
+                p_mat[i][c] = v;
+                p_mat[c][i] = v;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// The forward pass: from `dx_0`, `du_k = K_k dx_k + k_k` and the linear prediction
+/// `dx_{k+1} = A_k dx_k + B_k du_k + d_k`.
+pub fn riccati_forward(
+    lin: &Linearization,
+    ric: &Riccati,
+    dx0: &[f64; NX],
+    du: &mut [f64; NV],
+    dx: &mut [[f64; NX]; N + 1],
+) {
+    dx[0] = *dx0;
+    for k in 0..N {
+        let mut u = ric.feedforward[k];
+        for r in 0..NU {
+            for c in 0..NX {
+                u[r] += ric.gain[k][r][c] * dx[k][c];
+            }
+            du[k * NU + r] = u[r];
+        }
+        let mut next = lin.defect[k];
+        for i in 0..NX {
+            for c in 0..NX {
+                next[i] += lin.a[k][i][c] * dx[k][c];
+            }
+            for r in 0..NU {
+                next[i] += lin.b[k][i][r] * u[r];
+            }
+        }
+        dx[k + 1] = next;
+    }
+}
+
+/// The gradient of the condensed QP objective at `du`, `H du + g + G dx_0`, by the
+/// adjoint recursion over the linear prediction `dx` of `du` (from [`rollout`] or
+/// [`riccati_forward`], as deviations from the guess).
+pub fn qp_gradient(
+    lin: &Linearization,
+    x_ref: &[[f64; NX]; N + 1],
+    u_ref: &[[f64; NU]; N],
+    du: &[f64; NV],
+    dx: &[[f64; NX]; N + 1],
+    grad: &mut [f64; NV],
+) {
+    let mut lambda = [0.0; NX];
+    let rho = state_residual(&lin.x[N], &x_ref[N]);
+    for i in 0..NX {
+        lambda[i] = HESSIAN_TERMINAL[i] * (rho[i] + dx[N][i]);
+    }
+    for k in (0..N).rev() {
+        for r in 0..NU {
+            let mut s = HESSIAN_INPUT[r] * (lin.u[k][r] - u_ref[k][r] + du[k * NU + r]);
+            for i in 0..NX {
+                s += lin.b[k][i][r] * lambda[i];
+            }
+            grad[k * NU + r] = s;
+        }
+        if k > 0 {
+            let rho = state_residual(&lin.x[k], &x_ref[k]);
+            let mut next = [0.0; NX];
+            for i in 0..NX {
+                let mut s = HESSIAN_STATE[i] * (rho[i] + dx[k][i]);
+                for l in 0..NX {
+                    s += lin.a[k][l][i] * lambda[l];
+                }
+                next[i] = s;
+            }
+            lambda = next;
         }
     }
 }
