@@ -86,10 +86,12 @@ fn naive(
     for k in 0..n {
         for i in 0..6 {
             let w = if k == n - 1 { wn[i] } else { wq[i] };
-            let mut d = x[k + 1][i] + c[6 * k + i] - x_ref[k + 1][i];
+            // Linearised at the guess: the heading difference is wrapped there.
+            let mut d = x[k + 1][i] - x_ref[k + 1][i];
             if i == 2 {
                 d = wrap(d);
             }
+            d += c[6 * k + i];
             q[6 * k + i] = w;
             res[6 * k + i] = d;
             cost0 += w * d * d;

@@ -331,15 +331,12 @@ pub fn condense(
     let mut w = [[0.0; NX]; N + 1];
     let mut cost0 = 0.0;
     for k in 1..=N {
-        let mut pred = [0.0; NX];
-        for i in 0..NX {
-            pred[i] = lin.x[k][i] + c[k][i];
-        }
-        let r = state_residual(&pred, &x_ref[k]);
+        let rho = state_residual(&lin.x[k], &x_ref[k]);
         let q = if k == N { &WEIGHT_TERMINAL } else { &WEIGHT_STATE };
         for i in 0..NX {
-            w[k][i] = q[i] * r[i];
-            cost0 += q[i] * r[i] * r[i];
+            let r = rho[i] + c[k][i];
+            w[k][i] = q[i] * r;
+            cost0 += q[i] * r * r;
         }
     }
     let r0 = state_residual(&lin.x[0], &x_ref[0]);

@@ -1,0 +1,33 @@
+//! `runtime`: SQP real-time iteration for the solvers `codegen` generates.
+//!
+//! - [`Model`]: the interface a generated model implements (through
+//!   [`generated_model!`]): linearise the horizon, condense it, run the Riccati
+//!   recursion, with all storage owned by the model;
+//! - [`Rti`]: the real-time iteration over a model, with preparation and
+//!   feedback phases, statuses, timing and a safe fallback;
+//! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
+//!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
+//!   for soft state bounds).
+//!
+//! ```ignore
+//! runtime::generated_model!(pub Paper = asv_nominal);
+//! let mut mpc = runtime::Rti::<Paper>::new(runtime::Settings::default())?;
+//! mpc.initialize(&x0)?;
+//! loop {
+//!     mpc.set_reference(&x_ref, &u_ref)?;
+//!     mpc.prepare();                  // before the measurement
+//!     let report = mpc.feedback(&x_hat);
+//!     apply(mpc.input());
+//! }
+//! ```
+#![deny(missing_docs)]
+
+pub mod model;
+pub mod qp;
+pub mod rti;
+
+pub use model::{CondensedQp, Model, WeightsLenError};
+pub use qp::active_set::ActiveSetSettings;
+pub use qp::clarabel::ClarabelSettings;
+pub use qp::QpStatus;
+pub use rti::{InputError, QpBackend, Rti, Settings, SetupError, Status, StepReport};

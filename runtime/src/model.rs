@@ -1,0 +1,352 @@
+//! The interface between the real-time iteration and a generated model.
+//!
+//! A generated crate is `no_std` with fixed-size arrays and knows nothing of
+//! this crate; [`generated_model!`](crate::generated_model) wraps it in a type
+//! that owns the horizon's storage and implements [`Model`] by calling the
+//! crate's kernels (`ocp::linearize`, `ocp::condense`, `ocp::riccati_factor`, ...).
+//! The driver sees slices whose lengths follow from the associated constants.
+
+/// A horizon model: storage for one optimal-control problem of the generated
+/// crate and the kernels that linearise, condense and solve it.
+///
+/// Slices are row-major and flattened: the state guess is `(N + 1) * NX` long,
+/// the input guess `N * NU`, the condensed Hessian `NV * NV` with `NV = N * NU`.
+pub trait Model {
+    /// Number of states.
+    const NX: usize;
+    /// Number of inputs per stage.
+    const NU: usize;
+    /// Horizon length.
+    const N: usize;
+    /// Number of runtime parameters.
+    const NP: usize;
+    /// QP variables, `N * NU`.
+    const NV: usize;
+    /// Soft state-bound rows of the condensed QP.
+    const NSB: usize;
+    /// Control period, s.
+    const DT: f64;
+    /// Length of the flat residual weight vector (0 without a residual).
+    const WEIGHTS_LEN: usize;
+    /// Length of the flattened residual history (0 without a residual).
+    const HISTORY_LEN: usize;
+
+    /// Input lower bounds (length `NU`).
+    fn input_lower() -> &'static [f64];
+    /// Input upper bounds (length `NU`).
+    fn input_upper() -> &'static [f64];
+    /// Weight of the soft state-bound slack penalty.
+    fn state_penalty() -> f64;
+
+    /// Allocates the storage of one problem, all zero.
+    fn new() -> Self;
+
+    /// The state guess `x_0 .. x_N` around which the next QP is built.
+    fn guess_x(&self) -> &[f64];
+    /// Mutable state guess.
+    fn guess_x_mut(&mut self) -> &mut [f64];
+    /// The input guess `u_0 .. u_{N-1}`.
+    fn guess_u(&self) -> &[f64];
+    /// Mutable input guess.
+    fn guess_u_mut(&mut self) -> &mut [f64];
+    /// The references `(x_ref, u_ref)`, `(N + 1) * NX` and `N * NU` long.
+    fn reference(&self) -> (&[f64], &[f64]);
+    /// Mutable references.
+    fn reference_mut(&mut self) -> (&mut [f64], &mut [f64]);
+    /// The runtime parameters.
+    fn params(&self) -> &[f64];
+    /// Mutable runtime parameters.
+    fn params_mut(&mut self) -> &mut [f64];
+    /// The flattened residual history window (empty without a residual).
+    fn history_mut(&mut self) -> &mut [f64];
+    /// Loads residual weights from the generated crate's flat layout. Fails on a
+    /// wrong length, or when the model has no residual.
+    fn set_weights(&mut self, flat: &[f64]) -> Result<(), WeightsLenError>;
+
+    /// Linearises the horizon around the guess: sensitivities and defects.
+    fn linearize(&mut self);
+    /// Shifts the guess one period ahead.
+    fn shift(&mut self);
+    /// Condenses the linearised horizon into the dense QP ([`Model::qp`]).
+    fn condense(&mut self);
+    /// The last condensed QP.
+    fn qp(&self) -> CondensedQp<'_>;
+
+    /// The active set used by [`Model::riccati_factor`]: `NV` entries, -1 at the
+    /// lower bound, +1 at the upper, 0 free.
+    fn active_mut(&mut self) -> &mut [i8];
+    /// The active set.
+    fn active(&self) -> &[i8];
+    /// Backward Riccati pass for the current active set. `Err(stage)` when a
+    /// stage's reduced Hessian is not positive definite.
+    fn riccati_factor(&mut self) -> Result<(), usize>;
+    /// Forward pass from `dx0`: writes the corrections `du` and keeps the
+    /// predicted state corrections for [`Model::gradient`].
+    fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]);
+    /// Linear prediction of given corrections, kept for [`Model::gradient`] and
+    /// [`Model::predicted_states`].
+    fn rollout(&mut self, dx0: &[f64], du: &[f64]);
+    /// Gradient `H du + g + G dx0` of the QP at `du`, with the prediction of the
+    /// last [`Model::riccati_forward`] or [`Model::rollout`].
+    fn gradient(&self, du: &[f64], grad: &mut [f64]);
+    /// The states of the last prediction: guess plus corrections.
+    fn predicted_states(&self, x: &mut [f64]);
+
+    /// Eq. 11 for a trajectory, against the stored references.
+    fn cost(&self, x: &[f64], u: &[f64]) -> f64;
+    /// One RK4 step of the model with the stored parameters (and residual).
+    fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]);
+    /// One RK4 step with its sensitivities `a` (`NX * NX`) and `b` (`NX * NU`).
+    fn rk4_step_jac(&self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]);
+}
+
+/// A view of a condensed QP:
+/// `min 1/2 du' H du + (g + G dx0)' du` s.t. `lower <= du <= upper` and, for each
+/// soft state-bound row `i`, `state_lower[i] <= state_offset[i] + R_i du + R0_i dx0 <= state_upper[i]`.
+#[derive(Clone, Copy, Debug)]
+pub struct CondensedQp<'a> {
+    /// `H`, `NV * NV`, row-major, symmetric.
+    pub h: &'a [f64],
+    /// `g`, `NV`.
+    pub g: &'a [f64],
+    /// `G`, `NV * NX`, row-major.
+    pub g_x0: &'a [f64],
+    /// Lower bounds of `du`.
+    pub lower: &'a [f64],
+    /// Upper bounds of `du`.
+    pub upper: &'a [f64],
+    /// Soft state-bound rows `R`, `NSB * NV`.
+    pub state_rows: &'a [f64],
+    /// Their `dx0` dependence `R0`, `NSB * NX`.
+    pub state_rows_x0: &'a [f64],
+    /// Their values at `du = 0, dx0 = 0`.
+    pub state_offset: &'a [f64],
+    /// Row lower bounds (may be -inf).
+    pub state_lower: &'a [f64],
+    /// Row upper bounds (may be +inf).
+    pub state_upper: &'a [f64],
+    /// The Gauss-Newton cost at `du = 0, dx0 = 0`.
+    pub cost0: f64,
+}
+
+/// A residual weight vector of the wrong length (or for a model without residual).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("expected {expected} residual weights, found {found}")]
+pub struct WeightsLenError {
+    /// The model's weight count.
+    pub expected: usize,
+    /// What was given.
+    pub found: usize,
+}
+
+/// Implements [`Model`] for a generated crate.
+///
+/// `generated_model!(pub AsvModel = asv, residual);` for a crate with a
+/// `[residual]`, `generated_model!(pub NominalModel = asv_nominal);` without.
+/// The crate must be a dependency of the invoking crate.
+#[macro_export]
+macro_rules! generated_model {
+    ($(#[$meta:meta])* $vis:vis $name:ident = $krate:ident) => {
+        $crate::generated_model!(@define $(#[$meta])* $vis $name = $krate, [], []);
+        impl $name {
+            fn residual_history(&mut self) -> &mut [f64] {
+                &mut []
+            }
+            fn load_residual_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
+                Err($crate::WeightsLenError { expected: 0, found: flat.len() })
+            }
+        }
+        $crate::generated_model!(@impl $name = $krate, 0, 0, (), ());
+    };
+    ($(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, residual) => {
+        $crate::generated_model!(@define $(#[$meta])* $vis $name = $krate,
+            [weights: Box<$krate::ResidualWeights>, history: Box<$krate::History>],
+            [weights: Box::new($krate::ResidualWeights::ZERO), history: Box::new([[0.0; $krate::RESIDUAL_FEATURES]; $krate::RESIDUAL_HISTORY])]);
+        impl $name {
+            fn residual_history(&mut self) -> &mut [f64] {
+                self.history.as_flattened_mut()
+            }
+            fn load_residual_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
+                self.weights
+                    .copy_from_flat(flat)
+                    .map_err(|e| $crate::WeightsLenError { expected: e.expected, found: e.found })
+            }
+        }
+        $crate::generated_model!(@impl $name = $krate, $krate::RESIDUAL_WEIGHTS,
+            $krate::RESIDUAL_FEATURES * $krate::RESIDUAL_HISTORY, (weights), (history));
+    };
+    (@define $(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, [$($field:ident: $ty:ty),*], [$($init:ident: $value:expr),*]) => {
+        $(#[$meta])*
+        #[doc = concat!("The `", stringify!($krate), "` generated model as a [`", stringify!($crate), "::Model`].")]
+        $vis struct $name {
+            lin: Box<$krate::ocp::Linearization>,
+            qp: Box<$krate::ocp::CondensedQp>,
+            ric: Box<$krate::ocp::Riccati>,
+            active: Box<$krate::ocp::ActiveSet>,
+            x_ref: Box<[[f64; $krate::NX]; $krate::N + 1]>,
+            u_ref: Box<[[f64; $krate::NU]; $krate::N]>,
+            p: [f64; $krate::NP],
+            dx: Box<[[f64; $krate::NX]; $krate::N + 1]>,
+            $($field: $ty,)*
+        }
+        impl $name {
+            fn fresh() -> Self {
+                Self {
+                    lin: Box::new($krate::ocp::Linearization::ZERO),
+                    qp: Box::new($krate::ocp::CondensedQp::ZERO),
+                    ric: Box::new($krate::ocp::Riccati::ZERO),
+                    active: Box::new([[0; $krate::NU]; $krate::N]),
+                    x_ref: Box::new([[0.0; $krate::NX]; $krate::N + 1]),
+                    u_ref: Box::new([[0.0; $krate::NU]; $krate::N]),
+                    p: $krate::PARAM_DEFAULTS,
+                    dx: Box::new([[0.0; $krate::NX]; $krate::N + 1]),
+                    $($init: $value,)*
+                }
+            }
+        }
+    };
+    (@impl $name:ident = $krate:ident, $wlen:expr, $hlen:expr, ($($w:ident)?), ($($h:ident)?)) => {
+        impl $crate::Model for $name {
+            const NX: usize = $krate::NX;
+            const NU: usize = $krate::NU;
+            const N: usize = $krate::N;
+            const NP: usize = $krate::NP;
+            const NV: usize = $krate::ocp::NV;
+            const NSB: usize = $krate::ocp::NSB;
+            const DT: f64 = $krate::DT;
+            const WEIGHTS_LEN: usize = $wlen;
+            const HISTORY_LEN: usize = $hlen;
+
+            fn input_lower() -> &'static [f64] {
+                &$krate::INPUT_LOWER
+            }
+            fn input_upper() -> &'static [f64] {
+                &$krate::INPUT_UPPER
+            }
+            fn state_penalty() -> f64 {
+                $krate::STATE_PENALTY
+            }
+            fn new() -> Self {
+                Self::fresh()
+            }
+            fn guess_x(&self) -> &[f64] {
+                self.lin.x.as_flattened()
+            }
+            fn guess_x_mut(&mut self) -> &mut [f64] {
+                self.lin.x.as_flattened_mut()
+            }
+            fn guess_u(&self) -> &[f64] {
+                self.lin.u.as_flattened()
+            }
+            fn guess_u_mut(&mut self) -> &mut [f64] {
+                self.lin.u.as_flattened_mut()
+            }
+            fn reference(&self) -> (&[f64], &[f64]) {
+                (self.x_ref.as_flattened(), self.u_ref.as_flattened())
+            }
+            fn reference_mut(&mut self) -> (&mut [f64], &mut [f64]) {
+                (self.x_ref.as_flattened_mut(), self.u_ref.as_flattened_mut())
+            }
+            fn params(&self) -> &[f64] {
+                &self.p
+            }
+            fn params_mut(&mut self) -> &mut [f64] {
+                &mut self.p
+            }
+            fn history_mut(&mut self) -> &mut [f64] {
+                self.residual_history()
+            }
+            fn set_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
+                self.load_residual_weights(flat)
+            }
+            fn linearize(&mut self) {
+                $krate::ocp::linearize(&mut self.lin, &self.p $(, &self.$w)? $(, &self.$h)?);
+            }
+            fn shift(&mut self) {
+                $krate::ocp::shift(&mut self.lin, &self.p $(, &self.$w)? $(, &self.$h)?);
+            }
+            fn condense(&mut self) {
+                $krate::ocp::condense(&self.lin, &self.x_ref, &self.u_ref, &mut self.qp);
+            }
+            fn qp(&self) -> $crate::CondensedQp<'_> {
+                let qp = &*self.qp;
+                $crate::CondensedQp {
+                    h: qp.h.as_flattened(),
+                    g: &qp.g,
+                    g_x0: qp.g_x0.as_flattened(),
+                    lower: &qp.lower,
+                    upper: &qp.upper,
+                    state_rows: qp.state_rows.as_flattened(),
+                    state_rows_x0: qp.state_rows_x0.as_flattened(),
+                    state_offset: &qp.state_offset,
+                    state_lower: &qp.state_lower,
+                    state_upper: &qp.state_upper,
+                    cost0: qp.cost0,
+                }
+            }
+            fn active_mut(&mut self) -> &mut [i8] {
+                self.active.as_flattened_mut()
+            }
+            fn active(&self) -> &[i8] {
+                self.active.as_flattened()
+            }
+            fn riccati_factor(&mut self) -> Result<(), usize> {
+                $krate::ocp::riccati_factor(&self.lin, &self.x_ref, &self.u_ref, &self.active, &mut self.ric)
+            }
+            fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]) {
+                let dx0: &[f64; $krate::NX] = dx0.try_into().expect("dx0 has NX entries");
+                let du: &mut [f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
+                $krate::ocp::riccati_forward(&self.lin, &self.ric, dx0, du, &mut self.dx);
+            }
+            fn rollout(&mut self, dx0: &[f64], du: &[f64]) {
+                let dx0: &[f64; $krate::NX] = dx0.try_into().expect("dx0 has NX entries");
+                let du: &[f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
+                let mut x = [[0.0; $krate::NX]; $krate::N + 1];
+                $krate::ocp::rollout(&self.lin, dx0, du, &mut x);
+                for k in 0..=$krate::N {
+                    for i in 0..$krate::NX {
+                        self.dx[k][i] = x[k][i] - self.lin.x[k][i];
+                    }
+                }
+            }
+            fn gradient(&self, du: &[f64], grad: &mut [f64]) {
+                let du: &[f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
+                let grad: &mut [f64; $krate::ocp::NV] = grad.try_into().expect("grad has NV entries");
+                $krate::ocp::qp_gradient(&self.lin, &self.x_ref, &self.u_ref, du, &self.dx, grad);
+            }
+            fn predicted_states(&self, x: &mut [f64]) {
+                for (k, row) in x.chunks_exact_mut($krate::NX).enumerate().take($krate::N + 1) {
+                    for i in 0..$krate::NX {
+                        row[i] = self.lin.x[k][i] + self.dx[k][i];
+                    }
+                }
+            }
+            fn cost(&self, x: &[f64], u: &[f64]) -> f64 {
+                let mut total = 0.0;
+                for k in 0..$krate::N {
+                    let q: &[f64; $krate::NX] = x[k * $krate::NX..(k + 1) * $krate::NX].try_into().expect("x has (N + 1) * NX entries");
+                    let f: &[f64; $krate::NU] = u[k * $krate::NU..(k + 1) * $krate::NU].try_into().expect("u has N * NU entries");
+                    total += $krate::ocp::cost_stage(q, f, &self.x_ref[k], &self.u_ref[k]);
+                }
+                let qn: &[f64; $krate::NX] = x[$krate::N * $krate::NX..($krate::N + 1) * $krate::NX].try_into().expect("x has (N + 1) * NX entries");
+                total + $krate::ocp::cost_terminal(qn, &self.x_ref[$krate::N])
+            }
+            fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) {
+                let q: &[f64; $krate::NX] = q.try_into().expect("q has NX entries");
+                let u: &[f64; $krate::NU] = u.try_into().expect("u has NU entries");
+                let q_next: &mut [f64; $krate::NX] = q_next.try_into().expect("q_next has NX entries");
+                $krate::rk4_step(q, u, &self.p, $(&self.$w,)? $(&self.$h,)? q_next);
+            }
+            fn rk4_step_jac(&self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) {
+                let q: &[f64; $krate::NX] = q.try_into().expect("q has NX entries");
+                let u: &[f64; $krate::NU] = u.try_into().expect("u has NU entries");
+                let q_next: &mut [f64; $krate::NX] = q_next.try_into().expect("q_next has NX entries");
+                let mut am = [[0.0; $krate::NX]; $krate::NX];
+                let mut bm = [[0.0; $krate::NU]; $krate::NX];
+                $krate::rk4_step_jac(q, u, &self.p, $(&self.$w,)? $(&self.$h,)? q_next, &mut am, &mut bm);
+                a.copy_from_slice(am.as_flattened());
+                b.copy_from_slice(bm.as_flattened());
+            }
+        }
+    };
+}

@@ -1,0 +1,276 @@
+//! Clarabel on the dense condensed QP, set up once and updated in place.
+//!
+//! Variables `z = [du; s]`, one slack `s_i >= 0` per soft state-bound row,
+//! penalised by `rho (s_i^2 + s_i)`. Constraints, all in the nonnegative cone:
+//!
+//! ```text
+//!  du <= upper,  -du <= -lower,
+//!  R_i du - s_i <= upper_i - offset_i - R0_i dx0   (rows with a finite upper bound)
+//! -R_i du - s_i <= offset_i + R0_i dx0 - lower_i   (rows with a finite lower bound)
+//! -s <= 0
+//! ```
+//!
+//! The sparsity pattern (dense upper triangle of `H`, full state rows) is fixed
+//! at setup with presolve and zero-dropping off, so every later step only
+//! updates values (`update_P`, `update_A`, `update_q`, `update_b`).
+
+use super::QpStatus;
+use crate::{CondensedQp, Model};
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+
+/// Settings of the Clarabel backend.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClarabelSettings {
+    /// Absolute and relative gap and feasibility tolerance (default 1e-9). Below
+    /// 1e-9 the regularisation and iterative refinement are tightened too.
+    pub tolerance: f64,
+    /// Iteration limit (default 100).
+    pub max_iterations: u32,
+}
+
+impl Default for ClarabelSettings {
+    fn default() -> Self {
+        Self { tolerance: 1e-9, max_iterations: 100 }
+    }
+}
+
+/// Clarabel set up for one model's QP shape.
+pub struct ClarabelQp {
+    solver: DefaultSolver<f64>,
+    layout: Layout,
+    p_values: Vec<f64>,
+    a_values: Vec<f64>,
+    q: Vec<f64>,
+    b: Vec<f64>,
+}
+
+/// Where everything sits in Clarabel's problem data.
+struct Layout {
+    nv: usize,
+    nx: usize,
+    /// For each soft state row: its A row for the upper side and for the lower side.
+    upper_rows: Vec<Option<usize>>,
+    lower_rows: Vec<Option<usize>>,
+    penalty: f64,
+}
+
+/// Setup failed (Clarabel rejected the problem data).
+#[derive(Debug, thiserror::Error)]
+#[error("Clarabel setup failed: {0}")]
+pub struct ClarabelSetupError(pub String);
+
+fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, ClarabelSetupError> {
+    // Below the default tolerances, the static regularisation and the refinement
+    // stop are what limit accuracy: tighten them with the tolerance.
+    let precise = s.tolerance < 1e-9;
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .static_regularization_constant(if precise { 1e-12 } else { 1e-8 })
+        .iterative_refinement_reltol(if precise { 1e-16 } else { 1e-13 })
+        .iterative_refinement_abstol(if precise { 1e-16 } else { 1e-12 })
+        .iterative_refinement_max_iter(if precise { 50 } else { 10 })
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .tol_gap_abs(s.tolerance)
+        .tol_gap_rel(s.tolerance)
+        .tol_feas(s.tolerance)
+        .tol_infeas_abs(s.tolerance)
+        .tol_infeas_rel(s.tolerance)
+        .max_iter(s.max_iterations)
+        .build()
+        .map_err(|e| ClarabelSetupError(format!("{e:?}")))
+}
+
+impl ClarabelQp {
+    /// Sets Clarabel up for the shape of `M`'s QP, with the data of `qp` (which
+    /// must have the final row structure: which state rows have finite bounds).
+    pub fn new<M: Model>(qp: &CondensedQp<'_>, cfg: ClarabelSettings) -> Result<Self, ClarabelSetupError> {
+        let (nv, nx, nsb) = (M::NV, M::NX, M::NSB);
+        let n = nv + nsb;
+        // Row layout of A.
+        let mut upper_rows = vec![None; nsb];
+        let mut lower_rows = vec![None; nsb];
+        let mut m = 2 * nv;
+        for i in 0..nsb {
+            if qp.state_upper[i].is_finite() {
+                upper_rows[i] = Some(m);
+                m += 1;
+            }
+            if qp.state_lower[i].is_finite() {
+                lower_rows[i] = Some(m);
+                m += 1;
+            }
+        }
+        let slack_rows = m;
+        m += nsb;
+        let layout = Layout { nv, nx, upper_rows, lower_rows, penalty: M::state_penalty() };
+        // P: dense upper triangle of H, then the slack diagonal.
+        let (mut colptr, mut rowval) = (vec![0], Vec::new());
+        for j in 0..n {
+            if j < nv {
+                rowval.extend(0..=j);
+            } else {
+                rowval.push(j);
+            }
+            colptr.push(rowval.len());
+        }
+        let mut p_values = Vec::with_capacity(rowval.len());
+        layout.fill_p(qp, &mut p_values);
+        let p = CscMatrix::new(n, n, colptr, rowval, p_values.clone());
+        // A, column by column, in the order `fill_a` writes values.
+        let (mut colptr, mut rowval) = (vec![0], Vec::new());
+        for j in 0..n {
+            let rows = |i: usize| layout.upper_rows[i].into_iter().chain(layout.lower_rows[i]);
+            if j < nv {
+                rowval.push(j);
+                rowval.push(nv + j);
+                for i in 0..nsb {
+                    rowval.extend(rows(i));
+                }
+            } else {
+                let i = j - nv;
+                rowval.extend(rows(i));
+                rowval.push(slack_rows + i);
+            }
+            colptr.push(rowval.len());
+        }
+        let mut a_values = Vec::with_capacity(rowval.len());
+        layout.fill_a(qp, &mut a_values);
+        let a = CscMatrix::new(m, n, colptr, rowval, a_values.clone());
+        let (mut q, mut b) = (vec![0.0; n], vec![0.0; m]);
+        layout.fill_q(qp, &vec![0.0; nx], &mut q);
+        layout.fill_b(qp, &vec![0.0; nx], &mut b);
+        let cones = [NonnegativeConeT(m)];
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings(&cfg)?)
+            .map_err(|e| ClarabelSetupError(format!("{e:?}")))?;
+        Ok(Self { solver, layout, p_values, a_values, q, b })
+    }
+
+    /// The preparation phase: new Hessian and state rows (they depend on the
+    /// linearisation, not on the measurement).
+    pub fn prepare(&mut self, qp: &CondensedQp<'_>) -> Result<(), QpStatus> {
+        self.layout.fill_p(qp, &mut self.p_values);
+        self.layout.fill_a(qp, &mut self.a_values);
+        self.solver.update_P(&self.p_values).map_err(|_| QpStatus::NumericalError)?;
+        self.solver.update_A(&self.a_values).map_err(|_| QpStatus::NumericalError)
+    }
+
+    /// The feedback phase: gradient and bounds for `dx0`, then the solve. Writes
+    /// `du` and returns the status and Clarabel's iteration count.
+    pub fn solve(&mut self, qp: &CondensedQp<'_>, dx0: &[f64], du: &mut [f64]) -> (QpStatus, u32) {
+        self.layout.fill_q(qp, dx0, &mut self.q);
+        self.layout.fill_b(qp, dx0, &mut self.b);
+        if self.solver.update_q(&self.q).is_err() || self.solver.update_b(&self.b).is_err() {
+            return (QpStatus::NumericalError, 0);
+        }
+        self.solver.solve();
+        let sol = &self.solver.solution;
+        let status = match sol.status {
+            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+            SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::MaxIterations,
+            SolverStatus::PrimalInfeasible
+            | SolverStatus::DualInfeasible
+            | SolverStatus::AlmostPrimalInfeasible
+            | SolverStatus::AlmostDualInfeasible => QpStatus::Infeasible,
+            _ => QpStatus::NumericalError,
+        };
+        if status == QpStatus::Solved {
+            du.copy_from_slice(&sol.x[..self.layout.nv]);
+            if du.iter().any(|v| !v.is_finite()) {
+                return (QpStatus::NumericalError, sol.iterations);
+            }
+        }
+        (status, sol.iterations)
+    }
+
+    /// Clarabel's own status and iteration count of the last solve.
+    pub fn last_status(&self) -> (SolverStatus, u32) {
+        (self.solver.solution.status, self.solver.solution.iterations)
+    }
+
+    /// The slack values of the last solve (how far soft state bounds were exceeded).
+    pub fn slacks(&self) -> &[f64] {
+        &self.solver.solution.x[self.layout.nv..]
+    }
+}
+
+impl Layout {
+    fn fill_p(&self, qp: &CondensedQp<'_>, out: &mut Vec<f64>) {
+        let nv = self.nv;
+        out.clear();
+        for j in 0..nv {
+            for i in 0..=j {
+                out.push(qp.h[i * nv + j]);
+            }
+        }
+        out.extend(std::iter::repeat_n(2.0 * self.penalty, self.upper_rows.len()));
+    }
+
+    fn fill_a(&self, qp: &CondensedQp<'_>, out: &mut Vec<f64>) {
+        let (nv, nsb) = (self.nv, self.upper_rows.len());
+        out.clear();
+        for j in 0..nv {
+            out.push(1.0);
+            out.push(-1.0);
+            for i in 0..nsb {
+                let rij = qp.state_rows[i * nv + j];
+                if self.upper_rows[i].is_some() {
+                    out.push(rij);
+                }
+                if self.lower_rows[i].is_some() {
+                    out.push(-rij);
+                }
+            }
+        }
+        for i in 0..nsb {
+            if self.upper_rows[i].is_some() {
+                out.push(-1.0);
+            }
+            if self.lower_rows[i].is_some() {
+                out.push(-1.0);
+            }
+            out.push(-1.0);
+        }
+    }
+
+    fn fill_q(&self, qp: &CondensedQp<'_>, dx0: &[f64], q: &mut [f64]) {
+        let (nv, nx) = (self.nv, self.nx);
+        for v in 0..nv {
+            let mut s = qp.g[v];
+            for c in 0..nx {
+                s += qp.g_x0[v * nx + c] * dx0[c];
+            }
+            q[v] = s;
+        }
+        for s in &mut q[nv..] {
+            *s = self.penalty;
+        }
+    }
+
+    fn fill_b(&self, qp: &CondensedQp<'_>, dx0: &[f64], b: &mut [f64]) {
+        let (nv, nx, nsb) = (self.nv, self.nx, self.upper_rows.len());
+        for v in 0..nv {
+            b[v] = qp.upper[v];
+            b[nv + v] = -qp.lower[v];
+        }
+        for i in 0..nsb {
+            let mut value = qp.state_offset[i];
+            for c in 0..nx {
+                value += qp.state_rows_x0[i * nx + c] * dx0[c];
+            }
+            if let Some(r) = self.upper_rows[i] {
+                b[r] = qp.state_upper[i] - value;
+            }
+            if let Some(r) = self.lower_rows[i] {
+                b[r] = value - qp.state_lower[i];
+            }
+        }
+        let len = b.len();
+        for s in &mut b[len - nsb..] {
+            *s = 0.0;
+        }
+    }
+}

@@ -1,0 +1,408 @@
+//! The SQP real-time iteration (section IV-D of the paper, acados's RTI scheme).
+//!
+//! One Gauss-Newton QP per control step, split in two phases:
+//!
+//! - [`Rti::prepare`], before the measurement: shift the previous solution one
+//!   period ahead, linearise the horizon around it, and do everything the QP
+//!   solver can do without the current state (the Riccati backward pass for the
+//!   warm-start active set, or condensing and Clarabel's matrix updates);
+//! - [`Rti::feedback`], when the state estimate arrives: insert it as
+//!   `dx0 = x_hat - x_0`, solve, and return the first input.
+//!
+//! All memory is allocated in [`Rti::new`]. A failed step never panics and never
+//! emits garbage: the controller applies the previous plan's next input clipped
+//! to the bounds, reports the failure, counts it, and starts the next step from
+//! that plan.
+
+use crate::qp::active_set::{ActiveSet, ActiveSetSettings};
+use crate::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
+use crate::qp::QpStatus;
+use crate::Model;
+use std::time::{Duration, Instant};
+
+/// Which QP solver the iteration uses.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpBackend {
+    /// The active-set method on the generated Riccati recursion (input bounds only).
+    ActiveSet,
+    /// Clarabel on the dense condensed QP (input and soft state bounds).
+    Clarabel,
+}
+
+/// Settings of the controller, with documented defaults.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Settings {
+    /// QP solver (default: [`QpBackend::ActiveSet`]).
+    pub qp: QpBackend,
+    /// Active-set method settings.
+    pub active_set: ActiveSetSettings,
+    /// Clarabel settings.
+    pub clarabel: ClarabelSettings,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            qp: QpBackend::ActiveSet,
+            active_set: ActiveSetSettings::default(),
+            clarabel: ClarabelSettings::default(),
+        }
+    }
+}
+
+/// What a control step achieved.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// The QP was solved; the input is the new plan's first.
+    Solved,
+    /// The QP solver hit its iteration limit; the fallback input was applied.
+    MaxIterations,
+    /// The QP was infeasible; the fallback input was applied.
+    Infeasible,
+    /// A factorisation or the solver failed numerically; the fallback input was applied.
+    NumericalError,
+    /// The state estimate had a NaN or infinity, or the wrong length; the fallback input was applied.
+    NonFiniteInput,
+}
+
+impl From<QpStatus> for Status {
+    fn from(s: QpStatus) -> Self {
+        match s {
+            QpStatus::Solved => Status::Solved,
+            QpStatus::MaxIterations => Status::MaxIterations,
+            QpStatus::Infeasible => Status::Infeasible,
+            QpStatus::NumericalError => Status::NumericalError,
+        }
+    }
+}
+
+/// The report of one control step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepReport {
+    /// How it ended.
+    pub status: Status,
+    /// Whether the fallback input (previous plan, clipped) was applied.
+    pub fallback: bool,
+    /// QP iterations (active-set changes, or Clarabel iterations).
+    pub qp_iterations: u32,
+    /// Inputs at a bound in the QP solution (active-set backend).
+    pub active_bounds: u32,
+    /// Time of the preparation phase that preceded this feedback.
+    pub prepare_time: Duration,
+    /// Time of the feedback phase.
+    pub feedback_time: Duration,
+}
+
+/// Invalid data handed to the controller.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum InputError {
+    /// A slice had the wrong length.
+    #[error("{what} needs {expected} numbers, found {found}")]
+    Length {
+        /// Which input.
+        what: &'static str,
+        /// Required length.
+        expected: usize,
+        /// Given length.
+        found: usize,
+    },
+    /// A value was NaN or infinite.
+    #[error("{what}[{index}] is not finite")]
+    NonFinite {
+        /// Which input.
+        what: &'static str,
+        /// First bad index.
+        index: usize,
+    },
+}
+
+/// Setup failures.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The active-set backend handles input bounds only.
+    #[error(
+        "the model has {0} soft state-bound rows; the active-set QP handles input bounds only, use QpBackend::Clarabel"
+    )]
+    StateBoundsNeedClarabel(usize),
+    /// Clarabel rejected the setup.
+    #[error(transparent)]
+    Clarabel(#[from] ClarabelSetupError),
+}
+
+enum Backend {
+    ActiveSet(ActiveSet),
+    Clarabel(Box<ClarabelQp>),
+}
+
+/// The real-time iteration over a model `M`.
+pub struct Rti<M: Model> {
+    model: M,
+    backend: Backend,
+    du: Vec<f64>,
+    dx0: Vec<f64>,
+    input: Vec<f64>,
+    x_plan: Vec<f64>,
+    prepared: bool,
+    shift_pending: bool,
+    prepare_time: Duration,
+    steps: u64,
+    failures: u64,
+}
+
+fn check(what: &'static str, values: &[f64], expected: usize) -> Result<(), InputError> {
+    if values.len() != expected {
+        return Err(InputError::Length { what, expected, found: values.len() });
+    }
+    match values.iter().position(|v| !v.is_finite()) {
+        Some(index) => Err(InputError::NonFinite { what, index }),
+        None => Ok(()),
+    }
+}
+
+fn wrap(a: f64) -> f64 {
+    let pi = std::f64::consts::PI;
+    let w = a - 2.0 * pi * ((a + pi) / (2.0 * pi)).floor();
+    if w <= -pi {
+        w + 2.0 * pi
+    } else {
+        w
+    }
+}
+
+impl<M: Model> Rti<M> {
+    /// Allocates the controller. The guess starts at the origin with inputs at
+    /// zero (clipped into the bounds); call [`Rti::initialize`] with the first state.
+    pub fn new(settings: Settings) -> Result<Self, SetupError> {
+        let mut model = M::new();
+        let (lo, hi) = (M::input_lower(), M::input_upper());
+        for (i, u) in model.guess_u_mut().iter_mut().enumerate() {
+            *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
+        }
+        let backend = match settings.qp {
+            QpBackend::ActiveSet => {
+                if M::NSB > 0 {
+                    return Err(SetupError::StateBoundsNeedClarabel(M::NSB));
+                }
+                Backend::ActiveSet(ActiveSet::new::<M>(settings.active_set))
+            }
+            QpBackend::Clarabel => {
+                model.linearize();
+                model.condense();
+                Backend::Clarabel(Box::new(ClarabelQp::new::<M>(&model.qp(), settings.clarabel)?))
+            }
+        };
+        Ok(Self {
+            model,
+            backend,
+            du: vec![0.0; M::NV],
+            dx0: vec![0.0; M::NX],
+            input: vec![0.0; M::NU],
+            x_plan: vec![0.0; (M::N + 1) * M::NX],
+            prepared: false,
+            shift_pending: false,
+            prepare_time: Duration::ZERO,
+            steps: 0,
+            failures: 0,
+        })
+    }
+
+    /// Resets the guess: every state `x0`, every input zero (clipped into the
+    /// bounds), no active bounds.
+    pub fn initialize(&mut self, x0: &[f64]) -> Result<(), InputError> {
+        check("x0", x0, M::NX)?;
+        for row in self.model.guess_x_mut().chunks_exact_mut(M::NX) {
+            row.copy_from_slice(x0);
+        }
+        let (lo, hi) = (M::input_lower(), M::input_upper());
+        for (i, u) in self.model.guess_u_mut().iter_mut().enumerate() {
+            *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
+        }
+        self.model.active_mut().fill(0);
+        self.shift_pending = false;
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// Sets the reference window for the next step: `(N + 1) * NX` states and `N * NU` inputs.
+    pub fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), InputError> {
+        check("x_ref", x_ref, (M::N + 1) * M::NX)?;
+        check("u_ref", u_ref, M::N * M::NU)?;
+        let (xr, ur) = self.model.reference_mut();
+        xr.copy_from_slice(x_ref);
+        ur.copy_from_slice(u_ref);
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// Sets the runtime parameters (`NP` numbers, in the spec's order).
+    pub fn set_parameters(&mut self, p: &[f64]) -> Result<(), InputError> {
+        check("parameters", p, M::NP)?;
+        self.model.params_mut().copy_from_slice(p);
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// Sets the residual's history window (flattened, newest past sample first).
+    pub fn set_history(&mut self, history: &[f64]) -> Result<(), InputError> {
+        check("history", history, M::HISTORY_LEN)?;
+        self.model.history_mut().copy_from_slice(history);
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// Swaps in new residual weights (flat layout); no regeneration, no recompilation.
+    pub fn set_weights(&mut self, flat: &[f64]) -> Result<(), InputError> {
+        check("weights", flat, M::WEIGHTS_LEN)?;
+        self.model.set_weights(flat).map_err(|e| InputError::Length {
+            what: "weights",
+            expected: e.expected,
+            found: e.found,
+        })?;
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// The preparation phase: shift the last plan, linearise, and prepare the QP.
+    pub fn prepare(&mut self) {
+        let start = Instant::now();
+        if self.shift_pending {
+            self.model.shift();
+            if let Backend::ActiveSet(_) = self.backend {
+                ActiveSet::shift(&mut self.model);
+            }
+            self.shift_pending = false;
+        }
+        self.model.linearize();
+        match &mut self.backend {
+            Backend::ActiveSet(solver) => solver.prepare(&mut self.model),
+            Backend::Clarabel(solver) => {
+                self.model.condense();
+                // A failed update shows up as a failed solve in the feedback phase.
+                let _ = solver.prepare(&self.model.qp());
+            }
+        }
+        self.prepared = true;
+        self.prepare_time = start.elapsed();
+    }
+
+    /// The feedback phase: solve for the state estimate `x_hat` and return the report;
+    /// the input to apply is [`Rti::input`]. Prepares first if [`Rti::prepare`] was not
+    /// called since the last feedback.
+    pub fn feedback(&mut self, x_hat: &[f64]) -> StepReport {
+        if !self.prepared {
+            self.prepare();
+        }
+        let start = Instant::now();
+        self.steps += 1;
+        let mut report = StepReport {
+            status: Status::Solved,
+            fallback: false,
+            qp_iterations: 0,
+            active_bounds: 0,
+            prepare_time: self.prepare_time,
+            feedback_time: Duration::ZERO,
+        };
+        let status = if check("x_hat", x_hat, M::NX).is_err() {
+            Status::NonFiniteInput
+        } else {
+            let x0 = &self.model.guess_x()[..M::NX];
+            for i in 0..M::NX {
+                self.dx0[i] = x_hat[i] - x0[i];
+            }
+            // Headings are compared on the circle: a measurement 2 pi away is the same pose.
+            self.dx0[2] = wrap(self.dx0[2]);
+            match &mut self.backend {
+                Backend::ActiveSet(solver) => {
+                    let r = solver.solve(&mut self.model, &self.dx0, &mut self.du);
+                    report.qp_iterations = r.factorizations;
+                    report.active_bounds = r.active;
+                    r.status.into()
+                }
+                Backend::Clarabel(solver) => {
+                    let (s, it) = solver.solve(&self.model.qp(), &self.dx0, &mut self.du);
+                    report.qp_iterations = it;
+                    if s == QpStatus::Solved {
+                        self.model.rollout(&self.dx0, &self.du);
+                    }
+                    s.into()
+                }
+            }
+        };
+        report.status = status;
+        let (lo, hi) = (M::input_lower(), M::input_upper());
+        if status == Status::Solved {
+            // The plan becomes the guess: inputs, and the QP's linear state prediction.
+            self.model.predicted_states(&mut self.x_plan);
+            for (u, d) in self.model.guess_u_mut().iter_mut().zip(&self.du) {
+                *u += d;
+            }
+            self.model.guess_x_mut().copy_from_slice(&self.x_plan);
+        } else {
+            // Fallback: the previous plan (already shifted by the preparation) stands.
+            report.fallback = true;
+            self.failures += 1;
+            self.x_plan.copy_from_slice(self.model.guess_x());
+        }
+        let u0 = &self.model.guess_u()[..M::NU];
+        for i in 0..M::NU {
+            // Input bounds hold in the emitted command whatever the solver returned.
+            self.input[i] = u0[i].clamp(lo[i], hi[i]);
+        }
+        self.shift_pending = true;
+        self.prepared = false;
+        report.feedback_time = start.elapsed();
+        report
+    }
+
+    /// [`Rti::prepare`] then [`Rti::feedback`].
+    pub fn step(&mut self, x_hat: &[f64]) -> StepReport {
+        self.prepare();
+        self.feedback(x_hat)
+    }
+
+    /// One full-step SQP iteration without shifting: linearise at the current plan and
+    /// solve. Repeating it converges to the solution of the nonlinear problem for a
+    /// fixed `x_hat` (used by the converged mode and the tests).
+    pub fn iterate(&mut self, x_hat: &[f64]) -> StepReport {
+        self.shift_pending = false;
+        self.prepare();
+        let report = self.feedback(x_hat);
+        self.shift_pending = false;
+        report
+    }
+
+    /// The input to apply now (the plan's first, within the bounds).
+    pub fn input(&self) -> &[f64] {
+        &self.input
+    }
+
+    /// The planned inputs, `N * NU`.
+    pub fn planned_inputs(&self) -> &[f64] {
+        self.model.guess_u()
+    }
+
+    /// The planned states, `(N + 1) * NX` (the QP's linear prediction).
+    pub fn planned_states(&self) -> &[f64] {
+        &self.x_plan
+    }
+
+    /// The last QP's input corrections `du`.
+    pub fn last_correction(&self) -> &[f64] {
+        &self.du
+    }
+
+    /// Steps taken and steps that fell back.
+    pub fn counters(&self) -> (u64, u64) {
+        (self.steps, self.failures)
+    }
+
+    /// The model, e.g. to evaluate costs or simulate with its parameters.
+    pub fn model(&self) -> &M {
+        &self.model
+    }
+
+    /// The model, mutably (advanced use: guesses, active sets).
+    pub fn model_mut(&mut self) -> &mut M {
+        &mut self.model
+    }
+}
