@@ -90,3 +90,52 @@ fn generated_code_makes_no_heap_allocation() {
     assert_eq!(count(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);
     assert_eq!(n, 0, "generated code allocated {n} times in {CALLS} rounds of calls");
 }
+
+mod common;
+
+runtime::generated_model!(Nominal = asv_nominal);
+runtime::generated_model!(Paper = asv, residual);
+
+/// 1000 closed-loop steps of the real-time iteration, after setup: the
+/// active-set path (generated model, driver, QP) allocates nothing; Clarabel's
+/// allocations are counted and reported.
+fn closed_loop_allocations<M: runtime::Model>(backend: runtime::QpBackend, steps: usize) -> usize {
+    use runtime::{Rti, Settings};
+    let mut mpc = Rti::<M>::new(Settings { qp: backend, ..Default::default() }).unwrap();
+    let (n, nx, nu, dt) = (M::N, M::NX, M::NU, M::DT);
+    let path = common::Sinusoid::new(1.0, 10.0, 0.2, (steps + n + 2) as f64 * dt);
+    let windows: Vec<Vec<f64>> =
+        (0..steps).map(|s| (0..=n).flat_map(|k| path.state((s + k) as f64 * dt)).collect()).collect();
+    let u_ref = vec![0.2; n * nu];
+    let mut q = path.state(0.0).to_vec();
+    q[1] += 0.5;
+    mpc.initialize(&q).unwrap();
+    let mut next = vec![0.0; nx];
+    let mut fallbacks = 0;
+    let n_alloc = count(|| {
+        for window in &windows {
+            mpc.set_reference(window, &u_ref).unwrap();
+            mpc.prepare();
+            let report = mpc.feedback(&q);
+            fallbacks += report.fallback as usize;
+            mpc.model().rk4_step(&q, mpc.input(), &mut next);
+            q.copy_from_slice(&next);
+        }
+    });
+    assert_eq!(fallbacks, 0);
+    n_alloc
+}
+
+#[test]
+fn closed_loop_active_set_steps_allocate_nothing() {
+    assert_eq!(closed_loop_allocations::<Nominal>(runtime::QpBackend::ActiveSet, 1000), 0);
+    assert_eq!(closed_loop_allocations::<Paper>(runtime::QpBackend::ActiveSet, 1000), 0);
+}
+
+#[test]
+fn clarabel_allocations_are_measured() {
+    let n = closed_loop_allocations::<Nominal>(runtime::QpBackend::Clarabel, 200);
+    eprintln!("Clarabel backend: {n} allocations in 200 closed-loop steps ({:.1} per step)", n as f64 / 200.0);
+    // Clarabel's solve() allocates once per call (its per-solve timer/info); nothing else should.
+    assert!(n <= 2 * 200, "{n} allocations in 200 steps");
+}
