@@ -88,7 +88,19 @@ impl ClarabelQp {
     /// Sets Clarabel up for the shape of `M`'s QP, with the data of `qp` (which
     /// must have the final row structure: which state rows have finite bounds).
     pub fn new<M: Model>(qp: &CondensedQp<'_>, cfg: ClarabelSettings) -> Result<Self, ClarabelSetupError> {
-        let (nv, nx, nsb) = (M::NV, M::NX, M::NSB);
+        Self::with_sizes(M::NV, M::NX, M::NSB, M::state_penalty(), qp, cfg)
+    }
+
+    /// [`ClarabelQp::new`] for sizes known only at run time: `nv` QP variables,
+    /// `nx` states, `nsb` soft state rows with slack penalty `penalty`.
+    pub fn with_sizes(
+        nv: usize,
+        nx: usize,
+        nsb: usize,
+        penalty: f64,
+        qp: &CondensedQp<'_>,
+        cfg: ClarabelSettings,
+    ) -> Result<Self, ClarabelSetupError> {
         let n = nv + nsb;
         // Row layout of A.
         let mut upper_rows = vec![None; nsb];
@@ -106,7 +118,7 @@ impl ClarabelQp {
         }
         let slack_rows = m;
         m += nsb;
-        let layout = Layout { nv, nx, upper_rows, lower_rows, penalty: M::state_penalty() };
+        let layout = Layout { nv, nx, upper_rows, lower_rows, penalty };
         // P: dense upper triangle of H, then the slack diagonal.
         let (mut colptr, mut rowval) = (vec![0], Vec::new());
         for j in 0..n {
