@@ -248,3 +248,15 @@ fn parameter_docs_with_control_characters_generate_valid_code() {
     let consts = files.iter().find(|f| f.path.ends_with("consts.rs")).unwrap();
     assert!(consts.contents.contains("pub const C: usize = 0;"));
 }
+
+#[test]
+fn qp_solver_choice_is_checked() {
+    assert_error("qp = \"active_set\"", "qp = \"osqp\"", "\"osqp\"", &["unknown QP solver `osqp`"]);
+    let bounds = "[bounds.state]\nlower = [-inf, -inf, -inf, -1.0, -1.0, -1.0]\nupper = [inf, inf, inf, 1.0, 1.0, 1.0]\n\n[residual]";
+    let out = errors(&BASE.replacen("[residual]", bounds, 1));
+    let line = BASE.lines().position(|l| l.starts_with("qp = ")).unwrap() + 1;
+    assert!(out.contains(&format!("asv.toml:{line}:6")) && out.contains("handles input bounds only"), "{out}");
+    // Without an explicit choice, soft state bounds select Clarabel.
+    let src = BASE.replacen("qp = \"active_set\"", "", 1).replacen("[residual]", bounds, 1);
+    assert_eq!(Spec::parse(&src, "asv.toml").unwrap().qp, codegen::spec::QpSolver::Clarabel);
+}

@@ -37,6 +37,8 @@ pub trait Model {
     fn input_upper() -> &'static [f64];
     /// Weight of the soft state-bound slack penalty.
     fn state_penalty() -> f64;
+    /// The QP solver the spec selects (`solver.qp`).
+    fn default_qp() -> crate::QpBackend;
 
     /// Allocates the storage of one problem, all zero.
     fn new() -> Self;
@@ -225,6 +227,13 @@ macro_rules! generated_model {
             }
             fn state_penalty() -> f64 {
                 $krate::STATE_PENALTY
+            }
+            fn default_qp() -> $crate::QpBackend {
+                if $krate::QP_SOLVER == "clarabel" {
+                    $crate::QpBackend::Clarabel
+                } else {
+                    $crate::QpBackend::ActiveSet
+                }
             }
             fn new() -> Self {
                 Self::fresh()

@@ -40,6 +40,13 @@ pub struct Settings {
     pub clarabel: ClarabelSettings,
 }
 
+impl Settings {
+    /// The defaults, with the QP solver the model's spec selects (`solver.qp`).
+    pub fn for_model<M: Model>() -> Self {
+        Self { qp: M::default_qp(), ..Self::default() }
+    }
+}
+
 impl Default for Settings {
     fn default() -> Self {
         Self {

@@ -63,7 +63,10 @@ fn measure_generic(name: &str, spec_path: &str, residual: bool, steps: usize) ->
     }
     times.sort_by(f64::total_cmp);
     let median = times[times.len() / 2];
-    println!("{name:<24} step median {median:>8.1} us  p99 {:>8.1} us", times[((times.len() - 1) as f64 * 0.99) as usize]);
+    println!(
+        "{name:<24} step median {median:>8.1} us  p99 {:>8.1} us",
+        times[((times.len() - 1) as f64 * 0.99) as usize]
+    );
     median
 }
 

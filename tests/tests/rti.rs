@@ -384,4 +384,8 @@ fn bad_measurements_fall_back_to_the_previous_plan() {
     assert!(mpc.set_reference(&x_ref[1..], &vec![0.0; n * nu]).is_err());
     assert!(mpc.set_parameters(&[1.0]).is_err());
     assert!(Rti::<Coupled>::new(Settings::default()).is_err(), "state bounds need Clarabel");
+    // The spec's `solver.qp` picks the backend.
+    assert_eq!(Settings::for_model::<Coupled>().qp, QpBackend::Clarabel);
+    assert_eq!(Settings::for_model::<Nominal>().qp, QpBackend::ActiveSet);
+    assert!(Rti::<Coupled>::new(Settings::for_model::<Coupled>()).is_ok());
 }

@@ -311,6 +311,7 @@ struct TemplateCtx {
     horizon: usize,
     dt: String,
     substeps: usize,
+    qp: String,
     nu: usize,
     np: usize,
     state_names: String,
@@ -398,6 +399,7 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
         horizon: spec.horizon,
         dt: f(spec.dt, "solver.dt")?,
         substeps: spec.substeps,
+        qp: spec.qp.name().to_string(),
         nu: ctx.nu,
         np: spec.parameters.len(),
         state_names: quoted_list(STATE_NAMES),
@@ -461,7 +463,7 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
         qp_kib: {
             let nv = spec.horizon * ctx.nu;
             let rows = spec.horizon * bounded.len();
-            (8 * (nv * nv + nv * (NX + 3) + rows * (nv + NX + 3))).div_ceil(1024)
+            (8 * (nv * nv + nv * (NX + 3) + rows * (nv + NX + 3))).div_ceil(1024usize)
         },
         residual,
     })

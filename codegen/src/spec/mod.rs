@@ -150,6 +150,25 @@ pub struct StateBounds {
     pub penalty: f64,
 }
 
+/// The QP solver of the real-time iteration (`solver.qp`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpSolver {
+    /// The active-set method on the Riccati recursion (input bounds only).
+    ActiveSet,
+    /// Clarabel on the dense condensed QP.
+    Clarabel,
+}
+
+impl QpSolver {
+    /// The spelling used in `asv.toml`.
+    pub fn name(self) -> &'static str {
+        match self {
+            QpSolver::ActiveSet => "active_set",
+            QpSolver::Clarabel => "clarabel",
+        }
+    }
+}
+
 /// A validated spec.
 #[derive(Clone, Debug)]
 pub struct Spec {
@@ -161,6 +180,8 @@ pub struct Spec {
     pub dt: f64,
     /// RK4 steps per control period.
     pub substeps: usize,
+    /// The QP solver the runtime uses by default.
+    pub qp: QpSolver,
     /// Mass and inertia matrix M (rigid body plus added mass), symmetric positive definite.
     pub mass: [[f64; 3]; 3],
     /// Linear damping diagonal.
@@ -623,6 +644,32 @@ impl Validator<'_> {
             StateBounds { lower, upper, penalty }
         });
 
+        let qp = match solver.qp.as_ref().map(|q| (q.get_ref().as_str(), q.span())) {
+            None | Some(("active_set", _)) => {
+                if let (Some(q), Some(_)) = (&solver.qp, &state_bounds) {
+                    self.err_help(
+                        q.span(),
+                        "the active-set QP solver handles input bounds only, and this spec has [bounds.state]",
+                        "use qp = \"clarabel\"",
+                    );
+                }
+                if solver.qp.is_none() && state_bounds.is_some() {
+                    QpSolver::Clarabel
+                } else {
+                    QpSolver::ActiveSet
+                }
+            }
+            Some(("clarabel", _)) => QpSolver::Clarabel,
+            Some((other, span)) => {
+                self.err_help(
+                    span,
+                    format!("unknown QP solver `{other}`"),
+                    "qp is \"active_set\" (the fast path) or \"clarabel\"",
+                );
+                QpSolver::ActiveSet
+            }
+        };
+
         // [residual]
         let residual = raw.residual.as_ref().map(|r| self.residual(r.get_ref(), dt, nu));
 
@@ -631,6 +678,7 @@ impl Validator<'_> {
             horizon: horizon.max(0) as usize,
             dt,
             substeps: substeps.max(1) as usize,
+            qp,
             mass,
             damping,
             damping_quadratic,

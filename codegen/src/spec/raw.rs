@@ -33,6 +33,7 @@ pub struct RawSolver {
     pub dt: Num,
     pub integrator: Option<Spanned<String>>,
     pub substeps: Option<Spanned<i64>>,
+    pub qp: Option<Spanned<String>>,
 }
 
 #[derive(Debug, Deserialize)]
