@@ -1,0 +1,4 @@
+//! `asv`: experiments over the generated solvers.
+mod plots;
+
+fn main() {}

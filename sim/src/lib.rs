@@ -1,0 +1,14 @@
+//! `sim`: the vessel the controller does not know.
+//!
+//! - [`vessel`]: eq. 1-5 with the "Sim" rows of Table I and switchable truth
+//!   effects (quadratic damping, thruster efficiency, dead-zone, saturation, lag,
+//!   input delay, added-mass coupling, thruster geometry error), integrated by
+//!   RK4 at a substep finer than the control period with thrust held;
+//! - [`disturbance`]: waves (eq. 24-25), wind (eq. 26-29) and current (eq. 30-31),
+//!   each switchable and seeded;
+//! - [`excitation`]: the random and random-walk inputs of eq. 32;
+//! - [`scenario`]: all of it from a TOML file, the paper's as the default;
+//! - [`recording`]: the CSV format of recordings, written and read strictly;
+//! - [`reference`] and [`metrics`]: the paper's sinusoid and its tracking metrics.
+
+pub mod recording;
