@@ -7,8 +7,15 @@
 //! - [`disturbance`]: waves (eq. 24-25), wind (eq. 26-29) and current (eq. 30-31),
 //!   each switchable and seeded;
 //! - [`excitation`]: the random and random-walk inputs of eq. 32;
-//! - [`scenario`]: all of it from a TOML file, the paper's as the default;
+//! - [`scenario`]: all of it from a TOML file, the paper's as the default, and the
+//!   [`scenario::Simulator`] that steps it;
 //! - [`recording`]: the CSV format of recordings, written and read strictly;
 //! - [`reference`] and [`metrics`]: the paper's sinusoid and its tracking metrics.
 
+pub mod disturbance;
+pub mod excitation;
+pub mod metrics;
 pub mod recording;
+pub mod reference;
+pub mod scenario;
+pub mod vessel;

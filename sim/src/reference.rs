@@ -1,0 +1,94 @@
+//! The paper's tracking reference (section V-C): a sinusoid `y = A sin(2 pi x / L)`
+//! followed at a constant speed along the path, with the heading along the
+//! path and the body velocities of a vessel that follows it exactly.
+
+use serde::Deserialize;
+
+/// Shape and speed of the sinusoid.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SinusoidParams {
+    /// Amplitude `A`, m.
+    pub amplitude: f64,
+    /// Wavelength `L`, m.
+    pub wavelength: f64,
+    /// Speed along the path, m/s (paper: 0.2).
+    pub speed: f64,
+}
+
+impl Default for SinusoidParams {
+    fn default() -> Self {
+        Self { amplitude: 1.0, wavelength: 10.0, speed: 0.2 }
+    }
+}
+
+/// The sinusoid, parameterised by time.
+#[derive(Clone, Debug)]
+pub struct Sinusoid {
+    /// Its parameters.
+    pub params: SinusoidParams,
+    table_dt: f64,
+    table: Vec<f64>,
+}
+
+impl Sinusoid {
+    /// Tabulates the path parameter `x(t)` for `duration` seconds (RK4 on the arc-length rate).
+    pub fn new(params: SinusoidParams, duration: f64) -> Sinusoid {
+        let k = 2.0 * std::f64::consts::PI / params.wavelength;
+        let (a, v) = (params.amplitude, params.speed);
+        let rate = |x: f64| v / (1.0 + (a * k * (k * x).cos()).powi(2)).sqrt();
+        let table_dt = 0.005;
+        let steps = (duration.max(0.0) / table_dt).ceil() as usize + 2;
+        let mut table = Vec::with_capacity(steps);
+        let mut x = 0.0;
+        for _ in 0..steps {
+            table.push(x);
+            let h = table_dt;
+            let k1 = rate(x);
+            let k2 = rate(x + h / 2.0 * k1);
+            let k3 = rate(x + h / 2.0 * k2);
+            let k4 = rate(x + h * k3);
+            x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        }
+        Sinusoid { params, table_dt, table }
+    }
+
+    fn path_x(&self, t: f64) -> f64 {
+        let s = (t / self.table_dt).max(0.0);
+        let i = (s.floor() as usize).min(self.table.len() - 2);
+        let w = s - i as f64;
+        self.table[i] * (1.0 - w) + self.table[i + 1] * w
+    }
+
+    /// Reference state `[x, y, psi, u, v, r]` at time `t`.
+    pub fn state(&self, t: f64) -> [f64; 6] {
+        let p = &self.params;
+        let k = 2.0 * std::f64::consts::PI / p.wavelength;
+        let x = self.path_x(t);
+        let y = p.amplitude * (k * x).sin();
+        let slope = p.amplitude * k * (k * x).cos();
+        let psi = slope.atan();
+        let dslope = -p.amplitude * k * k * (k * x).sin();
+        let dx_dt = p.speed / (1.0 + slope * slope).sqrt();
+        let r = dslope / (1.0 + slope * slope) * dx_dt;
+        [x, y, psi, p.speed, 0.0, r]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_reference_moves_at_the_set_speed_along_the_sine() {
+        let s = Sinusoid::new(SinusoidParams::default(), 100.0);
+        for i in 0..900 {
+            let t = i as f64 * 0.1;
+            let (a, b) = (s.state(t), s.state(t + 0.1));
+            let v = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt() / 0.1;
+            assert!((v - 0.2).abs() < 1e-3, "speed {v} at {t}");
+            let k = 2.0 * std::f64::consts::PI / 10.0;
+            assert!((a[1] - (k * a[0]).sin()).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,278 @@
+//! Scenarios: everything the simulator needs, from TOML, with the paper's
+//! experiment (Table I "Sim" vessel, waves, wind and current on, the 0.2 m/s
+//! sinusoid from a 0.5 m offset) as the default of every key.
+
+use crate::disturbance::{CurrentParams, Disturbances, WaveParams, WindParams};
+use crate::reference::SinusoidParams;
+use crate::vessel::{Environment, Vessel, VesselParams};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
+use serde::Deserialize;
+
+/// Timing, seeding and the start of a run.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimulationParams {
+    /// Seed of every random source (disturbances, noise, start offset).
+    pub seed: u64,
+    /// Length of a run, s.
+    pub duration: f64,
+    /// Control period, s (must match the controller's `dt`).
+    pub dt: f64,
+    /// RK4 substeps per control period (thrust held over the period).
+    pub substeps: usize,
+    /// Distance of the start from the reference, m, in a seeded random direction.
+    pub start_offset: f64,
+    /// Seconds excluded from the error metrics at the start.
+    pub convergence_time: f64,
+}
+
+impl Default for SimulationParams {
+    fn default() -> Self {
+        Self { seed: 1, duration: 180.0, dt: 0.1, substeps: 10, start_offset: 0.5, convergence_time: 20.0 }
+    }
+}
+
+/// Measurement noise (centimetre level, like LiDAR-inertial odometry); off by default.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct NoiseParams {
+    /// Whether measurements are noisy.
+    pub enabled: bool,
+    /// Standard deviation of x and y, m.
+    pub position: f64,
+    /// Standard deviation of the heading, rad.
+    pub heading: f64,
+    /// Standard deviation of u and v, m/s.
+    pub velocity: f64,
+    /// Standard deviation of r, rad/s.
+    pub yaw_rate: f64,
+}
+
+impl Default for NoiseParams {
+    fn default() -> Self {
+        Self { enabled: false, position: 0.01, heading: 0.005, velocity: 0.01, yaw_rate: 0.005 }
+    }
+}
+
+/// A whole scenario.
+#[derive(Clone, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Scenario {
+    /// `[simulation]`.
+    pub simulation: SimulationParams,
+    /// `[vessel]`, with `[vessel.actuators]`.
+    pub vessel: VesselParams,
+    /// `[waves]`.
+    pub waves: WaveParams,
+    /// `[wind]`.
+    pub wind: WindParams,
+    /// `[current]`.
+    pub current: CurrentParams,
+    /// `[noise]`.
+    pub noise: NoiseParams,
+    /// `[reference]`.
+    pub reference: SinusoidParams,
+}
+
+/// A scenario file that does not parse or does not make sense.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: String,
+        /// What the OS said.
+        source: std::io::Error,
+    },
+    /// TOML or value error, with its position.
+    #[error("{file}:{line}:{column}: {message}")]
+    Invalid {
+        /// The file.
+        file: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+impl Scenario {
+    /// The paper's experiment.
+    pub fn paper() -> Scenario {
+        Scenario::default()
+    }
+
+    /// Parses a scenario; `file` names it in errors.
+    pub fn parse(src: &str, file: &str) -> Result<Scenario, ScenarioError> {
+        let at = |offset: usize, message: String| {
+            let before = &src[..offset.min(src.len())];
+            let line = before.matches('\n').count() + 1;
+            let column = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
+            ScenarioError::Invalid { file: file.to_string(), line, column, message }
+        };
+        let s: Scenario =
+            toml::from_str(src).map_err(|e| at(e.span().map_or(0, |r| r.start), e.message().to_string()))?;
+        let sim = &s.simulation;
+        let checks: [(bool, &str); 6] = [
+            (sim.dt > 0.0 && sim.dt.is_finite(), "simulation.dt must be a positive number of seconds"),
+            (sim.duration > 0.0 && sim.duration.is_finite(), "simulation.duration must be positive"),
+            ((1..=1000).contains(&sim.substeps), "simulation.substeps must be between 1 and 1000"),
+            (crate::vessel::inverse3(&s.vessel.mass).is_some(), "vessel.mass must be symmetric positive definite"),
+            (s.vessel.actuators.lag >= 0.0 && s.vessel.actuators.delay >= 0.0, "actuator lag and delay must be >= 0"),
+            (
+                s.reference.speed > 0.0 && s.reference.wavelength > 0.0,
+                "reference speed and wavelength must be positive",
+            ),
+        ];
+        for (ok, message) in checks {
+            if !ok {
+                return Err(at(0, message.to_string()));
+            }
+        }
+        Ok(s)
+    }
+
+    /// Reads and parses a scenario file.
+    pub fn load(path: &std::path::Path) -> Result<Scenario, ScenarioError> {
+        let src = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { path: path.display().to_string(), source })?;
+        Scenario::parse(&src, &path.display().to_string())
+    }
+}
+
+/// The simulated world: vessel, disturbances and sensor.
+#[derive(Clone, Debug)]
+pub struct Simulator {
+    /// The vessel.
+    pub vessel: Vessel,
+    /// The environment.
+    pub disturbances: Disturbances,
+    noise: NoiseParams,
+    rng: StdRng,
+    dt: f64,
+    substeps: usize,
+    t: f64,
+}
+
+impl Simulator {
+    /// The world of `scenario` with the vessel at `q0`.
+    pub fn new(scenario: &Scenario, q0: [f64; 6]) -> Simulator {
+        let seed = scenario.simulation.seed;
+        let vessel = Vessel::new(scenario.vessel.clone(), q0).expect("validated by Scenario::parse");
+        let disturbances = Disturbances::new(
+            scenario.waves.clone(),
+            scenario.wind.clone(),
+            scenario.current.clone(),
+            seed.wrapping_mul(0x9e37_79b9_7f4a_7c15).wrapping_add(1),
+        );
+        Simulator {
+            vessel,
+            disturbances,
+            noise: scenario.noise.clone(),
+            rng: StdRng::seed_from_u64(seed.wrapping_add(2)),
+            dt: scenario.simulation.dt,
+            substeps: scenario.simulation.substeps,
+            t: 0.0,
+        }
+    }
+
+    /// The start of a run: the reference's first state displaced by
+    /// `start_offset` in a seeded random direction.
+    pub fn start(scenario: &Scenario, reference0: [f64; 6]) -> [f64; 6] {
+        let mut rng = StdRng::seed_from_u64(scenario.simulation.seed.wrapping_add(3));
+        let angle: f64 = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+        let mut q = reference0;
+        q[0] += scenario.simulation.start_offset * angle.cos();
+        q[1] += scenario.simulation.start_offset * angle.sin();
+        q
+    }
+
+    /// Time since the start, s.
+    pub fn time(&self) -> f64 {
+        self.t
+    }
+
+    /// The true state.
+    pub fn state(&self) -> [f64; 6] {
+        self.vessel.q
+    }
+
+    /// What the sensors report: the true state plus noise when enabled.
+    pub fn measure(&mut self) -> [f64; 6] {
+        let mut q = self.vessel.q;
+        if self.noise.enabled {
+            let n = &self.noise;
+            let sd = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+            for i in 0..6 {
+                let w: f64 = StandardNormal.sample(&mut self.rng);
+                q[i] += sd[i] * w;
+            }
+        }
+        q
+    }
+
+    /// The environment acting now (for logging).
+    pub fn environment(&self) -> Environment {
+        self.disturbances.environment(&self.vessel.q)
+    }
+
+    /// One control period with `command` held.
+    pub fn step(&mut self, command: &[f64; 4]) {
+        let h = self.dt / self.substeps as f64;
+        for _ in 0..self.substeps {
+            let env = self.disturbances.environment(&self.vessel.q);
+            self.vessel.substep(command, &env, h);
+            self.disturbances.step(h);
+        }
+        self.t += self.dt;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_default_is_the_paper_and_files_override_keys() {
+        let s = Scenario::parse("", "x.toml").unwrap();
+        assert_eq!(s, Scenario::paper());
+        assert_eq!(s.vessel.mass[1][1], 24.0);
+        assert_eq!(s.wind.speed, 4.1);
+        let s = Scenario::parse("[wind]\nenabled = false\n[vessel.actuators]\nlag = 0.2\n", "x.toml").unwrap();
+        assert!(!s.wind.enabled);
+        assert_eq!(s.vessel.actuators.lag, 0.2);
+    }
+
+    #[test]
+    fn bad_scenarios_are_located() {
+        let e = Scenario::parse("[wind]\nspeeed = 3.0\n", "s.toml").unwrap_err().to_string();
+        assert!(e.starts_with("s.toml:2:1:") && e.contains("speeed"), "{e}");
+        let e = Scenario::parse("[simulation]\ndt = -1.0\n", "s.toml").unwrap_err().to_string();
+        assert!(e.contains("dt must be"), "{e}");
+    }
+
+    /// Without disturbances the simulator is the plain vessel: same result as
+    /// stepping the vessel by hand.
+    #[test]
+    fn calm_water_simulation_is_the_vessel() {
+        let mut s = Scenario::paper();
+        s.waves.enabled = false;
+        s.wind.enabled = false;
+        s.current.enabled = false;
+        let mut sim = Simulator::new(&s, [0.0; 6]);
+        let mut v = Vessel::new(s.vessel.clone(), [0.0; 6]).unwrap();
+        for _ in 0..50 {
+            sim.step(&[1.0, 0.5, -0.3, 0.2]);
+            for _ in 0..10 {
+                v.substep(&[1.0, 0.5, -0.3, 0.2], &Environment::default(), 0.01);
+            }
+        }
+        assert_eq!(sim.state(), v.q);
+        assert!((sim.time() - 5.0).abs() < 1e-9);
+    }
+}

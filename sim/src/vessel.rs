@@ -1,0 +1,253 @@
+//! The truth vessel: eq. 1-5 with the simulation parameters, the disturbances,
+//! and the actuator effects a real boat has and the controller model lacks.
+//!
+//! ```text
+//! eta_dot = R(psi) nu
+//! M nu_dot + C(nu_r) nu_r + D(nu_r) nu_r = B_true f_act + tau_wind + tau_wave
+//! ```
+//!
+//! with `nu_r = nu - nu_c` the velocity relative to the current (eq. 31), `C`
+//! built from `M` in its skew-symmetric form, `D(nu) nu = D_l nu + D_q |nu| nu`,
+//! and `f_act` the thrust the propellers actually deliver: the command, delayed,
+//! saturated, through a dead-zone, scaled by each thruster's efficiency, and
+//! lagged by a first-order motor response. Each effect is off by default.
+
+use serde::Deserialize;
+
+/// Actuator imperfections, each off by default.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Actuators {
+    /// Fraction of the commanded thrust each thruster delivers (1 = healthy).
+    pub efficiency: [f64; 4],
+    /// Commands with `|f|` below this give no thrust, N (0 = none).
+    pub deadzone: f64,
+    /// Largest thrust a thruster delivers, N (infinite = none; below the
+    /// controller's bound it is a hidden saturation).
+    pub saturation: f64,
+    /// Time constant of the first-order thrust response, s (0 = instantaneous).
+    pub lag: f64,
+    /// Transport delay of the commands, s (0 = none; rounded to substeps).
+    pub delay: f64,
+}
+
+impl Default for Actuators {
+    fn default() -> Self {
+        Self { efficiency: [1.0; 4], deadzone: 0.0, saturation: f64::INFINITY, lag: 0.0, delay: 0.0 }
+    }
+}
+
+/// The simulated hull: Table I "Sim" rows by default.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VesselParams {
+    /// Mass and inertia matrix M (symmetric; off-diagonal terms are added-mass coupling).
+    pub mass: [[f64; 3]; 3],
+    /// Linear damping diagonal, kg/s, kg/s, kg m^2/s.
+    pub damping: [f64; 3],
+    /// Quadratic damping on `|u|u, |v|v, |r|r` (0 = none).
+    pub damping_quadratic: [f64; 3],
+    /// True distance between the transverse thrusters, m (the model's is 0.45).
+    pub a: f64,
+    /// True distance between the longitudinal thrusters, m (the model's is 0.90).
+    pub b: f64,
+    /// Actuator effects.
+    pub actuators: Actuators,
+}
+
+impl Default for VesselParams {
+    fn default() -> Self {
+        Self {
+            mass: [[12.0, 0.0, 0.0], [0.0, 24.0, 0.0], [0.0, 0.0, 1.5]],
+            damping: [6.0, 8.0, 1.35],
+            damping_quadratic: [0.0; 3],
+            a: 0.45,
+            b: 0.90,
+            actuators: Actuators::default(),
+        }
+    }
+}
+
+/// Body-frame forces from the environment and the current, held over a substep.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Environment {
+    /// Wind and wave force and moment `[X, Y, N]`.
+    pub tau: [f64; 3],
+    /// Current velocity in the body frame `[u_c, v_c]`.
+    pub current: [f64; 2],
+}
+
+/// The vessel's state: pose, velocity, and the actuator states.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Vessel {
+    /// Parameters.
+    pub params: VesselParams,
+    /// `q = [x, y, psi, u, v, r]`.
+    pub q: [f64; 6],
+    /// Thrust the propellers deliver now (the lag's state).
+    pub thrust: [f64; 4],
+    /// Commands waiting out the delay, oldest first, one per substep.
+    delay_line: std::collections::VecDeque<[f64; 4]>,
+    minv: [[f64; 3]; 3],
+    b_true: [[f64; 4]; 3],
+}
+
+/// Inverse of a symmetric positive-definite 3x3 matrix by cofactors.
+pub fn inverse3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
+    let c = |i: usize, j: usize| {
+        let (r0, r1) = ((i + 1) % 3, (i + 2) % 3);
+        let (c0, c1) = ((j + 1) % 3, (j + 2) % 3);
+        m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]
+    };
+    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
+    if !(det.is_finite() && det > 0.0) {
+        return None;
+    }
+    let mut inv = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            inv[i][j] = c(j, i) / det;
+        }
+    }
+    Some(inv)
+}
+
+/// The paper's thruster allocation, eq. 2.
+pub fn thrust_matrix(a: f64, b: f64) -> [[f64; 4]; 3] {
+    [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [a / 2.0, -a / 2.0, b / 2.0, -b / 2.0]]
+}
+
+impl Vessel {
+    /// A vessel at `q0`, thrusters idle. `None` if the mass matrix is not positive definite.
+    pub fn new(params: VesselParams, q0: [f64; 6]) -> Option<Vessel> {
+        let minv = inverse3(&params.mass)?;
+        let b_true = thrust_matrix(params.a, params.b);
+        Some(Vessel { params, q: q0, thrust: [0.0; 4], delay_line: Default::default(), minv, b_true })
+    }
+
+    /// The thrust each propeller is driven towards for a (delayed) command.
+    fn target_thrust(&self, command: &[f64; 4]) -> [f64; 4] {
+        let act = &self.params.actuators;
+        std::array::from_fn(|i| {
+            let f = command[i].clamp(-act.saturation, act.saturation);
+            let f = if f.abs() < act.deadzone { 0.0 } else { f };
+            act.efficiency[i] * f
+        })
+    }
+
+    /// `[q_dot, thrust_dot]` for the state `(q, thrust)`.
+    fn derivative(
+        &self,
+        q: &[f64; 6],
+        thrust: &[f64; 4],
+        target: &[f64; 4],
+        env: &Environment,
+    ) -> ([f64; 6], [f64; 4]) {
+        let p = &self.params;
+        let (psi, nu) = (q[2], [q[3], q[4], q[5]]);
+        let (s, c) = psi.sin_cos();
+        let nr = [nu[0] - env.current[0], nu[1] - env.current[1], nu[2]];
+        let m = &p.mass;
+        let mu = m[0][0] * nr[0] + m[0][1] * nr[1] + m[0][2] * nr[2];
+        let mv = m[1][0] * nr[0] + m[1][1] * nr[1] + m[1][2] * nr[2];
+        let coriolis = [-mv * nr[2], mu * nr[2], mv * nr[0] - mu * nr[1]];
+        let f_act = if p.actuators.lag > 0.0 { *thrust } else { *target };
+        let mut rhs = [0.0; 3];
+        for i in 0..3 {
+            let tau: f64 = (0..4).map(|k| self.b_true[i][k] * f_act[k]).sum();
+            let damping = p.damping[i] * nr[i] + p.damping_quadratic[i] * nr[i].abs() * nr[i];
+            rhs[i] = tau + env.tau[i] - coriolis[i] - damping;
+        }
+        let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.minv[i][j] * rhs[j]).sum());
+        let qdot = [c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], acc[0], acc[1], acc[2]];
+        let tdot = if p.actuators.lag > 0.0 {
+            std::array::from_fn(|k| (target[k] - thrust[k]) / p.actuators.lag)
+        } else {
+            [0.0; 4]
+        };
+        (qdot, tdot)
+    }
+
+    /// Advances one substep of `h` seconds by RK4 with the command held and the
+    /// environment constant over the substep.
+    pub fn substep(&mut self, command: &[f64; 4], env: &Environment, h: f64) {
+        let delay_steps = (self.params.actuators.delay / h).round() as usize;
+        self.delay_line.push_back(*command);
+        let delayed = if self.delay_line.len() > delay_steps {
+            self.delay_line.pop_front().unwrap_or(*command)
+        } else {
+            // Until the line fills the thrusters see no command.
+            [0.0; 4]
+        };
+        let target = self.target_thrust(&delayed);
+        let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
+        let add4 = |a: &[f64; 4], k: &[f64; 4], s: f64| -> [f64; 4] { std::array::from_fn(|i| a[i] + s * k[i]) };
+        let (q, t) = (self.q, self.thrust);
+        let (k1, l1) = self.derivative(&q, &t, &target, env);
+        let (k2, l2) = self.derivative(&add(&q, &k1, h / 2.0), &add4(&t, &l1, h / 2.0), &target, env);
+        let (k3, l3) = self.derivative(&add(&q, &k2, h / 2.0), &add4(&t, &l2, h / 2.0), &target, env);
+        let (k4, l4) = self.derivative(&add(&q, &k3, h), &add4(&t, &l3, h), &target, env);
+        self.q = std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        self.thrust = if self.params.actuators.lag > 0.0 {
+            std::array::from_fn(|i| t[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]))
+        } else {
+            target
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Constant thrust, no disturbance, diagonal M: the surge speed approaches
+    /// f / d exponentially with time constant m / d (eq. 5 by hand).
+    #[test]
+    fn surge_step_response_matches_the_analytic_solution() {
+        let mut v = Vessel::new(VesselParams::default(), [0.0; 6]).unwrap();
+        let f = [1.5, 1.5, 0.0, 0.0];
+        let h = 0.01;
+        for _ in 0..300 {
+            v.substep(&f, &Environment::default(), h);
+        }
+        let t: f64 = 3.0;
+        let (m, d, force): (f64, f64, f64) = (12.0, 6.0, 3.0);
+        let u = force / d * (1.0 - (-d / m * t).exp());
+        let x = force / d * (t - m / d * (1.0 - (-d / m * t).exp()));
+        assert!((v.q[3] - u).abs() < 1e-9, "u = {} vs {u}", v.q[3]);
+        assert!((v.q[0] - x).abs() < 1e-9, "x = {} vs {x}", v.q[0]);
+        assert!(v.q[1].abs() < 1e-15 && v.q[2].abs() < 1e-15);
+    }
+
+    /// A first-order lag reaches 63 % of a step after one time constant, and a
+    /// delay of 0.3 s holds the thrust at zero for 0.3 s.
+    #[test]
+    fn lag_and_delay_shape_the_delivered_thrust() {
+        let mut p = VesselParams::default();
+        p.actuators.lag = 0.2;
+        let mut v = Vessel::new(p, [0.0; 6]).unwrap();
+        for _ in 0..20 {
+            v.substep(&[2.0; 4], &Environment::default(), 0.01);
+        }
+        // RK4 with h = tau / 20 is accurate to about (h / tau)^4 / 120 ~ 5e-8 relative.
+        assert!((v.thrust[0] - 2.0 * (1.0 - (-1.0f64).exp())).abs() < 1e-6, "{}", v.thrust[0]);
+        let mut p = VesselParams::default();
+        p.actuators.delay = 0.3;
+        let mut v = Vessel::new(p, [0.0; 6]).unwrap();
+        for _ in 0..30 {
+            v.substep(&[2.0; 4], &Environment::default(), 0.01);
+        }
+        assert_eq!(v.q[3], 0.0, "no thrust during the delay");
+        v.substep(&[2.0; 4], &Environment::default(), 0.01);
+        assert!(v.q[3] > 0.0);
+    }
+
+    #[test]
+    fn saturation_deadzone_and_efficiency() {
+        let mut p = VesselParams::default();
+        p.actuators =
+            Actuators { efficiency: [0.5, 1.0, 1.0, 1.0], deadzone: 0.3, saturation: 4.0, lag: 0.0, delay: 0.0 };
+        let v = Vessel::new(p, [0.0; 6]).unwrap();
+        assert_eq!(v.target_thrust(&[6.0, 0.2, -5.0, 1.0]), [2.0, 0.0, -4.0, 1.0]);
+    }
+}
