@@ -10,7 +10,7 @@
 //! - [`scenario`]: all of it from a TOML file, the paper's as the default, and the
 //!   [`scenario::Simulator`] that steps it;
 //! - [`recording`]: the CSV format of recordings, written and read strictly;
-//! - [`reference`] and [`metrics`]: the paper's sinusoid and its tracking metrics.
+//! - [`reference`](mod@reference) and [`metrics`]: the paper's sinusoid and its tracking metrics.
 
 pub mod disturbance;
 pub mod excitation;
