@@ -1,1 +1,965 @@
-//! Plots.
+//! Plots for the closed-loop experiments, each written as SVG and as PNG (1200x800 px).
+//!
+//! - [`write_tracking_plots`]: the `asv track` figures (the paper's Fig. 6 and Fig. 8): the trajectory
+//!   against the reference (equal aspect), the distance and heading errors, and the four thruster commands
+//!   with their bounds. The initial span excluded from the statistics (`t < convergence_time`) is shaded.
+//! - [`write_line_plot`]: a generic chart of several labelled (x, y) series.
+//!
+//! Text is rasterised by plotters' `ab_glyph` backend from an embedded copy of DejaVu Sans
+//! (`cli/assets/DejaVuSans.ttf`, license in `cli/assets/DejaVuSans-LICENSE.txt`), so PNG output does not
+//! depend on the fonts installed on the machine. Non-finite samples are skipped (lines break there); a
+//! series with no finite sample at all, empty input and mismatched lengths are errors.
+
+// used by `asv track` (in progress)
+#![allow(dead_code)]
+
+use std::ops::Range;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use plotters::coord::types::RangedCoordf64;
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use plotters::style::register_font;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
+
+/// Pixel size of every figure (the SVG uses the same nominal size).
+const SIZE: (u32, u32) = (1200, 800);
+/// Font family used for all text; the embedded font is registered under this name.
+const FONT: &str = "sans-serif";
+static FONT_TTF: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+
+const TITLE_PX: u32 = 30;
+const DESC_PX: u32 = 20;
+const TICK_PX: u32 = 16;
+const LEGEND_PX: u32 = 18;
+
+const VESSEL: RGBColor = RGBColor(31, 119, 180);
+const VESSEL_TRANSIENT: RGBColor = RGBColor(160, 196, 226);
+const REFERENCE: RGBColor = RGBColor(30, 30, 30);
+const START: RGBColor = RGBColor(44, 160, 44);
+const BOUND: RGBColor = RGBColor(214, 39, 40);
+const EXCLUDED: RGBColor = RGBColor(140, 140, 140);
+/// Major and minor grid lines.
+const GRID: RGBColor = RGBColor(222, 222, 222);
+const GRID_FINE: RGBColor = RGBColor(245, 245, 245);
+/// Series colours (the "tab10" palette without red, which marks bounds).
+const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(127, 127, 127),
+    RGBColor(23, 190, 207),
+];
+
+/// Everything `asv track` plots for one closed-loop run. All series are sampled at the times `t`.
+pub struct TrackingPlot<'a> {
+    pub title: &'a str,
+    /// Time, s.
+    pub t: &'a [f64],
+    /// Vessel position, m.
+    pub x: &'a [f64],
+    pub y: &'a [f64],
+    /// Reference position, m.
+    pub x_ref: &'a [f64],
+    pub y_ref: &'a [f64],
+    /// Distance to the reference, m.
+    pub distance_error: &'a [f64],
+    /// Heading error, rad (plotted in degrees).
+    pub heading_error: &'a [f64],
+    /// Thruster commands f1..f4, N.
+    pub forces: [&'a [f64]; 4],
+    /// Thruster command bound, N: dashed lines at +/- this value.
+    pub force_bound: f64,
+    /// Initial span excluded from the statistics, s: shaded in the time plots, lighter in the trajectory.
+    pub convergence_time: f64,
+}
+
+/// Why a plot could not be written.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    #[error("nothing to plot: `{0}` is empty")]
+    Empty(String),
+    #[error("length mismatch: `{name}` has {len} samples but `{reference}` has {expected}")]
+    LengthMismatch { name: String, len: usize, reference: String, expected: usize },
+    #[error("nothing to plot: `{0}` has no finite values")]
+    NoFiniteData(String),
+    #[error("cannot plot `{0}`: its values span more than the f64 range")]
+    Unplottable(String),
+    #[error("invalid `{name}` = {value}: {reason}")]
+    InvalidValue { name: String, value: f64, reason: &'static str },
+    #[error("cannot create directory {}: {source}", path.display())]
+    CreateDir {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("cannot draw {}: {source}", path.display())]
+    Draw {
+        path: PathBuf,
+        #[source]
+        source: Box<dyn std::error::Error + Send + Sync>,
+    },
+    #[error("the embedded font could not be registered with plotters")]
+    Font,
+}
+
+/// Writes `<stem>_trajectory.{svg,png}`, `<stem>_errors.{svg,png}` (distance and heading error over time,
+/// two panels) and `<stem>_forces.{svg,png}` (four stacked panels, one per thruster, with the bounds) into
+/// `dir`, creating it if needed. Returns the paths written. The input is validated before anything is
+/// written.
+pub fn write_tracking_plots(dir: &Path, stem: &str, data: &TrackingPlot) -> Result<Vec<PathBuf>, PlotError> {
+    let run = Run::new(data)?;
+    ensure_font()?;
+    std::fs::create_dir_all(dir).map_err(|source| PlotError::CreateDir { path: dir.to_path_buf(), source })?;
+    let mut written = Vec::with_capacity(6);
+    written.extend(render(&dir.join(format!("{stem}_trajectory")), &TrajectoryFigure(&run))?);
+    written.extend(render(&dir.join(format!("{stem}_errors")), &ErrorsFigure(&run))?);
+    written.extend(render(&dir.join(format!("{stem}_forces")), &ForcesFigure(&run))?);
+    Ok(written)
+}
+
+/// Writes `<path_without_ext>.svg` and `<path_without_ext>.png`: the labelled (x, y) `series` on one chart
+/// with a legend. Creates the parent directory if needed. Returns the paths written.
+pub fn write_line_plot(
+    path_without_ext: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(&str, &[f64], &[f64])],
+) -> Result<Vec<PathBuf>, PlotError> {
+    if series.is_empty() {
+        return Err(PlotError::Empty("series".into()));
+    }
+    let mut lines = Vec::with_capacity(series.len());
+    for (k, &(label, x, y)) in series.iter().enumerate() {
+        if x.is_empty() {
+            return Err(PlotError::Empty(format!("x of series `{label}`")));
+        }
+        check_len(&format!("y of series `{label}`"), y.len(), &format!("x of series `{label}`"), x.len())?;
+        lines.push(Line::solid(Some(label.to_string()), segments(x, y), PALETTE[k % PALETTE.len()], 3));
+    }
+    let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
+    let x_range = time_range("x of all series", all().map(|p| p.0))?;
+    let y_range = padded(value_range("y of all series", all().map(|p| p.1))?, 0.05);
+    let figure = LineFigure {
+        title,
+        panel: Panel { x_desc: Some(x_label.to_string()), y_desc: y_label.to_string(), y_range, lines, excluded: None },
+        x_range,
+    };
+    ensure_font()?;
+    if let Some(parent) = path_without_ext.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .map_err(|source| PlotError::CreateDir { path: parent.to_path_buf(), source })?;
+    }
+    Ok(render(path_without_ext, &figure)?.into())
+}
+
+/// Registers the embedded font for [`FONT`] with plotters, once per process.
+fn ensure_font() -> Result<(), PlotError> {
+    static REGISTERED: OnceLock<bool> = OnceLock::new();
+    if *REGISTERED.get_or_init(|| register_font(FONT, FontStyle::Normal, FONT_TTF).is_ok()) {
+        Ok(())
+    } else {
+        Err(PlotError::Font)
+    }
+}
+
+/// A figure that can be drawn on any plotters backend.
+trait Figure {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB>;
+}
+
+type DrawResult<DB> = Result<(), DrawingAreaErrorKind<<DB as DrawingBackend>::ErrorType>>;
+
+/// Draws `figure` into `<base>.svg` and `<base>.png`.
+fn render(base: &Path, figure: &impl Figure) -> Result<[PathBuf; 2], PlotError> {
+    fn finish<DB: DrawingBackend>(root: DrawingArea<DB, Shift>, figure: &impl Figure) -> DrawResult<DB> {
+        root.fill(&WHITE)?;
+        figure.draw(&root)?;
+        root.present()
+    }
+    let svg = with_extension(base, "svg");
+    finish(SVGBackend::new(&svg, SIZE).into_drawing_area(), figure)
+        .map_err(|e| PlotError::Draw { path: svg.clone(), source: Box::new(e) })?;
+    let png = with_extension(base, "png");
+    finish(BitMapBackend::new(&png, SIZE).into_drawing_area(), figure)
+        .map_err(|e| PlotError::Draw { path: png.clone(), source: Box::new(e) })?;
+    Ok([svg, png])
+}
+
+/// `base` with `.ext` appended (unlike `Path::with_extension`, keeps any dot already in the name).
+fn with_extension(base: &Path, ext: &str) -> PathBuf {
+    let mut name = base.as_os_str().to_owned();
+    name.push(".");
+    name.push(ext);
+    PathBuf::from(name)
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Input validation and preparation
+// ---------------------------------------------------------------------------------------------------------
+
+fn check_len(name: &str, len: usize, reference: &str, expected: usize) -> Result<(), PlotError> {
+    if len == expected {
+        Ok(())
+    } else {
+        Err(PlotError::LengthMismatch { name: name.into(), len, reference: reference.into(), expected })
+    }
+}
+
+/// Polyline pieces of the finite points `(x[i], y[i])`; a non-finite coordinate ends a piece.
+fn segments(x: &[f64], y: &[f64]) -> Vec<Vec<(f64, f64)>> {
+    segments_where(x, y, |_| true)
+}
+
+/// Like [`segments`], restricted to the indices where `keep` holds.
+fn segments_where(x: &[f64], y: &[f64], keep: impl Fn(usize) -> bool) -> Vec<Vec<(f64, f64)>> {
+    let mut pieces = Vec::new();
+    let mut current = Vec::new();
+    for (i, (&xi, &yi)) in x.iter().zip(y).enumerate() {
+        if keep(i) && xi.is_finite() && yi.is_finite() {
+            current.push((xi, yi));
+        } else if !current.is_empty() {
+            pieces.push(std::mem::take(&mut current));
+        }
+    }
+    if !current.is_empty() {
+        pieces.push(current);
+    }
+    pieces
+}
+
+/// Smallest and largest finite value, or an error naming `what`.
+fn value_range(what: &str, values: impl Iterator<Item = f64>) -> Result<(f64, f64), PlotError> {
+    let (lo, hi) =
+        values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| (lo.min(v), hi.max(v)));
+    if lo > hi {
+        Err(PlotError::NoFiniteData(what.into()))
+    } else if !(hi - lo).is_finite() {
+        Err(PlotError::Unplottable(what.into()))
+    } else {
+        Ok((lo, hi))
+    }
+}
+
+/// `[lo, hi]` widened by `frac` of its span on both sides (or by a unit-ish amount if the span is zero).
+fn padded((lo, hi): (f64, f64), frac: f64) -> Range<f64> {
+    let span = hi - lo;
+    let pad = if span > 0.0 {
+        span * frac
+    } else if lo == 0.0 {
+        1.0
+    } else {
+        lo.abs() * 0.1
+    };
+    (lo - pad)..(hi + pad)
+}
+
+/// A time axis: the exact data range, widened only if it is a single instant.
+fn time_range(what: &str, values: impl Iterator<Item = f64>) -> Result<Range<f64>, PlotError> {
+    let (lo, hi) = value_range(what, values)?;
+    Ok(if hi > lo { lo..hi } else { padded((lo, hi), 0.0) })
+}
+
+/// Formats a number compactly for labels: at most three decimals, no trailing zeros.
+fn fmt_num(v: f64) -> String {
+    let s = format!("{v:.3}");
+    let s = if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.') } else { &s };
+    if s == "-0" {
+        "0".into()
+    } else {
+        s.into()
+    }
+}
+
+/// Tick label formatter for an axis over `range` with at most `labels` ticks: as many decimals as the
+/// tick spacing needs (plotters picks spacings of 1, 2 or 5 times a power of ten), the same for every tick.
+fn tick_formatter(range: &Range<f64>, labels: usize) -> impl Fn(&f64) -> String {
+    let step = (range.end - range.start).abs() / labels.max(1) as f64;
+    let decimals = if step > 0.0 && step.is_finite() { (-step.log10()).ceil().clamp(0.0, 9.0) as usize } else { 3 };
+    move |v: &f64| {
+        let s = format!("{v:.decimals$}");
+        // No "-0" / "-0.00" for values that round to zero.
+        if s.starts_with('-') && s[1..].chars().all(|c| c == '0' || c == '.') {
+            s[1..].to_string()
+        } else {
+            s
+        }
+    }
+}
+
+/// A validated [`TrackingPlot`] with the pieces every figure needs.
+struct Run<'a> {
+    data: &'a TrackingPlot<'a>,
+    t_range: Range<f64>,
+    heading_deg: Vec<f64>,
+    /// `t_range.start..convergence_time` (clamped) if that span is not empty.
+    excluded: Option<Range<f64>>,
+}
+
+impl<'a> Run<'a> {
+    fn new(data: &'a TrackingPlot<'a>) -> Result<Self, PlotError> {
+        let n = data.t.len();
+        if n == 0 {
+            return Err(PlotError::Empty("t".into()));
+        }
+        let mut named: Vec<(String, &[f64])> = vec![
+            ("x".into(), data.x),
+            ("y".into(), data.y),
+            ("x_ref".into(), data.x_ref),
+            ("y_ref".into(), data.y_ref),
+            ("distance_error".into(), data.distance_error),
+            ("heading_error".into(), data.heading_error),
+        ];
+        named.extend(data.forces.iter().enumerate().map(|(k, f)| (format!("forces[{k}]"), *f)));
+        for (name, values) in &named {
+            check_len(name, values.len(), "t", n)?;
+        }
+        if !(data.force_bound.is_finite() && data.force_bound > 0.0) {
+            return Err(PlotError::InvalidValue {
+                name: "force_bound".into(),
+                value: data.force_bound,
+                reason: "must be finite and positive",
+            });
+        }
+        if !(data.convergence_time.is_finite() && data.convergence_time >= 0.0) {
+            return Err(PlotError::InvalidValue {
+                name: "convergence_time".into(),
+                value: data.convergence_time,
+                reason: "must be finite and non-negative",
+            });
+        }
+        let t_range = time_range("t", data.t.iter().copied())?;
+        // Every plotted series needs at least one finite sample at a finite time.
+        let plotted = |x: &[f64], y: &[f64], name: &str| {
+            let xs = x.iter().zip(y).filter(|(a, b)| a.is_finite() && b.is_finite());
+            value_range(name, xs.map(|(_, b)| *b)).map(|_| ())
+        };
+        plotted(data.x, data.y, "x, y")?;
+        plotted(data.x_ref, data.y_ref, "x_ref, y_ref")?;
+        for (name, values) in &named[4..] {
+            plotted(data.t, values, name)?;
+        }
+        let tc = data.convergence_time;
+        let excluded = (tc > t_range.start).then(|| t_range.start..tc.min(t_range.end));
+        let heading_deg = data.heading_error.iter().map(|h| h.to_degrees()).collect();
+        Ok(Self { data, t_range, heading_deg, excluded })
+    }
+
+    fn excluded_label(&self) -> String {
+        format!("excluded initial span (t < {} s)", fmt_num(self.data.convergence_time))
+    }
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Drawing helpers
+// ---------------------------------------------------------------------------------------------------------
+
+/// A polyline series (possibly broken into pieces at non-finite samples).
+struct Line {
+    label: Option<String>,
+    segments: Vec<Vec<(f64, f64)>>,
+    color: RGBColor,
+    width: u32,
+    dashed: bool,
+}
+
+impl Line {
+    fn solid(label: Option<String>, segments: Vec<Vec<(f64, f64)>>, color: RGBColor, width: u32) -> Self {
+        Self { label, segments, color, width, dashed: false }
+    }
+
+    fn dashed(label: Option<String>, segments: Vec<Vec<(f64, f64)>>, color: RGBColor, width: u32) -> Self {
+        Self { label, segments, color, width, dashed: true }
+    }
+
+    fn swatch(&self) -> Option<LegendEntry> {
+        let label = self.label.clone()?;
+        Some(LegendEntry { label, swatch: Swatch::Line { color: self.color, width: self.width, dashed: self.dashed } })
+    }
+}
+
+enum Swatch {
+    Line { color: RGBColor, width: u32, dashed: bool },
+    Shade(RGBAColor),
+    Marker(RGBColor),
+}
+
+struct LegendEntry {
+    label: String,
+    swatch: Swatch,
+}
+
+impl LegendEntry {
+    fn excluded(label: String) -> Self {
+        Self { label, swatch: Swatch::Shade(excluded_fill()) }
+    }
+}
+
+fn excluded_fill() -> RGBAColor {
+    EXCLUDED.mix(0.25)
+}
+
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+fn draw_lines<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, lines: &[Line]) -> DrawResult<DB> {
+    for line in lines {
+        let style = line.color.stroke_width(line.width);
+        for piece in &line.segments {
+            if let [point] = piece[..] {
+                // An isolated finite sample (between non-finite ones) would be an invisible 1-point path.
+                chart.draw_series(std::iter::once(Circle::new(point, line.width + 1, style.filled())))?;
+            } else if line.dashed {
+                chart.draw_series(DashedLineSeries::new(piece.iter().copied(), 12, 7, style))?;
+            } else {
+                chart.draw_series(LineSeries::new(piece.iter().copied(), style))?;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Draws the figure title at the top of `root` and returns the area below it.
+fn titled<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    root.margin(8, 0, 0, 0).titled(title, (FONT, TITLE_PX))
+}
+
+/// Draws a horizontal legend (wrapping into rows, each centred) at the top of `area` and returns the area
+/// below it. Legends sit outside the plotting areas so that they never hide data.
+fn legend_strip<DB: DrawingBackend>(
+    area: &DrawingArea<DB, Shift>,
+    entries: &[LegendEntry],
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    const SWATCH_W: i32 = 36;
+    const TEXT_GAP: i32 = 8;
+    const ENTRY_GAP: i32 = 36;
+    const ROW_H: i32 = 30;
+    const SIDE: i32 = 20;
+    if entries.is_empty() {
+        return Ok(area.clone());
+    }
+    let style = TextStyle::from((FONT, LEGEND_PX).into_font()).pos(Pos::new(HPos::Left, VPos::Center));
+    let (width, _) = area.dim_in_pixel();
+    let mut rows: Vec<Vec<(&LegendEntry, i32)>> = vec![vec![]];
+    let mut row_w = 0;
+    for entry in entries {
+        let w = SWATCH_W + TEXT_GAP + area.estimate_text_size(&entry.label, &style)?.0 as i32;
+        let row = rows.last_mut().expect("rows is never empty");
+        if !row.is_empty() && row_w + ENTRY_GAP + w > width as i32 - 2 * SIDE {
+            rows.push(vec![(entry, w)]);
+            row_w = w;
+        } else {
+            row_w += if row.is_empty() { w } else { ENTRY_GAP + w };
+            row.push((entry, w));
+        }
+    }
+    let height = rows.len() as i32 * ROW_H + 6;
+    let (strip, rest) = area.split_vertically(height);
+    for (r, row) in rows.iter().enumerate() {
+        let total: i32 = row.iter().map(|(_, w)| w).sum::<i32>() + ENTRY_GAP * (row.len() as i32 - 1);
+        let mut x = (width as i32 - total) / 2;
+        let y = r as i32 * ROW_H + ROW_H / 2;
+        for (entry, w) in row {
+            match entry.swatch {
+                Swatch::Line { color, width, dashed } => {
+                    let style = color.stroke_width(width);
+                    if dashed {
+                        strip.draw(&PathElement::new(vec![(x, y), (x + 12, y)], style))?;
+                        strip.draw(&PathElement::new(vec![(x + 20, y), (x + SWATCH_W, y)], style))?;
+                    } else {
+                        strip.draw(&PathElement::new(vec![(x, y), (x + SWATCH_W, y)], style))?;
+                    }
+                }
+                Swatch::Shade(color) => {
+                    strip.draw(&Rectangle::new([(x, y - 9), (x + SWATCH_W, y + 9)], color.filled()))?;
+                }
+                Swatch::Marker(color) => {
+                    strip.draw(&Circle::new((x + SWATCH_W / 2, y), 7, color.filled()))?;
+                }
+            }
+            // `VPos::Center` centres the font's full em box; +3 px puts the swatch at mid x-height.
+            strip.draw_text(&entry.label, &style, (x + SWATCH_W + TEXT_GAP, y + 3))?;
+            x += w + ENTRY_GAP;
+        }
+    }
+    Ok(rest)
+}
+
+/// One chart over time (or any x) with optional shading of the excluded initial span.
+struct Panel {
+    x_desc: Option<String>,
+    y_desc: String,
+    y_range: Range<f64>,
+    lines: Vec<Line>,
+    excluded: Option<Range<f64>>,
+}
+
+fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, x_range: Range<f64>, panel: &Panel) -> DrawResult<DB> {
+    let mut chart = ChartBuilder::on(area)
+        .margin_top(8)
+        .margin_bottom(4)
+        .margin_left(12)
+        .margin_right(30)
+        .x_label_area_size(if panel.x_desc.is_some() { 58 } else { 30 })
+        .y_label_area_size(90)
+        .build_cartesian_2d(x_range.clone(), panel.y_range.clone())?;
+    // Fewer y ticks in the short stacked panels.
+    let (x_labels, y_labels) = (12, if area.dim_in_pixel().1 > 400 { 10 } else { 6 });
+    let x_fmt = tick_formatter(&x_range, x_labels);
+    let y_fmt = tick_formatter(&panel.y_range, y_labels);
+    let mut mesh = chart.configure_mesh();
+    mesh.y_desc(panel.y_desc.as_str())
+        .label_style((FONT, TICK_PX))
+        .axis_desc_style((FONT, DESC_PX))
+        .light_line_style(GRID_FINE)
+        .bold_line_style(GRID)
+        .x_labels(x_labels)
+        .y_labels(y_labels)
+        .x_label_formatter(&x_fmt)
+        .y_label_formatter(&y_fmt);
+    if let Some(x_desc) = &panel.x_desc {
+        mesh.x_desc(x_desc.as_str());
+    }
+    mesh.draw()?;
+    if let Some(span) = &panel.excluded {
+        let (y0, y1) = (panel.y_range.start, panel.y_range.end);
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(span.start, y0), (span.end, y1)],
+            excluded_fill().filled(),
+        )))?;
+    }
+    draw_lines(&mut chart, &panel.lines)
+}
+
+// ---------------------------------------------------------------------------------------------------------
+// Figures
+// ---------------------------------------------------------------------------------------------------------
+
+struct LineFigure<'a> {
+    title: &'a str,
+    panel: Panel,
+    x_range: Range<f64>,
+}
+
+impl Figure for LineFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let area = titled(root, self.title)?;
+        let entries: Vec<_> = self.panel.lines.iter().filter_map(Line::swatch).collect();
+        let area = legend_strip(&area, &entries)?;
+        draw_panel(&area, self.x_range.clone(), &self.panel)
+    }
+}
+
+/// Vessel path against the reference path, x/y in metres at equal scale.
+struct TrajectoryFigure<'a>(&'a Run<'a>);
+
+impl Figure for TrajectoryFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let run = self.0;
+        let d = run.data;
+        let tc = d.convergence_time;
+        // Transient: samples before the convergence time, plus the first one after so the path is continuous.
+        let transient = |i: usize| d.t[i] < tc || (i > 0 && d.t[i - 1] < tc);
+        let mut lines = vec![];
+        if run.excluded.is_some() {
+            let pieces = segments_where(d.x, d.y, transient);
+            let label = format!("vessel, t < {} s (excluded)", fmt_num(tc));
+            lines.push(Line::solid(Some(label), pieces, VESSEL_TRANSIENT, 3));
+        }
+        lines.push(Line::solid(Some("vessel".into()), segments_where(d.x, d.y, |i| !(d.t[i] < tc)), VESSEL, 3));
+        // The reference goes on top (dashed) so it stays visible where the vessel tracks it.
+        lines.push(Line::dashed(Some("reference".into()), segments(d.x_ref, d.y_ref), REFERENCE, 2));
+        let start = d.x.iter().zip(d.y).map(|(&x, &y)| (x, y)).find(|(x, y)| x.is_finite() && y.is_finite());
+
+        let mut entries: Vec<_> = lines.iter().filter_map(Line::swatch).collect();
+        entries.push(LegendEntry { label: "start".into(), swatch: Swatch::Marker(START) });
+
+        let area = titled(root, &format!("{}: trajectory", d.title))?;
+        let area = legend_strip(&area, &entries)?;
+
+        // Bounding box of everything drawn (validated to be non-empty and finite), then widened along one
+        // axis so that a metre has the same length in pixels on both axes.
+        let points = || lines.iter().flat_map(|l| l.segments.iter().flatten());
+        let (x0, x1) = value_range("x", points().map(|p| p.0)).map_err(|_| DrawingAreaErrorKind::LayoutError)?;
+        let (y0, y1) = value_range("y", points().map(|p| p.1)).map_err(|_| DrawingAreaErrorKind::LayoutError)?;
+        let pad = 0.05 * (x1 - x0).max(y1 - y0);
+        let pad = if pad > 0.0 { pad } else { 1.0 };
+        let (x0, x1, y0, y1) = (x0 - pad, x1 + pad, y0 - pad, y1 + pad);
+
+        let mut builder = ChartBuilder::on(&area);
+        builder.margin_top(8).margin_bottom(4).margin_left(12).margin_right(30);
+        builder.x_label_area_size(58).y_label_area_size(90);
+        let (pw, ph) = builder.build_cartesian_2d(0.0..1.0, 0.0..1.0)?.plotting_area().dim_in_pixel();
+        let metres_per_px = ((x1 - x0) / pw.max(1) as f64).max((y1 - y0) / ph.max(1) as f64);
+        let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+        let (hw, hh) = (metres_per_px * pw as f64 / 2.0, metres_per_px * ph as f64 / 2.0);
+        let (x_range, y_range) = ((cx - hw)..(cx + hw), (cy - hh)..(cy + hh));
+        let (x_labels, y_labels) = (14, 10);
+        let (x_fmt, y_fmt) = (tick_formatter(&x_range, x_labels), tick_formatter(&y_range, y_labels));
+        let mut chart = builder.build_cartesian_2d(x_range, y_range)?;
+        chart
+            .configure_mesh()
+            .x_desc("x (m)")
+            .y_desc("y (m)")
+            .label_style((FONT, TICK_PX))
+            .axis_desc_style((FONT, DESC_PX))
+            .light_line_style(GRID_FINE)
+            .bold_line_style(GRID)
+            .x_labels(x_labels)
+            .y_labels(y_labels)
+            .x_label_formatter(&x_fmt)
+            .y_label_formatter(&y_fmt)
+            .draw()?;
+        draw_lines(&mut chart, &lines)?;
+        if let Some(p) = start {
+            chart.draw_series(std::iter::once(Circle::new(p, 7, START.filled())))?;
+        }
+        Ok(())
+    }
+}
+
+/// Distance error (m) and heading error (deg) over time, two panels.
+struct ErrorsFigure<'a>(&'a Run<'a>);
+
+impl Figure for ErrorsFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let run = self.0;
+        let d = run.data;
+        let layout = |_| DrawingAreaErrorKind::LayoutError;
+        let distance = Line::solid(Some("distance error".into()), segments(d.t, d.distance_error), PALETTE[0], 2);
+        let heading = Line::solid(Some("heading error".into()), segments(d.t, &run.heading_deg), PALETTE[1], 2);
+        let (lo, hi) = value_range("distance_error", d.distance_error.iter().copied()).map_err(layout)?;
+        let distance_range = padded((lo.min(0.0), hi), 0.05);
+        let heading_range =
+            padded(value_range("heading_error", run.heading_deg.iter().copied()).map_err(layout)?, 0.05);
+
+        let mut entries = vec![distance.swatch(), heading.swatch()].into_iter().flatten().collect::<Vec<_>>();
+        if run.excluded.is_some() {
+            entries.push(LegendEntry::excluded(run.excluded_label()));
+        }
+        let area = titled(root, &format!("{}: tracking errors", d.title))?;
+        let area = legend_strip(&area, &entries)?;
+        let panels = [
+            Panel {
+                x_desc: Some("time (s)".into()),
+                y_desc: "distance error (m)".into(),
+                y_range: distance_range,
+                lines: vec![distance],
+                excluded: run.excluded.clone(),
+            },
+            Panel {
+                x_desc: Some("time (s)".into()),
+                y_desc: "heading error (deg)".into(),
+                y_range: heading_range,
+                lines: vec![heading],
+                excluded: run.excluded.clone(),
+            },
+        ];
+        for (sub, panel) in area.split_evenly((2, 1)).iter().zip(&panels) {
+            draw_panel(sub, run.t_range.clone(), panel)?;
+        }
+        Ok(())
+    }
+}
+
+/// The four thruster commands over time, stacked, on a common scale with the +/- bound.
+struct ForcesFigure<'a>(&'a Run<'a>);
+
+impl Figure for ForcesFigure<'_> {
+    fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
+        let run = self.0;
+        let d = run.data;
+        let b = d.force_bound;
+        let peak = d.forces.iter().flat_map(|f| f.iter()).filter(|v| v.is_finite()).fold(b, |m, v| m.max(v.abs()));
+        let y_range = -1.15 * peak..1.15 * peak;
+        let (t0, t1) = (run.t_range.start, run.t_range.end);
+        let bound_lines = || {
+            let label = format!("bound ±{} N", fmt_num(b));
+            Line::dashed(Some(label), vec![vec![(t0, b), (t1, b)], vec![(t0, -b), (t1, -b)]], BOUND, 2)
+        };
+
+        let panels: Vec<Panel> = d
+            .forces
+            .iter()
+            .enumerate()
+            .map(|(k, f)| Panel {
+                x_desc: (k == 3).then(|| "time (s)".into()),
+                y_desc: format!("f{} (N)", k + 1),
+                y_range: y_range.clone(),
+                lines: vec![Line::solid(Some(format!("f{}", k + 1)), segments(d.t, f), PALETTE[k], 2), bound_lines()],
+                excluded: run.excluded.clone(),
+            })
+            .collect();
+        let mut entries: Vec<_> = panels.iter().filter_map(|p| p.lines[0].swatch()).collect();
+        entries.extend(bound_lines().swatch());
+        if run.excluded.is_some() {
+            entries.push(LegendEntry::excluded(run.excluded_label()));
+        }
+        let area = titled(root, &format!("{}: thruster commands", d.title))?;
+        let area = legend_strip(&area, &entries)?;
+        // The bottom panel also carries the time axis label.
+        let panel_h = (area.dim_in_pixel().1 as i32 - 28) / 4;
+        let mut rest = area;
+        for panel in &panels[..3] {
+            let (sub, below) = rest.split_vertically(panel_h);
+            draw_panel(&sub, run.t_range.clone(), panel)?;
+            rest = below;
+        }
+        draw_panel(&rest, run.t_range.clone(), &panels[3])
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A directory under the system temp dir that does not exist yet.
+    fn fresh_dir(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("asv-cli-plots-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    /// A synthetic run: sine reference, a vessel converging to it, forces saturating early then within bounds.
+    struct Synthetic {
+        t: Vec<f64>,
+        x: Vec<f64>,
+        y: Vec<f64>,
+        x_ref: Vec<f64>,
+        y_ref: Vec<f64>,
+        dist: Vec<f64>,
+        heading: Vec<f64>,
+        forces: [Vec<f64>; 4],
+    }
+
+    impl Synthetic {
+        fn new(n: usize) -> Self {
+            let t: Vec<f64> = (0..n).map(|i| i as f64 * 0.1).collect();
+            let x_ref: Vec<f64> = t.iter().map(|&t| t).collect();
+            let y_ref: Vec<f64> = t.iter().map(|&t| 5.0 * (2.0 * std::f64::consts::PI * t / 30.0).sin()).collect();
+            let x: Vec<f64> = t.iter().zip(&x_ref).map(|(&t, &r)| r - 3.0 * (-t / 5.0).exp()).collect();
+            let y: Vec<f64> = t.iter().zip(&y_ref).map(|(&t, &r)| r - 8.0 * (-t / 4.0).exp()).collect();
+            let dist = (0..n).map(|i| (x[i] - x_ref[i]).hypot(y[i] - y_ref[i])).collect();
+            let heading =
+                t.iter().map(|&t| 0.8 * (-t / 5.0).exp() * (0.8 * t).cos() + 0.02 * (0.5 * t).sin()).collect();
+            let forces = std::array::from_fn(|k| {
+                t.iter()
+                    .map(|&t| ((9.0 * (-t / 6.0).exp() + 2.0) * (0.4 * t + k as f64).sin()).clamp(-6.0, 6.0))
+                    .collect()
+            });
+            Self { t, x, y, x_ref, y_ref, dist, heading, forces }
+        }
+
+        fn plot(&self) -> TrackingPlot<'_> {
+            TrackingPlot {
+                title: "Synthetic run",
+                t: &self.t,
+                x: &self.x,
+                y: &self.y,
+                x_ref: &self.x_ref,
+                y_ref: &self.y_ref,
+                distance_error: &self.dist,
+                heading_error: &self.heading,
+                forces: std::array::from_fn(|k| self.forces[k].as_slice()),
+                force_bound: 6.0,
+                convergence_time: 10.0,
+            }
+        }
+    }
+
+    fn png_size(path: &Path) -> (u32, u32) {
+        let bytes = std::fs::read(path).unwrap();
+        assert!(bytes.len() > 24, "{} is too short for a PNG", path.display());
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
+        assert_eq!(&bytes[12..16], b"IHDR");
+        let width = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+        let height = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+        (width, height)
+    }
+
+    /// Size of a blank white PNG of [`SIZE`], for comparison.
+    fn blank_png_len(dir: &Path) -> u64 {
+        let path = dir.join("blank.png");
+        let root = BitMapBackend::new(&path, SIZE).into_drawing_area();
+        root.fill(&WHITE).unwrap();
+        root.present().unwrap();
+        drop(root);
+        std::fs::metadata(&path).unwrap().len()
+    }
+
+    fn assert_png_drawn(path: &Path, blank_len: u64) {
+        assert_eq!(png_size(path), SIZE, "{}", path.display());
+        let len = std::fs::metadata(path).unwrap().len();
+        assert!(len > 4 * blank_len, "{} looks blank: {len} bytes vs {blank_len} for a blank image", path.display());
+    }
+
+    fn assert_svg_contains(path: &Path, texts: &[&str]) {
+        let svg = std::fs::read_to_string(path).unwrap();
+        assert!(svg.starts_with("<svg"), "{} is not an SVG", path.display());
+        for text in texts {
+            assert!(svg.contains(text), "{} lacks the text {text:?}", path.display());
+        }
+    }
+
+    #[test]
+    fn tracking_plots_are_written() {
+        let dir = fresh_dir("tracking");
+        let run = Synthetic::new(601);
+        let written = write_tracking_plots(&dir, "run", &run.plot()).unwrap();
+        let names: Vec<_> = written.iter().map(|p| p.file_name().unwrap().to_str().unwrap().to_string()).collect();
+        assert_eq!(
+            names,
+            [
+                "run_trajectory.svg",
+                "run_trajectory.png",
+                "run_errors.svg",
+                "run_errors.png",
+                "run_forces.svg",
+                "run_forces.png"
+            ]
+        );
+        let blank = blank_png_len(&dir);
+        for path in &written {
+            assert!(path.is_file(), "{} missing", path.display());
+            assert!(path.starts_with(&dir));
+            if path.extension().unwrap() == "png" {
+                assert_png_drawn(path, blank);
+            }
+        }
+        assert_svg_contains(&written[0], &["Synthetic run", "x (m)", "y (m)", "reference", "vessel"]);
+        assert_svg_contains(
+            &written[2],
+            &["Synthetic run", "time (s)", "distance error (m)", "heading error (deg)", "excluded"],
+        );
+        assert_svg_contains(
+            &written[4],
+            &["Synthetic run", "time (s)", "f1 (N)", "f2 (N)", "f3 (N)", "f4 (N)", "bound ±6 N"],
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn nan_samples_are_skipped() {
+        let dir = fresh_dir("nan");
+        let mut run = Synthetic::new(301);
+        for i in (50..60).chain([0, 300]) {
+            run.x[i] = f64::NAN;
+            run.dist[i] = f64::NAN;
+            run.heading[i] = f64::INFINITY;
+            run.forces[2][i] = f64::NAN;
+        }
+        run.t[120] = f64::NAN;
+        let written = write_tracking_plots(&dir, "nan", &run.plot()).unwrap();
+        assert_eq!(written.len(), 6);
+        assert!(written.iter().all(|p| p.is_file()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn bad_input_is_an_error() {
+        let dir = fresh_dir("bad");
+        let run = Synthetic::new(100);
+        let mut plot = run.plot();
+        plot.y_ref = &run.y_ref[..99];
+        let err = write_tracking_plots(&dir, "bad", &plot).unwrap_err();
+        assert!(
+            matches!(&err, PlotError::LengthMismatch { name, len: 99, expected: 100, .. } if name == "y_ref"),
+            "{err}"
+        );
+
+        let mut plot = run.plot();
+        plot.forces[3] = &run.forces[3][..10];
+        assert!(matches!(write_tracking_plots(&dir, "bad", &plot), Err(PlotError::LengthMismatch { .. })));
+
+        let mut plot = run.plot();
+        let empty: [f64; 0] = [];
+        plot.t = &empty;
+        assert!(matches!(write_tracking_plots(&dir, "bad", &plot), Err(PlotError::Empty(_))));
+
+        let nan = vec![f64::NAN; 100];
+        let mut plot = run.plot();
+        plot.distance_error = &nan;
+        let err = write_tracking_plots(&dir, "bad", &plot).unwrap_err();
+        assert!(matches!(&err, PlotError::NoFiniteData(name) if name == "distance_error"), "{err}");
+
+        let mut plot = run.plot();
+        plot.force_bound = f64::NAN;
+        assert!(matches!(write_tracking_plots(&dir, "bad", &plot), Err(PlotError::InvalidValue { .. })));
+        let mut plot = run.plot();
+        plot.convergence_time = -1.0;
+        assert!(matches!(write_tracking_plots(&dir, "bad", &plot), Err(PlotError::InvalidValue { .. })));
+
+        let x = [0.0, 1.0, 2.0];
+        assert!(matches!(
+            write_line_plot(&dir.join("line"), "t", "x", "y", &[("a", &x, &x[..2])]),
+            Err(PlotError::LengthMismatch { .. })
+        ));
+        assert!(matches!(write_line_plot(&dir.join("line"), "t", "x", "y", &[]), Err(PlotError::Empty(_))));
+        assert!(matches!(
+            write_line_plot(&dir.join("line"), "t", "x", "y", &[("a", &[], &[])]),
+            Err(PlotError::Empty(_))
+        ));
+        let nan = [f64::NAN; 3];
+        assert!(matches!(
+            write_line_plot(&dir.join("line"), "t", "x", "y", &[("a", &x, &nan)]),
+            Err(PlotError::NoFiniteData(_))
+        ));
+        // Validation happens before anything is written.
+        assert!(!dir.exists());
+    }
+
+    #[test]
+    fn line_plot_is_written() {
+        let dir = fresh_dir("line");
+        let n = [10.0, 20.0, 40.0, 80.0, 160.0];
+        let solve_ms = [0.4, 0.7, 1.5, 3.2, 6.9];
+        let sqp_ms = [0.9, 1.6, f64::NAN, 6.5, 13.1];
+        let written = write_line_plot(
+            &dir.join("sub").join("timing.v1"),
+            "Solve time vs horizon",
+            "horizon N (steps)",
+            "solve time (ms)",
+            &[("PANOC", &n, &solve_ms), ("SQP", &n, &sqp_ms)],
+        )
+        .unwrap();
+        assert_eq!(written, [dir.join("sub/timing.v1.svg"), dir.join("sub/timing.v1.png")]);
+        assert_png_drawn(&written[1], blank_png_len(&dir));
+        assert_svg_contains(
+            &written[0],
+            &["Solve time vs horizon", "horizon N (steps)", "solve time (ms)", "PANOC", "SQP"],
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Text alone must put pixels into a PNG, i.e. the embedded font is registered and rasterised.
+    #[test]
+    fn text_renders_in_png() {
+        let dir = fresh_dir("text");
+        std::fs::create_dir_all(&dir).unwrap();
+        ensure_font().unwrap();
+        ensure_font().unwrap();
+        let blank = blank_png_len(&dir);
+        let path = dir.join("text.png");
+        let root = BitMapBackend::new(&path, SIZE).into_drawing_area();
+        root.fill(&WHITE).unwrap();
+        for row in 0..20 {
+            root.draw_text(
+                "The quick brown fox, 0123456789 (m) ±°",
+                &(FONT, 30).into_text_style(&root),
+                (20, 40 * row),
+            )
+            .unwrap();
+        }
+        root.present().unwrap();
+        drop(root);
+        assert!(std::fs::metadata(&path).unwrap().len() > 4 * blank);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -456,6 +456,19 @@ impl GenericSolver {
         Ok((status, self.u[0].iter().copied().collect()))
     }
 
+    /// Shifts the plan one period ahead for the next real-time iteration: states
+    /// and inputs move up a stage, the last input repeats and the last state is
+    /// simulated with it.
+    pub fn shift(&mut self) {
+        let n = self.n;
+        self.x.rotate_left(1);
+        self.u.rotate_left(1);
+        self.u[n - 1] = self.u[n - 2].clone();
+        let (xl, ul) = (self.x[n - 1].clone(), self.u[n - 1].clone());
+        let (next, _, _) = self.rk4_step_jac(&xl, &ul);
+        self.x[n] = next;
+    }
+
     /// The planned inputs, flattened.
     pub fn planned_inputs(&self) -> Vec<f64> {
         self.u.iter().flat_map(|u| u.iter().copied()).collect()

@@ -1,0 +1,107 @@
+//! `asv track` end to end: a short closed loop of the paper's experiment.
+
+use std::path::Path;
+use std::process::Command;
+
+fn asv() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+    c
+}
+
+fn temp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("asv-track-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+/// The nominal MPC on the Table I mismatch with waves, wind and current: it
+/// converges and tracks to within decimetres, with bounded thrust.
+#[test]
+fn short_paper_run_lands_in_a_sane_range() {
+    let out = temp("paper");
+    let json = out.join("metrics.json");
+    let status = asv()
+        .args(["track", "--spec", "specs/nominal.toml", "--duration", "60", "--quiet", "--out"])
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&status.stdout);
+    assert!(status.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&status.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let m = &report["metrics"];
+    let d = m["mean_distance_error"].as_f64().unwrap();
+    let f = m["f_rms"].as_f64().unwrap();
+    eprintln!("{stdout}");
+    assert!(d > 1e-3 && d < 0.5, "mean distance error {d} m");
+    assert!(m["mean_heading_error"].as_f64().unwrap() < 0.5);
+    assert!(f > 0.1 && f < 12.0, "F_RMS {f} N");
+    assert_eq!(report["fallbacks"].as_u64(), Some(0));
+    for file in ["track.csv", "track_trajectory.svg", "track_trajectory.png", "track_errors.png", "track_forces.svg"] {
+        assert!(out.join(file).exists(), "{file} missing");
+    }
+    // The recording reads back strictly, 600 rows of 0.1 s.
+    let rec = sim::recording::Recording::load(&out.join("track.csv")).unwrap();
+    assert_eq!(rec.samples.len(), 600);
+    assert!((rec.dt - 0.1).abs() < 1e-12);
+    assert!(rec.samples.iter().all(|s| s.f.iter().all(|f| f.abs() <= 6.0)));
+}
+
+#[test]
+fn calm_water_exact_model_is_tracked_closely() {
+    // Without disturbances and with the controller's own parameters as the truth,
+    // the feedforward makes the reference an equilibrium: millimetre tracking.
+    let out = temp("calm");
+    let scenario = out.with_extension("toml");
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    std::fs::write(
+        &scenario,
+        "[vessel]\nmass = [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]]\ndamping = [4.0, 5.33, 0.90]\n\
+         [waves]\nenabled = false\n[wind]\nenabled = false\n[current]\nenabled = false\n",
+    )
+    .unwrap();
+    let json = out.join("m.json");
+    let status = asv()
+        .args(["track", "--spec", "specs/nominal.toml", "--duration", "60", "--quiet", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&out)
+        .arg("--json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let report: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let d = report["metrics"]["mean_distance_error"].as_f64().unwrap();
+    assert!(d < 0.01, "mean distance error {d} m on the exact model");
+}
+
+#[test]
+fn bad_inputs_exit_2() {
+    let out = asv().args(["track", "--spec", "/no/such.toml"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let out = asv().args(["track", "--spec", "specs/nominal.toml", "--duration", "-1"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let bad = temp("bad").with_extension("toml");
+    std::fs::write(&bad, "[wind]\nspeeed = 1.0\n").unwrap();
+    let out = asv().args(["track", "--spec", "specs/nominal.toml", "--scenario"]).arg(&bad).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains(":2:1:"));
+}
+
+#[test]
+fn excitation_runs_write_readable_recordings() {
+    let out = temp("excite").with_extension("csv");
+    for kind in ["random", "walk"] {
+        let status = asv().args(["excite", "--kind", kind, "--duration", "20", "--out"]).arg(&out).output().unwrap();
+        assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+        let rec = sim::recording::Recording::load(&out).unwrap();
+        assert_eq!(rec.samples.len(), 200);
+        assert!(rec.samples.iter().all(|s| s.f.iter().all(|f| f.abs() <= 6.0)));
+        // The vessel moves under the excitation.
+        let last = rec.samples.last().unwrap().q;
+        assert!(last[0].hypot(last[1]) > 0.05, "{kind}: the vessel did not move");
+    }
+}
