@@ -248,6 +248,19 @@ mod tests {
         assert_eq!(s.vessel.actuators.lag, 0.2);
     }
 
+    /// The documented scenario file is the built-in default, key for key.
+    #[test]
+    fn the_documented_paper_scenario_is_the_default() {
+        let src = include_str!("../../scenarios/paper.toml");
+        let mut s = Scenario::parse(src, "paper.toml").unwrap();
+        // Areas are written rounded in the file; compare them to the products.
+        assert!((s.wind.frontal_area - 0.45 * 0.14).abs() < 1e-15);
+        assert!((s.wind.lateral_area - 0.90 * 0.14).abs() < 1e-15);
+        s.wind.frontal_area = 0.45 * 0.14;
+        s.wind.lateral_area = 0.90 * 0.14;
+        assert_eq!(s, Scenario::paper());
+    }
+
     #[test]
     fn bad_scenarios_are_located() {
         let e = Scenario::parse("[wind]\nspeeed = 3.0\n", "s.toml").unwrap_err().to_string();
