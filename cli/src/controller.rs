@@ -17,12 +17,18 @@ pub trait Controller {
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String>;
     /// Steps that fell back to the previous plan.
     fn fallbacks(&self) -> u64;
+    /// The guess the last step's QP was built around `(states, inputs)`, when known.
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)>;
+    /// Whether the last step failed (and fell back).
+    fn last_failed(&self) -> bool;
 }
 
 /// A generated solver through the real-time iteration.
 pub struct Generated<M: Model> {
     rti: Rti<M>,
     label: String,
+    guess: (Vec<f64>, Vec<f64>),
+    failed: bool,
 }
 
 impl<M: Model> Controller for Generated<M> {
@@ -35,11 +41,22 @@ impl<M: Model> Controller for Generated<M> {
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
         self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
         self.rti.prepare();
-        self.rti.feedback(x_hat);
+        // The shifted guess this step's QP is built around, for instance dumps.
+        self.guess.0.clear();
+        self.guess.0.extend_from_slice(self.rti.model().guess_x());
+        self.guess.1.clear();
+        self.guess.1.extend_from_slice(self.rti.model().guess_u());
+        self.failed = self.rti.feedback(x_hat).fallback;
         Ok(self.rti.input().to_vec())
     }
     fn fallbacks(&self) -> u64 {
         self.rti.counters().1
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        Some(self.guess.clone())
+    }
+    fn last_failed(&self) -> bool {
+        self.failed
     }
 }
 
@@ -78,6 +95,12 @@ impl Controller for GenericController {
     fn fallbacks(&self) -> u64 {
         self.fallbacks
     }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    fn last_failed(&self) -> bool {
+        false
+    }
 }
 
 /// Which solver to run.
@@ -109,7 +132,8 @@ fn generated<M: Model + 'static>(qp: QpChoice, name: &str) -> Result<Box<dyn Con
     }
     let rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
     let label = format!("generated {name} ({:?} QP)", settings.qp);
-    Ok(Box::new(Generated { rti, label }))
+    let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
+    Ok(Box::new(Generated { rti, label, guess, failed: false }))
 }
 
 /// The controller for `spec`: the compiled-in generated solver whose spec hash

@@ -4,6 +4,7 @@
 
 mod controller;
 mod plots;
+mod solve;
 mod track;
 
 use clap::{Parser, Subcommand};
@@ -49,6 +50,40 @@ enum Command {
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
+        /// Write the instance of every failed control step as `DIR/step_<k>.json` (see `asv solve`).
+        #[arg(long, value_name = "DIR")]
+        dump: Option<PathBuf>,
+        /// With --dump: write every step's instance, not only failed ones.
+        #[arg(long, requires = "dump")]
+        dump_all: bool,
+    },
+    /// Solve one optimal-control instance (JSON) and write its solution (JSON).
+    Solve {
+        /// The controller's spec (model, weights, horizon, dt, bounds).
+        #[arg(long, default_value = "asv.toml")]
+        spec: PathBuf,
+        /// The instance: q0, reference.states, reference.inputs, optional guess and parameters.
+        #[arg(long)]
+        instance: PathBuf,
+        /// `converged`: SQP with line search to the tolerance; `rti`: one real-time iteration.
+        #[arg(long, value_enum, default_value_t = Mode::Converged)]
+        mode: Mode,
+        /// Which solver.
+        #[arg(long, value_enum, default_value_t = SolverChoice::Generated)]
+        solver: SolverChoice,
+        /// QP solver of the generated solver.
+        #[arg(long, value_enum, default_value_t = QpChoice::Spec)]
+        qp: QpChoice,
+        /// KKT tolerance of the converged mode.
+        #[arg(long, default_value_t = 1e-9)]
+        tol: f64,
+        /// Iteration limit of the converged mode (Gauss-Newton converges linearly, slowly
+        /// when the optimal residuals are large).
+        #[arg(long, default_value_t = 300)]
+        max_iterations: usize,
+        /// Where to write the solution (default: standard output).
+        #[arg(long)]
+        json: Option<PathBuf>,
     },
     /// Drive the simulator with excitation inputs (eq. 32) and write the recording.
     Excite {
@@ -71,6 +106,12 @@ enum Command {
         #[arg(long, default_value = "out/excite.csv")]
         out: PathBuf,
     },
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum Mode {
+    Converged,
+    Rti,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -120,7 +161,61 @@ fn main() -> ExitCode {
                 Err(e) => fail(1, &e.to_string()),
             }
         }
-        Command::Track { spec, scenario, duration, seed, out, json, solver, qp, quiet } => {
+        Command::Solve { spec, instance, mode, solver, qp, tol, max_iterations, json } => {
+            let spec_name = spec.display().to_string();
+            let parsed = match std::fs::read_to_string(&spec) {
+                Ok(src) => match codegen::Spec::parse(&src, &spec_name) {
+                    Ok(s) => s,
+                    Err(errors) => {
+                        eprint!("{}", errors.render());
+                        return ExitCode::from(2);
+                    }
+                },
+                Err(e) => return fail(2, &format!("{spec_name}: {e}")),
+            };
+            let text = match std::fs::read_to_string(&instance) {
+                Ok(t) => t,
+                Err(e) => return fail(2, &format!("{}: {e}", instance.display())),
+            };
+            let (_, problem) = match solve::Instance::parse(&text, &instance.display().to_string(), &parsed) {
+                Ok(x) => x,
+                Err(e) => return fail(2, &e.to_string()),
+            };
+            if !(tol > 0.0 && tol.is_finite()) {
+                return fail(2, "--tol must be positive");
+            }
+            let options =
+                solve::SolveOptions { converged: mode == Mode::Converged, tolerance: tol, max_iterations, solver, qp };
+            match solve::solve(&parsed, &problem, &options) {
+                Ok(sol) => {
+                    let text = match serde_json::to_string_pretty(&sol) {
+                        Ok(t) => t + "\n",
+                        Err(e) => return fail(1, &e.to_string()),
+                    };
+                    match &json {
+                        Some(path) => {
+                            if let Err(e) = std::fs::write(path, &text) {
+                                return fail(1, &format!("{}: {e}", path.display()));
+                            }
+                            eprintln!(
+                                "asv solve: {} after {} iterations, cost {:.6e}, KKT {:.1e}/{:.1e}/{:.1e}/{:.1e}",
+                                sol.status,
+                                sol.iterations,
+                                sol.cost,
+                                sol.kkt.stationarity,
+                                sol.kkt.equality,
+                                sol.kkt.inequality,
+                                sol.kkt.complementarity
+                            );
+                        }
+                        None => print!("{text}"),
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(e) => fail(2, &e),
+            }
+        }
+        Command::Track { spec, scenario, duration, seed, out, json, solver, qp, quiet, dump, dump_all } => {
             let spec_src = match std::fs::read_to_string(&spec) {
                 Ok(s) => s,
                 Err(e) => return fail(2, &format!("{}: {e}", spec.display())),
@@ -154,7 +249,8 @@ fn main() -> ExitCode {
                 Err(e) => return fail(2, &e),
             };
             let progress = !quiet;
-            match track::run(&spec_name, &parsed, &sc_name, &sc, ctl.as_mut(), &out, json.as_deref(), progress) {
+            let dump = track::Dump { dir: dump, all: dump_all };
+            match track::run(&spec_name, &parsed, &sc_name, &sc, ctl.as_mut(), &out, json.as_deref(), progress, &dump) {
                 Ok(r) => {
                     let m = &r.metrics;
                     println!("asv track: {} on {}, {:.0} s", r.solver, r.scenario, r.duration);

@@ -74,7 +74,17 @@ pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
         .collect()
 }
 
+/// Which control steps to write as `asv solve` instances.
+#[derive(Clone, Debug, Default)]
+pub struct Dump {
+    /// Folder for `step_<k>.json` (none: no dumps).
+    pub dir: Option<PathBuf>,
+    /// Every step, not only those whose QP failed.
+    pub all: bool,
+}
+
 /// Runs the experiment and writes the recording, plots and (optionally) JSON.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
     spec_path: &str,
     spec: &codegen::Spec,
@@ -84,7 +94,11 @@ pub fn run(
     out: &Path,
     json: Option<&Path>,
     progress: bool,
+    dump: &Dump,
 ) -> Result<TrackReport, String> {
+    if let Some(d) = &dump.dir {
+        std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
+    }
     if spec.nu() != 4 {
         return Err(format!("{spec_path}: asv track drives the paper's four thrusters; this spec has {}", spec.nu()));
     }
@@ -130,6 +144,25 @@ pub fn run(
         let start = std::time::Instant::now();
         let f = controller.step(&x_ref, &u_ref, &measured)?;
         times.push(start.elapsed().as_secs_f64() * 1e6);
+        if let Some(dir) = &dump.dir {
+            if dump.all || controller.last_failed() {
+                let guess = controller.last_guess();
+                let mut inst = crate::solve::instance(
+                    &measured,
+                    &x_ref,
+                    &u_ref,
+                    guess.as_ref().map(|(x, u)| (x.as_slice(), u.as_slice())),
+                    4,
+                );
+                // Record the parameters by name, so the instance is self-contained.
+                for p in &spec.parameters {
+                    inst.parameters.insert(p.name.clone(), p.default);
+                }
+                let text = serde_json::to_string_pretty(&inst).map_err(|e| e.to_string())?;
+                let file = dir.join(format!("step_{step:05}.json"));
+                std::fs::write(&file, text + "\n").map_err(|e| format!("{}: {e}", file.display()))?;
+            }
+        }
         let cmd = [f[0], f[1], f[2], f[3]];
         samples.push(Sample { t, q: measured, f: cmd });
         t_log.push(t);

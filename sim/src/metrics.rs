@@ -6,7 +6,8 @@ use serde::Serialize;
 /// The metrics of a closed-loop run.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TrackingMetrics {
-    /// Mean Euclidean distance error after the convergence time, m.
+    /// Mean Euclidean distance error after the convergence time, m (NaN when the run
+    /// is not longer than the convergence time).
     pub mean_distance_error: f64,
     /// RMS Euclidean distance error after the convergence time, m.
     pub rms_distance_error: f64,
@@ -50,7 +51,8 @@ pub fn tracking(
         h += wrap(q[i][2] - q_ref[i][2]).abs();
         n += 1;
     }
-    let m = n.max(1) as f64;
+    // No samples after the convergence time: the errors are undefined (NaN, null in JSON).
+    let m = if n == 0 { f64::NAN } else { n as f64 };
     let effort: f64 = f.iter().map(|c| c.iter().map(|x| x * x).sum::<f64>()).sum();
     TrackingMetrics {
         mean_distance_error: d / m,

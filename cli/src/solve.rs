@@ -1,0 +1,485 @@
+//! `asv solve`: one instance of the MPC's optimal-control problem in, its
+//! solution out, for checking and reproducing a controller's step outside the loop.
+//!
+//! The problem is eq. 11 in single-shooting form: the states follow from `q0`
+//! and the inputs by the spec's RK4 step; the inputs are bounded.
+//!
+//! - `rti`: exactly one real-time iteration from the guess (the controller's step);
+//! - `converged`: Gauss-Newton SQP on the simulated trajectory with an Armijo
+//!   line search on the cost (the merit function: the states are eliminated, so
+//!   the only constraints are the bounds, which every trial point keeps), until
+//!   the KKT residuals are below the tolerance.
+
+use crate::controller::{Coupled, Nominal, Paper, QpChoice, SolverChoice};
+use runtime::{Model, QpBackend, QpStatus, Rti, Settings, Status};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::time::Instant;
+
+/// The instance file.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Instance {
+    /// Initial state `[x, y, psi, u, v, r]`.
+    pub q0: Vec<f64>,
+    /// The references.
+    pub reference: Trajectory,
+    /// Optional guess (default: `q0` repeated and zero inputs).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub guess: Option<Trajectory>,
+    /// Runtime parameters by name (default: the spec's defaults).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub parameters: BTreeMap<String, f64>,
+}
+
+/// States and inputs, row by row.
+#[derive(Clone, Debug, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct Trajectory {
+    /// `N + 1` rows of 6.
+    pub states: Vec<Vec<f64>>,
+    /// `N` rows of `NU`.
+    pub inputs: Vec<Vec<f64>>,
+}
+
+/// The KKT residuals of the nonlinear problem at a point.
+#[derive(Clone, Copy, Debug, Default, Serialize)]
+pub struct Kkt {
+    /// Largest gradient component of eq. 11 on free inputs (or pointing into the box on
+    /// bounded ones), divided by `max(1, cost)` so the test is independent of the cost's scale.
+    pub stationarity: f64,
+    /// Largest dynamics defect `|x_{k+1} - Phi(x_k, u_k)|` of the returned states (and `|x_0 - q0|`).
+    pub equality: f64,
+    /// Largest bound violation.
+    pub inequality: f64,
+    /// Largest `|multiplier * distance to its bound|`.
+    pub complementarity: f64,
+}
+
+impl Kkt {
+    fn max(&self) -> f64 {
+        self.stationarity.max(self.equality).max(self.inequality).max(self.complementarity)
+    }
+}
+
+/// The solution file.
+#[derive(Debug, Serialize)]
+pub struct Solution {
+    /// `solved`, `max_iterations`, `line_search_failed`, or the QP's failure.
+    pub status: String,
+    /// SQP iterations (QP solves).
+    pub iterations: usize,
+    /// `N` rows of `NU`.
+    pub inputs: Vec<Vec<f64>>,
+    /// `N + 1` rows of 6.
+    pub states: Vec<Vec<f64>>,
+    /// Eq. 11 as written (no 1/2, no dt, heading wrapped) for the returned states and inputs.
+    pub cost: f64,
+    /// KKT residuals at the returned point.
+    pub kkt: Kkt,
+    /// Inputs at a bound (within 1e-9).
+    pub active_bounds: usize,
+    /// Wall time of the solve, seconds.
+    pub time_s: f64,
+    /// Which solver.
+    pub solver: String,
+}
+
+/// A bad instance: which field, which index, what was expected.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct InstanceError {
+    /// The instance file.
+    pub file: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn shape(file: &str, field: &str, rows: &[Vec<f64>], n: usize, m: usize) -> Result<(), InstanceError> {
+    let err = |message: String| InstanceError { file: file.to_string(), message };
+    if rows.len() != n {
+        return Err(err(format!("`{field}` needs {n} rows, found {}", rows.len())));
+    }
+    for (i, row) in rows.iter().enumerate() {
+        if row.len() != m {
+            return Err(err(format!("`{field}[{i}]` needs {m} numbers, found {}", row.len())));
+        }
+        if let Some(j) = row.iter().position(|v| !v.is_finite()) {
+            return Err(err(format!("`{field}[{i}][{j}]` is not a finite number")));
+        }
+    }
+    Ok(())
+}
+
+/// A checked problem: everything flattened for the solvers.
+pub struct Problem {
+    /// Initial state.
+    pub q0: Vec<f64>,
+    /// `(N + 1) * 6` references.
+    pub x_ref: Vec<f64>,
+    /// `N * NU` references.
+    pub u_ref: Vec<f64>,
+    /// Guess states.
+    pub x_guess: Vec<f64>,
+    /// Guess inputs.
+    pub u_guess: Vec<f64>,
+    /// Parameters in the spec's order.
+    pub p: Vec<f64>,
+}
+
+impl Instance {
+    /// Parses and checks an instance for `spec`.
+    pub fn parse(text: &str, file: &str, spec: &codegen::Spec) -> Result<(Instance, Problem), InstanceError> {
+        let err = |message: String| InstanceError { file: file.to_string(), message };
+        let inst: Instance =
+            serde_json::from_str(text).map_err(|e| err(format!("line {}, column {}: {e}", e.line(), e.column())))?;
+        let (n, nu) = (spec.horizon, spec.nu());
+        shape(file, "q0", std::slice::from_ref(&inst.q0), 1, 6)?;
+        shape(file, "reference.states", &inst.reference.states, n + 1, 6)?;
+        shape(file, "reference.inputs", &inst.reference.inputs, n, nu)?;
+        let (x_guess, u_guess) = match &inst.guess {
+            Some(g) => {
+                shape(file, "guess.states", &g.states, n + 1, 6)?;
+                shape(file, "guess.inputs", &g.inputs, n, nu)?;
+                (g.states.concat(), g.inputs.concat())
+            }
+            None => (inst.q0.repeat(n + 1), vec![0.0; n * nu]),
+        };
+        let mut p: Vec<f64> = spec.parameters.iter().map(|p| p.default).collect();
+        for (name, value) in &inst.parameters {
+            let Some(i) = spec.parameters.iter().position(|q| &q.name == name) else {
+                let known: Vec<&str> = spec.parameters.iter().map(|p| p.name.as_str()).collect();
+                return Err(err(format!(
+                    "`parameters.{name}` is not a parameter of the spec (it has: {})",
+                    if known.is_empty() { "none".to_string() } else { known.join(", ") }
+                )));
+            };
+            if !value.is_finite() {
+                return Err(err(format!("`parameters.{name}` is not a finite number")));
+            }
+            p[i] = *value;
+        }
+        let problem = Problem {
+            q0: inst.q0.clone(),
+            x_ref: inst.reference.states.concat(),
+            u_ref: inst.reference.inputs.concat(),
+            x_guess,
+            u_guess,
+            p,
+        };
+        Ok((inst, problem))
+    }
+}
+
+/// What `asv solve` needs of a solver.
+trait OcpSolver {
+    fn name(&self) -> String;
+    /// One real-time iteration from the guess for the state `q0`: status, new inputs, new (predicted) states.
+    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>);
+    /// Sets the guess.
+    fn set_guess(&mut self, x: &[f64], u: &[f64]);
+    /// Sets the references.
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String>;
+    /// Gradient of eq. 11 with respect to the inputs at the guess (exact for a consistent guess).
+    fn gradient(&mut self) -> Vec<f64>;
+    /// Simulates from `q0` with `u`.
+    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64>;
+    /// One RK4 step.
+    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64>;
+}
+
+struct GeneratedOcp<M: Model> {
+    rti: Rti<M>,
+    label: String,
+}
+
+impl<M: Model> OcpSolver for GeneratedOcp<M> {
+    fn name(&self) -> String {
+        self.label.clone()
+    }
+    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
+        let r = self.rti.iterate(q0);
+        let status = match r.status {
+            Status::Solved => QpStatus::Solved,
+            Status::MaxIterations => QpStatus::MaxIterations,
+            Status::Infeasible => QpStatus::Infeasible,
+            _ => QpStatus::NumericalError,
+        };
+        (status, self.rti.planned_inputs().to_vec(), self.rti.planned_states().to_vec())
+    }
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
+        self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())
+    }
+    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
+        let m = self.rti.model_mut();
+        m.guess_x_mut().copy_from_slice(x);
+        m.guess_u_mut().copy_from_slice(u);
+    }
+    fn gradient(&mut self) -> Vec<f64> {
+        let m = self.rti.model_mut();
+        m.linearize();
+        let (dx0, du) = (vec![0.0; M::NX], vec![0.0; M::NV]);
+        m.rollout(&dx0, &du);
+        let mut g = vec![0.0; M::NV];
+        m.gradient(&du, &mut g);
+        g
+    }
+    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
+        let mut x = q0.to_vec();
+        for k in 0..M::N {
+            let q = x[k * 6..(k + 1) * 6].to_vec();
+            let next = self.step(&q, &u[k * M::NU..(k + 1) * M::NU]);
+            x.extend(next);
+        }
+        x
+    }
+    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
+        let mut next = vec![0.0; 6];
+        self.rti.model().rk4_step(q, u, &mut next);
+        next
+    }
+}
+
+struct GenericOcp {
+    solver: generic::GenericSolver,
+}
+
+impl OcpSolver for GenericOcp {
+    fn name(&self) -> String {
+        "generic solver (Clarabel)".into()
+    }
+    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
+        match self.solver.rti(q0) {
+            Ok((s, _)) => (s, self.solver.planned_inputs(), self.solver.planned_states()),
+            Err(_) => (QpStatus::NumericalError, self.solver.planned_inputs(), self.solver.planned_states()),
+        }
+    }
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
+        self.solver.set_reference(x_ref, u_ref).map_err(|e| e.to_string())
+    }
+    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
+        let _ = self.solver.set_guess(x, u);
+    }
+    fn gradient(&mut self) -> Vec<f64> {
+        self.solver.gradient()
+    }
+    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
+        self.solver.simulate(q0, u)
+    }
+    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
+        self.solver.step(q, u)
+    }
+}
+
+/// Settings of a solve.
+pub struct SolveOptions {
+    /// `rti` or converged.
+    pub converged: bool,
+    /// KKT tolerance of the converged mode.
+    pub tolerance: f64,
+    /// Iteration limit of the converged mode.
+    pub max_iterations: usize,
+    /// Which solver.
+    pub solver: SolverChoice,
+    /// Which QP solver for a generated solver.
+    pub qp: QpChoice,
+}
+
+fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn OcpSolver>, String> {
+    let mut settings = Settings::for_model::<M>();
+    settings.clarabel.tolerance = 1e-11;
+    settings.clarabel.max_iterations = 200;
+    match qp {
+        QpChoice::Spec => {}
+        QpChoice::ActiveSet => settings.qp = QpBackend::ActiveSet,
+        QpChoice::Clarabel => settings.qp = QpBackend::Clarabel,
+    }
+    let mut rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
+    rti.set_parameters(p).map_err(|e| e.to_string())?;
+    Ok(Box::new(GeneratedOcp { rti, label: format!("generated {name} ({:?} QP)", settings.qp) }))
+}
+
+fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn OcpSolver>, String> {
+    let mut s: Box<dyn OcpSolver> = match o.solver {
+        SolverChoice::Generic => {
+            let settings = runtime::ClarabelSettings { tolerance: 1e-11, max_iterations: 200 };
+            let mut solver = generic::GenericSolver::new(spec, settings).map_err(|e| e.to_string())?;
+            solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
+            Box::new(GenericOcp { solver })
+        }
+        SolverChoice::Generated => match spec.source_hash {
+            h if h == asv::SPEC_HASH => generated::<Paper>(o.qp, "asv", &pr.p)?,
+            h if h == asv_nominal::SPEC_HASH => generated::<Nominal>(o.qp, "asv_nominal", &pr.p)?,
+            h if h == asv_coupled::SPEC_HASH => generated::<Coupled>(o.qp, "asv_coupled", &pr.p)?,
+            _ => {
+                return Err(format!(
+                    "no generated solver for this spec is compiled into asv (spec hash {:#018x}); use --solver generic",
+                    spec.source_hash
+                ))
+            }
+        },
+    };
+    s.set_reference(&pr.x_ref, &pr.u_ref)?;
+    s.set_guess(&pr.x_guess, &pr.u_guess);
+    Ok(s)
+}
+
+fn cost(spec: &codegen::Spec, x: &[f64], u: &[f64], x_ref: &[f64], u_ref: &[f64]) -> f64 {
+    let (n, nu) = (spec.horizon, spec.nu());
+    let wrap = sim::metrics::wrap;
+    let mut c = 0.0;
+    for k in 0..=n {
+        let w = if k == n { &spec.weight_terminal } else { &spec.weight_state };
+        for i in 0..6 {
+            let mut d = x[k * 6 + i] - x_ref[k * 6 + i];
+            if i == 2 {
+                d = wrap(d);
+            }
+            c += w[i] * d * d;
+        }
+    }
+    for v in 0..n * nu {
+        let d = u[v] - u_ref[v];
+        c += spec.weight_input[v % nu] * d * d;
+    }
+    c
+}
+
+fn kkt(spec: &codegen::Spec, s: &mut dyn OcpSolver, pr: &Problem, x: &[f64], u: &[f64]) -> (Kkt, usize) {
+    let q0 = &pr.q0;
+    let cost_of = |spec: &codegen::Spec, x: &[f64], u: &[f64]| cost(spec, x, u, &pr.x_ref, &pr.u_ref);
+    let (n, nu) = (spec.horizon, spec.nu());
+    let mut k = Kkt::default();
+    // Equality: the returned states against the model.
+    for i in 0..6 {
+        k.equality = k.equality.max((x[i] - q0[i]).abs());
+    }
+    for st in 0..n {
+        let next = s.step(&x[st * 6..(st + 1) * 6], &u[st * nu..(st + 1) * nu]);
+        for i in 0..6 {
+            k.equality = k.equality.max((x[(st + 1) * 6 + i] - next[i]).abs());
+        }
+    }
+    // Stationarity and complementarity from the exact gradient at the simulated trajectory.
+    let xs = s.simulate(q0, u);
+    s.set_guess(&xs, u);
+    let g = s.gradient();
+    let mut active = 0;
+    for v in 0..n * nu {
+        let (lo, hi) = (spec.input_lower[v % nu], spec.input_upper[v % nu]);
+        k.inequality = k.inequality.max((lo - u[v]).max(u[v] - hi).max(0.0));
+        let at_hi = u[v] >= hi - 1e-9;
+        let at_lo = u[v] <= lo + 1e-9;
+        active += usize::from(at_hi || at_lo);
+        // Multipliers: mu_hi = max(-g, 0) at the upper bound, mu_lo = max(g, 0) at the lower.
+        let (residual, mu, gap) = if at_hi {
+            (g[v].max(0.0), (-g[v]).max(0.0), hi - u[v])
+        } else if at_lo {
+            ((-g[v]).max(0.0), g[v].max(0.0), u[v] - lo)
+        } else {
+            (g[v].abs(), 0.0, 0.0)
+        };
+        k.stationarity = k.stationarity.max(residual);
+        k.complementarity = k.complementarity.max((mu * gap).abs());
+    }
+    let scale = cost_of(spec, &xs, u).max(1.0);
+    k.stationarity /= scale;
+    k.complementarity /= scale;
+    (k, active)
+}
+
+/// Solves an instance.
+pub fn solve(spec: &codegen::Spec, pr: &Problem, o: &SolveOptions) -> Result<Solution, String> {
+    if o.converged && spec.state_bounds.is_some() {
+        return Err("the converged mode handles input bounds; this spec has soft state bounds ([bounds.state]), \
+                    use --mode rti"
+            .into());
+    }
+    let start = Instant::now();
+    let mut s = solver_for(spec, o, pr)?;
+    let (n, nu) = (spec.horizon, spec.nu());
+    let (status, iterations, x, u) = if !o.converged {
+        let (st, u, x) = s.rti(&pr.q0);
+        let status = if st == QpStatus::Solved { "solved".to_string() } else { format!("{st:?}").to_lowercase() };
+        (status, 1, x, u)
+    } else {
+        let clip = |u: &[f64]| -> Vec<f64> {
+            u.iter().enumerate().map(|(v, f)| f.clamp(spec.input_lower[v % nu], spec.input_upper[v % nu])).collect()
+        };
+        let mut u = clip(&pr.u_guess);
+        let mut x = s.simulate(&pr.q0, &u);
+        let mut status = "max_iterations".to_string();
+        let mut iterations = 0;
+        for _ in 0..o.max_iterations {
+            let (k, _) = kkt(spec, s.as_mut(), pr, &x, &u);
+            if k.max() <= o.tolerance {
+                status = "solved".into();
+                break;
+            }
+            s.set_guess(&x, &u);
+            let g = s.gradient();
+            s.set_guess(&x, &u);
+            let (st, u_plan, _) = s.rti(&pr.q0);
+            iterations += 1;
+            if st != QpStatus::Solved {
+                status = format!("{st:?}").to_lowercase();
+                break;
+            }
+            let du: Vec<f64> = u_plan.iter().zip(&u).map(|(a, b)| a - b).collect();
+            let slope: f64 = g.iter().zip(&du).map(|(a, b)| a * b).sum();
+            let j0 = cost(spec, &x, &u, &pr.x_ref, &pr.u_ref);
+            let mut alpha = 1.0;
+            let accepted = loop {
+                let trial = clip(&u.iter().zip(&du).map(|(a, d)| a + alpha * d).collect::<Vec<f64>>());
+                let xt = s.simulate(&pr.q0, &trial);
+                let jt = cost(spec, &xt, &trial, &pr.x_ref, &pr.u_ref);
+                // Armijo on the cost; a non-descent step (slope >= 0) only passes if the cost drops.
+                if jt <= j0 + 1e-4 * alpha * slope.min(0.0) {
+                    break Some((trial, xt));
+                }
+                alpha *= 0.5;
+                if alpha < 1e-12 {
+                    break None;
+                }
+            };
+            match accepted {
+                Some((ut, xt)) => {
+                    u = ut;
+                    x = xt;
+                }
+                None => {
+                    status = "line_search_failed".into();
+                    break;
+                }
+            }
+        }
+        (status, iterations, x, u)
+    };
+    let (k, active_bounds) = kkt(spec, s.as_mut(), pr, &x, &u);
+    Ok(Solution {
+        status,
+        iterations,
+        inputs: u.chunks(nu).map(|c| c.to_vec()).collect(),
+        states: x.chunks(6).map(|c| c.to_vec()).collect(),
+        cost: cost(spec, &x, &u, &pr.x_ref, &pr.u_ref),
+        kkt: k,
+        active_bounds,
+        time_s: start.elapsed().as_secs_f64(),
+        solver: s.name(),
+    })
+    .map(|sol| {
+        debug_assert_eq!(sol.inputs.len(), n);
+        sol
+    })
+}
+
+/// The instance of one control step, for `asv track --dump`.
+pub fn instance(q0: &[f64], x_ref: &[f64], u_ref: &[f64], guess: Option<(&[f64], &[f64])>, nu: usize) -> Instance {
+    let rows = |v: &[f64], m: usize| v.chunks(m).map(|c| c.to_vec()).collect::<Vec<_>>();
+    Instance {
+        q0: q0.to_vec(),
+        reference: Trajectory { states: rows(x_ref, 6), inputs: rows(u_ref, nu) },
+        guess: guess.map(|(x, u)| Trajectory { states: rows(x, 6), inputs: rows(u, nu) }),
+        parameters: BTreeMap::new(),
+    }
+}
