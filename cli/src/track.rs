@@ -38,40 +38,8 @@ pub struct TrackReport {
 /// reference is an equilibrium of the controller model, so tracking errors
 /// measure the model mismatch and the disturbances, not the cost trade-off.
 pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
-    let h = 1e-3;
-    let (s, sp) = (path.state(t), path.state(t + h));
-    let sm = path.state((t - h).max(0.0));
-    let span = if t >= h { 2.0 * h } else { h };
-    let nu = [s[3], s[4], s[5]];
-    let nudot = [(sp[3] - sm[3]) / span, (sp[4] - sm[4]) / span, (sp[5] - sm[5]) / span];
-    let m = &spec.mass;
-    let mu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
-    let mv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];
-    let coriolis = [-mv * nu[2], mu * nu[2], mv * nu[0] - mu * nu[1]];
-    let tau: Vec<f64> = (0..3)
-        .map(|i| {
-            (0..3).map(|j| m[i][j] * nudot[j]).sum::<f64>()
-                + coriolis[i]
-                + spec.damping[i] * nu[i]
-                + spec.damping_quadratic[i] * nu[i].abs() * nu[i]
-        })
-        .collect();
-    let b = &spec.thrust_matrix;
-    let k = b[0].len();
-    let mut bbt = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            bbt[i][j] = (0..k).map(|c| b[i][c] * b[j][c]).sum();
-        }
-    }
-    let Some(inv) = sim::vessel::inverse3(&bbt) else { return vec![0.0; k] };
-    let w: Vec<f64> = (0..3).map(|i| (0..3).map(|j| inv[i][j] * tau[j]).sum()).collect();
-    (0..k)
-        .map(|c| {
-            let f: f64 = (0..3).map(|i| b[i][c] * w[i]).sum();
-            f.clamp(spec.input_lower[c], spec.input_upper[c])
-        })
-        .collect()
+    let f = path.feedforward(t, &spec.mass, &spec.damping, &spec.damping_quadratic, &spec.thrust_matrix);
+    f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
 }
 
 /// Which control steps to write as `asv solve` instances.

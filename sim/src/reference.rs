@@ -75,9 +75,71 @@ impl Sinusoid {
     }
 }
 
+impl Sinusoid {
+    /// The thrust that makes the reference at `t` an exact motion of a vessel with
+    /// mass matrix `mass`, damping `damping` / `damping_quadratic` and allocation `b`
+    /// (3 rows of K): inverse dynamics of eq. 5, `tau = M nu_dot + C(nu) nu + D(nu) nu`,
+    /// through the pseudo-inverse `f = B' (B B')^-1 tau`. Not clipped to any bound.
+    pub fn feedforward(
+        &self,
+        t: f64,
+        mass: &[[f64; 3]; 3],
+        damping: &[f64; 3],
+        damping_quadratic: &[f64; 3],
+        b: &[Vec<f64>],
+    ) -> Vec<f64> {
+        let h = 1e-3;
+        let (s, sp) = (self.state(t), self.state(t + h));
+        let sm = self.state((t - h).max(0.0));
+        let span = if t >= h { 2.0 * h } else { h };
+        let nu = [s[3], s[4], s[5]];
+        let nudot = [(sp[3] - sm[3]) / span, (sp[4] - sm[4]) / span, (sp[5] - sm[5]) / span];
+        let m = mass;
+        let mu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
+        let mv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];
+        let coriolis = [-mv * nu[2], mu * nu[2], mv * nu[0] - mu * nu[1]];
+        let tau: Vec<f64> = (0..3)
+            .map(|i| {
+                (0..3).map(|j| m[i][j] * nudot[j]).sum::<f64>()
+                    + coriolis[i]
+                    + damping[i] * nu[i]
+                    + damping_quadratic[i] * nu[i].abs() * nu[i]
+            })
+            .collect();
+        let k = b[0].len();
+        let mut bbt = [[0.0; 3]; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                bbt[i][j] = (0..k).map(|c| b[i][c] * b[j][c]).sum();
+            }
+        }
+        let Some(inv) = crate::vessel::inverse3(&bbt) else { return vec![0.0; k] };
+        let w: Vec<f64> = (0..3).map(|i| (0..3).map(|j| inv[i][j] * tau[j]).sum()).collect();
+        (0..k).map(|c| (0..3).map(|i| b[i][c] * w[i]).sum()).collect()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Along a straight stretch at constant speed the feedforward is pure surge
+    /// damping: `f1 = f2 = d u / 2`.
+    #[test]
+    fn feedforward_of_a_straight_line_is_the_damping_force() {
+        let s = Sinusoid::new(SinusoidParams { amplitude: 0.0, wavelength: 10.0, speed: 0.2 }, 10.0);
+        let b = vec![vec![1.0, 1.0, 0.0, 0.0], vec![0.0, 0.0, 1.0, 1.0], vec![0.225, -0.225, 0.45, -0.45]];
+        let f = s.feedforward(
+            3.0,
+            &[[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]],
+            &[4.0, 5.33, 0.9],
+            &[0.0; 3],
+            &b,
+        );
+        for (got, want) in f.iter().zip([0.4, 0.4, 0.0, 0.0]) {
+            assert!((got - want).abs() < 1e-12, "{f:?}");
+        }
+    }
 
     #[test]
     fn the_reference_moves_at_the_set_speed_along_the_sine() {

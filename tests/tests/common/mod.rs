@@ -373,84 +373,25 @@ pub fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / (1.0 + b.abs())
 }
 
-/// The paper's tracking reference (section V-C): a sinusoid `y = A sin(2 pi x / L)`
-/// followed at a constant speed along the path, with the heading along the path,
-/// the body velocities of a vessel that follows it exactly, and the feedforward
-/// thrust that the controller model needs for that motion (inverse dynamics of
-/// eq. 5 through the pseudo-inverse of B).
-pub struct Sinusoid {
-    pub amplitude: f64,
-    pub wavelength: f64,
-    pub speed: f64,
-    /// Path parameter x at fine time steps, for interpolation.
-    table_dt: f64,
-    table: Vec<f64>,
-}
+/// The paper's tracking reference, from the simulator crate: the sinusoid of
+/// amplitude `amplitude`, wavelength `wavelength`, followed at `speed`.
+pub struct Sinusoid(pub sim::reference::Sinusoid);
 
 impl Sinusoid {
     pub fn new(amplitude: f64, wavelength: f64, speed: f64, duration: f64) -> Sinusoid {
-        let k = 2.0 * std::f64::consts::PI / wavelength;
-        let rate = |x: f64| speed / (1.0 + (amplitude * k * (k * x).cos()).powi(2)).sqrt();
-        let table_dt = 0.005;
-        let steps = (duration / table_dt).ceil() as usize + 2;
-        let mut table = Vec::with_capacity(steps);
-        let mut x = 0.0;
-        for _ in 0..steps {
-            table.push(x);
-            let h = table_dt;
-            let k1 = rate(x);
-            let k2 = rate(x + h / 2.0 * k1);
-            let k3 = rate(x + h / 2.0 * k2);
-            let k4 = rate(x + h * k3);
-            x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-        }
-        Sinusoid { amplitude, wavelength, speed, table_dt, table }
-    }
-
-    fn path_x(&self, t: f64) -> f64 {
-        let s = (t / self.table_dt).max(0.0);
-        let i = (s.floor() as usize).min(self.table.len() - 2);
-        let a = s - i as f64;
-        self.table[i] * (1.0 - a) + self.table[i + 1] * a
+        Sinusoid(sim::reference::Sinusoid::new(
+            sim::reference::SinusoidParams { amplitude, wavelength, speed },
+            duration,
+        ))
     }
 
     /// Reference state `[x, y, psi, u, v, r]` at time `t`.
     pub fn state(&self, t: f64) -> [f64; 6] {
-        let k = 2.0 * std::f64::consts::PI / self.wavelength;
-        let x = self.path_x(t);
-        let y = self.amplitude * (k * x).sin();
-        let slope = self.amplitude * k * (k * x).cos();
-        let psi = slope.atan();
-        // Yaw rate: d psi / dt = d psi / dx * dx / dt.
-        let dslope = -self.amplitude * k * k * (k * x).sin();
-        let dx_dt = self.speed / (1.0 + slope * slope).sqrt();
-        let r = dslope / (1.0 + slope * slope) * dx_dt;
-        [x, y, psi, self.speed, 0.0, r]
+        self.0.state(t)
     }
 
-    /// Feedforward thrust for the reference at `t` on a vessel with diagonal mass
-    /// `mass`, linear damping `damping` and allocation `b` (3 x K).
+    /// Feedforward thrust of a vessel with diagonal-or-coupled `mass`, linear `damping`, allocation `b`.
     pub fn thrust(&self, t: f64, mass: &[[f64; 3]; 3], damping: &[f64; 3], b: &[Vec<f64>]) -> Vec<f64> {
-        let h = 1e-3;
-        let (s, sp, sm) = (self.state(t), self.state(t + h), self.state((t - h).max(0.0)));
-        let dt = if t - h < 0.0 { h } else { 2.0 * h };
-        let nu = [s[3], s[4], s[5]];
-        let nudot = [(sp[3] - sm[3]) / dt, (sp[4] - sm[4]) / dt, (sp[5] - sm[5]) / dt];
-        let pu = mass[0][0] * nu[0] + mass[0][1] * nu[1] + mass[0][2] * nu[2];
-        let pv = mass[1][0] * nu[0] + mass[1][1] * nu[1] + mass[1][2] * nu[2];
-        let coriolis = [-pv * nu[2], pu * nu[2], pv * nu[0] - pu * nu[1]];
-        let tau: Vec<f64> = (0..3)
-            .map(|i| (0..3).map(|j| mass[i][j] * nudot[j]).sum::<f64>() + coriolis[i] + damping[i] * nu[i])
-            .collect();
-        // f = B' (B B')^-1 tau.
-        let k = b[0].len();
-        let mut bbt = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                bbt[i][j] = (0..k).map(|c| b[i][c] * b[j][c]).sum();
-            }
-        }
-        let w = solve3(&bbt, [tau[0], tau[1], tau[2]]);
-        (0..k).map(|c| (0..3).map(|i| b[i][c] * w[i]).sum()).collect()
+        self.0.feedforward(t, mass, damping, &[0.0; 3], b)
     }
 }
