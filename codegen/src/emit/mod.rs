@@ -239,6 +239,19 @@ fn math_module(math: &MathUse) -> TokenStream {
                     if n < 0 { 1.0 / acc } else { acc }
                 }
             },
+            "tanh" => quote! {
+                /// `tanh(x) = expm1(2x) / (expm1(2x) + 2)`: within a few ulp of `libm::tanh`
+                /// and about twice as fast, which matters in the MLP's hidden layers.
+                #[inline(always)]
+                pub(crate) fn tanh(x: f64) -> f64 {
+                    if x.abs() > 22.0 {
+                        // tanh is 1 to double precision here; expm1 would overflow for large x.
+                        return if x > 0.0 { 1.0 } else { -1.0 };
+                    }
+                    let e = libm::expm1(2.0 * x);
+                    e / (e + 2.0)
+                }
+            },
             "atan2" | "pow" => {
                 let doc = format!(" `libm::{name}`.");
                 quote! {

@@ -16,8 +16,13 @@ pub(crate) fn sin(x: f64) -> f64 {
     libm::sin(x)
 }
 
-/// `libm::tanh`.
+/// `tanh(x) = expm1(2x) / (expm1(2x) + 2)`: within a few ulp of `libm::tanh`
+/// and about twice as fast, which matters in the MLP's hidden layers.
 #[inline(always)]
 pub(crate) fn tanh(x: f64) -> f64 {
-    libm::tanh(x)
+    if x.abs() > 22.0 {
+        return if x > 0.0 { 1.0 } else { -1.0 };
+    }
+    let e = libm::expm1(2.0 * x);
+    e / (e + 2.0)
 }
