@@ -19,6 +19,30 @@ fn rti_step(c: &mut Criterion) {
     group.bench_function("clarabel/nominal", |b| b.iter(|| black_box(l.step())));
     let mut l = Loop::<Paper>::new(QpBackend::Clarabel, true);
     group.bench_function("clarabel/mlp", |b| b.iter(|| black_box(l.step())));
+    // The generic solver: one RTI (linearise, condense, Clarabel) from a steady-state guess.
+    for (name, spec_path, residual) in
+        [("generic/nominal", "specs/nominal.toml", false), ("generic/mlp", "asv.toml", true)]
+    {
+        let src = std::fs::read_to_string(format!("{}/../{spec_path}", env!("CARGO_MANIFEST_DIR"))).unwrap();
+        let spec = codegen::Spec::parse(&src, spec_path).unwrap();
+        let mut solver = generic::GenericSolver::new(&spec, Default::default()).unwrap();
+        if residual {
+            let (w, h) = common::residual_data();
+            solver.set_weights(&w).unwrap();
+            solver.set_history(&h).unwrap();
+        }
+        let l = Loop::<Nominal>::new(QpBackend::ActiveSet, false);
+        let (x_ref, _) = l.mpc.model().reference();
+        solver.set_reference(x_ref, &vec![0.2; Nominal::NV]).unwrap();
+        let (gx, gu) = (l.mpc.planned_states().to_vec(), l.mpc.planned_inputs().to_vec());
+        let q = l.q.clone();
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                solver.set_guess(&gx, &gu).unwrap();
+                black_box(solver.rti(&q).unwrap())
+            })
+        });
+    }
     group.finish();
 }
 
