@@ -73,6 +73,40 @@ pub fn emit(
             }
         }
     }
+    // With a residual, the sensitivity kernel takes the history term, so a caller that
+    // linearises many intervals with one history (the whole horizon) computes it once.
+    let (jac_name, jac_params, jac_doc, wrapper) = if has_residual {
+        (
+            quote!(rk4_step_jac_with_term),
+            quote!(weights: &ResidualWeights, term: &HistoryTerm,),
+            " [`rk4_step_jac`] given the history part of the MLP's first layer, [`residual::history_term`].",
+            quote! {
+                /// [`rk4_step`] and its exact sensitivities `a = d q_next / d q` and
+                /// `b = d q_next / d f` (the derivative of this RK4 step, not finite differences).
+                pub fn rk4_step_jac(
+                    q: &[f64; NX],
+                    f: &[f64; NU],
+                    p: &[f64; NP],
+                    weights: &ResidualWeights,
+                    history: &History,
+                    q_next: &mut [f64; NX],
+                    a: &mut [[f64; NX]; NX],
+                    b: &mut [[f64; NU]; NX],
+                ) {
+                    let mut term = [0.0; RESIDUAL_HIDDEN[0]];
+                    residual::history_term(weights, history, &mut term);
+                    rk4_step_jac_with_term(q, f, p, weights, &term, q_next, a, b);
+                }
+            },
+        )
+    } else {
+        (
+            quote!(rk4_step_jac),
+            quote!(),
+            " [`rk4_step`] and its exact sensitivities `a = d q_next / d q` and `b = d q_next / d f` (the derivative of this RK4 step, not finite differences).",
+            quote!(),
+        )
+    };
     let uses_jac_f = pattern_f.iter().any(|c| c.contains(&Entry::Variable));
     let uses_jac_q = pattern_q.iter().any(|r| r.contains(&Entry::Variable));
     let jf = if uses_jac_f { quote!(jac_f) } else { quote!(_jac_f) };
@@ -80,7 +114,7 @@ pub fn emit(
 
     let residual_use = if has_residual {
         quote!(
-            use crate::residual::{self, History, ResidualWeights};
+            use crate::residual::{self, History, HistoryTerm, ResidualWeights};
             use crate::RESIDUAL_HIDDEN;
         )
     } else {
@@ -163,18 +197,18 @@ pub fn emit(
             *q_next = qs;
         }
 
-        /// [`rk4_step`] and its exact sensitivities `a = d q_next / d q` and
-        /// `b = d q_next / d f` (the derivative of this RK4 step, not finite differences).
-        pub fn rk4_step_jac(
+        #wrapper
+
+        #[doc = #jac_doc]
+        pub fn #jac_name(
             q: &[f64; NX],
             f: &[f64; NU],
             p: &[f64; NP],
-            #extra_params
+            #jac_params
             q_next: &mut [f64; NX],
             a: &mut [[f64; NX]; NX],
             b: &mut [[f64; NU]; NX],
         ) {
-            #term_setup
             let mut qs = *q;
             let mut s = [[0.0; NZ]; NX];
             for (i, row) in s.iter_mut().enumerate() {

@@ -21,7 +21,7 @@
 //! once, and the costate recursion `l_k = Q_k e_k + A_k' l_{k+1}` for the gradient.
 //! Only the lower triangle is computed; the upper is its mirror.
 
-use crate::rk4::{rk4_step, rk4_step_jac};
+use crate::rk4::{rk4_step, rk4_step_jac_with_term};
 use crate::{
 
     INPUT_LOWER, INPUT_UPPER, N, NP, NU, NX, WEIGHT_INPUT, WEIGHT_STATE, WEIGHT_TERMINAL,
@@ -185,14 +185,16 @@ pub fn linearize(
     weights: &ResidualWeights,
     history: &History,
 ) {
+    let mut term = [0.0; crate::RESIDUAL_HIDDEN[0]];
+    crate::residual::history_term(weights, history, &mut term);
     for k in 0..N {
         let mut next = [0.0; NX];
-        rk4_step_jac(
+        rk4_step_jac_with_term(
             &lin.x[k],
             &lin.u[k],
             p,
             weights,
-            history,
+            &term,
             &mut next,
             &mut lin.a[k],
             &mut lin.b[k],

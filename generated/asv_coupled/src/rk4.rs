@@ -7,7 +7,7 @@
 
 use crate::model;
 use crate::{DT, NP, NU, NX, SUBSTEPS};
-use crate::residual::{self, History, ResidualWeights};
+use crate::residual::{self, History, HistoryTerm, ResidualWeights};
 use crate::RESIDUAL_HIDDEN;
 
 /// Columns of a sensitivity matrix: the `NX` initial states, then the `NU` inputs.
@@ -129,6 +129,20 @@ pub fn rk4_step_jac(
 ) {
     let mut term = [0.0; RESIDUAL_HIDDEN[0]];
     residual::history_term(weights, history, &mut term);
+    rk4_step_jac_with_term(q, f, p, weights, &term, q_next, a, b);
+}
+
+/// [`rk4_step_jac`] given the history part of the MLP's first layer, [`residual::history_term`].
+pub fn rk4_step_jac_with_term(
+    q: &[f64; NX],
+    f: &[f64; NU],
+    p: &[f64; NP],
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    q_next: &mut [f64; NX],
+    a: &mut [[f64; NX]; NX],
+    b: &mut [[f64; NU]; NX],
+) {
     let mut qs = *q;
     let mut s = [[0.0; NZ]; NX];
     for (i, row) in s.iter_mut().enumerate() {

@@ -90,8 +90,7 @@ pub fn rk4_step(q: &[f64; NX], f: &[f64; NU], p: &[f64; NP], q_next: &mut [f64; 
     *q_next = qs;
 }
 
-/// [`rk4_step`] and its exact sensitivities `a = d q_next / d q` and
-/// `b = d q_next / d f` (the derivative of this RK4 step, not finite differences).
+/// [`rk4_step`] and its exact sensitivities `a = d q_next / d q` and `b = d q_next / d f` (the derivative of this RK4 step, not finite differences).
 pub fn rk4_step_jac(
     q: &[f64; NX],
     f: &[f64; NU],
