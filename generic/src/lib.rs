@@ -14,7 +14,7 @@ use codegen::graph::NodeId;
 use codegen::spec::Spec;
 use nalgebra::{DMatrix, DVector};
 use runtime::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
-use runtime::{CondensedQp, QpStatus};
+use runtime::{wrap_angle as wrap, CondensedQp, QpStatus};
 
 const NX: usize = 6;
 
@@ -106,16 +106,6 @@ pub struct GenericSolver {
     row_upper: Vec<f64>,
     qp: Option<ClarabelQp>,
     settings: ClarabelSettings,
-}
-
-fn wrap(a: f64) -> f64 {
-    let pi = std::f64::consts::PI;
-    let w = a - 2.0 * pi * ((a + pi) / (2.0 * pi)).floor();
-    if w <= -pi {
-        w + 2.0 * pi
-    } else {
-        w
-    }
 }
 
 impl GenericSolver {

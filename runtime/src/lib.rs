@@ -30,4 +30,4 @@ pub use model::{CondensedQp, Model, WeightsLenError};
 pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;
 pub use qp::QpStatus;
-pub use rti::{InputError, QpBackend, Rti, Settings, SetupError, Status, StepReport};
+pub use rti::{wrap_angle, InputError, QpBackend, Rti, Settings, SetupError, Status, StepReport};

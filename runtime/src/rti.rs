@@ -166,7 +166,8 @@ fn check(what: &'static str, values: &[f64], expected: usize) -> Result<(), Inpu
     }
 }
 
-fn wrap(a: f64) -> f64 {
+/// `a` wrapped to (-pi, pi], the convention of the generated `ocp::wrap_angle`.
+pub fn wrap_angle(a: f64) -> f64 {
     let pi = std::f64::consts::PI;
     let w = a - 2.0 * pi * ((a + pi) / (2.0 * pi)).floor();
     if w <= -pi {
@@ -317,7 +318,7 @@ impl<M: Model> Rti<M> {
                 self.dx0[i] = x_hat[i] - x0[i];
             }
             // Headings are compared on the circle: a measurement 2 pi away is the same pose.
-            self.dx0[2] = wrap(self.dx0[2]);
+            self.dx0[2] = wrap_angle(self.dx0[2]);
             match &mut self.backend {
                 Backend::ActiveSet(solver) => {
                     let r = solver.solve(&mut self.model, &self.dx0, &mut self.du);
