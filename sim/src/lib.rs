@@ -6,12 +6,14 @@
 //!   RK4 at a substep finer than the control period with thrust held;
 //! - [`disturbance`]: waves (eq. 24-25), wind (eq. 26-29) and current (eq. 30-31),
 //!   each switchable and seeded;
-//! - [`excitation`]: the random and random-walk inputs of eq. 32;
+//! - [`excitation`]: the random and random-walk inputs of eq. 32, and [`campaign`]:
+//!   recordings of excitation then tracking, the data diagnosis is proven on;
 //! - [`scenario`]: all of it from a TOML file, the paper's as the default, and the
 //!   [`scenario::Simulator`] that steps it;
 //! - [`recording`]: the CSV format of recordings, written and read strictly;
 //! - [`reference`](mod@reference) and [`metrics`]: the paper's sinusoid and its tracking metrics.
 
+pub mod campaign;
 pub mod disturbance;
 pub mod excitation;
 pub mod metrics;

@@ -1,0 +1,417 @@
+//! The library of candidate physics: what a marine engineer would suspect when
+//! a model and a vessel disagree, each as a parameterised change of the
+//! model's force balance.
+//!
+//! A candidate explanation is a set of [`Term`]s. Its prediction for one
+//! sampling interval is the acceleration the *changed* model gives at the
+//! interval's midpoint state with the interval's delivered thrust:
+//!
+//! ```text
+//! (M + dM) nu_dot = F(q, nu_r, T(f)) + dB T(f) - C_dM(nu_r) nu_r - dD nu_r - Dq |nu_r| nu_r + tau_wind + tau_drift
+//! ```
+//!
+//! where `F` is the spec's own body force (thrust, Coriolis, damping and its
+//! `[[vehicle.force]]` terms) evaluated through the code generator's graph,
+//! `nu_r` the velocity relative to a current, and `T` the actuator chain
+//! (delay, saturation, dead-zone, efficiency, lag). Predicting the acceleration
+//! rather than subtracting `dM` times the measured acceleration keeps the
+//! measurement noise out of the regressors, so noise alone never looks like an
+//! inertia error.
+
+use crate::data::Data;
+use crate::model::{ActuatorChain, VesselModel};
+use codegen::spec::ThrusterLayout;
+
+/// A family of missing physics.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Effect {
+    /// Drag growing with the square of the speed.
+    QuadraticDamping,
+    /// Wrong linear damping coefficients.
+    LinearDampingError,
+    /// Wrong mass or moment of inertia (diagonal).
+    InertiaError,
+    /// Sway-yaw added-mass coupling (`m23 = m32`).
+    AddedMassCoupling,
+    /// A water current, through the relative velocity.
+    Current,
+    /// Wind: force and moment from the relative wind.
+    Wind,
+    /// Waves: oscillatory forcing and a mean drift force.
+    Waves,
+    /// Thrusters delivering less than commanded.
+    ThrusterEfficiency,
+    /// Small commands give no thrust.
+    ThrusterDeadzone,
+    /// Large commands are clipped.
+    ThrusterSaturation,
+    /// Thrust follows the command with a first-order lag.
+    ActuatorLag,
+    /// Commands take effect late.
+    InputDelay,
+    /// Wrong thruster moment arms (`a`, `b`).
+    ThrusterGeometry,
+}
+
+impl Effect {
+    /// Every family, in the order they are reported.
+    pub const ALL: [Effect; 13] = [
+        Effect::QuadraticDamping,
+        Effect::LinearDampingError,
+        Effect::InertiaError,
+        Effect::AddedMassCoupling,
+        Effect::Current,
+        Effect::Wind,
+        Effect::Waves,
+        Effect::ThrusterEfficiency,
+        Effect::ThrusterDeadzone,
+        Effect::ThrusterSaturation,
+        Effect::ActuatorLag,
+        Effect::InputDelay,
+        Effect::ThrusterGeometry,
+    ];
+
+    /// The id used in reports and JSON.
+    pub fn id(self) -> &'static str {
+        match self {
+            Effect::QuadraticDamping => "quadratic_damping",
+            Effect::LinearDampingError => "linear_damping_error",
+            Effect::InertiaError => "inertia_error",
+            Effect::AddedMassCoupling => "added_mass_coupling",
+            Effect::Current => "current",
+            Effect::Wind => "wind",
+            Effect::Waves => "waves",
+            Effect::ThrusterEfficiency => "thruster_efficiency",
+            Effect::ThrusterDeadzone => "thruster_deadzone",
+            Effect::ThrusterSaturation => "thruster_saturation",
+            Effect::ActuatorLag => "actuator_lag",
+            Effect::InputDelay => "input_delay",
+            Effect::ThrusterGeometry => "thruster_geometry",
+        }
+    }
+
+    /// The family with this id.
+    pub fn from_id(id: &str) -> Option<Effect> {
+        Effect::ALL.into_iter().find(|e| e.id() == id)
+    }
+
+    /// Names of the internal parameters, as reported.
+    pub fn parameter_names(self) -> &'static [&'static str] {
+        match self {
+            Effect::QuadraticDamping => &["X_|u|u", "Y_|v|v", "N_|r|r"],
+            Effect::LinearDampingError => &["X_u", "Y_v", "N_r"],
+            Effect::InertiaError => &["m11", "m22", "m33"],
+            Effect::AddedMassCoupling => &["m23"],
+            Effect::Current => &["velocity_x", "velocity_y"],
+            Effect::Wind => &["speed", "direction", "X_wind", "Y_wind", "N_wind"],
+            Effect::Waves => &["drift_x", "drift_y", "drift_moment"],
+            Effect::ThrusterEfficiency => &["f1", "f2", "f3", "f4"],
+            Effect::ThrusterDeadzone => &["deadzone"],
+            Effect::ThrusterSaturation => &["saturation"],
+            Effect::ActuatorLag => &["time_constant"],
+            Effect::InputDelay => &["delay"],
+            Effect::ThrusterGeometry => &["a", "b"],
+        }
+    }
+
+    /// Whether the family changes the thrust the model sees.
+    pub fn is_actuator(self) -> bool {
+        matches!(
+            self,
+            Effect::ThrusterEfficiency
+                | Effect::ThrusterDeadzone
+                | Effect::ThrusterSaturation
+                | Effect::ActuatorLag
+                | Effect::InputDelay
+        )
+    }
+
+    /// Whether the family can apply to `model` (moment arms need the `a`, `b` layout).
+    pub fn applies_to(self, model: &VesselModel) -> bool {
+        match self {
+            Effect::ThrusterGeometry => matches!(model.spec.thruster_layout, ThrusterLayout::Paper { .. }),
+            _ => true,
+        }
+    }
+
+    /// Whether parameters of this family are pruned one by one when
+    /// insignificant (per-axis and per-thruster families).
+    pub fn prunes_parameters(self) -> bool {
+        matches!(
+            self,
+            Effect::QuadraticDamping
+                | Effect::LinearDampingError
+                | Effect::InertiaError
+                | Effect::ThrusterEfficiency
+                | Effect::ThrusterGeometry
+        )
+    }
+}
+
+/// One family in a candidate explanation, with its parameter values.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Term {
+    /// Which family.
+    pub effect: Effect,
+    /// Parameter values, see [`Effect::parameter_names`]. Damping and inertia
+    /// parameters are absolute values (model plus correction).
+    pub theta: Vec<f64>,
+    /// Which parameters are fitted; the others stay at their neutral value.
+    pub active: Vec<bool>,
+}
+
+impl Term {
+    /// The family at its neutral values (the unchanged model), every parameter active.
+    pub fn neutral(effect: Effect, model: &VesselModel) -> Term {
+        let m = model.mass();
+        let d = model.spec.damping;
+        let dq = model.spec.damping_quadratic;
+        let theta = match effect {
+            Effect::QuadraticDamping => dq.to_vec(),
+            Effect::LinearDampingError => d.to_vec(),
+            Effect::InertiaError => vec![m[0][0], m[1][1], m[2][2]],
+            Effect::AddedMassCoupling => vec![m[1][2]],
+            Effect::Current => vec![0.0, 0.0],
+            Effect::Wind => vec![5.0, 0.0, 0.0, 0.0, 0.0],
+            Effect::Waves => vec![0.0, 0.0, 0.0],
+            Effect::ThrusterEfficiency => vec![1.0; 4],
+            Effect::ThrusterDeadzone => vec![0.0],
+            Effect::ThrusterSaturation => vec![1e3],
+            Effect::ActuatorLag => vec![model.actuators.lag],
+            Effect::InputDelay => vec![model.actuators.delay],
+            Effect::ThrusterGeometry => match model.spec.thruster_layout {
+                ThrusterLayout::Paper { a, b } => vec![a, b],
+                _ => vec![0.0, 0.0],
+            },
+        };
+        let active = vec![true; theta.len()];
+        Term { effect, theta, active }
+    }
+
+    /// The value parameter `i` takes when it is not fitted.
+    pub fn neutral_value(effect: Effect, model: &VesselModel, i: usize) -> f64 {
+        Term::neutral(effect, model).theta[i]
+    }
+
+    /// Number of fitted parameters.
+    pub fn dof(&self) -> usize {
+        self.active.iter().filter(|a| **a).count()
+    }
+}
+
+/// Bounds that keep every parameter physical, `(lower, upper)`.
+pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
+    let m = model.mass();
+    match effect {
+        Effect::QuadraticDamping => (0.0, 1e3),
+        Effect::LinearDampingError => (0.0, 1e3),
+        Effect::InertiaError => (0.05 * m[i][i], 20.0 * m[i][i]),
+        Effect::AddedMassCoupling => {
+            let limit = 0.95 * (m[1][1] * m[2][2]).sqrt();
+            (-limit, limit)
+        }
+        Effect::Current => (-2.0, 2.0),
+        // Speed within what a small craft operates in; head and beam wind push
+        // downwind (X, Y >= 0), which also fixes the direction's half-turn
+        // ambiguity of the yaw term.
+        Effect::Wind => match i {
+            0 => (0.5, 25.0),
+            1 => (-1e3, 1e3),
+            2 | 3 => (0.0, 1e3),
+            _ => (-1e3, 1e3),
+        },
+        Effect::Waves => (-1e3, 1e3),
+        Effect::ThrusterEfficiency => (0.02, 3.0),
+        Effect::ThrusterDeadzone => (0.0, 20.0),
+        Effect::ThrusterSaturation => (0.05, 1e3),
+        Effect::ActuatorLag => (0.0, 3.0),
+        Effect::InputDelay => (0.0, 3.0),
+        Effect::ThrusterGeometry => (0.0, 10.0),
+    }
+}
+
+/// Everything a prediction needs that does not depend on the candidate.
+#[derive(Clone, Debug)]
+pub struct Context<'a> {
+    /// The model under diagnosis.
+    pub model: &'a VesselModel,
+    /// The recording.
+    pub data: &'a Data,
+    /// Thrust the model's own actuator chain delivers, per interval.
+    pub base_thrust: Vec<[f64; 4]>,
+    /// The model's body force `F` at each midpoint with that thrust.
+    pub base_force: Vec<[f64; 3]>,
+    /// The measured residual force `M a_meas - F`, per interval (not smoothed).
+    pub residual: Vec<[f64; 3]>,
+}
+
+impl<'a> Context<'a> {
+    /// Replays `data` through `model`.
+    pub fn new(model: &'a VesselModel, data: &'a Data) -> Context<'a> {
+        let base_thrust = model.actuators.delivered(&data.f[..data.intervals()], data.dt);
+        let base_force: Vec<[f64; 3]> =
+            (0..data.intervals()).map(|k| model.body_force(&data.mid[k], &base_thrust[k])).collect();
+        let m = model.mass();
+        let residual = (0..data.intervals())
+            .map(|k| std::array::from_fn(|i| (0..3).map(|j| m[i][j] * data.acc[k][j]).sum::<f64>() - base_force[k][i]))
+            .collect();
+        Context { model, data, base_thrust, base_force, residual }
+    }
+
+    /// The change in predicted body force `M (nu_dot_candidate - nu_dot_model)`
+    /// that `terms` make, per interval: what the fit matches to [`Context::residual`].
+    pub fn predict(&self, terms: &[Term]) -> Vec<[f64; 3]> {
+        let model = self.model;
+        let n = self.data.intervals();
+        let find = |e: Effect| terms.iter().find(|t| t.effect == e);
+        let mut chain = model.actuators.clone();
+        let mut actuators_changed = false;
+        for t in terms.iter().filter(|t| t.effect.is_actuator()) {
+            actuators_changed = true;
+            match t.effect {
+                Effect::ThrusterEfficiency => chain.efficiency = [t.theta[0], t.theta[1], t.theta[2], t.theta[3]],
+                Effect::ThrusterDeadzone => chain.deadzone = t.theta[0],
+                Effect::ThrusterSaturation => chain.saturation = t.theta[0],
+                Effect::ActuatorLag => chain.lag = t.theta[0],
+                Effect::InputDelay => chain.delay = t.theta[0],
+                _ => unreachable!("only actuator families reach here"),
+            }
+        }
+        let thrust: std::borrow::Cow<[[f64; 4]]> = if actuators_changed {
+            chain.delivered(&self.data.f[..n], self.data.dt).into()
+        } else {
+            self.base_thrust.as_slice().into()
+        };
+        let m = model.mass();
+        let mut dm = [[0.0; 3]; 3];
+        if let Some(t) = find(Effect::InertiaError) {
+            for i in 0..3 {
+                dm[i][i] = t.theta[i] - m[i][i];
+            }
+        }
+        if let Some(t) = find(Effect::AddedMassCoupling) {
+            dm[1][2] = t.theta[0] - m[1][2];
+            dm[2][1] = t.theta[0] - m[2][1];
+        }
+        let inertia_changed = dm.iter().flatten().any(|x| *x != 0.0);
+        let solve = if inertia_changed {
+            let mut mt = m;
+            for i in 0..3 {
+                for j in 0..3 {
+                    mt[i][j] += dm[i][j];
+                }
+            }
+            // M (M + dM)^-1, applied to the changed force.
+            let inv = sim::vessel::inverse3(&mt).unwrap_or(codegen::model::inverse3(&m));
+            let mut p = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    p[i][j] = (0..3).map(|k| m[i][k] * inv[k][j]).sum();
+                }
+            }
+            Some(p)
+        } else {
+            None
+        };
+        let ddamp = find(Effect::LinearDampingError).map(|t| {
+            let d = model.spec.damping;
+            [t.theta[0] - d[0], t.theta[1] - d[1], t.theta[2] - d[2]]
+        });
+        let dquad = find(Effect::QuadraticDamping).map(|t| {
+            let d = model.spec.damping_quadratic;
+            [t.theta[0] - d[0], t.theta[1] - d[1], t.theta[2] - d[2]]
+        });
+        let current = find(Effect::Current).map(|t| [t.theta[0], t.theta[1]]);
+        let wind = find(Effect::Wind).map(|t| t.theta.clone());
+        let drift = find(Effect::Waves).map(|t| [t.theta[0], t.theta[1], t.theta[2]]);
+        let geometry = find(Effect::ThrusterGeometry).and_then(|t| match model.spec.thruster_layout {
+            ThrusterLayout::Paper { a, b } => Some([t.theta[0] - a, t.theta[1] - b]),
+            _ => None,
+        });
+        let through_model = actuators_changed || current.is_some();
+
+        let mut out = Vec::with_capacity(n);
+        for k in 0..n {
+            let q = &self.data.mid[k];
+            let (s, c) = q[2].sin_cos();
+            let mut nr = [q[3], q[4], q[5]];
+            if let Some([cx, cy]) = current {
+                nr[0] -= c * cx + s * cy;
+                nr[1] -= -s * cx + c * cy;
+            }
+            let mut force = self.base_force[k];
+            if through_model {
+                let qr = [q[0], q[1], q[2], nr[0], nr[1], nr[2]];
+                force = model.body_force(&qr, &thrust[k]);
+            }
+            if let Some([da, db]) = geometry {
+                let f = &thrust[k];
+                force[2] += 0.5 * da * (f[0] - f[1]) + 0.5 * db * (f[2] - f[3]);
+            }
+            if inertia_changed {
+                let pu = dm[0][0] * nr[0] + dm[0][1] * nr[1] + dm[0][2] * nr[2];
+                let pv = dm[1][0] * nr[0] + dm[1][1] * nr[1] + dm[1][2] * nr[2];
+                force[0] += pv * nr[2];
+                force[1] -= pu * nr[2];
+                force[2] -= pv * nr[0] - pu * nr[1];
+            }
+            if let Some(dd) = ddamp {
+                for i in 0..3 {
+                    force[i] -= dd[i] * nr[i];
+                }
+            }
+            if let Some(dq) = dquad {
+                for i in 0..3 {
+                    force[i] -= dq[i] * nr[i].abs() * nr[i];
+                }
+            }
+            if let Some(w) = &wind {
+                let tau = wind_force(w, q[2], q[3], q[4]);
+                for i in 0..3 {
+                    force[i] += tau[i];
+                }
+            }
+            if let Some([fx, fy, fn_]) = drift {
+                force[0] += c * fx + s * fy;
+                force[1] += -s * fx + c * fy;
+                force[2] += fn_;
+            }
+            let force = match &solve {
+                Some(p) => std::array::from_fn(|i| (0..3).map(|j| p[i][j] * force[j]).sum::<f64>()),
+                None => force,
+            };
+            out.push(std::array::from_fn(|i| force[i] - self.base_force[k][i]));
+        }
+        out
+    }
+}
+
+/// Wind force and moment for wind parameters `[speed, direction, X, Y, N]`:
+/// `X, Y, N` are the largest force and moment the wind exerts at `speed` on a
+/// vessel at rest (head, beam and quartering wind), scaled by the square of the
+/// relative wind speed as eq. 26-29 do.
+pub fn wind_force(w: &[f64], psi: f64, u: f64, v: f64) -> [f64; 3] {
+    let (speed, direction) = (w[0], w[1]);
+    let a = direction - psi;
+    let (urw, vrw) = (speed * a.cos() - u, speed * a.sin() - v);
+    let vr = (urw * urw + vrw * vrw).sqrt();
+    let scale = 1.0 / (speed * speed);
+    // |V|^2 cos(gamma) = |V| u_rw, |V|^2 sin(gamma) = |V| v_rw, |V|^2 sin(2 gamma) = 2 u_rw v_rw.
+    [w[2] * scale * vr * urw, w[3] * scale * vr * vrw, w[4] * scale * 2.0 * urw * vrw]
+}
+
+/// The actuator chain a candidate implies on top of the model's.
+pub fn chain_of(terms: &[Term], model: &VesselModel) -> ActuatorChain {
+    let mut chain = model.actuators.clone();
+    for t in terms {
+        match t.effect {
+            Effect::ThrusterEfficiency => chain.efficiency = [t.theta[0], t.theta[1], t.theta[2], t.theta[3]],
+            Effect::ThrusterDeadzone => chain.deadzone = t.theta[0],
+            Effect::ThrusterSaturation => chain.saturation = t.theta[0],
+            Effect::ActuatorLag => chain.lag = t.theta[0],
+            Effect::InputDelay => chain.delay = t.theta[0],
+            _ => {}
+        }
+    }
+    chain
+}

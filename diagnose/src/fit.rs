@@ -1,0 +1,553 @@
+//! Fitting candidate explanations and choosing among them.
+//!
+//! Every fit matches the smoothed measured residual force with the smoothed
+//! change a candidate predicts (the same moving average on both sides, see
+//! [`crate::data`]), weighted per axis by the noise floor, by
+//! Levenberg-Marquardt with forward-difference Jacobians and parameters held
+//! inside physical bounds. Threshold-like parameters (dead-zone, saturation,
+//! lag, delay, wind direction) are started from a grid.
+//!
+//! Selection is forward stepwise on a cross-validated criterion: five
+//! contiguous folds, each fitted without the fold and a window either side,
+//! scored on the fold; the criterion is `n ln(cv_mse) + p ln(n)` with `n` the
+//! number of independent windows, so a family must predict unseen data better
+//! by more than its parameters cost. Parameter uncertainty is the
+//! heteroscedasticity-and-autocorrelation-consistent (Newey-West) covariance,
+//! because the smoothed residuals are correlated over a window.
+
+use crate::family::{bounds, Context, Effect, Term};
+
+/// Folds of the cross-validation.
+pub const FOLDS: usize = 5;
+/// Parameters of per-axis or per-thruster families are kept only above this |z|.
+pub const KEEP_Z: f64 = 3.0;
+
+/// The fitting problem of one recording.
+pub struct Problem<'a> {
+    /// Model and data.
+    pub ctx: &'a Context<'a>,
+    /// Smoothed measured residual force.
+    pub target: Vec<[f64; 3]>,
+    /// Per-axis weights, 1 / noise floor.
+    pub weights: [f64; 3],
+    /// Indices into the smoothed series used in fits (every `stride`-th).
+    pub points: Vec<usize>,
+    /// Number of independent windows, the `n` of the criterion.
+    pub n_eff: f64,
+    /// Newey-West lag in points.
+    pub hac_lag: usize,
+}
+
+/// A fitted candidate.
+#[derive(Clone, Debug)]
+pub struct Fitted {
+    /// The terms with their fitted values.
+    pub terms: Vec<Term>,
+    /// Weighted sum of squares on all points.
+    pub sse: f64,
+    /// Cross-validated mean square (weighted, per residual entry).
+    pub cv_mse: f64,
+    /// The selection criterion.
+    pub criterion: f64,
+}
+
+/// Where each free parameter lives: (term, parameter).
+fn free(terms: &[Term]) -> Vec<(usize, usize)> {
+    let mut out = Vec::new();
+    for (t, term) in terms.iter().enumerate() {
+        for (i, a) in term.active.iter().enumerate() {
+            if *a {
+                out.push((t, i));
+            }
+        }
+    }
+    out
+}
+
+fn fd_step(effect: Effect, i: usize, value: f64) -> f64 {
+    match (effect, i) {
+        (Effect::ThrusterDeadzone, _) | (Effect::ThrusterSaturation, _) => 0.05,
+        (Effect::ActuatorLag, _) | (Effect::InputDelay, _) => 0.01,
+        (Effect::Wind, 1) => 1e-3,
+        (Effect::Wind, 0) => 1e-2,
+        _ => 1e-6 * value.abs().max(1.0),
+    }
+}
+
+/// Solves the symmetric positive-definite system `a x = b` by Cholesky; `None` if it is not.
+pub fn cholesky_solve(a: &[Vec<f64>], b: &[f64]) -> Option<Vec<f64>> {
+    let n = b.len();
+    let mut l = vec![vec![0.0; n]; n];
+    for i in 0..n {
+        for j in 0..=i {
+            let s: f64 = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
+            if i == j {
+                if !(s > 0.0) {
+                    return None;
+                }
+                l[i][i] = s.sqrt();
+            } else {
+                l[i][j] = s / l[j][j];
+            }
+        }
+    }
+    let mut y = vec![0.0; n];
+    for i in 0..n {
+        y[i] = (b[i] - (0..i).map(|k| l[i][k] * y[k]).sum::<f64>()) / l[i][i];
+    }
+    let mut x = vec![0.0; n];
+    for i in (0..n).rev() {
+        x[i] = (y[i] - (i + 1..n).map(|k| l[k][i] * x[k]).sum::<f64>()) / l[i][i];
+    }
+    Some(x)
+}
+
+fn inverse(a: &[Vec<f64>]) -> Option<Vec<Vec<f64>>> {
+    let n = a.len();
+    let mut cols = Vec::with_capacity(n);
+    for j in 0..n {
+        let e: Vec<f64> = (0..n).map(|i| if i == j { 1.0 } else { 0.0 }).collect();
+        cols.push(cholesky_solve(a, &e)?);
+    }
+    Some((0..n).map(|i| (0..n).map(|j| cols[j][i]).collect()).collect())
+}
+
+impl<'a> Problem<'a> {
+    /// The problem of `ctx`'s recording.
+    pub fn new(ctx: &'a Context<'a>) -> Problem<'a> {
+        let w = ctx.data.window;
+        let target = crate::data::moving_average(&ctx.residual, w);
+        let weights = force_floor(ctx.model, noise_floor(ctx.model, ctx.data, w)).map(|s| 1.0 / s);
+        let stride = (w / 2).max(1);
+        let points: Vec<usize> = (0..target.len()).step_by(stride).collect();
+        let n_eff = (ctx.data.intervals() as f64 / w as f64).max(2.0);
+        let hac_lag = (2 * w).div_ceil(stride);
+        Problem { ctx, target, weights, points, n_eff, hac_lag }
+    }
+
+    /// Weighted residuals `w (target - prediction)` at `subset`, three per point.
+    pub fn residuals(&self, terms: &[Term], subset: &[usize]) -> Vec<f64> {
+        let pred = crate::data::moving_average(&self.ctx.predict(terms), self.ctx.data.window);
+        let mut out = Vec::with_capacity(3 * subset.len());
+        for &j in subset {
+            for i in 0..3 {
+                out.push(self.weights[i] * (self.target[j][i] - pred[j][i]));
+            }
+        }
+        out
+    }
+
+    /// Weighted sum of squares at `subset`.
+    pub fn sse(&self, terms: &[Term], subset: &[usize]) -> f64 {
+        self.residuals(terms, subset).iter().map(|r| r * r).sum()
+    }
+
+    fn jacobian(&self, terms: &[Term], subset: &[usize], r0: &[f64]) -> Vec<Vec<f64>> {
+        let model = self.ctx.model;
+        free(terms)
+            .into_iter()
+            .map(|(t, i)| {
+                let mut moved = terms.to_vec();
+                let x = moved[t].theta[i];
+                let (lo, hi) = bounds(moved[t].effect, i, model);
+                let mut h = fd_step(moved[t].effect, i, x);
+                if x + h > hi {
+                    h = -h;
+                }
+                moved[t].theta[i] = (x + h).clamp(lo, hi);
+                let h = moved[t].theta[i] - x;
+                let r = self.residuals(&moved, subset);
+                // r is target - prediction; the column is d r / d theta.
+                r.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()
+            })
+            .collect()
+    }
+
+    /// Levenberg-Marquardt on the active parameters of `terms` over `subset`,
+    /// at most `max_iter` iterations; returns the final sum of squares.
+    pub fn fit(&self, terms: &mut [Term], subset: &[usize], max_iter: usize) -> f64 {
+        let model = self.ctx.model;
+        let idx = free(terms);
+        let mut r = self.residuals(terms, subset);
+        let mut sse: f64 = r.iter().map(|x| x * x).sum();
+        if idx.is_empty() {
+            return sse;
+        }
+        let mut lambda = 1e-3;
+        for _ in 0..max_iter {
+            let jac = self.jacobian(terms, subset, &r);
+            let p = idx.len();
+            let mut a = vec![vec![0.0; p]; p];
+            let mut g = vec![0.0; p];
+            for i in 0..p {
+                for j in 0..=i {
+                    let s: f64 = jac[i].iter().zip(&jac[j]).map(|(x, y)| x * y).sum();
+                    a[i][j] = s;
+                    a[j][i] = s;
+                }
+                g[i] = -jac[i].iter().zip(&r).map(|(x, y)| x * y).sum::<f64>();
+            }
+            let mut improved = false;
+            for _ in 0..12 {
+                let mut damped = a.clone();
+                for i in 0..p {
+                    damped[i][i] += lambda * a[i][i].max(1e-12) + 1e-12;
+                }
+                let Some(step) = cholesky_solve(&damped, &g) else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let mut trial = terms.to_vec();
+                for (k, &(t, i)) in idx.iter().enumerate() {
+                    let (lo, hi) = bounds(trial[t].effect, i, model);
+                    trial[t].theta[i] = (trial[t].theta[i] + step[k]).clamp(lo, hi);
+                }
+                let rt = self.residuals(&trial, subset);
+                let st: f64 = rt.iter().map(|x| x * x).sum();
+                if st < sse {
+                    let gain = (sse - st) / sse.max(1e-300);
+                    terms.clone_from_slice(&trial);
+                    r = rt;
+                    sse = st;
+                    lambda = (lambda / 3.0).max(1e-9);
+                    improved = gain > 1e-9;
+                    break;
+                }
+                lambda *= 4.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+        sse
+    }
+
+    /// Newey-West covariance of the active parameters at the fitted `terms`,
+    /// over all points; one standard deviation per active parameter, in order.
+    pub fn standard_errors(&self, terms: &[Term]) -> Vec<f64> {
+        let idx = free(terms);
+        if idx.is_empty() {
+            return Vec::new();
+        }
+        let r = self.residuals(terms, &self.points);
+        let jac = self.jacobian(terms, &self.points, &r);
+        let p = idx.len();
+        let npts = self.points.len();
+        let mut a = vec![vec![0.0; p]; p];
+        for i in 0..p {
+            for j in 0..p {
+                a[i][j] = jac[i].iter().zip(&jac[j]).map(|(x, y)| x * y).sum();
+            }
+        }
+        // Score contributions per point.
+        let scores: Vec<Vec<f64>> = (0..npts)
+            .map(|t| (0..p).map(|i| (0..3).map(|c| jac[i][3 * t + c] * r[3 * t + c]).sum()).collect())
+            .collect();
+        let mut s = vec![vec![0.0; p]; p];
+        for lag in 0..=self.hac_lag {
+            let w = if lag == 0 { 1.0 } else { 1.0 - lag as f64 / (self.hac_lag as f64 + 1.0) };
+            for t in lag..npts {
+                for i in 0..p {
+                    for j in 0..p {
+                        let v = scores[t][i] * scores[t - lag][j];
+                        s[i][j] += w * v;
+                        if lag > 0 {
+                            s[j][i] += w * v;
+                        }
+                    }
+                }
+            }
+        }
+        let Some(ainv) = inverse(&a) else { return vec![f64::INFINITY; p] };
+        // (A^-1 S A^-1) diagonal; residuals in the J here are d r/d theta with r = target - prediction.
+        (0..p)
+            .map(|i| {
+                let v: f64 = (0..p).map(|k| (0..p).map(|l| ainv[i][k] * s[k][l] * ainv[l][i]).sum::<f64>()).sum();
+                v.max(0.0).sqrt()
+            })
+            .collect()
+    }
+
+    /// Cross-validated mean square of `terms`, each fold fitted from `terms`' values.
+    pub fn cv_mse(&self, terms: &[Term]) -> f64 {
+        let n = self.points.len();
+        let w = self.ctx.data.window;
+        let mut total = 0.0;
+        let mut count = 0usize;
+        for fold in 0..FOLDS {
+            let (lo, hi) = (fold * n / FOLDS, (fold + 1) * n / FOLDS);
+            let (t_lo, t_hi) = (self.points[lo], self.points[hi - 1]);
+            let test: Vec<usize> = self.points[lo..hi].to_vec();
+            let train: Vec<usize> = self.points.iter().copied().filter(|&j| j + w <= t_lo || j >= t_hi + w).collect();
+            let mut fitted = terms.to_vec();
+            if !free(&fitted).is_empty() {
+                self.fit(&mut fitted, &train, 6);
+            }
+            total += self.sse(&fitted, &test);
+            count += 3 * test.len();
+        }
+        total / count as f64
+    }
+
+    /// The criterion of a fitted candidate.
+    pub fn criterion(&self, terms: &[Term]) -> (f64, f64) {
+        let cv = self.cv_mse(terms);
+        let p: usize = terms.iter().map(|t| t.dof()).sum();
+        (self.n_eff * cv.max(1e-300).ln() + p as f64 * self.n_eff.ln(), cv)
+    }
+
+    /// Starts family `effect` on top of the fitted `base`: grid search of its
+    /// threshold-like parameter, then a joint fit of everything.
+    pub fn add(&self, base: &[Term], effect: Effect) -> Vec<Term> {
+        let model = self.ctx.model;
+        let mut terms = base.to_vec();
+        let mut term = Term::neutral(effect, model);
+        let grid: Vec<f64> = match effect {
+            Effect::ActuatorLag => vec![0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.7, 1.0],
+            Effect::InputDelay => (1..=20).map(|k| 0.05 * k as f64).collect(),
+            Effect::ThrusterDeadzone => (1..=30).map(|k| 0.1 * k as f64).collect(),
+            Effect::ThrusterSaturation => {
+                let fmax = self.ctx.data.f.iter().flatten().fold(0.0f64, |m, f| m.max(f.abs()));
+                (1..).map(|k| 0.25 * k as f64).take_while(|s| *s < fmax).collect()
+            }
+            _ => Vec::new(),
+        };
+        if !grid.is_empty() {
+            let mut best = (f64::INFINITY, term.theta[0]);
+            for g in grid {
+                term.theta[0] = g;
+                let mut trial = terms.clone();
+                trial.push(term.clone());
+                let s = self.sse(&trial, &self.points);
+                if s < best.0 {
+                    best = (s, g);
+                }
+            }
+            term.theta[0] = best.1;
+        }
+        if effect == Effect::Wind {
+            // Direction and speed from a grid, the three coefficients fitted at each.
+            let mut best = (f64::INFINITY, term.clone());
+            for speed in [3.0, 8.0] {
+                for k in 0..12 {
+                    let mut t = term.clone();
+                    t.theta[0] = speed;
+                    t.theta[1] = -std::f64::consts::PI + k as f64 * std::f64::consts::PI / 6.0;
+                    t.active = vec![false, false, true, true, true];
+                    let mut trial = terms.clone();
+                    trial.push(t);
+                    let s = self.fit(&mut trial, &self.points, 2);
+                    if s < best.0 {
+                        let mut t = trial.pop().expect("pushed above");
+                        t.active = vec![true; 5];
+                        best = (s, t);
+                    }
+                }
+            }
+            term = best.1;
+        }
+        terms.push(term);
+        self.fit(&mut terms, &self.points, 30);
+        terms
+    }
+
+    /// Drops insignificant parameters of the per-axis families among `which`
+    /// (term indices), the least significant first, refitting after each (two
+    /// collinear parameters can each look insignificant while one of them is
+    /// needed). `None` if a family in `which` is left with no parameter.
+    pub fn prune(&self, mut terms: Vec<Term>, which: &[usize]) -> Option<Vec<Term>> {
+        let model = self.ctx.model;
+        loop {
+            let se = self.standard_errors(&terms);
+            let weakest = free(&terms)
+                .into_iter()
+                .enumerate()
+                .filter(|(_, (t, _))| which.contains(t) && terms[*t].effect.prunes_parameters())
+                .map(|(k, (t, i))| {
+                    let neutral = Term::neutral_value(terms[t].effect, model, i);
+                    let z = ((terms[t].theta[i] - neutral) / se[k]).abs();
+                    (if z.is_nan() { 0.0 } else { z }, t, i)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            match weakest {
+                Some((z, t, i)) if z < KEEP_Z => {
+                    terms[t].active[i] = false;
+                    terms[t].theta[i] = Term::neutral_value(terms[t].effect, model, i);
+                    if terms[t].dof() == 0 {
+                        return None;
+                    }
+                    self.fit(&mut terms, &self.points, 30);
+                }
+                _ => return Some(terms),
+            }
+        }
+    }
+
+    /// Gives every per-axis family all its parameters back, refits, and prunes
+    /// again: an axis dropped early may be needed once other families are in.
+    pub fn reprune(&self, terms: &[Term]) -> Vec<Term> {
+        let mut all = terms.to_vec();
+        let mut changed = false;
+        for t in all.iter_mut().filter(|t| t.effect.prunes_parameters()) {
+            for i in 0..t.active.len() {
+                if !t.active[i] {
+                    t.active[i] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            return terms.to_vec();
+        }
+        self.fit(&mut all, &self.points, 30);
+        let which: Vec<usize> = (0..all.len()).collect();
+        match self.prune(all, &which) {
+            Some(p) => p,
+            None => terms.to_vec(),
+        }
+    }
+
+    /// Forward selection from the empty explanation over `allowed` families.
+    /// Returns the chosen explanation and the criterion of the empty one.
+    pub fn select(&self, allowed: &[Effect]) -> (Fitted, f64) {
+        let (c0, cv0) = self.criterion(&[]);
+        let mut current = Fitted { terms: Vec::new(), sse: self.sse(&[], &self.points), cv_mse: cv0, criterion: c0 };
+        loop {
+            let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
+            let absent = |e: &Effect| !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model);
+            for &e in allowed.iter().filter(|e| absent(e)) {
+                let terms = self.add(&current.terms, e);
+                let sse = self.sse(&terms, &self.points);
+                trials.push((sse, terms, 1));
+            }
+            // Mass and damping errors of a hull usually come together, and either
+            // alone fits the other's signature badly: try the pair as one step.
+            let pair = [Effect::InertiaError, Effect::LinearDampingError];
+            if pair.iter().all(|e| allowed.contains(e) && absent(e)) {
+                let terms = self.add(&self.add(&current.terms, pair[0]), pair[1]);
+                let sse = self.sse(&terms, &self.points);
+                trials.push((sse, terms, 2));
+            }
+            trials.sort_by(|a, b| a.0.total_cmp(&b.0));
+            let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
+            let mut best: Option<Fitted> = None;
+            for (sse, terms, added) in trials.into_iter().take(3) {
+                let which: Vec<usize> = (terms.len() - added..terms.len()).collect();
+                let Some(terms) = self.prune(terms, &which) else { continue };
+                let (criterion, cv_mse) = self.criterion(&terms);
+                if trace {
+                    let last = &terms[terms.len() - 1];
+                    eprintln!(
+                        "  try {:?} sse {sse:.1} criterion {criterion:.1} (now {:.1}) {:?}",
+                        last.effect, current.criterion, last.theta
+                    );
+                }
+                if best.as_ref().is_none_or(|b| criterion < b.criterion) {
+                    let sse = self.sse(&terms, &self.points);
+                    best = Some(Fitted { terms, sse, cv_mse, criterion });
+                }
+            }
+            match best {
+                Some(b) if b.criterion < current.criterion => {
+                    let terms = self.reprune(&b.terms);
+                    let (criterion, cv_mse) = self.criterion(&terms);
+                    current = if criterion < b.criterion {
+                        let sse = self.sse(&terms, &self.points);
+                        Fitted { terms, sse, cv_mse, criterion }
+                    } else {
+                        b
+                    };
+                }
+                _ => break,
+            }
+        }
+        // One backward pass: a family made redundant by later ones goes.
+        loop {
+            let mut improved = None;
+            for k in 0..current.terms.len() {
+                let mut terms = current.terms.clone();
+                terms.remove(k);
+                self.fit(&mut terms, &self.points, 30);
+                let (criterion, cv_mse) = self.criterion(&terms);
+                if criterion < current.criterion && improved.as_ref().is_none_or(|b: &Fitted| criterion < b.criterion) {
+                    let sse = self.sse(&terms, &self.points);
+                    improved = Some(Fitted { terms, sse, cv_mse, criterion });
+                }
+            }
+            match improved {
+                Some(b) => current = b,
+                None => break,
+            }
+        }
+        (current, c0)
+    }
+
+    /// For each term of `fitted`, how much the criterion rises without it
+    /// (the others refitted): the evidence for that family.
+    pub fn evidence(&self, fitted: &Fitted) -> Vec<f64> {
+        (0..fitted.terms.len())
+            .map(|k| {
+                let mut terms = fitted.terms.clone();
+                terms.remove(k);
+                self.fit(&mut terms, &self.points, 30);
+                self.criterion(&terms).0 - fitted.criterion
+            })
+            .collect()
+    }
+}
+
+/// Per-axis noise floor of the smoothed residual acceleration of `model` on
+/// `data`, smoothed over `window` intervals: what measurement noise alone
+/// would leave.
+///
+/// Velocity noise `n` reaches the raw residual in two ways: differenced,
+/// through the measured acceleration (`(n_{k+1} - n_k) / dt`), and directly,
+/// through the midpoint velocities the model is evaluated at (`J n`, with `J`
+/// the model's velocity Jacobian, e.g. the Coriolis term's `u v`). The
+/// differenced part has variance `2 s^2 / dt^2` and is estimated from the lag-1
+/// and lag-2 differences of the raw residual (variances `6` and `4` times
+/// `s^2 / dt^2`; the difference cancels the slow signal), robustly. A moving
+/// average of `w` samples shrinks it to `2 s^2 / (dt w)^2` and the direct part
+/// to `E[J^2] s^2 / (2 w)`.
+pub fn noise_floor(model: &crate::model::VesselModel, data: &crate::data::Data, window: usize) -> [f64; 3] {
+    let raw = crate::replay::residual_acceleration(model, data);
+    let robust_var = |lag: usize, i: usize| {
+        let mut d: Vec<f64> = (lag..raw.len()).map(|k| (raw[k][i] - raw[k - lag][i]).abs()).collect();
+        if d.is_empty() {
+            return 0.0;
+        }
+        d.sort_by(f64::total_cmp);
+        (1.4826 * d[d.len() / 2]).powi(2)
+    };
+    let dt = data.dt;
+    // Velocity noise variance per axis.
+    let s2: [f64; 3] = std::array::from_fn(|i| ((robust_var(1, i) - robust_var(2, i)) / 2.0).max(0.0) * dt * dt);
+    // Mean squared velocity Jacobian of the model's acceleration, by central differences.
+    let thrust = model.actuators.delivered(&data.f[..data.intervals()], dt);
+    let mut j2 = [[0.0; 3]; 3];
+    let mut count = 0.0f64;
+    for k in (0..data.intervals()).step_by(10) {
+        for j in 0..3 {
+            let h = 1e-5;
+            let (mut qp, mut qm) = (data.mid[k], data.mid[k]);
+            qp[3 + j] += h;
+            qm[3 + j] -= h;
+            let (ap, am) = (model.qdot(&qp, &thrust[k]), model.qdot(&qm, &thrust[k]));
+            for i in 0..3 {
+                j2[i][j] += ((ap[3 + i] - am[3 + i]) / (2.0 * h)).powi(2);
+            }
+        }
+        count += 1.0;
+    }
+    let w = window as f64;
+    std::array::from_fn(|i| {
+        let direct: f64 = (0..3).map(|j| j2[i][j] / count.max(1.0) * s2[j] / 2.0).sum();
+        (2.0 * s2[i] / (dt * dt * w * w) + direct / w).sqrt().max(1e-12)
+    })
+}
+
+/// The noise floor in body-force units, `|M|` applied to the acceleration floor.
+pub fn force_floor(model: &crate::model::VesselModel, acc_floor: [f64; 3]) -> [f64; 3] {
+    let m = model.mass();
+    std::array::from_fn(|i| (0..3).map(|j| (m[i][j] * acc_floor[j]).powi(2)).sum::<f64>().sqrt())
+}

@@ -1,0 +1,346 @@
+//! `diagnose`: when a recording and an `asv.toml` model disagree, say where,
+//! say which physics the model left out, write it into the model, and show
+//! the fit improve.
+//!
+//! The stages, each a module:
+//!
+//! 1. [`data`]: the recording as sampling intervals (mean accelerations,
+//!    midpoint states, commands), with the checks that it can support an
+//!    identification;
+//! 2. [`model`]: the model read by the code generator's front end and
+//!    interpreted, plus the actuator dynamics it may declare;
+//! 3. [`locate`]: where the residual lives (axes, time, regimes, spectrum);
+//! 4. [`family`] and [`fit`]: the library of candidate physics and the
+//!    cross-validated choice of the smallest set that explains the residual;
+//! 5. [`patch`]: the patched `asv.toml`, read back through the generator;
+//! 6. [`replay`]: one-step and open-loop fit of the original and the patched
+//!    model, on the held-out recording when there is one;
+//! 7. [`report`]: the JSON and Markdown reports.
+//!
+//! [`diagnose`] runs them in order and returns an [`Analysis`].
+#![deny(missing_docs)]
+
+pub mod data;
+pub mod family;
+pub mod fit;
+pub mod locate;
+pub mod model;
+pub mod patch;
+pub mod replay;
+pub mod report;
+
+use data::Data;
+use family::{Context, Effect, Term};
+use fit::Problem;
+use locate::{Location, Peak};
+use model::VesselModel;
+use replay::FitStats;
+use serde::Serialize;
+use std::collections::BTreeMap;
+
+/// A finding: one family of missing physics.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Finding {
+    /// Family id (see [`Effect::id`]).
+    pub effect: &'static str,
+    /// Axes it acts on.
+    pub axes: Vec<&'static str>,
+    /// Fitted values, SI units and radians.
+    pub parameters: BTreeMap<String, f64>,
+    /// One standard deviation of each fitted value.
+    pub uncertainty: BTreeMap<String, f64>,
+    /// Posterior probability that the family belongs in the model, from the
+    /// criterion's rise without it (BIC approximation), 0..1.
+    pub confidence: f64,
+    /// What is missing, in words.
+    pub explanation: String,
+}
+
+/// Fit before and after.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Fit {
+    /// Which recording the fit is measured on: "held-out" or "training".
+    pub evaluated_on: &'static str,
+    /// The model as given.
+    pub before: FitStats,
+    /// The patched model.
+    pub after: FitStats,
+}
+
+/// Facts about a recording.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct RecordingInfo {
+    /// The file.
+    pub file: String,
+    /// Samples.
+    pub samples: usize,
+    /// Length, s.
+    pub duration: f64,
+    /// Sampling step, s.
+    pub dt: f64,
+}
+
+/// The diagnosis, as written to JSON.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Diagnosis {
+    /// Whether the model and the recording differ by more than measurement noise.
+    pub mismatch: bool,
+    /// The missing physics, strongest evidence first.
+    pub findings: Vec<Finding>,
+    /// One-step and open-loop fit before and after the patch.
+    pub fit: Fit,
+    /// Path of the patched model, when one was written.
+    pub patched_model: Option<String>,
+    /// Axes still above the noise floor after the patch (on the training recording).
+    pub unexplained_axes: Vec<&'static str>,
+    /// Where the mismatch is, on the training recording with the model as given.
+    pub location: Location,
+    /// Where the residual is after the patch.
+    pub location_after: Location,
+    /// The model file.
+    pub model: String,
+    /// The training recording.
+    pub training: RecordingInfo,
+    /// The held-out recording.
+    pub heldout: Option<RecordingInfo>,
+    /// Smoothing window of the fits, s (one wave period when waves are found).
+    pub window_seconds: f64,
+}
+
+/// Series for plots.
+#[derive(Clone, Debug)]
+pub struct Series {
+    /// Times of the smoothed residuals, s (window centres).
+    pub t: Vec<f64>,
+    /// Smoothed residual acceleration before the patch, per interval.
+    pub before: Vec<[f64; 3]>,
+    /// And after.
+    pub after: Vec<[f64; 3]>,
+    /// The regime variables, smoothed like the residuals.
+    pub regimes: Vec<(String, Vec<f64>)>,
+    /// Spectrum of the residual force before and after.
+    pub spectrum_before: locate::Spectrum,
+    /// And after.
+    pub spectrum_after: locate::Spectrum,
+}
+
+/// Everything a diagnosis produced.
+#[derive(Clone, Debug)]
+pub struct Analysis {
+    /// The report.
+    pub diagnosis: Diagnosis,
+    /// The fitted explanation.
+    pub terms: Vec<Term>,
+    /// The patched model's source, when there is something to patch.
+    pub patched_source: Option<String>,
+    /// Plot data.
+    pub series: Series,
+}
+
+/// Why a diagnosis could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// The model.
+    #[error("{0}")]
+    Model(#[from] model::ModelError),
+    /// A recording.
+    #[error("{0}")]
+    Data(#[from] data::DataError),
+    /// The patched model did not validate (a bug in the patch writer).
+    #[error("the patched model does not validate (this is a bug in asv diagnose):\n{0}")]
+    Patch(String),
+}
+
+/// A recording's facts.
+pub fn info(data: &Data, file: &str) -> RecordingInfo {
+    RecordingInfo {
+        file: file.to_string(),
+        samples: data.q.len(),
+        duration: data.t.last().copied().unwrap_or(0.0) - data.t[0],
+        dt: data.dt,
+    }
+}
+
+fn acc_residual(model: &VesselModel, data: &Data) -> (Vec<[f64; 3]>, Vec<[f64; 3]>) {
+    let acc = replay::residual_acceleration(model, data);
+    let m = model.mass();
+    let force = acc.iter().map(|a| std::array::from_fn(|i| (0..3).map(|j| m[i][j] * a[j]).sum())).collect();
+    (acc, force)
+}
+
+/// Runs the whole diagnosis of `model` on the `train` recording (file name
+/// `train_file`), measuring the fit on `heldout` when given.
+pub fn diagnose(
+    model: &VesselModel,
+    train: &Data,
+    train_file: &str,
+    heldout: Option<(&Data, &str)>,
+) -> Result<Analysis, Error> {
+    let (acc0, force0) = acc_residual(model, train);
+    let location = locate::locate(model, train, &acc0, &force0);
+    let peak = location.spectrum.peak.clone();
+
+    // With a wave peak, smooth over one wave period: the moving average has a
+    // zero there, so the random oscillation stops looking like noise to the fit.
+    let mut data = train.clone();
+    if let Some(p) = &peak {
+        data.window = ((p.period / data.dt).round() as usize).max(data.window);
+    }
+    let ctx = Context::new(model, &data);
+    let problem = Problem::new(&ctx);
+    let allowed: Vec<Effect> = Effect::ALL
+        .into_iter()
+        .filter(|e| *e != Effect::Waves || peak.is_some())
+        .filter(|e| e.applies_to(model))
+        .collect();
+    let (fitted, _) = problem.select(&allowed);
+    let evidence = problem.evidence(&fitted);
+    let se = problem.standard_errors(&fitted.terms);
+
+    let mut findings: Vec<(f64, Finding)> = Vec::new();
+    let mut k = 0;
+    for (i, term) in fitted.terms.iter().enumerate() {
+        let n = term.dof();
+        let errors = &se[k..k + n];
+        k += n;
+        let axes = axes_of(&ctx, &problem, term);
+        findings.push((evidence[i], finding(term, errors, evidence[i], axes, model, peak.as_ref())));
+    }
+    findings.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
+
+    let (patched_source, patched) = if fitted.terms.is_empty() {
+        (None, model.clone())
+    } else {
+        let p = patch::patch(model, &fitted.terms, peak.as_ref(), train_file).map_err(Error::Patch)?;
+        let parsed = VesselModel::parse(&p.source, "patched model").map_err(|e| Error::Patch(e.to_string()))?;
+        codegen::emit::generate(&parsed.spec).map_err(|e| Error::Patch(e.to_string()))?;
+        (Some(p.source), parsed)
+    };
+
+    let (eval, evaluated_on) = match heldout {
+        Some((d, _)) => (d, "held-out"),
+        None => (train, "training"),
+    };
+    let before = replay::fit_stats(model, eval);
+    let after = replay::fit_stats(&patched, eval);
+    let (acc1, force1) = acc_residual(&patched, train);
+    let location_after = locate::locate(&patched, train, &acc1, &force1);
+    let unexplained_axes = location_after.axes.iter().filter(|a| a.significant).map(|a| a.axis).collect();
+    let mismatch = !findings.is_empty() || location.axes.iter().any(|a| a.significant);
+
+    let w = train.window;
+    let t: Vec<f64> = (0..acc0.len() + 1 - w.min(acc0.len())).map(|k| train.t[k] + 0.5 * w as f64 * train.dt).collect();
+    let regimes = locate::regime_variables(train)
+        .into_iter()
+        .map(|(name, x)| {
+            let xs: Vec<[f64; 3]> = x.iter().map(|v| [*v, 0.0, 0.0]).collect();
+            (name, data::moving_average(&xs, w).into_iter().map(|v| v[0]).collect())
+        })
+        .collect();
+    let series = Series {
+        t,
+        before: train.smooth(&acc0),
+        after: train.smooth(&acc1),
+        regimes,
+        spectrum_before: location.spectrum.clone(),
+        spectrum_after: location_after.spectrum.clone(),
+    };
+    let diagnosis = Diagnosis {
+        mismatch,
+        findings,
+        fit: Fit { evaluated_on, before, after },
+        patched_model: None,
+        unexplained_axes,
+        location,
+        location_after,
+        model: model.file.clone(),
+        training: info(train, train_file),
+        heldout: heldout.map(|(d, f)| info(d, f)),
+        window_seconds: data.window as f64 * data.dt,
+    };
+    Ok(Analysis { diagnosis, terms: fitted.terms, patched_source, series })
+}
+
+/// Axes on which `term` alone changes the prediction by at least half the noise floor.
+fn axes_of(ctx: &Context, problem: &Problem, term: &Term) -> Vec<&'static str> {
+    let pred = data::moving_average(&ctx.predict(std::slice::from_ref(term)), ctx.data.window);
+    let n = pred.len().max(1) as f64;
+    let rms: [f64; 3] =
+        std::array::from_fn(|i| (pred.iter().map(|p| p[i] * p[i]).sum::<f64>() / n).sqrt() * problem.weights[i]);
+    let top = rms.iter().copied().fold(0.0, f64::max);
+    (0..3).filter(|&i| rms[i] >= 0.5 && rms[i] >= 0.1 * top).map(|i| locate::AXES[i]).collect()
+}
+
+/// Reported parameters of a fitted term with their standard deviations.
+fn parameters(term: &Term, se: &[f64], peak: Option<&Peak>) -> (BTreeMap<String, f64>, BTreeMap<String, f64>) {
+    let names = term.effect.parameter_names();
+    let mut values = BTreeMap::new();
+    let mut errors = BTreeMap::new();
+    let mut k = 0;
+    let mut raw = Vec::new();
+    for (i, active) in term.active.iter().enumerate() {
+        if *active {
+            raw.push((i, term.theta[i], se[k]));
+            k += 1;
+        }
+    }
+    let polar = |x: f64, y: f64, sx: f64, sy: f64| {
+        let r = x.hypot(y);
+        let sr = ((x * sx).powi(2) + (y * sy).powi(2)).sqrt() / r.max(1e-12);
+        let sa = ((y * sx).powi(2) + (x * sy).powi(2)).sqrt() / (r * r).max(1e-24);
+        (r, y.atan2(x), sr, sa)
+    };
+    match term.effect {
+        Effect::Current => {
+            let (r, a, sr, sa) = polar(term.theta[0], term.theta[1], raw[0].2, raw[1].2);
+            values.insert("speed".into(), r);
+            errors.insert("speed".into(), sr);
+            values.insert("direction".into(), a);
+            errors.insert("direction".into(), sa);
+        }
+        Effect::Waves => {
+            let (r, a, sr, sa) = polar(term.theta[0], term.theta[1], raw[0].2, raw[1].2);
+            values.insert("drift_force".into(), r);
+            errors.insert("drift_force".into(), sr);
+            values.insert("drift_direction".into(), a);
+            errors.insert("drift_direction".into(), sa);
+            values.insert("drift_moment".into(), term.theta[2]);
+            errors.insert("drift_moment".into(), raw[2].2);
+            if let Some(p) = peak {
+                values.insert("frequency".into(), p.omega);
+                values.insert("period".into(), p.period);
+                values.insert("force_rms".into(), p.band_rms[0].hypot(p.band_rms[1]));
+                values.insert("moment_rms".into(), p.band_rms[2]);
+            }
+        }
+        Effect::Wind => {
+            for (i, v, s) in raw {
+                let v = if i == 1 { sim::metrics::wrap(v) } else { v };
+                values.insert(names[i].to_string(), v);
+                errors.insert(names[i].to_string(), s);
+            }
+        }
+        _ => {
+            for (i, v, s) in raw {
+                values.insert(names[i].to_string(), v);
+                errors.insert(names[i].to_string(), s);
+            }
+        }
+    }
+    (values, errors)
+}
+
+fn finding(
+    term: &Term,
+    se: &[f64],
+    evidence: f64,
+    axes: Vec<&'static str>,
+    model: &VesselModel,
+    peak: Option<&Peak>,
+) -> Finding {
+    let (parameters, uncertainty) = parameters(term, se, peak);
+    let confidence = 1.0 / (1.0 + (-0.5 * evidence).exp());
+    let explanation = report::explain(term, &parameters, &uncertainty, model);
+    Finding { effect: term.effect.id(), axes, parameters, uncertainty, confidence, explanation }
+}

@@ -1,0 +1,234 @@
+//! The model under diagnosis: an `asv.toml` read by the code generator's own
+//! front end and evaluated by interpreting its expression graph, so that the
+//! diagnosis replays exactly the dynamics a generated solver would use.
+//!
+//! Actuator dynamics have no typed spec term. A model may carry them as
+//! runtime parameters with the reserved names [`LAG_PARAMETER`] and
+//! [`DELAY_PARAMETER`] (this is how `asv diagnose` writes them into a patched
+//! model); the replay here then passes the commands through that lag and delay.
+
+use codegen::model::Model as Graph;
+use codegen::Spec;
+
+/// Parameter name read as the thrusters' first-order time constant, s.
+pub const LAG_PARAMETER: &str = "actuator_lag";
+/// Parameter name read as the command transport delay, s.
+pub const DELAY_PARAMETER: &str = "input_delay";
+
+/// Thrust delivery from commands: transport delay, then a static map per
+/// thruster (saturation, dead-zone, efficiency), then a first-order lag.
+/// The default is the identity: thrust equals the command.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ActuatorChain {
+    /// Transport delay, s.
+    pub delay: f64,
+    /// First-order time constant, s (0: none).
+    pub lag: f64,
+    /// Delivered over commanded thrust, per thruster.
+    pub efficiency: [f64; 4],
+    /// Commands with `|f|` below this give no thrust, N.
+    pub deadzone: f64,
+    /// Largest thrust a thruster delivers, N.
+    pub saturation: f64,
+}
+
+impl Default for ActuatorChain {
+    fn default() -> Self {
+        ActuatorChain { delay: 0.0, lag: 0.0, efficiency: [1.0; 4], deadzone: 0.0, saturation: f64::INFINITY }
+    }
+}
+
+impl ActuatorChain {
+    /// The static map of thruster `k` (no dynamics).
+    pub fn static_map(&self, k: usize, f: f64) -> f64 {
+        let f = f.clamp(-self.saturation, self.saturation);
+        let f = if f.abs() < self.deadzone { 0.0 } else { f };
+        self.efficiency[k] * f
+    }
+
+    /// Whether the chain changes nothing.
+    pub fn is_identity(&self) -> bool {
+        *self == ActuatorChain::default()
+    }
+
+    /// The mean thrust each thruster delivers over each sampling interval when
+    /// `commands[k]` is held from `t_k` to `t_k + dt`. Delay and lag are solved
+    /// exactly for piecewise-constant commands; before the first sample the
+    /// command is taken to be the first one, held long enough to settle.
+    pub fn delivered(&self, commands: &[[f64; 4]], dt: f64) -> Vec<[f64; 4]> {
+        let steps = (self.delay / dt).floor();
+        let n = steps as usize;
+        let frac = (self.delay - steps * dt).max(0.0);
+        let at = |j: isize| -> [f64; 4] {
+            let f = commands[j.clamp(0, commands.len() as isize - 1) as usize];
+            std::array::from_fn(|k| self.static_map(k, f[k]))
+        };
+        let mut state = at(0);
+        let mut out = Vec::with_capacity(commands.len());
+        for i in 0..commands.len() as isize {
+            let newer = at(i - n as isize);
+            let older = at(i - n as isize - 1);
+            let pieces = [(frac, older), (dt - frac, newer)];
+            let mut mean = [0.0; 4];
+            for (h, target) in pieces {
+                if h <= 0.0 {
+                    continue;
+                }
+                for k in 0..4 {
+                    let piece_mean = if self.lag > 0.0 {
+                        let e = (-h / self.lag).exp();
+                        let m = target[k] + (state[k] - target[k]) * self.lag / h * (1.0 - e);
+                        state[k] = target[k] + (state[k] - target[k]) * e;
+                        m
+                    } else {
+                        state[k] = target[k];
+                        target[k]
+                    };
+                    mean[k] += piece_mean * h / dt;
+                }
+            }
+            out.push(mean);
+        }
+        out
+    }
+}
+
+/// A vessel model from a spec, ready to evaluate and integrate.
+#[derive(Clone, Debug)]
+pub struct VesselModel {
+    /// The validated spec.
+    pub spec: Spec,
+    /// The spec's source text (the patch edits it).
+    pub source: String,
+    /// The file it came from, for messages.
+    pub file: String,
+    graph: Graph,
+    params: Vec<f64>,
+    /// The actuator dynamics the model declares through its reserved parameters.
+    pub actuators: ActuatorChain,
+}
+
+/// A model the diagnosis cannot work with.
+#[derive(Debug, thiserror::Error)]
+pub enum ModelError {
+    /// The file could not be read.
+    #[error("{file}: {message}")]
+    Io {
+        /// The file.
+        file: String,
+        /// What the OS said.
+        message: String,
+    },
+    /// The spec does not parse or validate; the rendered diagnostics.
+    #[error("{0}")]
+    Spec(String),
+    /// The spec is valid but outside what diagnosis handles.
+    #[error("{file}: {message}")]
+    Unsupported {
+        /// The file.
+        file: String,
+        /// Why.
+        message: String,
+    },
+}
+
+impl VesselModel {
+    /// Parses and validates `source` (named `file` in messages).
+    pub fn parse(source: &str, file: &str) -> Result<VesselModel, ModelError> {
+        let spec = Spec::parse(source, file).map_err(|e| ModelError::Spec(e.render()))?;
+        if spec.nu() != 4 {
+            return Err(ModelError::Unsupported {
+                file: file.to_string(),
+                message: format!(
+                    "the model has {} thrusters; recordings log four commands (f1..f4), so diagnosis needs a 4-thruster model",
+                    spec.nu()
+                ),
+            });
+        }
+        let graph = Graph::build(&spec);
+        let params: Vec<f64> = spec.parameters.iter().map(|p| p.default).collect();
+        let find = |name: &str| spec.parameters.iter().find(|p| p.name == name).map(|p| p.default);
+        let actuators = ActuatorChain {
+            lag: find(LAG_PARAMETER).unwrap_or(0.0).max(0.0),
+            delay: find(DELAY_PARAMETER).unwrap_or(0.0).max(0.0),
+            ..Default::default()
+        };
+        Ok(VesselModel { spec, source: source.to_string(), file: file.to_string(), graph, params, actuators })
+    }
+
+    /// Reads and parses a model file.
+    pub fn load(path: &std::path::Path) -> Result<VesselModel, ModelError> {
+        let file = path.display().to_string();
+        let source =
+            std::fs::read_to_string(path).map_err(|e| ModelError::Io { file: file.clone(), message: e.to_string() })?;
+        VesselModel::parse(&source, &file)
+    }
+
+    /// Mass matrix `M`.
+    pub fn mass(&self) -> [[f64; 3]; 3] {
+        self.spec.mass
+    }
+
+    /// `q_dot` at state `q` with delivered thrust `f`.
+    pub fn qdot(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 6] {
+        self.graph.eval_qdot(q, f, &self.params)
+    }
+
+    /// The net body force `M nu_dot` the model predicts at `q` with thrust `f`.
+    pub fn body_force(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 3] {
+        let qd = self.qdot(q, f);
+        let m = &self.spec.mass;
+        std::array::from_fn(|i| (0..3).map(|j| m[i][j] * qd[3 + j]).sum())
+    }
+
+    /// One RK4 step of `h` seconds with thrust `f` held.
+    pub fn rk4_step(&self, q: &[f64; 6], f: &[f64; 4], h: f64) -> [f64; 6] {
+        let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
+        let k1 = self.qdot(q, f);
+        let k2 = self.qdot(&add(q, &k1, h / 2.0), f);
+        let k3 = self.qdot(&add(q, &k2, h / 2.0), f);
+        let k4 = self.qdot(&add(q, &k3, h), f);
+        std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+    }
+
+    /// Integrates over one sampling interval of `dt` with thrust `f` held, in
+    /// RK4 substeps of at most 0.05 s.
+    pub fn advance(&self, q: &[f64; 6], f: &[f64; 4], dt: f64) -> [f64; 6] {
+        let n = (dt / 0.05).ceil().max(1.0) as usize;
+        let h = dt / n as f64;
+        let mut q = *q;
+        for _ in 0..n {
+            q = self.rk4_step(&q, f, h);
+        }
+        q
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A lag of tau reaches 1 - e^-1 of a step after tau, and the interval
+    /// means integrate the exponential exactly; a delay of 1.5 samples shifts
+    /// the step by one and a half intervals.
+    #[test]
+    fn lag_and_delay_interval_means_are_exact() {
+        let mut commands = vec![[0.0; 4]; 5];
+        commands.extend(vec![[2.0; 4]; 20]);
+        let chain = ActuatorChain { lag: 0.3, ..Default::default() };
+        let out = chain.delivered(&commands, 0.1);
+        // Mean over [0, 0.1] after the step of 2 (1 - tau/h (1 - e^-h/tau)).
+        let expected = 2.0 * (1.0 - 3.0 * (1.0 - (-1.0f64 / 3.0).exp()));
+        assert!((out[5][0] - expected).abs() < 1e-12, "{} vs {expected}", out[5][0]);
+        let chain = ActuatorChain { delay: 0.15, ..Default::default() };
+        let out = chain.delivered(&commands, 0.1);
+        assert_eq!(out[5][0], 0.0);
+        assert!((out[6][0] - 1.0).abs() < 1e-12, "half the interval delivers: {}", out[6][0]);
+        assert_eq!(out[7][0], 2.0);
+        let chain =
+            ActuatorChain { saturation: 1.5, deadzone: 0.5, efficiency: [0.5, 1.0, 1.0, 1.0], ..Default::default() };
+        assert_eq!(chain.static_map(0, 2.0), 0.75);
+        assert_eq!(chain.static_map(1, 0.4), 0.0);
+        assert_eq!(chain.static_map(1, -3.0), -1.5);
+    }
+}

@@ -1,0 +1,381 @@
+//! Writing the identified physics into the model: a patched `asv.toml`.
+//!
+//! Typed spec terms are used where the spec has them (`mass`/`mass_matrix`,
+//! `damping`, `damping_quadratic`, thruster arms `a`, `b`); the environment
+//! becomes `[[vehicle.force]]` expressions over runtime `[parameters]` (so a
+//! controller can update the current or the wind while it runs); the static
+//! thruster map (efficiency, dead-zone, saturation) becomes force expressions
+//! in the commands; lag and delay, which the spec cannot express as dynamics,
+//! become the reserved parameters of [`crate::model`]. Everything else in the
+//! user's file, comments included, is kept (`toml_edit`).
+//!
+//! Values are written to four significant digits. The patched file is read
+//! back through the code generator's validator before anything is written.
+
+use crate::family::{Effect, Term};
+use crate::locate::Peak;
+use crate::model::{VesselModel, DELAY_PARAMETER, LAG_PARAMETER};
+use codegen::spec::ThrusterLayout;
+use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table, Value};
+
+/// Rounds to four significant digits.
+pub fn sig4(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let e = x.abs().log10().floor() as i32 - 3;
+    let s = 10f64.powi(e);
+    let r = (x / s).round() * s;
+    // Re-parse the shortest decimal so that 0.30000000000000004 prints as 0.3.
+    format!("{:.*}", (-e).max(0) as usize, r).parse().unwrap_or(r)
+}
+
+/// A number as an expression literal.
+fn lit(x: f64) -> String {
+    let v = sig4(x);
+    let s = format!("{v}");
+    if v < 0.0 {
+        format!("({s})")
+    } else {
+        s
+    }
+}
+
+fn array(xs: &[f64]) -> Value {
+    let mut a = Array::new();
+    for &x in xs {
+        a.push(sig4(x));
+    }
+    Value::Array(a)
+}
+
+/// The patch: a new source text and what it changed.
+#[derive(Clone, Debug)]
+pub struct Patch {
+    /// The patched `asv.toml`.
+    pub source: String,
+    /// One line per change, for the report.
+    pub changes: Vec<String>,
+}
+
+/// A parameter name not used by the spec yet.
+fn fresh(model: &VesselModel, doc: &DocumentMut, base: &str) -> String {
+    let taken = |n: &str| {
+        model.spec.parameters.iter().any(|p| p.name == n)
+            || doc.get("parameters").and_then(|p| p.as_table_like()).is_some_and(|t| t.contains_key(n))
+    };
+    if !taken(base) {
+        return base.to_string();
+    }
+    (2..).map(|k| format!("{base}_{k}")).find(|n| !taken(n)).expect("an unused name exists")
+}
+
+fn add_parameter(doc: &mut DocumentMut, name: &str, default: f64, unit: &str, doc_text: &str) {
+    if doc.get("parameters").is_none() {
+        doc["parameters"] = Item::Table(Table::new());
+    }
+    let mut t = InlineTable::new();
+    t.insert("default", sig4(default).into());
+    t.insert("doc", doc_text.into());
+    t.insert("unit", unit.into());
+    doc["parameters"][name] = value(t);
+}
+
+fn add_force(forces: &mut Vec<(usize, String, String)>, axis: usize, expr: String, label: &str) {
+    if !expr.is_empty() {
+        forces.push((axis, expr, label.to_string()));
+    }
+}
+
+/// Joins `coefficient * factor` terms, dropping zeros.
+fn sum_of(terms: &[(f64, String)]) -> String {
+    let parts: Vec<String> =
+        terms.iter().filter(|(c, _)| sig4(*c) != 0.0).map(|(c, f)| format!("{} * {f}", lit(*c))).collect();
+    parts.join(" + ")
+}
+
+/// Builds the patched source for `terms` fitted on `model`.
+pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording: &str) -> Result<Patch, String> {
+    let mut doc: DocumentMut = model.source.parse().map_err(|e| format!("{}: {e}", model.file))?;
+    let mut changes = Vec::new();
+    let find = |e: Effect| terms.iter().find(|t| t.effect == e);
+    let spec = &model.spec;
+
+    // Solver name: a new crate next to the original one.
+    let name = format!("{}_diagnosed", spec.name);
+    doc["solver"]["name"] = value(name.clone());
+    changes.push(format!("solver.name = \"{name}\" (a new solver crate; the original is untouched)"));
+
+    // Hull: mass, damping, quadratic damping.
+    let mut mass = spec.mass;
+    if let Some(t) = find(Effect::InertiaError) {
+        for i in 0..3 {
+            mass[i][i] = t.theta[i];
+        }
+    }
+    if let Some(t) = find(Effect::AddedMassCoupling) {
+        mass[1][2] = t.theta[0];
+        mass[2][1] = t.theta[0];
+    }
+    let coupled = (0..3).any(|i| (0..3).any(|j| i != j && mass[i][j] != 0.0));
+    let mass: [[f64; 3]; 3] = mass.map(|row| row.map(sig4));
+    if find(Effect::InertiaError).is_some() || find(Effect::AddedMassCoupling).is_some() {
+        let vehicle = doc["vehicle"].as_table_mut().ok_or("[vehicle] is not a table")?;
+        if coupled {
+            vehicle.remove("mass");
+            let mut rows = Array::new();
+            for row in &mass {
+                if let Value::Array(a) = array(row) {
+                    rows.push(a);
+                }
+            }
+            vehicle.insert("mass_matrix", value(rows));
+            changes.push(format!("vehicle.mass_matrix = {mass:?}"));
+        } else {
+            vehicle.remove("mass_matrix");
+            let diag = [mass[0][0], mass[1][1], mass[2][2]];
+            vehicle.insert("mass", value(array(&diag)));
+            changes.push(format!("vehicle.mass = {diag:?}"));
+        }
+    }
+    let mut damping = spec.damping;
+    if let Some(t) = find(Effect::LinearDampingError) {
+        damping = [t.theta[0], t.theta[1], t.theta[2]].map(sig4);
+        doc["vehicle"]["damping"] = value(array(&damping));
+        changes.push(format!("vehicle.damping = {damping:?}"));
+    }
+    let mut quadratic = spec.damping_quadratic;
+    if let Some(t) = find(Effect::QuadraticDamping) {
+        quadratic = [t.theta[0], t.theta[1], t.theta[2]].map(sig4);
+        doc["vehicle"]["damping_quadratic"] = value(array(&quadratic));
+        changes.push(format!("vehicle.damping_quadratic = {quadratic:?}"));
+    }
+    // Thruster arms.
+    let mut b = spec.thrust_matrix.clone();
+    if let (Some(t), ThrusterLayout::Paper { .. }) = (find(Effect::ThrusterGeometry), &spec.thruster_layout) {
+        let (a, bb) = (sig4(t.theta[0]), sig4(t.theta[1]));
+        doc["vehicle"]["thrusters"]["a"] = value(a);
+        doc["vehicle"]["thrusters"]["b"] = value(bb);
+        b[2] = vec![a / 2.0, -a / 2.0, bb / 2.0, -bb / 2.0];
+        changes.push(format!("vehicle.thrusters.a = {a}, b = {bb}"));
+    }
+
+    let mut forces: Vec<(usize, String, String)> = Vec::new();
+    let inputs = spec.input_names();
+
+    // Static thruster map: B (T(f) - f) per axis.
+    let eff = find(Effect::ThrusterEfficiency).map(|t| t.theta.clone());
+    let dz = find(Effect::ThrusterDeadzone).map(|t| sig4(t.theta[0]));
+    let sat = find(Effect::ThrusterSaturation).map(|t| sig4(t.theta[0]));
+    if eff.is_some() || dz.is_some() || sat.is_some() {
+        let delivered: Vec<String> = (0..4)
+            .map(|k| {
+                let f = &inputs[k];
+                let mut x = f.clone();
+                if let Some(s) = sat {
+                    x = format!("0.5 * (abs({x} + {s}) - abs({x} - {s}))");
+                }
+                if let Some(d) = dz {
+                    x = format!("({x}) * 0.5 * (1 + sign(abs({x}) - {d}))");
+                }
+                let e = eff.as_ref().map_or(1.0, |e| sig4(e[k]));
+                if e != 1.0 {
+                    x = format!("{} * ({x})", lit(e));
+                }
+                if x == *f {
+                    String::new()
+                } else {
+                    format!("(({x}) - {f})")
+                }
+            })
+            .collect();
+        for axis in 0..3 {
+            let parts: Vec<(f64, String)> =
+                (0..4).filter(|&k| !delivered[k].is_empty()).map(|k| (b[axis][k], delivered[k].clone())).collect();
+            add_force(
+                &mut forces,
+                axis,
+                sum_of(&parts),
+                "asv diagnose: thrust delivered minus commanded (efficiency, dead-zone, saturation)",
+            );
+        }
+        let mut what = Vec::new();
+        if let Some(e) = &eff {
+            what.push(format!("efficiency {:?}", e.iter().map(|x| sig4(*x)).collect::<Vec<_>>()));
+        }
+        if let Some(d) = dz {
+            what.push(format!("dead-zone {d} N"));
+        }
+        if let Some(s) = sat {
+            what.push(format!("saturation {s} N"));
+        }
+        changes.push(format!("[[vehicle.force]] thruster map: {}", what.join(", ")));
+    }
+
+    // Current: the hull's forces at the relative velocity minus at the velocity.
+    if let Some(t) = find(Effect::Current) {
+        let (cx, cy) = (t.theta[0], t.theta[1]);
+        let speed_name = fresh(model, &doc, "current_speed");
+        add_parameter(&mut doc, &speed_name, cx.hypot(cy), "m/s", "Current speed identified by asv diagnose");
+        let dir_name = fresh(model, &doc, "current_direction");
+        add_parameter(&mut doc, &dir_name, cy.atan2(cx), "rad", "Direction the current flows towards, inertial frame");
+        let uc = format!("{speed_name} * cos({dir_name} - psi)");
+        let vc = format!("{speed_name} * sin({dir_name} - psi)");
+        let (ur, vr) = (format!("(u - {uc})"), format!("(v - {vc})"));
+        let m = mass;
+        let pu = |u: &str, v: &str| sum_of(&[(m[0][0], u.into()), (m[0][1], v.into()), (m[0][2], "r".into())]);
+        let pv = |u: &str, v: &str| sum_of(&[(m[1][0], u.into()), (m[1][1], v.into()), (m[1][2], "r".into())]);
+        let wrap = |s: String| if s.is_empty() { "0".to_string() } else { format!("({s})") };
+        let hull = |axis: usize, u: &str, v: &str| -> String {
+            // -C(nu) nu - D nu - Dq |nu| nu on one axis, at velocity (u, v, r).
+            let coriolis = match axis {
+                0 => format!("{} * r", wrap(pv(u, v))),
+                1 => format!("(-{} * r)", wrap(pu(u, v))),
+                _ => format!("(-({} * {u} - {} * {v}))", wrap(pv(u, v)), wrap(pu(u, v))),
+            };
+            let vel = [u, v, "r"][axis];
+            let mut s = coriolis;
+            if axis == 2 {
+                // The yaw rate is the same through the water: yaw damping cancels.
+                return s;
+            }
+            if sig4(damping[axis]) != 0.0 {
+                s = format!("{s} - {} * {vel}", lit(damping[axis]));
+            }
+            if sig4(quadratic[axis]) != 0.0 {
+                s = format!("{s} - {} * abs({vel}) * {vel}", lit(quadratic[axis]));
+            }
+            s
+        };
+        for axis in 0..3 {
+            let expr = format!("({}) - ({})", hull(axis, &ur, &vr), hull(axis, "u", "v"));
+            add_force(&mut forces, axis, expr, "asv diagnose: current, through the relative velocity");
+        }
+        changes.push(format!(
+            "[[vehicle.force]] current through the relative velocity, parameters {speed_name} = {}, {dir_name} = {}",
+            sig4(cx.hypot(cy)),
+            sig4(cy.atan2(cx))
+        ));
+    }
+
+    // Wind: relative wind, force coefficients per (m/s)^2.
+    if let Some(t) = find(Effect::Wind) {
+        let (speed, dir) = (t.theta[0], sim::metrics::wrap(t.theta[1]));
+        let speed_name = fresh(model, &doc, "wind_speed");
+        add_parameter(&mut doc, &speed_name, speed, "m/s", "Wind speed identified by asv diagnose");
+        let dir_name = fresh(model, &doc, "wind_direction");
+        add_parameter(&mut doc, &dir_name, dir, "rad", "Direction the wind blows towards, inertial frame");
+        let s2 = sig4(speed).powi(2);
+        let urw = format!("({speed_name} * cos({dir_name} - psi) - u)");
+        let vrw = format!("({speed_name} * sin({dir_name} - psi) - v)");
+        let vr = format!("sqrt({urw}^2 + {vrw}^2)");
+        add_force(
+            &mut forces,
+            0,
+            format!("{} * {vr} * {urw}", lit(t.theta[2] / s2)),
+            "asv diagnose: wind, relative wind",
+        );
+        add_force(
+            &mut forces,
+            1,
+            format!("{} * {vr} * {vrw}", lit(t.theta[3] / s2)),
+            "asv diagnose: wind, relative wind",
+        );
+        add_force(
+            &mut forces,
+            2,
+            format!("{} * {urw} * {vrw}", lit(2.0 * t.theta[4] / s2)),
+            "asv diagnose: wind, relative wind",
+        );
+        changes.push(format!(
+            "[[vehicle.force]] wind, parameters {speed_name} = {}, {dir_name} = {}",
+            sig4(speed),
+            sig4(dir)
+        ));
+    }
+
+    // Waves: the mean drift force; the oscillation is described in a comment.
+    let mut wave_note = String::new();
+    if let Some(t) = find(Effect::Waves) {
+        let (fx, fy, n) = (t.theta[0], t.theta[1], t.theta[2]);
+        let f_name = fresh(model, &doc, "wave_drift_force");
+        add_parameter(&mut doc, &f_name, fx.hypot(fy), "N", "Mean wave drift force identified by asv diagnose");
+        let d_name = fresh(model, &doc, "wave_drift_direction");
+        add_parameter(
+            &mut doc,
+            &d_name,
+            fy.atan2(fx),
+            "rad",
+            "Direction the wave drift pushes towards, inertial frame",
+        );
+        let n_name = fresh(model, &doc, "wave_drift_moment");
+        add_parameter(&mut doc, &n_name, n, "N m", "Mean wave drift yaw moment identified by asv diagnose");
+        add_force(&mut forces, 0, format!("{f_name} * cos({d_name} - psi)"), "asv diagnose: wave drift");
+        add_force(&mut forces, 1, format!("{f_name} * sin({d_name} - psi)"), "asv diagnose: wave drift");
+        add_force(&mut forces, 2, n_name.clone(), "asv diagnose: wave drift");
+        changes.push(format!("[[vehicle.force]] wave drift, parameters {f_name}, {d_name}, {n_name}"));
+        if let Some(p) = peak {
+            wave_note = format!(
+                "# Waves: an oscillating force of {:.3} N / {:.3} N / {:.3} N m RMS (surge / sway / yaw) at\n# {:.2} rad/s (period {:.2} s) was also found. It is random, so no deterministic\n# term can predict it; the drift above is its mean. The learned residual or a\n# disturbance observer is the tool for the oscillation.\n",
+                p.band_rms[0], p.band_rms[1], p.band_rms[2], p.omega, p.period
+            );
+        }
+    }
+
+    // Lag and delay: reserved parameters.
+    let mut dynamics_note = String::new();
+    for (effect, pname, what) in [
+        (Effect::ActuatorLag, LAG_PARAMETER, "first-order thrust time constant"),
+        (Effect::InputDelay, DELAY_PARAMETER, "command transport delay"),
+    ] {
+        if let Some(t) = find(effect) {
+            if model.spec.parameters.iter().any(|p| p.name == pname) {
+                let mut inline = doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
+                inline.insert("default", sig4(t.theta[0]).into());
+                doc["parameters"][pname] = value(inline);
+            } else {
+                add_parameter(&mut doc, pname, t.theta[0], "s", &format!("Thruster {what} identified by asv diagnose"));
+            }
+            changes.push(format!("parameters.{pname} = {} s", sig4(t.theta[0])));
+            dynamics_note = "# Actuator dynamics: the spec has no typed term for them, so the identified\n# lag / delay are the reserved parameters actuator_lag / input_delay, which\n# asv diagnose replays; a generated solver sees them as runtime parameters only.\n".into();
+        }
+    }
+
+    if !forces.is_empty() {
+        if doc["vehicle"].get("force").is_none() {
+            doc["vehicle"]["force"] = Item::ArrayOfTables(ArrayOfTables::new());
+        }
+        let list = doc["vehicle"]["force"].as_array_of_tables_mut().ok_or("vehicle.force is not an array of tables")?;
+        for (axis, expr, label) in forces {
+            let mut t = Table::new();
+            t.insert("axis", value(["surge", "sway", "yaw"][axis]));
+            t.insert("expr", value(expr));
+            t.insert("label", value(label));
+            list.push(t);
+        }
+    }
+
+    let header = format!(
+        "# Patched by `asv diagnose` from {} with the recording {}.\n# Changes:\n{}{}{}\n",
+        model.file,
+        recording,
+        changes.iter().map(|c| format!("#   - {c}\n")).collect::<String>(),
+        wave_note,
+        dynamics_note
+    );
+    let source = format!("{header}{doc}");
+    Ok(Patch { source, changes })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn four_significant_digits() {
+        assert_eq!(sig4(0.30001234), 0.3);
+        assert_eq!(sig4(12.34567), 12.35);
+        assert_eq!(sig4(-0.0012344), -0.001234);
+        assert_eq!(sig4(98765.0), 98770.0);
+    }
+}

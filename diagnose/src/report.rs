@@ -1,0 +1,237 @@
+//! Words for the findings, and the Markdown report that ties the diagnosis
+//! together.
+
+use crate::family::{Effect, Term};
+use crate::model::VesselModel;
+use crate::Analysis;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+
+fn pm(values: &BTreeMap<String, f64>, errors: &BTreeMap<String, f64>, key: &str, unit: &str) -> String {
+    let v = values.get(key).copied().unwrap_or(f64::NAN);
+    match errors.get(key) {
+        Some(e) if e.is_finite() => format!("{} ± {} {unit}", short(v), short(*e)),
+        _ => format!("{} {unit}", short(v)),
+    }
+}
+
+/// A number to three or four significant digits.
+pub fn short(x: f64) -> String {
+    if x == 0.0 || !x.is_finite() {
+        return format!("{x}");
+    }
+    let digits = (3 - x.abs().log10().floor() as i32).clamp(0, 8) as usize;
+    format!("{x:.digits$}")
+}
+
+fn percent_change(new: f64, old: f64) -> String {
+    if old == 0.0 {
+        return String::new();
+    }
+    format!(" ({:+.0} %)", 100.0 * (new / old - 1.0))
+}
+
+/// What `term` means, in a marine engineer's words.
+pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>, model: &VesselModel) -> String {
+    let spec = &model.spec;
+    let axis_words = ["surge", "sway", "yaw"];
+    match term.effect {
+        Effect::QuadraticDamping => {
+            let units = ["N s^2/m^2", "N s^2/m^2", "N m s^2"];
+            let parts: Vec<String> = term.effect.parameter_names().iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(i, n)| format!("{n} = {} in {}", pm(v, e, n, units[i]), axis_words[i]))
+                .collect();
+            format!("Drag grows with the square of the speed, and the model's damping is linear there. Quadratic damping: {}.", parts.join("; "))
+        }
+        Effect::LinearDampingError => {
+            let units = ["kg/s", "kg/s", "kg m^2/s"];
+            let parts: Vec<String> = term.effect.parameter_names().iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(i, n)| format!("{n} = {} where the model has {}{}", pm(v, e, n, units[i]), short(spec.damping[i]), percent_change(term.theta[i], spec.damping[i])))
+                .collect();
+            format!("The linear damping coefficients are wrong: {}.", parts.join("; "))
+        }
+        Effect::InertiaError => {
+            let units = ["kg", "kg", "kg m^2"];
+            let parts: Vec<String> = term.effect.parameter_names().iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(i, n)| format!("{n} = {} where the model has {}{}", pm(v, e, n, units[i]), short(spec.mass[i][i]), percent_change(term.theta[i], spec.mass[i][i])))
+                .collect();
+            format!("The vessel is heavier or lighter than modelled (mass and moment of inertia including added mass): {}. The same force gives a different acceleration, and the Coriolis terms change with it.", parts.join("; "))
+        }
+        Effect::AddedMassCoupling => format!(
+            "Sway and yaw are coupled through added mass: m23 = m32 = {}. A sway acceleration produces a yaw moment and a yaw acceleration a side force; the model's mass matrix has {} there.",
+            pm(v, e, "m23", "kg m"), short(spec.mass[1][2])
+        ),
+        Effect::Current => format!(
+            "A water current of {} flowing towards {:.0} deg (inertial frame, ± {:.0} deg): the hull's damping and Coriolis forces act on the velocity through the water, not over ground, so the vessel drifts with the current and its heading decides how.",
+            pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), e.get("direction").copied().unwrap_or(0.0).to_degrees()
+        ),
+        Effect::Wind => format!(
+            "Wind of about {} blowing towards {:.0} deg (inertial frame): on a vessel at rest it pushes {} head-on, {} abeam and turns the bow with up to {}, changing with the heading through the relative wind.",
+            pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), pm(v, e, "X_wind", "N"), pm(v, e, "Y_wind", "N"), pm(v, e, "N_wind", "N m")
+        ),
+        Effect::Waves => {
+            let osc = match (v.get("frequency"), v.get("period")) {
+                (Some(w), Some(t)) => format!(
+                    "an oscillating force of {} N RMS and moment of {} N m RMS at {} rad/s (period {} s), with ",
+                    short(v["force_rms"]), short(v["moment_rms"]), short(*w), short(*t)
+                ),
+                _ => String::new(),
+            };
+            format!(
+                "Waves: {osc}a mean drift force of {} towards {:.0} deg and a drift moment of {}. The drift is added to the model; the oscillation is random, so only its statistics are reported.",
+                pm(v, e, "drift_force", "N"), v["drift_direction"].to_degrees(), pm(v, e, "drift_moment", "N m")
+            )
+        }
+        Effect::ThrusterEfficiency => {
+            let parts: Vec<String> = (0..4)
+                .filter(|&k| term.active[k])
+                .map(|k| {
+                    let n = format!("f{}", k + 1);
+                    format!("thruster {} delivers {:.1} % ± {:.1} % of its command", k + 1, 100.0 * v[&n], 100.0 * e.get(&n).copied().unwrap_or(0.0))
+                })
+                .collect();
+            format!("{}: a fouled or damaged propeller, or a motor controller limiting current.", capitalise(&parts.join("; ")))
+        }
+        Effect::ThrusterDeadzone => format!(
+            "The thrusters give no thrust for commands below {} (a dead-zone: propeller friction or the speed controller's dead band); small corrections never reach the water.",
+            pm(v, e, "deadzone", "N")
+        ),
+        Effect::ThrusterSaturation => format!(
+            "The thrusters deliver at most {} although the controller commands up to {} N (a hidden saturation: battery voltage or a motor limit).",
+            pm(v, e, "saturation", "N"),
+            short(spec.input_upper.iter().copied().fold(0.0, f64::max))
+        ),
+        Effect::ActuatorLag => format!(
+            "Thrust follows the command with a first-order lag of {} (motor and propeller spin-up); the model assumes it is instantaneous.",
+            pm(v, e, "time_constant", "s")
+        ),
+        Effect::InputDelay => format!(
+            "Commands take effect {} late (a transport delay: communication, or the speed controller's update).",
+            pm(v, e, "delay", "s")
+        ),
+        Effect::ThrusterGeometry => {
+            let (a0, b0) = match spec.thruster_layout {
+                codegen::spec::ThrusterLayout::Paper { a, b } => (a, b),
+                _ => (f64::NAN, f64::NAN),
+            };
+            let mut parts = Vec::new();
+            if term.active[0] {
+                parts.push(format!("a = {} where the model has {}", pm(v, e, "a", "m"), short(a0)));
+            }
+            if term.active[1] {
+                parts.push(format!("b = {} where the model has {}", pm(v, e, "b", "m"), short(b0)));
+            }
+            format!("The thrusters sit elsewhere than modelled, so their yaw moment arms are wrong: {}.", parts.join("; "))
+        }
+    }
+}
+
+fn capitalise(s: &str) -> String {
+    let mut c = s.chars();
+    c.next().map(|f| f.to_uppercase().collect::<String>() + c.as_str()).unwrap_or_default()
+}
+
+/// The Markdown report; `plots` are paths relative to the report's folder.
+pub fn markdown(a: &Analysis, plots: &[String]) -> String {
+    let d = &a.diagnosis;
+    let mut s = String::new();
+    let _ = writeln!(s, "# Model mismatch diagnosis\n");
+    let _ = writeln!(
+        s,
+        "Model `{}`, training recording `{}` ({} samples, {:.1} s at {} s){}.\n",
+        d.model,
+        d.training.file,
+        d.training.samples,
+        d.training.duration,
+        d.training.dt,
+        d.heldout
+            .as_ref()
+            .map_or(String::new(), |h| format!(", held-out recording `{}` ({:.1} s)", h.file, h.duration))
+    );
+    if !d.mismatch {
+        let _ = writeln!(s, "**No significant mismatch.** The residual is at the level of measurement noise on every axis, and no candidate physics predicts unseen data better than its parameters cost.\n");
+    } else if d.findings.is_empty() {
+        let _ = writeln!(s, "**Mismatch, not explained.** The residual exceeds measurement noise but no family in the library explains it on data the fit did not see.\n");
+    } else {
+        let ids: Vec<String> = d.findings.iter().map(|f| format!("`{}`", f.effect)).collect();
+        let _ = writeln!(s, "**Mismatch found: {}.**\n", ids.join(", "));
+    }
+    if !d.findings.is_empty() {
+        let _ = writeln!(s, "## Findings\n");
+        for f in &d.findings {
+            let _ = writeln!(s, "### `{}` (axes: {}; confidence {:.2})\n", f.effect, f.axes.join(", "), f.confidence);
+            let _ = writeln!(s, "{}\n", f.explanation);
+            let _ = writeln!(s, "| parameter | value | std. dev. |\n|---|---|---|");
+            for (k, v) in &f.parameters {
+                let e = f.uncertainty.get(k).map_or("-".to_string(), |e| short(*e));
+                let _ = writeln!(s, "| {k} | {} | {e} |", short(*v));
+            }
+            let _ = writeln!(s);
+        }
+    }
+    let _ = writeln!(s, "## Fit before and after (on the {} recording)\n", d.fit.evaluated_on);
+    let _ = writeln!(s, "| measure | before | after | change |\n|---|---|---|---|");
+    let row = |s: &mut String, name: &str, b: f64, a: f64| {
+        let change = if b > 0.0 { format!("{:+.0} %", 100.0 * (a / b - 1.0)) } else { "-".into() };
+        let _ = writeln!(s, "| {name} | {} | {} | {change} |", short(b), short(a));
+    };
+    let (b, af) = (&d.fit.before, &d.fit.after);
+    row(&mut s, "one-step residual, surge (m/s^2)", b.one_step_rmse.surge, af.one_step_rmse.surge);
+    row(&mut s, "one-step residual, sway (m/s^2)", b.one_step_rmse.sway, af.one_step_rmse.sway);
+    row(&mut s, "one-step residual, yaw (rad/s^2)", b.one_step_rmse.yaw, af.one_step_rmse.yaw);
+    for (ob, oa) in b.open_loop.iter().zip(&af.open_loop) {
+        row(&mut s, &format!("open loop {} s, position (m)", ob.horizon), ob.position_rmse, oa.position_rmse);
+        row(&mut s, &format!("open loop {} s, heading (rad)", ob.horizon), ob.heading_rmse, oa.heading_rmse);
+    }
+    let _ = writeln!(s, "\nOne-step residuals are the measured minus the predicted acceleration, averaged over 1 s (measurement noise alone leaves the noise floor below). Open-loop errors are at the end of windows restarted every second from the measured state.\n");
+    let _ = writeln!(s, "## Where the mismatch is (training recording, model as given)\n");
+    let _ = writeln!(s, "| axis | residual RMS | noise floor | mismatched | after the patch |\n|---|---|---|---|---|");
+    for (x, y) in d.location.axes.iter().zip(&d.location_after.axes) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            x.axis,
+            short(x.rms),
+            short(x.noise_floor),
+            if x.significant { "yes" } else { "no" },
+            short(y.rms)
+        );
+    }
+    if !d.location.regimes.is_empty() {
+        let _ = writeln!(s, "\nOperating regime each mismatched axis depends on most (share of the residual's variance explained by the variable's quintile):\n");
+        for r in &d.location.regimes {
+            let bins: Vec<String> = r.bins.iter().map(|(x, y)| format!("{} → {}", short(*x), short(*y))).collect();
+            let _ = writeln!(s, "- {}: `{}` ({:.0} %): {}", r.axis, r.variable, 100.0 * r.strength, bins.join(", "));
+        }
+    }
+    if !d.location.spans.is_empty() {
+        let _ = writeln!(s, "\nLargest residual spans (RMS over the noise floor):\n");
+        for sp in &d.location.spans {
+            let _ = writeln!(s, "- {:.0}-{:.0} s: {} at {:.1}x", sp.start, sp.end, sp.axis, sp.ratio);
+        }
+    }
+    match &d.location.spectrum.peak {
+        Some(p) => {
+            let _ = writeln!(s, "\nSpectrum: a peak at {} rad/s (period {} s), {:.0}x its neighbourhood, highest in {}: an oscillatory cause the commands do not have.", short(p.omega), short(p.period), p.ratio, p.axis);
+        }
+        None => {
+            let _ = writeln!(s, "\nSpectrum: no narrow-band peak above {} rad/s.", crate::locate::PEAK_MIN_OMEGA);
+        }
+    }
+    if !d.unexplained_axes.is_empty() {
+        let _ = writeln!(s, "\nStill above the noise floor after the patch: {}.", d.unexplained_axes.join(", "));
+    }
+    if let Some(p) = &d.patched_model {
+        let _ = writeln!(s, "\n## Patched model\n\n`{p}`: generate its solver with `cargo run -p codegen -- {p}`.");
+    }
+    if !plots.is_empty() {
+        let _ = writeln!(s, "\n## Plots\n");
+        for p in plots.iter().filter(|p| p.ends_with(".png")) {
+            let _ = writeln!(s, "![{p}]({p})\n");
+        }
+    }
+    s
+}
