@@ -409,13 +409,15 @@ impl<'a> Problem<'a> {
 
     /// Forward selection from the empty explanation over `allowed` families.
     /// Returns the chosen explanation and the criterion of the empty one.
-    pub fn select(&self, allowed: &[Effect]) -> (Fitted, f64) {
+    /// `progress` hears about each candidate as it is tried.
+    pub fn select(&self, allowed: &[Effect], progress: &dyn Fn(&str)) -> (Fitted, f64) {
         let (c0, cv0) = self.criterion(&[]);
         let mut current = Fitted { terms: Vec::new(), sse: self.sse(&[], &self.points), cv_mse: cv0, criterion: c0 };
         loop {
             let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
             let absent = |e: &Effect| !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model);
             for &e in allowed.iter().filter(|e| absent(e)) {
+                progress(&format!("step {}: fitting {}", current.terms.len() + 1, e.id()));
                 let terms = self.add(&current.terms, e);
                 let sse = self.sse(&terms, &self.points);
                 trials.push((sse, terms, 1));
@@ -462,6 +464,7 @@ impl<'a> Problem<'a> {
             }
         }
         // One backward pass: a family made redundant by later ones goes.
+        progress("checking each family is still needed");
         loop {
             let mut improved = None;
             for k in 0..current.terms.len() {

@@ -20,6 +20,7 @@
 //! [`diagnose`] runs them in order and returns an [`Analysis`].
 #![deny(missing_docs)]
 
+pub mod cases;
 pub mod data;
 pub mod family;
 pub mod fit;
@@ -169,13 +170,16 @@ fn acc_residual(model: &VesselModel, data: &Data) -> (Vec<[f64; 3]>, Vec<[f64; 3
 }
 
 /// Runs the whole diagnosis of `model` on the `train` recording (file name
-/// `train_file`), measuring the fit on `heldout` when given.
+/// `train_file`), measuring the fit on `heldout` when given; `progress` hears
+/// what is being done.
 pub fn diagnose(
     model: &VesselModel,
     train: &Data,
     train_file: &str,
     heldout: Option<(&Data, &str)>,
+    progress: &dyn Fn(&str),
 ) -> Result<Analysis, Error> {
+    progress("replaying the recording through the model");
     let (acc0, force0) = acc_residual(model, train);
     let location = locate::locate(model, train, &acc0, &force0);
     let peak = location.spectrum.peak.clone();
@@ -193,7 +197,8 @@ pub fn diagnose(
         .filter(|e| *e != Effect::Waves || peak.is_some())
         .filter(|e| e.applies_to(model))
         .collect();
-    let (fitted, _) = problem.select(&allowed);
+    let (fitted, _) = problem.select(&allowed, progress);
+    progress("weighing the evidence for each finding");
     let evidence = problem.evidence(&fitted);
     let se = problem.standard_errors(&fitted.terms);
 
@@ -209,6 +214,7 @@ pub fn diagnose(
     findings.sort_by(|a, b| b.0.total_cmp(&a.0));
     let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
 
+    progress("writing and validating the patched model");
     let (patched_source, patched) = if fitted.terms.is_empty() {
         (None, model.clone())
     } else {
@@ -222,6 +228,7 @@ pub fn diagnose(
         Some((d, _)) => (d, "held-out"),
         None => (train, "training"),
     };
+    progress("measuring the fit before and after");
     let before = replay::fit_stats(model, eval);
     let after = replay::fit_stats(&patched, eval);
     let (acc1, force1) = acc_residual(&patched, train);
