@@ -3,6 +3,7 @@
 //! Exit codes: 0 success, 1 a run failed, 2 bad input (arguments, spec, scenario).
 
 mod controller;
+mod diagnosis;
 mod plots;
 mod solve;
 mod track;
@@ -85,6 +86,28 @@ enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// Locate where a recording and a model differ, name the physics the model left out,
+    /// write the patched model, and show the fit improve (report, plots, JSON).
+    Diagnose {
+        /// The model: an asv.toml spec with four thrusters.
+        #[arg(long)]
+        model: PathBuf,
+        /// The training recording (CSV: t,x,y,psi,u,v,r,f1,f2,f3,f4), at least 60 s.
+        #[arg(long)]
+        recording: PathBuf,
+        /// A held-out recording the fit before and after is measured on (at least 20 s).
+        #[arg(long)]
+        heldout: Option<PathBuf>,
+        /// Output folder: report.md, diagnosis.json, the patched model, plots. Replaced as a whole.
+        #[arg(long, default_value = "out/diagnose")]
+        out: PathBuf,
+        /// Also write the diagnosis JSON to this file.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No progress display.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Drive the simulator with excitation inputs (eq. 32) and write the recording.
     Excite {
         /// Scenario file (default: the paper's).
@@ -122,6 +145,31 @@ enum ExciteKind {
 
 fn main() -> ExitCode {
     match Cli::parse().command {
+        Command::Diagnose { model, recording, heldout, out, json, quiet } => {
+            let req = diagnosis::Request {
+                model: &model,
+                recording: &recording,
+                heldout: heldout.as_deref(),
+                out: &out,
+                json: json.as_deref(),
+                progress: !quiet,
+            };
+            match diagnosis::run(&req) {
+                Ok((analysis, written)) => {
+                    print!("{}", diagnosis::summary(&analysis, &written));
+                    ExitCode::SUCCESS
+                }
+                Err(f) => {
+                    if f.code == 2 && f.message.contains("-->") {
+                        // Rendered spec diagnostics already say "error".
+                        eprint!("{}", f.message);
+                        ExitCode::from(2)
+                    } else {
+                        fail(f.code, &f.message)
+                    }
+                }
+            }
+        }
         Command::Excite { scenario, kind, duration, seed, bound, out } => {
             let sc = match &scenario {
                 None => sim::scenario::Scenario::paper(),

@@ -4,6 +4,10 @@
 //!   against the reference (equal aspect), the distance and heading errors, and the four thruster commands
 //!   with their bounds. The initial span excluded from the statistics (`t < convergence_time`) is shaded.
 //! - [`write_line_plot`]: a generic chart of several labelled (x, y) series.
+//! - [`write_scatter_plot`]: labelled point clouds (small translucent dots) with optional lines on top
+//!   (e.g. binned means, drawn thick with markers).
+//! - [`write_log_plot`]: like [`write_line_plot`] with a logarithmic y axis (e.g. power spectral densities);
+//!   samples with y <= 0 are skipped like non-finite ones.
 //!
 //! Text is rasterised by plotters' `ab_glyph` backend from an embedded copy of DejaVu Sans
 //! (`cli/assets/DejaVuSans.ttf`, license in `cli/assets/DejaVuSans-LICENSE.txt`), so PNG output does not
@@ -17,6 +21,7 @@ use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use plotters::coord::ranged1d::ValueFormatter;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -33,6 +38,14 @@ const TITLE_PX: u32 = 30;
 const DESC_PX: u32 = 20;
 const TICK_PX: u32 = 16;
 const LEGEND_PX: u32 = 18;
+
+/// Radius (px) and opacity of the dots of a scatter series: small and translucent so that dense clouds of
+/// thousands of points show their density.
+const POINT_RADIUS: u32 = 3;
+const POINT_ALPHA: f64 = 0.35;
+/// Width and marker radius (px) of the lines drawn over a scatter plot.
+const OVERLAY_WIDTH: u32 = 3;
+const OVERLAY_MARKER: u32 = 4;
 
 const VESSEL: RGBColor = RGBColor(31, 119, 180);
 const VESSEL_TRANSIENT: RGBColor = RGBColor(160, 196, 226);
@@ -131,31 +144,93 @@ pub fn write_line_plot(
     y_label: &str,
     series: &[(&str, &[f64], &[f64])],
 ) -> Result<Vec<PathBuf>, PlotError> {
-    if series.is_empty() {
-        return Err(PlotError::Empty("series".into()));
-    }
-    let mut lines = Vec::with_capacity(series.len());
-    for (k, &(label, x, y)) in series.iter().enumerate() {
-        if x.is_empty() {
-            return Err(PlotError::Empty(format!("x of series `{label}`")));
-        }
-        check_len(&format!("y of series `{label}`"), y.len(), &format!("x of series `{label}`"), x.len())?;
-        lines.push(Line::solid(Some(label.to_string()), segments(x, y), PALETTE[k % PALETTE.len()], 3));
-    }
+    let lines = line_series(series, |_| true)?;
     let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
     let x_range = time_range("x of all series", all().map(|p| p.0))?;
     let y_range = padded(value_range("y of all series", all().map(|p| p.1))?, 0.05);
-    let figure = LineFigure {
-        title,
-        panel: Panel { x_desc: Some(x_label.to_string()), y_desc: y_label.to_string(), y_range, lines, excluded: None },
-        x_range,
+    let panel = Panel::new(x_label, y_label, y_range, lines);
+    write_figure(path_without_ext, &LineFigure { title, panel, x_range })
+}
+
+/// Writes `<path_without_ext>.svg` and `<path_without_ext>.png`: each of the labelled (x, y) `points` series
+/// as small translucent dots, then each of the `lines` series as a thick line with markers on top of them
+/// (e.g. binned means), with one legend for all. Either list may be empty, not both; every series needs at
+/// least one finite sample. Both axes span the finite data of all series plus a small margin. Creates the
+/// parent directory if needed. Returns the paths written.
+///
+/// Every series gets its own palette colour, the `points` series first, so that a line stands out against
+/// the cloud it summarises.
+pub fn write_scatter_plot(
+    path_without_ext: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    points: &[(&str, &[f64], &[f64])],
+    lines: &[(&str, &[f64], &[f64])],
+) -> Result<Vec<PathBuf>, PlotError> {
+    if points.is_empty() && lines.is_empty() {
+        return Err(PlotError::Empty("points and lines".into()));
+    }
+    let color = |k: usize| PALETTE[k % PALETTE.len()];
+    let mut clouds = Vec::with_capacity(points.len());
+    for (k, &(label, x, y)) in points.iter().enumerate() {
+        check_series(label, x, y)?;
+        let cloud = Cloud { label: label.to_string(), points: segments(x, y).concat(), color: color(k) };
+        if cloud.points.is_empty() {
+            return Err(PlotError::NoFiniteData(format!("series `{label}`")));
+        }
+        clouds.push(cloud);
+    }
+    let mut overlays = Vec::with_capacity(lines.len());
+    for (k, &(label, x, y)) in lines.iter().enumerate() {
+        check_series(label, x, y)?;
+        let line = Line::solid(Some(label.to_string()), segments(x, y), color(points.len() + k), OVERLAY_WIDTH)
+            .with_markers(OVERLAY_MARKER);
+        if line.segments.is_empty() {
+            return Err(PlotError::NoFiniteData(format!("series `{label}`")));
+        }
+        overlays.push(line);
+    }
+    let all = || {
+        let dots = clouds.iter().flat_map(|c| c.points.iter());
+        dots.chain(overlays.iter().flat_map(|l| l.segments.iter().flatten()))
     };
+    // Unlike a time axis, x gets a margin too: dots at the extremes would otherwise be cut in half.
+    let x_range = padded(value_range("x of all series", all().map(|p| p.0))?, 0.03);
+    let y_range = padded(value_range("y of all series", all().map(|p| p.1))?, 0.05);
+    let mut panel = Panel::new(x_label, y_label, y_range, overlays);
+    panel.clouds = clouds;
+    write_figure(path_without_ext, &LineFigure { title, panel, x_range })
+}
+
+/// Writes `<path_without_ext>.svg` and `<path_without_ext>.png`: like [`write_line_plot`], with a logarithmic
+/// y axis. Samples with y <= 0 are skipped like non-finite ones (lines break there); at least one sample
+/// with a finite x and a finite positive y is needed. Creates the parent directory if needed. Returns the
+/// paths written.
+pub fn write_log_plot(
+    path_without_ext: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[(&str, &[f64], &[f64])],
+) -> Result<Vec<PathBuf>, PlotError> {
+    let lines = line_series(series, |y| y > 0.0)?;
+    let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
+    let y_range = log_padded(value_range("positive y of all series", all().map(|p| p.1))?, 0.05);
+    let x_range = time_range("x of all series", all().map(|p| p.0))?;
+    let mut panel = Panel::new(x_label, y_label, y_range, lines);
+    panel.log_y = true;
+    write_figure(path_without_ext, &LineFigure { title, panel, x_range })
+}
+
+/// Renders a validated `figure` to `<path_without_ext>.{svg,png}`, creating the parent directory if needed.
+fn write_figure(path_without_ext: &Path, figure: &impl Figure) -> Result<Vec<PathBuf>, PlotError> {
     ensure_font()?;
     if let Some(parent) = path_without_ext.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
             .map_err(|source| PlotError::CreateDir { path: parent.to_path_buf(), source })?;
     }
-    Ok(render(path_without_ext, &figure)?.into())
+    Ok(render(path_without_ext, figure)?.into())
 }
 
 /// Registers the embedded font for [`FONT`] with plotters, once per process.
@@ -211,6 +286,28 @@ fn check_len(name: &str, len: usize, reference: &str, expected: usize) -> Result
     }
 }
 
+/// A labelled (x, y) series must not be empty and its x and y must have the same length.
+fn check_series(label: &str, x: &[f64], y: &[f64]) -> Result<(), PlotError> {
+    if x.is_empty() {
+        return Err(PlotError::Empty(format!("x of series `{label}`")));
+    }
+    check_len(&format!("y of series `{label}`"), y.len(), &format!("x of series `{label}`"), x.len())
+}
+
+/// The validated labelled (x, y) `series` as solid lines in palette order, keeping the finite samples whose y
+/// satisfies `keep_y` (the others break the line).
+fn line_series(series: &[(&str, &[f64], &[f64])], keep_y: impl Fn(f64) -> bool) -> Result<Vec<Line>, PlotError> {
+    if series.is_empty() {
+        return Err(PlotError::Empty("series".into()));
+    }
+    let line = |k: usize, &(label, x, y): &(&str, &[f64], &[f64])| {
+        check_series(label, x, y)?;
+        let pieces = segments_where(x, y, |i| keep_y(y[i]));
+        Ok(Line::solid(Some(label.to_string()), pieces, PALETTE[k % PALETTE.len()], 3))
+    };
+    series.iter().enumerate().map(|(k, s)| line(k, s)).collect()
+}
+
 /// Polyline pieces of the finite points `(x[i], y[i])`; a non-finite coordinate ends a piece.
 fn segments(x: &[f64], y: &[f64]) -> Vec<Vec<(f64, f64)>> {
     segments_where(x, y, |_| true)
@@ -259,6 +356,16 @@ fn padded((lo, hi): (f64, f64), frac: f64) -> Range<f64> {
     (lo - pad)..(hi + pad)
 }
 
+/// A logarithmic axis over the positive `[lo, hi]`, widened on both sides by `frac` of its span in decades
+/// (by a factor of 2 if the span is zero).
+fn log_padded((lo, hi): (f64, f64), frac: f64) -> Range<f64> {
+    let (a, b) = (lo.ln(), hi.ln());
+    let pad = if b > a { (b - a) * frac } else { std::f64::consts::LN_2 };
+    let start = (a - pad).exp();
+    // Subnormal data may underflow to 0, which has no place on a log axis.
+    (if start > 0.0 { start } else { lo })..(b + pad).exp().min(f64::MAX)
+}
+
 /// A time axis: the exact data range, widened only if it is a single instant.
 fn time_range(what: &str, values: impl Iterator<Item = f64>) -> Result<Range<f64>, PlotError> {
     let (lo, hi) = value_range(what, values)?;
@@ -274,6 +381,79 @@ fn fmt_num(v: f64) -> String {
     } else {
         s.into()
     }
+}
+
+/// Tick label for a logarithmic axis: plain decimals from 0.001 to 99999, otherwise (e.g. `1e-8`, `2.5e6`)
+/// scientific; at most three significant digits, no trailing zeros.
+fn log_tick(v: &f64) -> String {
+    let v = *v;
+    if !(v > 0.0 && v.is_finite()) {
+        return fmt_num(v);
+    }
+    let trim = |s: &str| -> String {
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s.to_string()
+        }
+    };
+    let exponent = v.log10().floor();
+    if (-3.0..=4.0).contains(&exponent) {
+        let decimals = (2.0 - exponent).max(0.0) as usize;
+        trim(&format!("{v:.decimals$}"))
+    } else {
+        let s = format!("{v:.2e}");
+        let (mantissa, exponent) = s.split_once('e').expect("`{:e}` output has an exponent");
+        format!("{}e{exponent}", trim(mantissa))
+    }
+}
+
+/// Tick values of a logarithmic axis.
+struct LogTicks {
+    /// Labelled, with a major grid line.
+    bold: Vec<f64>,
+    /// Minor grid lines.
+    light: Vec<f64>,
+    /// `bold` are linear ticks (the range is too narrow for anything else): label them as such.
+    linear: bool,
+}
+
+/// Ticks of a logarithmic axis over the positive `range`, at most `max_labels` labelled: the densest of
+/// powers of ten (every few decades if there are too many; evenly spaced, they may be up to 1.5 times
+/// `max_labels`), 1-2-5 and 1..9 times powers of ten that fits, provided it gives at least 3 ticks; otherwise
+/// (less than about a factor 1.5) linear ticks.
+fn log_ticks(range: &Range<f64>, max_labels: usize) -> LogTicks {
+    let (lo, hi) = (range.start.min(range.end), range.start.max(range.end));
+    let (k0, k1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+    // `m * 10^k` for every k that is a multiple of `every`, parsed from decimal so that e.g. 1e-8 is exact.
+    let multiples = |mantissas: &[u32], every: i32| -> Vec<f64> {
+        (k0..=k1)
+            .filter(|k| k.rem_euclid(every) == 0)
+            .flat_map(|k| mantissas.iter().map(move |m| format!("{m}e{k}").parse::<f64>().unwrap_or(f64::NAN)))
+            .filter(|v| (lo..=hi).contains(v))
+            .collect()
+    };
+    let all_mantissas: Vec<u32> = (1..=9).collect();
+    let decades = multiples(&[1], 1);
+    let every = decades.len().div_ceil((max_labels + max_labels / 2).max(1)).max(1) as i32;
+    let decade_ticks = (multiples(&[1], every), every == 1);
+    // Denser sets, the densest first; each is a superset of `decade_ticks` when `every` is 1.
+    let denser =
+        if every == 1 { vec![(multiples(&all_mantissas, 1), false), (multiples(&[1, 2, 5], 1), true)] } else { vec![] };
+    let (bold, minor_by_mantissa) =
+        denser.into_iter().find(|(bold, _)| bold.len() <= max_labels).unwrap_or(decade_ticks);
+    if bold.len() < 3 {
+        let linear = RangedCoordf64::from(lo..hi);
+        return LogTicks { bold: linear.key_points(max_labels), light: vec![], linear: true };
+    }
+    let light = if !minor_by_mantissa {
+        decades
+    } else if k1 - k0 <= 40 {
+        multiples(&all_mantissas, 1)
+    } else {
+        vec![]
+    };
+    LogTicks { bold, light, linear: false }
 }
 
 /// Tick label formatter for an axis over `range` with at most `labels` ticks: as many decimals as the
@@ -366,27 +546,54 @@ struct Line {
     color: RGBColor,
     width: u32,
     dashed: bool,
+    /// Radius (px) of a filled circle drawn at every sample, if any.
+    marker: Option<u32>,
 }
 
 impl Line {
     fn solid(label: Option<String>, segments: Vec<Vec<(f64, f64)>>, color: RGBColor, width: u32) -> Self {
-        Self { label, segments, color, width, dashed: false }
+        Self { label, segments, color, width, dashed: false, marker: None }
     }
 
     fn dashed(label: Option<String>, segments: Vec<Vec<(f64, f64)>>, color: RGBColor, width: u32) -> Self {
-        Self { label, segments, color, width, dashed: true }
+        Self { label, segments, color, width, dashed: true, marker: None }
+    }
+
+    fn with_markers(self, radius: u32) -> Self {
+        Self { marker: Some(radius), ..self }
     }
 
     fn swatch(&self) -> Option<LegendEntry> {
         let label = self.label.clone()?;
-        Some(LegendEntry { label, swatch: Swatch::Line { color: self.color, width: self.width, dashed: self.dashed } })
+        let (color, width, dashed, marker) = (self.color, self.width, self.dashed, self.marker);
+        Some(LegendEntry { label, swatch: Swatch::Line { color, width, dashed, marker } })
+    }
+}
+
+/// A scatter series: finite points drawn as small translucent dots.
+struct Cloud {
+    label: String,
+    points: Vec<(f64, f64)>,
+    color: RGBColor,
+}
+
+impl Cloud {
+    fn swatch(&self) -> LegendEntry {
+        LegendEntry { label: self.label.clone(), swatch: Swatch::Dots(self.color) }
     }
 }
 
 enum Swatch {
-    Line { color: RGBColor, width: u32, dashed: bool },
+    Line {
+        color: RGBColor,
+        width: u32,
+        dashed: bool,
+        marker: Option<u32>,
+    },
     Shade(RGBAColor),
     Marker(RGBColor),
+    /// A few scatter dots (drawn opaque, to be legible).
+    Dots(RGBColor),
 }
 
 struct LegendEntry {
@@ -404,9 +611,13 @@ fn excluded_fill() -> RGBAColor {
     EXCLUDED.mix(0.25)
 }
 
-type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+/// A chart with a linear x axis and a linear (default) or other y axis.
+type Chart<'a, DB, Y = RangedCoordf64> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, Y>>;
 
-fn draw_lines<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, lines: &[Line]) -> DrawResult<DB> {
+fn draw_lines<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart<'_, DB, Y>,
+    lines: &[Line],
+) -> DrawResult<DB> {
     for line in lines {
         let style = line.color.stroke_width(line.width);
         for piece in &line.segments {
@@ -418,7 +629,21 @@ fn draw_lines<DB: DrawingBackend>(chart: &mut Chart<'_, DB>, lines: &[Line]) -> 
             } else {
                 chart.draw_series(LineSeries::new(piece.iter().copied(), style))?;
             }
+            if let Some(radius) = line.marker {
+                chart.draw_series(piece.iter().map(|&p| Circle::new(p, radius, style.filled())))?;
+            }
         }
+    }
+    Ok(())
+}
+
+fn draw_clouds<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart<'_, DB, Y>,
+    clouds: &[Cloud],
+) -> DrawResult<DB> {
+    for cloud in clouds {
+        let style = cloud.color.mix(POINT_ALPHA).filled();
+        chart.draw_series(cloud.points.iter().map(|&p| Circle::new(p, POINT_RADIUS, style)))?;
     }
     Ok(())
 }
@@ -468,7 +693,7 @@ fn legend_strip<DB: DrawingBackend>(
         let y = r as i32 * ROW_H + ROW_H / 2;
         for (entry, w) in row {
             match entry.swatch {
-                Swatch::Line { color, width, dashed } => {
+                Swatch::Line { color, width, dashed, marker } => {
                     let style = color.stroke_width(width);
                     if dashed {
                         strip.draw(&PathElement::new(vec![(x, y), (x + 12, y)], style))?;
@@ -476,12 +701,20 @@ fn legend_strip<DB: DrawingBackend>(
                     } else {
                         strip.draw(&PathElement::new(vec![(x, y), (x + SWATCH_W, y)], style))?;
                     }
+                    if let Some(radius) = marker {
+                        strip.draw(&Circle::new((x + SWATCH_W / 2, y), radius + 1, style.filled()))?;
+                    }
                 }
                 Swatch::Shade(color) => {
                     strip.draw(&Rectangle::new([(x, y - 9), (x + SWATCH_W, y + 9)], color.filled()))?;
                 }
                 Swatch::Marker(color) => {
                     strip.draw(&Circle::new((x + SWATCH_W / 2, y), 7, color.filled()))?;
+                }
+                Swatch::Dots(color) => {
+                    for (dx, dy) in [(5, 3), (13, -4), (20, 2), (28, -3), (32, 4)] {
+                        strip.draw(&Circle::new((x + dx, y + dy), POINT_RADIUS, color.filled()))?;
+                    }
                 }
             }
             // `VPos::Center` centres the font's full em box; +3 px puts the swatch at mid x-height.
@@ -496,24 +729,62 @@ fn legend_strip<DB: DrawingBackend>(
 struct Panel {
     x_desc: Option<String>,
     y_desc: String,
+    /// Positive if `log_y`.
     y_range: Range<f64>,
+    /// Logarithmic y axis.
+    log_y: bool,
+    /// Scatter series, drawn under the lines.
+    clouds: Vec<Cloud>,
     lines: Vec<Line>,
     excluded: Option<Range<f64>>,
 }
 
+impl Panel {
+    /// A panel with x and y axis descriptions, a linear y axis, no scatter series and no shading.
+    fn new(x_desc: &str, y_desc: &str, y_range: Range<f64>, lines: Vec<Line>) -> Self {
+        let (x_desc, y_desc) = (Some(x_desc.to_string()), y_desc.to_string());
+        Self { x_desc, y_desc, y_range, log_y: false, clouds: vec![], lines, excluded: None }
+    }
+}
+
 fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, x_range: Range<f64>, panel: &Panel) -> DrawResult<DB> {
-    let mut chart = ChartBuilder::on(area)
+    let mut builder = ChartBuilder::on(area);
+    builder
         .margin_top(8)
         .margin_bottom(4)
         .margin_left(12)
         .margin_right(30)
         .x_label_area_size(if panel.x_desc.is_some() { 58 } else { 30 })
-        .y_label_area_size(90)
-        .build_cartesian_2d(x_range.clone(), panel.y_range.clone())?;
+        .y_label_area_size(90);
     // Fewer y ticks in the short stacked panels.
     let (x_labels, y_labels) = (12, if area.dim_in_pixel().1 > 400 { 10 } else { 6 });
     let x_fmt = tick_formatter(&x_range, x_labels);
-    let y_fmt = tick_formatter(&panel.y_range, y_labels);
+    let x_axis = (x_labels, &x_fmt as &dyn Fn(&f64) -> String);
+    if panel.log_y {
+        // Own ticks: plotters' log axis has none if the range contains no power of ten.
+        let ticks = log_ticks(&panel.y_range, y_labels);
+        let linear_fmt = tick_formatter(&panel.y_range, y_labels);
+        let y_fmt: &dyn Fn(&f64) -> String = if ticks.linear { &linear_fmt } else { &log_tick };
+        let y_axis = panel.y_range.clone().log_scale().with_key_points(ticks.bold).with_light_points(ticks.light);
+        let chart = builder.build_cartesian_2d(x_range.clone(), y_axis)?;
+        fill_panel(chart, panel, x_axis, (y_labels, y_fmt))
+    } else {
+        let chart = builder.build_cartesian_2d(x_range.clone(), panel.y_range.clone())?;
+        let y_fmt = tick_formatter(&panel.y_range, y_labels);
+        fill_panel(chart, panel, x_axis, (y_labels, &y_fmt))
+    }
+}
+
+/// Tick count and label formatter of an axis.
+type Axis<'a> = (usize, &'a dyn Fn(&f64) -> String);
+
+/// Draws the grid, axes, shading and series of `panel` on its freshly built `chart`.
+fn fill_panel<DB: DrawingBackend, Y: Ranged<ValueType = f64> + ValueFormatter<f64>>(
+    mut chart: Chart<'_, DB, Y>,
+    panel: &Panel,
+    (x_labels, x_fmt): Axis,
+    (y_labels, y_fmt): Axis,
+) -> DrawResult<DB> {
     let mut mesh = chart.configure_mesh();
     mesh.y_desc(panel.y_desc.as_str())
         .label_style((FONT, TICK_PX))
@@ -522,8 +793,8 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, x_range: Range<
         .bold_line_style(GRID)
         .x_labels(x_labels)
         .y_labels(y_labels)
-        .x_label_formatter(&x_fmt)
-        .y_label_formatter(&y_fmt);
+        .x_label_formatter(x_fmt)
+        .y_label_formatter(y_fmt);
     if let Some(x_desc) = &panel.x_desc {
         mesh.x_desc(x_desc.as_str());
     }
@@ -535,6 +806,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, x_range: Range<
             excluded_fill().filled(),
         )))?;
     }
+    draw_clouds(&mut chart, &panel.clouds)?;
     draw_lines(&mut chart, &panel.lines)
 }
 
@@ -542,6 +814,7 @@ fn draw_panel<DB: DrawingBackend>(area: &DrawingArea<DB, Shift>, x_range: Range<
 // Figures
 // ---------------------------------------------------------------------------------------------------------
 
+/// One panel with a title and a legend of its series (lines, or scatter dots with lines on top).
 struct LineFigure<'a> {
     title: &'a str,
     panel: Panel,
@@ -551,7 +824,8 @@ struct LineFigure<'a> {
 impl Figure for LineFigure<'_> {
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> DrawResult<DB> {
         let area = titled(root, self.title)?;
-        let entries: Vec<_> = self.panel.lines.iter().filter_map(Line::swatch).collect();
+        let mut entries: Vec<_> = self.panel.clouds.iter().map(Cloud::swatch).collect();
+        entries.extend(self.panel.lines.iter().filter_map(Line::swatch));
         let area = legend_strip(&area, &entries)?;
         draw_panel(&area, self.x_range.clone(), &self.panel)
     }
@@ -651,6 +925,8 @@ impl Figure for ErrorsFigure<'_> {
                 x_desc: Some("time (s)".into()),
                 y_desc: "distance error (m)".into(),
                 y_range: distance_range,
+                log_y: false,
+                clouds: vec![],
                 lines: vec![distance],
                 excluded: run.excluded.clone(),
             },
@@ -658,6 +934,8 @@ impl Figure for ErrorsFigure<'_> {
                 x_desc: Some("time (s)".into()),
                 y_desc: "heading error (deg)".into(),
                 y_range: heading_range,
+                log_y: false,
+                clouds: vec![],
                 lines: vec![heading],
                 excluded: run.excluded.clone(),
             },
@@ -693,6 +971,8 @@ impl Figure for ForcesFigure<'_> {
                 x_desc: (k == 3).then(|| "time (s)".into()),
                 y_desc: format!("f{} (N)", k + 1),
                 y_range: y_range.clone(),
+                log_y: false,
+                clouds: vec![],
                 lines: vec![Line::solid(Some(format!("f{}", k + 1)), segments(d.t, f), PALETTE[k], 2), bound_lines()],
                 excluded: run.excluded.clone(),
             })
@@ -936,6 +1216,203 @@ mod tests {
             &["Solve time vs horizon", "horizon N (steps)", "solve time (ms)", "PANOC", "SQP"],
         );
         std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// Deterministic pseudo-random numbers in [0, 1) (a 64-bit LCG), for synthetic scatter data.
+    fn uniform(n: usize, seed: u64) -> Vec<f64> {
+        let mut state = seed.wrapping_mul(0x9E37_79B9_7F4A_7C15) | 1;
+        (0..n)
+            .map(|_| {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                (state >> 11) as f64 / (1u64 << 53) as f64
+            })
+            .collect()
+    }
+
+    #[test]
+    fn scatter_plot_is_written() {
+        let dir = fresh_dir("scatter");
+        let n = 5000;
+        // Three clouds of solve time against distance error, with a few non-finite samples.
+        let clouds: Vec<(Vec<f64>, Vec<f64>)> = (0..3)
+            .map(|k| {
+                let x: Vec<f64> = uniform(n, 2 * k).iter().map(|u| 4.0 * u * u).collect();
+                let noise = uniform(n, 2 * k + 1);
+                let mut y: Vec<f64> =
+                    x.iter().zip(&noise).map(|(x, e)| (1.0 + k as f64) * (0.5 + 0.3 * x) + 0.8 * (e - 0.5)).collect();
+                y[17] = f64::NAN;
+                y[n - 1] = f64::INFINITY;
+                (x, y)
+            })
+            .collect();
+        // Binned means of the first two clouds, with an empty bin.
+        let bins: Vec<f64> = (0..8).map(|b| 0.25 + 0.5 * b as f64).collect();
+        let means: Vec<Vec<f64>> = (0..2)
+            .map(|k| {
+                let mut m: Vec<f64> = bins.iter().map(|x| (1.0 + k as f64) * (0.5 + 0.3 * x)).collect();
+                m[5] = f64::NAN;
+                m
+            })
+            .collect();
+        let written = write_scatter_plot(
+            &dir.join("scatter"),
+            "Solve time vs distance error",
+            "distance error (m)",
+            "solve time (ms)",
+            &[
+                ("PANOC", &clouds[0].0, &clouds[0].1),
+                ("SQP", &clouds[1].0, &clouds[1].1),
+                ("IPOPT", &clouds[2].0, &clouds[2].1),
+            ],
+            &[("PANOC mean", &bins, &means[0]), ("SQP mean", &bins, &means[1])],
+        )
+        .unwrap();
+        assert_eq!(written, [dir.join("scatter.svg"), dir.join("scatter.png")]);
+        for path in &written {
+            assert!(std::fs::metadata(path).unwrap().len() > 0, "{} is empty", path.display());
+        }
+        assert_png_drawn(&written[1], blank_png_len(&dir));
+        assert_svg_contains(
+            &written[0],
+            &[
+                "Solve time vs distance error",
+                "distance error (m)",
+                "solve time (ms)",
+                "PANOC",
+                "SQP",
+                "IPOPT",
+                "PANOC mean",
+                "SQP mean",
+            ],
+        );
+        // Points only, and lines only.
+        let only_points =
+            write_scatter_plot(&dir.join("points"), "Points only", "x", "y", &[("a", &clouds[0].0, &clouds[0].1)], &[])
+                .unwrap();
+        let only_lines =
+            write_scatter_plot(&dir.join("lines"), "Lines only", "x", "y", &[], &[("mean", &bins, &means[0])]).unwrap();
+        for (written, title) in [(&only_points, "Points only"), (&only_lines, "Lines only")] {
+            assert!(written.iter().all(|p| std::fs::metadata(p).unwrap().len() > 0));
+            assert_svg_contains(&written[0], &[title]);
+        }
+        // A single point (zero spans on both axes) still makes a chart.
+        let single = write_scatter_plot(&dir.join("single"), "One point", "x", "y", &[("p", &[2.0], &[3.0])], &[]);
+        assert!(single.unwrap().iter().all(|p| p.is_file()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn log_plot_is_written() {
+        let dir = fresh_dir("log");
+        // Power spectral densities from about 1e2 down to 1e-8, with samples a log axis cannot show.
+        let f: Vec<f64> = (0..513).map(|i| i as f64 * 5.0 / 512.0).collect();
+        let psd_a: Vec<f64> = f.iter().map(|f| 1e2 / (1.0 + (f / 0.02).powi(6)) + 1e-8).collect();
+        let mut psd_b: Vec<f64> = f.iter().map(|f| 1e-1 * (-3.0 * f).exp() + 1e-7).collect();
+        psd_b[0] = 0.0;
+        psd_b[100] = -1e-3;
+        psd_b[200] = f64::NAN;
+        let written = write_log_plot(
+            &dir.join("psd"),
+            "Heading error spectrum",
+            "frequency (Hz)",
+            "PSD (rad²/Hz)",
+            &[("nominal", &f, &psd_a), ("coupled", &f, &psd_b)],
+        )
+        .unwrap();
+        assert_eq!(written, [dir.join("psd.svg"), dir.join("psd.png")]);
+        assert!(written.iter().all(|p| std::fs::metadata(p).unwrap().len() > 0));
+        assert_png_drawn(&written[1], blank_png_len(&dir));
+        assert_svg_contains(
+            &written[0],
+            &["Heading error spectrum", "frequency (Hz)", "PSD (rad²/Hz)", "nominal", "coupled", "1e-8", "100"],
+        );
+        // Less than a decade, and a single positive value.
+        let narrow = write_log_plot(&dir.join("narrow"), "Narrow", "x", "y", &[("a", &[1.0, 2.0], &[2.0, 5.0])]);
+        assert!(narrow.unwrap().iter().all(|p| p.is_file()));
+        let single = write_log_plot(&dir.join("single"), "Single", "x", "y", &[("a", &[1.0, 2.0], &[0.0, 3.0])]);
+        assert!(single.unwrap().iter().all(|p| p.is_file()));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn log_ticks_are_compact() {
+        let cases = [
+            (1e-8, "1e-8"),
+            (3.0000000000000004e-8, "3e-8"),
+            (2.5e6, "2.5e6"),
+            (1e-3, "0.001"),
+            (0.02, "0.02"),
+            (1.0, "1"),
+            (2.5, "2.5"),
+            (100.0, "100"),
+            (1e4, "10000"),
+            (1e5, "1e5"),
+        ];
+        for (v, s) in cases {
+            assert_eq!(log_tick(&v), s, "{v:e}");
+        }
+        let r = log_padded((1e-8, 1e2), 0.05);
+        assert!((r.start.log10() + 8.5).abs() < 1e-9 && (r.end.log10() - 2.5).abs() < 1e-9, "{r:?}");
+        let r = log_padded((4.0, 4.0), 0.05);
+        assert!((r.start - 2.0).abs() < 1e-12 && (r.end - 8.0).abs() < 1e-12, "{r:?}");
+
+        // Eleven decades (a typical PSD): all labelled, minor lines at 2..9 times each.
+        let ticks = log_ticks(&log_padded((1e-8, 1e2), 0.05), 10);
+        assert_eq!(ticks.bold, [1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2]);
+        // 4e-9..9e-9, 1e-8..9e1 and 1e2..3e2.
+        assert_eq!(ticks.light.len(), 6 + 10 * 9 + 3);
+        assert!(!ticks.linear);
+        // Twenty decades: every other one labelled, all of them as grid lines.
+        let ticks = log_ticks(&(1e-10..1e10), 10);
+        assert_eq!(ticks.bold.len(), 11);
+        assert_eq!(ticks.bold[..3], [1e-10, 1e-8, 1e-6]);
+        assert_eq!(ticks.light.len(), 21);
+        // Six decades: all labelled, minor lines at 2..9 times each.
+        let ticks = log_ticks(&(1e-3..1e3), 10);
+        assert_eq!(ticks.bold, [1e-3, 1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3]);
+        assert_eq!(ticks.light.len(), 6 * 9 + 1);
+        assert_eq!(log_ticks(&(0.5..15.0), 10).bold, [0.5, 1.0, 2.0, 5.0, 10.0]);
+        // No power of ten in the range.
+        assert_eq!(log_ticks(&(1.91..5.23), 10).bold, [2.0, 3.0, 4.0, 5.0]);
+        assert_eq!(log_ticks(&(150.0..450.0), 6).bold, [200.0, 300.0, 400.0]);
+        // Too narrow for anything but linear ticks.
+        let ticks = log_ticks(&(2.1..2.4), 10);
+        assert!(ticks.linear && ticks.bold.len() >= 3, "{:?}", ticks.bold);
+        assert!(ticks.bold.iter().all(|v| (2.1..=2.4).contains(v)), "{:?}", ticks.bold);
+    }
+
+    #[test]
+    fn bad_scatter_and_log_input_is_an_error() {
+        let dir = fresh_dir("bad-scatter-log");
+        let path = dir.join("plot");
+        let x = [0.0, 1.0, 2.0];
+        let y = [1.0, 2.0, 3.0];
+        let nan = [f64::NAN; 3];
+        let non_positive = [0.0, -1.0, f64::NAN];
+        let scatter = |points: &[(&str, &[f64], &[f64])], lines: &[(&str, &[f64], &[f64])]| {
+            write_scatter_plot(&path, "t", "x", "y", points, lines).unwrap_err()
+        };
+        let log = |series: &[(&str, &[f64], &[f64])]| write_log_plot(&path, "t", "x", "y", series).unwrap_err();
+
+        assert!(matches!(scatter(&[], &[]), PlotError::Empty(_)));
+        assert!(matches!(scatter(&[("a", &[], &[])], &[]), PlotError::Empty(_)));
+        let err = scatter(&[("a", &x, &y[..2])], &[]);
+        assert!(matches!(&err, PlotError::LengthMismatch { len: 2, expected: 3, .. }), "{err}");
+        assert!(matches!(scatter(&[("a", &x, &y)], &[("m", &x[..1], &y)]), PlotError::LengthMismatch { .. }));
+        // A series with no finite sample is an error even if the others have data.
+        let err = scatter(&[("a", &x, &y), ("b", &nan, &y)], &[]);
+        assert!(matches!(&err, PlotError::NoFiniteData(name) if name.contains("`b`")), "{err}");
+        let err = scatter(&[("a", &x, &y)], &[("m", &x, &nan)]);
+        assert!(matches!(&err, PlotError::NoFiniteData(name) if name.contains("`m`")), "{err}");
+
+        assert!(matches!(log(&[]), PlotError::Empty(_)));
+        assert!(matches!(log(&[("a", &[], &[])]), PlotError::Empty(_)));
+        assert!(matches!(log(&[("a", &x, &y[..1])]), PlotError::LengthMismatch { .. }));
+        assert!(matches!(log(&[("a", &x, &nan)]), PlotError::NoFiniteData(_)));
+        let err = log(&[("a", &x, &non_positive), ("b", &x, &[0.0; 3])]);
+        assert!(matches!(&err, PlotError::NoFiniteData(name) if name.contains("positive")), "{err}");
+        // Validation happens before anything is written.
+        assert!(!dir.exists());
     }
 
     /// Text alone must put pixels into a PNG, i.e. the embedded font is registered and rasterised.

@@ -99,8 +99,15 @@ fn single(effect: Effect) -> (fn(&mut Scenario), Vec<Truth>) {
                 t(effect, "N_wind", 0.0934, 0.02),
             ],
         ),
+        // Table I's drift with half its oscillation intensity: at the full
+        // intensity the random 2 s oscillation, which no model can predict,
+        // is most of the 5 s open-loop error (the paper case keeps it).
         Waves => (
-            |s| s.waves.enabled = true,
+            |s| {
+                s.waves.enabled = true;
+                s.waves.force_noise = 1.0;
+                s.waves.moment_noise = 0.1;
+            },
             vec![
                 t(effect, "frequency", 2.0, 0.25),
                 t(effect, "drift_force", 1.0, 0.2),
@@ -266,6 +273,11 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
         .expect("the diagnosis runs");
     let seconds = t0.elapsed().as_secs_f64();
     let d = &a.diagnosis;
+    if std::env::var_os("DIAGNOSE_TRACE").is_some() {
+        for f in &d.findings {
+            eprintln!("  finding {} {:?}", f.effect, f.parameters);
+        }
+    }
     let named: Vec<&'static str> = d.findings.iter().map(|f| f.effect).collect();
     let must: Vec<&str> = case.effects.iter().map(|e| e.id()).collect();
     let may: Vec<&str> = case.allowed_extra.iter().map(|e| e.id()).collect();

@@ -19,6 +19,10 @@ use crate::family::{bounds, Context, Effect, Term};
 
 /// Folds of the cross-validation.
 pub const FOLDS: usize = 5;
+/// A family is named only when it lowers the criterion by this much: "strong"
+/// evidence on the usual BIC scale (Kass and Raftery: a difference above 6),
+/// so that a small systematic misfit of one family is not patched by another.
+pub const STRONG_EVIDENCE: f64 = 6.0;
 /// Parameters of per-axis or per-thruster families are kept only above this |z|.
 pub const KEEP_Z: f64 = 3.0;
 
@@ -49,6 +53,17 @@ pub struct Fitted {
     pub cv_mse: f64,
     /// The selection criterion.
     pub criterion: f64,
+}
+
+/// How much a family must lower the criterion. Waves are only ever candidates
+/// when the spectrum shows their peak, which is strong evidence of its own; the
+/// criterion then only has to say that their drift terms predict better.
+fn margin(term: &Term) -> f64 {
+    if term.effect == Effect::Waves {
+        0.0
+    } else {
+        STRONG_EVIDENCE
+    }
 }
 
 /// Where each free parameter lives: (term, parameter).
@@ -450,7 +465,7 @@ impl<'a> Problem<'a> {
                 }
             }
             match best {
-                Some(b) if b.criterion < current.criterion => {
+                Some(b) if b.criterion < current.criterion - margin(&b.terms[b.terms.len() - 1]) => {
                     let terms = self.reprune(&b.terms);
                     let (criterion, cv_mse) = self.criterion(&terms);
                     current = if criterion < b.criterion {
@@ -472,7 +487,10 @@ impl<'a> Problem<'a> {
                 terms.remove(k);
                 self.fit(&mut terms, &self.points, 30);
                 let (criterion, cv_mse) = self.criterion(&terms);
-                if criterion < current.criterion && improved.as_ref().is_none_or(|b: &Fitted| criterion < b.criterion) {
+                // Drop a family whose evidence is no longer strong.
+                if criterion < current.criterion + margin(&current.terms[k])
+                    && improved.as_ref().is_none_or(|b: &Fitted| criterion < b.criterion)
+                {
                     let sse = self.sse(&terms, &self.points);
                     improved = Some(Fitted { terms, sse, cv_mse, criterion });
                 }

@@ -182,8 +182,28 @@ pub fn diagnose(
     progress("replaying the recording through the model");
     let (acc0, force0) = acc_residual(model, train);
     let location = locate::locate(model, train, &acc0, &force0);
-    let peak = location.spectrum.peak.clone();
-
+    // A wave peak may stand out only once the larger hull errors are explained:
+    // without one in the raw residual, select without waves first and look again.
+    let mut peak = location.spectrum.peak.clone();
+    let without_waves = |window: usize| -> (Data, Vec<Effect>) {
+        let mut d = train.clone();
+        d.window = window;
+        (d, Effect::ALL.into_iter().filter(|e| *e != Effect::Waves && e.applies_to(model)).collect())
+    };
+    let mut first_pass = None;
+    if peak.is_none() {
+        let (d, allowed) = without_waves(train.window);
+        let ctx = Context::new(model, &d);
+        let problem = Problem::new(&ctx);
+        let (fitted, _) = problem.select(&allowed, progress);
+        let pred = ctx.predict(&fitted.terms);
+        let remaining: Vec<[f64; 3]> =
+            ctx.residual.iter().zip(&pred).map(|(r, p)| std::array::from_fn(|i| r[i] - p[i])).collect();
+        peak = locate::spectrum(&remaining, &d.f[..d.intervals()], d.dt).peak;
+        if peak.is_none() {
+            first_pass = Some(fitted);
+        }
+    }
     // With a wave peak, smooth over one wave period: the moving average has a
     // zero there, so the random oscillation stops looking like noise to the fit.
     let mut data = train.clone();
@@ -192,12 +212,13 @@ pub fn diagnose(
     }
     let ctx = Context::new(model, &data);
     let problem = Problem::new(&ctx);
-    let allowed: Vec<Effect> = Effect::ALL
-        .into_iter()
-        .filter(|e| *e != Effect::Waves || peak.is_some())
-        .filter(|e| e.applies_to(model))
-        .collect();
-    let (fitted, _) = problem.select(&allowed, progress);
+    let fitted = match first_pass {
+        Some(f) => f,
+        None => {
+            let allowed: Vec<Effect> = Effect::ALL.into_iter().filter(|e| e.applies_to(model)).collect();
+            problem.select(&allowed, progress).0
+        }
+    };
     progress("weighing the evidence for each finding");
     let evidence = problem.evidence(&fitted);
     let se = problem.standard_errors(&fitted.terms);

@@ -19,7 +19,7 @@ pub const PEAK_MIN_OMEGA: f64 = 0.5;
 pub const PEAK_RATIO: f64 = 6.0;
 /// ... and this many times further than the commands stand at the same frequency
 /// (a controller answering the waves has a smaller peak of its own there).
-pub const INPUT_RATIO: f64 = 3.0;
+pub const INPUT_RATIO: f64 = 2.0;
 
 /// One axis's residual.
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -209,7 +209,14 @@ pub fn spectrum(force: &[[f64; 3]], commands: &[[f64; 4]], dt: f64) -> Spectrum 
                 continue;
             }
             let ratio = psd[axis][k] / background(&psd[axis], k);
-            let input_ratio = input[k] / background(&input, k);
+            let input_bg = background(&input, k);
+            let input_ratio = if input_bg > 0.0 { input[k] / input_bg } else { 0.0 };
+            if std::env::var_os("DIAGNOSE_TRACE").is_some() && ratio > 3.0 {
+                eprintln!(
+                    "  spectrum: {} local peak at {:.2} rad/s, {ratio:.1}x, commands {input_ratio:.1}x",
+                    AXES[axis], omega[k]
+                );
+            }
             if ratio > PEAK_RATIO && ratio > INPUT_RATIO * input_ratio && peak.as_ref().is_none_or(|p| ratio > p.ratio)
             {
                 // Parabolic interpolation of the peak frequency on the log PSD.
@@ -309,6 +316,7 @@ mod tests {
         assert!((p.omega - 2.0).abs() < 0.05, "peak at {}", p.omega);
         assert!((p.band_rms[0] - 1.5 / 2f64.sqrt()).abs() < 0.1, "band RMS {}", p.band_rms[0]);
         let var: f64 = s.psd[1].iter().sum::<f64>() * s.omega[1] / (2.0 * std::f64::consts::PI);
-        assert!((var / (0.04 / 3.0) - 1.0).abs() < 0.15, "noise variance {var}");
+        // Uniform on [-0.1, 0.1]: variance 0.1^2 / 3.
+        assert!((var / (0.01 / 3.0) - 1.0).abs() < 0.15, "noise variance {var}");
     }
 }

@@ -104,6 +104,7 @@ pub struct VesselModel {
     pub file: String,
     graph: Graph,
     params: Vec<f64>,
+    mass_inverse: [[f64; 3]; 3],
     /// The actuator dynamics the model declares through its reserved parameters.
     pub actuators: ActuatorChain,
 }
@@ -153,7 +154,16 @@ impl VesselModel {
             delay: find(DELAY_PARAMETER).unwrap_or(0.0).max(0.0),
             ..Default::default()
         };
-        Ok(VesselModel { spec, source: source.to_string(), file: file.to_string(), graph, params, actuators })
+        let mass_inverse = graph.mass_inverse;
+        Ok(VesselModel {
+            spec,
+            source: source.to_string(),
+            file: file.to_string(),
+            graph,
+            params,
+            mass_inverse,
+            actuators,
+        })
     }
 
     /// Reads and parses a model file.
@@ -171,14 +181,36 @@ impl VesselModel {
 
     /// `q_dot` at state `q` with delivered thrust `f`.
     pub fn qdot(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 6] {
-        self.graph.eval_qdot(q, f, &self.params)
+        if !self.spec.forces.is_empty() {
+            return self.graph.eval_qdot(q, f, &self.params);
+        }
+        let tau = self.body_force(q, f);
+        let (s, c) = q[2].sin_cos();
+        let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.mass_inverse[i][j] * tau[j]).sum());
+        [c * q[3] - s * q[4], s * q[3] + c * q[4], q[5], acc[0], acc[1], acc[2]]
     }
 
     /// The net body force `M nu_dot` the model predicts at `q` with thrust `f`.
+    ///
+    /// Without `[[vehicle.force]]` terms this is eq. 5's right-hand side written
+    /// out (fifty times faster than interpreting the graph, and the fits call it
+    /// millions of times); with them, the graph is interpreted. A test checks
+    /// the two agree.
     pub fn body_force(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 3] {
-        let qd = self.qdot(q, f);
         let m = &self.spec.mass;
-        std::array::from_fn(|i| (0..3).map(|j| m[i][j] * qd[3 + j]).sum())
+        if !self.spec.forces.is_empty() {
+            let qd = self.graph.eval_qdot(q, f, &self.params);
+            return std::array::from_fn(|i| (0..3).map(|j| m[i][j] * qd[3 + j]).sum());
+        }
+        let spec = &self.spec;
+        let nu = [q[3], q[4], q[5]];
+        let pu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
+        let pv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];
+        let coriolis = [-pv * nu[2], pu * nu[2], pv * nu[0] - pu * nu[1]];
+        std::array::from_fn(|i| {
+            let thrust: f64 = (0..4).map(|k| spec.thrust_matrix[i][k] * f[k]).sum();
+            thrust - coriolis[i] - spec.damping[i] * nu[i] - spec.damping_quadratic[i] * nu[i].abs() * nu[i]
+        })
     }
 
     /// One RK4 step of `h` seconds with thrust `f` held.
@@ -207,6 +239,37 @@ impl VesselModel {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The written-out force balance is the code generator's graph: both paths
+    /// on a coupled, quadratically damped hull at random states.
+    #[test]
+    fn analytic_body_force_matches_the_graph() {
+        let src = include_str!("../../diagnose/tests/fixtures/sim_hull.toml").replace(
+            "mass = [12.0, 24.0, 1.5]",
+            "mass_matrix = [[12.0, 0.3, 0.0], [0.3, 24.0, 0.9], [0.0, 0.9, 1.5]]\ndamping_quadratic = [3.0, 5.0, 0.4]",
+        );
+        let m = VesselModel::parse(&src, "x.toml").unwrap();
+        assert!(m.spec.forces.is_empty() && m.spec.mass[1][2] == 0.9);
+        let mut state = 7u64;
+        let mut rand = || {
+            state = state.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (state >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let q: [f64; 6] = std::array::from_fn(|_| rand());
+            let f: [f64; 4] = std::array::from_fn(|_| 6.0 * rand());
+            let graph = m.graph.eval_qdot(&q, &f, &m.params);
+            let fast = m.qdot(&q, &f);
+            for i in 0..6 {
+                assert!(
+                    (graph[i] - fast[i]).abs() < 1e-12 * (1.0 + graph[i].abs()),
+                    "{i}: {} vs {}",
+                    graph[i],
+                    fast[i]
+                );
+            }
+        }
+    }
 
     /// A lag of tau reaches 1 - e^-1 of a step after tau, and the interval
     /// means integrate the exponential exactly; a delay of 1.5 samples shifts

@@ -167,7 +167,7 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
             let _ = writeln!(s, "| parameter | value | std. dev. |\n|---|---|---|");
             for (k, v) in &f.parameters {
                 let e = f.uncertainty.get(k).map_or("-".to_string(), |e| short(*e));
-                let _ = writeln!(s, "| {k} | {} | {e} |", short(*v));
+                let _ = writeln!(s, "| {} | {} | {e} |", k.replace('|', "\\|"), short(*v));
             }
             let _ = writeln!(s);
         }
