@@ -99,7 +99,7 @@ impl Data {
         if seconds + 0.5 * dt < needed {
             return Err(DataError::TooShort {
                 file: file.to_string(),
-                role: if role == "training" { "diagnosis (the training recording)" } else { "the held-out recording" },
+                role: if role == "training" { "a training recording" } else { "a held-out recording" },
                 seconds,
                 samples: n,
                 dt,
