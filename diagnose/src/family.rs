@@ -264,19 +264,8 @@ impl<'a> Context<'a> {
         let model = self.model;
         let n = self.data.intervals();
         let find = |e: Effect| terms.iter().find(|t| t.effect == e);
-        let mut chain = model.actuators.clone();
-        let mut actuators_changed = false;
-        for t in terms.iter().filter(|t| t.effect.is_actuator()) {
-            actuators_changed = true;
-            match t.effect {
-                Effect::ThrusterEfficiency => chain.efficiency = [t.theta[0], t.theta[1], t.theta[2], t.theta[3]],
-                Effect::ThrusterDeadzone => chain.deadzone = t.theta[0],
-                Effect::ThrusterSaturation => chain.saturation = t.theta[0],
-                Effect::ActuatorLag => chain.lag = t.theta[0],
-                Effect::InputDelay => chain.delay = t.theta[0],
-                _ => unreachable!("only actuator families reach here"),
-            }
-        }
+        let chain = chain_of(terms, model);
+        let actuators_changed = terms.iter().any(|t| t.effect.is_actuator());
         let thrust: std::borrow::Cow<[[f64; 4]]> = if actuators_changed {
             chain.delivered(&self.data.f[..n], self.data.dt).into()
         } else {
