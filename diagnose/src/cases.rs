@@ -242,6 +242,9 @@ pub struct Outcome {
     pub set_correct: bool,
     /// Each truth: (family, parameter, true, fitted or NaN, within tolerance).
     pub parameters: Vec<(&'static str, &'static str, f64, f64, bool)>,
+    /// Per-axis or per-thruster parameters reported that the truth does not
+    /// change (e.g. a healthy thruster's efficiency): `family.parameter`.
+    pub extra_parameters: Vec<String>,
     /// Held-out 5 s open-loop position error before and after.
     pub open_loop: (f64, f64),
     /// The mismatch flag.
@@ -256,7 +259,7 @@ impl Outcome {
     pub fn passed(&self, case: &Case) -> bool {
         let improves = case.effects.is_empty() || self.open_loop.1 <= 0.5 * self.open_loop.0;
         let flag = self.mismatch == !case.effects.is_empty();
-        self.set_correct && self.parameters.iter().all(|p| p.4) && improves && flag
+        self.set_correct && self.parameters.iter().all(|p| p.4) && self.extra_parameters.is_empty() && improves && flag
     }
 }
 
@@ -275,7 +278,7 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
     let d = &a.diagnosis;
     if std::env::var_os("DIAGNOSE_TRACE").is_some() {
         for f in &d.findings {
-            eprintln!("  finding {} {:?}", f.effect, f.parameters);
+            eprintln!("  finding {} {:?} confounded with {:?}", f.effect, f.parameters, f.confounded_with);
         }
     }
     let named: Vec<&'static str> = d.findings.iter().map(|f| f.effect).collect();
@@ -297,6 +300,18 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
             (tr.effect.id(), tr.parameter, tr.value, fitted, (fitted - tr.value).abs() <= tr.tolerance)
         })
         .collect();
+    let mut extra_parameters = Vec::new();
+    for f in &d.findings {
+        let Some(effect) = Effect::from_id(f.effect) else { continue };
+        if !effect.prunes_parameters() || !case.effects.contains(&effect) {
+            continue;
+        }
+        for name in f.parameters.keys() {
+            if !case.truths.iter().any(|t| t.effect == effect && t.parameter == name) {
+                extra_parameters.push(format!("{}.{name}", f.effect));
+            }
+        }
+    }
     let five = |f: &crate::replay::FitStats| {
         f.open_loop.iter().find(|o| o.horizon == 5.0).map_or(f64::NAN, |o| o.position_rmse)
     };
@@ -304,6 +319,7 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
         named,
         set_correct,
         parameters,
+        extra_parameters,
         open_loop: (five(&d.fit.before), five(&d.fit.after)),
         mismatch: d.mismatch,
         seconds,

@@ -25,6 +25,10 @@ pub const FOLDS: usize = 5;
 pub const STRONG_EVIDENCE: f64 = 6.0;
 /// Parameters of per-axis or per-thruster families are kept only above this |z|.
 pub const KEEP_Z: f64 = 3.0;
+/// ... and only when they change the model's value by more than this fraction:
+/// a 0.2 % weaker thruster may be statistically detectable on a long recording
+/// but is within what any model is accurate to, and not worth a finding.
+pub const MIN_RELATIVE_CHANGE: f64 = 0.02;
 
 /// The fitting problem of one recording.
 pub struct Problem<'a> {
@@ -237,9 +241,14 @@ impl<'a> Problem<'a> {
         sse
     }
 
-    /// Newey-West covariance of the active parameters at the fitted `terms`,
-    /// over all points; one standard deviation per active parameter, in order.
+    /// One standard deviation per active parameter of the fitted `terms`, in order.
     pub fn standard_errors(&self, terms: &[Term]) -> Vec<f64> {
+        let c = self.covariance(terms);
+        (0..c.len()).map(|i| c[i][i].max(0.0).sqrt()).collect()
+    }
+
+    /// Newey-West covariance of the active parameters at the fitted `terms`, over all points.
+    pub fn covariance(&self, terms: &[Term]) -> Vec<Vec<f64>> {
         let idx = free(terms);
         if idx.is_empty() {
             return Vec::new();
@@ -273,12 +282,15 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        let Some(ainv) = inverse(&a) else { return vec![f64::INFINITY; p] };
-        // (A^-1 S A^-1) diagonal; residuals in the J here are d r/d theta with r = target - prediction.
+        let Some(ainv) = inverse(&a) else {
+            return (0..p).map(|i| (0..p).map(|j| if i == j { f64::INFINITY } else { 0.0 }).collect()).collect();
+        };
+        // A^-1 S A^-1 (the sandwich; J here is d r / d theta with r = target - prediction).
         (0..p)
             .map(|i| {
-                let v: f64 = (0..p).map(|k| (0..p).map(|l| ainv[i][k] * s[k][l] * ainv[l][i]).sum::<f64>()).sum();
-                v.max(0.0).sqrt()
+                (0..p)
+                    .map(|j| (0..p).map(|k| (0..p).map(|l| ainv[i][k] * s[k][l] * ainv[l][j]).sum::<f64>()).sum())
+                    .collect()
             })
             .collect()
     }
@@ -380,8 +392,12 @@ impl<'a> Problem<'a> {
                 .filter(|(_, (t, _))| which.contains(t) && terms[*t].effect.prunes_parameters())
                 .map(|(k, (t, i))| {
                     let neutral = Term::neutral_value(terms[t].effect, model, i);
-                    let z = ((terms[t].theta[i] - neutral) / se[k]).abs();
-                    (if z.is_nan() { 0.0 } else { z }, t, i)
+                    let change = terms[t].theta[i] - neutral;
+                    let z = (change / se[k]).abs();
+                    let z = if z.is_nan() { 0.0 } else { z };
+                    // Too small to matter counts as insignificant, weakest of all.
+                    let small = neutral != 0.0 && change.abs() < MIN_RELATIVE_CHANGE * neutral.abs();
+                    (if small { -1.0 } else { z }, t, i)
                 })
                 .min_by(|a, b| a.0.total_cmp(&b.0));
             match weakest {
@@ -399,20 +415,12 @@ impl<'a> Problem<'a> {
     }
 
     /// Gives every per-axis family all its parameters back, refits, and prunes
-    /// again: an axis dropped early may be needed once other families are in.
+    /// again: an axis dropped early may be needed once other families are in,
+    /// and one kept early may have been standing in for a family added since.
     pub fn reprune(&self, terms: &[Term]) -> Vec<Term> {
         let mut all = terms.to_vec();
-        let mut changed = false;
         for t in all.iter_mut().filter(|t| t.effect.prunes_parameters()) {
-            for i in 0..t.active.len() {
-                if !t.active[i] {
-                    t.active[i] = true;
-                    changed = true;
-                }
-            }
-        }
-        if !changed {
-            return terms.to_vec();
+            t.active.iter_mut().for_each(|a| *a = true);
         }
         self.fit(&mut all, &self.points, 30);
         let which: Vec<usize> = (0..all.len()).collect();

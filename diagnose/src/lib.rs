@@ -39,6 +39,9 @@ use replay::FitStats;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// Parameter correlation above which two findings are reported as confounded.
+pub const CONFOUNDED_CORRELATION: f64 = 0.9;
+
 /// A finding: one family of missing physics.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Finding {
@@ -55,6 +58,10 @@ pub struct Finding {
     pub confidence: f64,
     /// What is missing, in words.
     pub explanation: String,
+    /// Other findings this one cannot be told apart from on this recording
+    /// (a parameter correlation above 0.9): their sum is well determined, the
+    /// split between them is not.
+    pub confounded_with: Vec<&'static str>,
 }
 
 /// Fit before and after.
@@ -221,7 +228,25 @@ pub fn diagnose(
     };
     progress("weighing the evidence for each finding");
     let evidence = problem.evidence(&fitted);
-    let se = problem.standard_errors(&fitted.terms);
+    let cov = problem.covariance(&fitted.terms);
+    let se: Vec<f64> = (0..cov.len()).map(|i| cov[i][i].max(0.0).sqrt()).collect();
+    let mut ranges = Vec::new();
+    let mut start = 0;
+    for term in &fitted.terms {
+        ranges.push(start..start + term.dof());
+        start += term.dof();
+    }
+    let confounded = |a: usize| -> Vec<&'static str> {
+        (0..fitted.terms.len())
+            .filter(|&b| b != a)
+            .filter(|&b| {
+                ranges[a]
+                    .clone()
+                    .any(|i| ranges[b].clone().any(|j| (cov[i][j] / (se[i] * se[j])).abs() > CONFOUNDED_CORRELATION))
+            })
+            .map(|b| fitted.terms[b].effect.id())
+            .collect()
+    };
 
     let mut findings: Vec<(f64, Finding)> = Vec::new();
     let mut k = 0;
@@ -230,7 +255,15 @@ pub fn diagnose(
         let errors = &se[k..k + n];
         k += n;
         let axes = axes_of(&ctx, &problem, term);
-        findings.push((evidence[i], finding(term, errors, evidence[i], axes, model, peak.as_ref())));
+        let mut f = finding(term, errors, evidence[i], axes, model, peak.as_ref());
+        f.confounded_with = confounded(i);
+        if !f.confounded_with.is_empty() {
+            f.explanation.push_str(&format!(
+                " On this recording it overlaps with {}: their combined effect is well determined, the split between them less so.",
+                f.confounded_with.join(" and ")
+            ));
+        }
+        findings.push((evidence[i], f));
     }
     findings.sort_by(|a, b| b.0.total_cmp(&a.0));
     let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
@@ -370,5 +403,13 @@ fn finding(
     let (parameters, uncertainty) = parameters(term, se, peak);
     let confidence = 1.0 / (1.0 + (-0.5 * evidence).exp());
     let explanation = report::explain(term, &parameters, &uncertainty, model);
-    Finding { effect: term.effect.id(), axes, parameters, uncertainty, confidence, explanation }
+    Finding {
+        effect: term.effect.id(),
+        axes,
+        parameters,
+        uncertainty,
+        confidence,
+        explanation,
+        confounded_with: Vec::new(),
+    }
 }

@@ -28,6 +28,7 @@ fn check(case: &Case, extra: &[fn(&mut Scenario)]) -> Outcome {
     for (effect, parameter, truth, fitted, within) in &o.parameters {
         assert!(within, "{effect}.{parameter} = {fitted} but the truth is {truth}: {report}");
     }
+    assert!(o.extra_parameters.is_empty(), "parameters the truth does not change: {:?}: {report}", o.extra_parameters);
     if !case.effects.is_empty() {
         assert!(o.open_loop.1 <= 0.5 * o.open_loop.0, "held-out open-loop error does not halve: {report}");
     }

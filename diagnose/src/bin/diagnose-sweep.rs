@@ -47,10 +47,15 @@ fn main() {
                 .map(|(_, p, truth, fit, within)| format!("{p} {fit:.4}/{truth}{}", if *within { "" } else { "!" }))
                 .collect();
             println!(
-                "{} {name} seed {seed}: named [{}]{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %); {}; {:.1} s",
+                "{} {name} seed {seed}: named [{}]{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %); {}; {:.1} s",
                 if ok { "PASS" } else { "FAIL" },
                 o.named.join(", "),
                 if o.set_correct { "" } else { " (wrong set)" },
+                if o.extra_parameters.is_empty() {
+                    String::new()
+                } else {
+                    format!(" (extra: {})", o.extra_parameters.join(", "))
+                },
                 o.open_loop.0,
                 o.open_loop.1,
                 100.0 * (1.0 - o.open_loop.1 / o.open_loop.0),

@@ -1,0 +1,89 @@
+//! The patched `asv.toml` carries exactly the physics that was fitted: the
+//! fit's own formulas (`family::Context::predict`) and the patched spec, read
+//! back through the code generator's parser and evaluated by its expression
+//! graph, are two implementations of each family, and must agree on every
+//! interval of a recording.
+
+use diagnose::cases::SIM_HULL;
+use diagnose::data::Data;
+use diagnose::family::{Context, Effect, Term};
+use diagnose::model::VesselModel;
+use sim::campaign::{record, Campaign};
+use sim::scenario::Scenario;
+
+fn data() -> Data {
+    let mut s = Scenario::paper();
+    s.waves.enabled = false;
+    s.wind.enabled = false;
+    s.current.enabled = false;
+    let rec = record(&s, &Campaign { excitation: 50.0, tracking: 20.0, ..Default::default() });
+    Data::new(&rec, "x.csv", "training").unwrap()
+}
+
+/// Values with at most four significant digits (the patch rounds to four); the
+/// current and wave drift are given by speed and direction of four digits.
+fn term(effect: Effect, model: &VesselModel) -> Term {
+    let mut t = Term::neutral(effect, model);
+    t.theta = match effect {
+        Effect::QuadraticDamping => vec![3.0, 5.0, 0.4],
+        Effect::LinearDampingError => vec![7.0, 9.5, 1.5],
+        Effect::InertiaError => vec![14.0, 26.0, 1.7],
+        Effect::AddedMassCoupling => vec![0.6],
+        Effect::Current => vec![0.1 * 0.9273f64.cos(), 0.1 * 0.9273f64.sin()],
+        Effect::Wind => vec![4.0, -1.2, 0.3, 0.8, 0.09],
+        Effect::Waves => vec![1.2 * (-2.214f64).cos(), 1.2 * (-2.214f64).sin(), 0.05],
+        Effect::ThrusterEfficiency => vec![0.7, 1.0, 0.9, 1.0],
+        Effect::ThrusterDeadzone => vec![0.5],
+        Effect::ThrusterSaturation => vec![4.0],
+        Effect::ActuatorLag => vec![0.25],
+        Effect::InputDelay => vec![0.2],
+        Effect::ThrusterGeometry => vec![0.5, 0.8],
+    };
+    t
+}
+
+/// Largest relative disagreement in the acceleration over all intervals.
+fn disagreement(model: &VesselModel, data: &Data, terms: &[Term]) -> f64 {
+    let patch = diagnose::patch::patch(model, terms, None, "x.csv").unwrap();
+    let patched = VesselModel::parse(&patch.source, "patched.toml").unwrap_or_else(|e| panic!("{e}\n{}", patch.source));
+    let ctx = Context::new(model, data);
+    let change = ctx.predict(terms);
+    let minv = codegen::model::inverse3(&model.mass());
+    let chain = diagnose::family::chain_of(terms, model);
+    // The patched model's own replay: its reserved lag / delay parameters.
+    assert_eq!((patched.actuators.lag, patched.actuators.delay), (chain.lag, chain.delay));
+    let thrust = patched.actuators.delivered(&data.f[..data.intervals()], data.dt);
+    let mut worst = 0.0f64;
+    for k in 0..data.intervals() {
+        let force: [f64; 3] = std::array::from_fn(|i| ctx.base_force[k][i] + change[k][i]);
+        let fitted: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| minv[i][j] * force[j]).sum());
+        let written = patched.qdot(&data.mid[k], &thrust[k]);
+        for i in 0..3 {
+            worst = worst.max((fitted[i] - written[3 + i]).abs() / (1e-3 + fitted[i].abs()));
+        }
+    }
+    worst
+}
+
+#[test]
+fn each_family_written_into_the_model_is_the_family_that_was_fitted() {
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let data = data();
+    for effect in Effect::ALL {
+        // Lag in the patched model acts before the static map; alone it is the same chain.
+        let d = disagreement(&model, &data, &[term(effect, &model)]);
+        assert!(d < 1e-9, "{}: relative disagreement {d:e}", effect.id());
+    }
+}
+
+#[test]
+fn all_families_at_once_are_written_consistently() {
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let data = data();
+    // Everything but the lag (whose place in the chain the spec cannot express
+    // relative to the static thruster map).
+    let terms: Vec<Term> =
+        Effect::ALL.into_iter().filter(|e| *e != Effect::ActuatorLag).map(|e| term(e, &model)).collect();
+    let d = disagreement(&model, &data, &terms);
+    assert!(d < 1e-9, "relative disagreement {d:e}");
+}
