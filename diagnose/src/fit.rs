@@ -59,6 +59,30 @@ pub struct Fitted {
     pub criterion: f64,
 }
 
+/// Prior scale of an environmental force (wind coefficients, wave drift), N.
+pub const PRIOR_FORCE: f64 = 3.0;
+/// Prior scale of an environmental yaw moment, N m.
+pub const PRIOR_MOMENT: f64 = 0.5;
+
+/// A weak zero-mean Gaussian prior on the environmental forces, as residual
+/// terms (`theta / scale`). Wind at high speed and wave drift both push with a
+/// heading-dependent force; with both in the model, two large opposite forces
+/// fit as well as the true small ones, and the prior picks the small ones. A
+/// force of one newton costs 0.1 of one residual sample's variance.
+fn prior(terms: &[Term]) -> Vec<f64> {
+    let mut out = Vec::new();
+    for t in terms {
+        match t.effect {
+            Effect::Wind => out.extend([t.theta[2] / PRIOR_FORCE, t.theta[3] / PRIOR_FORCE, t.theta[4] / PRIOR_MOMENT]),
+            Effect::Waves => {
+                out.extend([t.theta[0] / PRIOR_FORCE, t.theta[1] / PRIOR_FORCE, t.theta[2] / PRIOR_MOMENT])
+            }
+            _ => {}
+        }
+    }
+    out
+}
+
 /// How much a family must lower the criterion. Waves are only ever candidates
 /// when the spectrum shows their peak, which is strong evidence of its own; the
 /// criterion then only has to say that their drift terms predict better.
@@ -161,7 +185,14 @@ impl<'a> Problem<'a> {
         self.residuals(terms, subset).iter().map(|r| r * r).sum()
     }
 
-    fn jacobian(&self, terms: &[Term], subset: &[usize], r0: &[f64]) -> Vec<Vec<f64>> {
+    /// The fit's objective: the weighted residuals and the prior's terms.
+    fn objective(&self, terms: &[Term], subset: &[usize]) -> Vec<f64> {
+        let mut r = self.residuals(terms, subset);
+        r.extend(prior(terms));
+        r
+    }
+
+    fn jacobian(&self, terms: &[Term], subset: &[usize], r0: &[f64], with_prior: bool) -> Vec<Vec<f64>> {
         let model = self.ctx.model;
         free(terms)
             .into_iter()
@@ -175,7 +206,7 @@ impl<'a> Problem<'a> {
                 }
                 moved[t].theta[i] = (x + h).clamp(lo, hi);
                 let h = moved[t].theta[i] - x;
-                let r = self.residuals(&moved, subset);
+                let r = if with_prior { self.objective(&moved, subset) } else { self.residuals(&moved, subset) };
                 // r is target - prediction; the column is d r / d theta.
                 r.iter().zip(r0).map(|(a, b)| (a - b) / h).collect()
             })
@@ -187,14 +218,14 @@ impl<'a> Problem<'a> {
     pub fn fit(&self, terms: &mut [Term], subset: &[usize], max_iter: usize) -> f64 {
         let model = self.ctx.model;
         let idx = free(terms);
-        let mut r = self.residuals(terms, subset);
+        let mut r = self.objective(terms, subset);
         let mut sse: f64 = r.iter().map(|x| x * x).sum();
         if idx.is_empty() {
             return sse;
         }
         let mut lambda = 1e-3;
         for _ in 0..max_iter {
-            let jac = self.jacobian(terms, subset, &r);
+            let jac = self.jacobian(terms, subset, &r, true);
             let p = idx.len();
             let mut a = vec![vec![0.0; p]; p];
             let mut g = vec![0.0; p];
@@ -221,7 +252,7 @@ impl<'a> Problem<'a> {
                     let (lo, hi) = bounds(trial[t].effect, i, model);
                     trial[t].theta[i] = (trial[t].theta[i] + step[k]).clamp(lo, hi);
                 }
-                let rt = self.residuals(&trial, subset);
+                let rt = self.objective(&trial, subset);
                 let st: f64 = rt.iter().map(|x| x * x).sum();
                 if st < sse {
                     let gain = (sse - st) / sse.max(1e-300);
@@ -254,7 +285,7 @@ impl<'a> Problem<'a> {
             return Vec::new();
         }
         let r = self.residuals(terms, &self.points);
-        let jac = self.jacobian(terms, &self.points, &r);
+        let jac = self.jacobian(terms, &self.points, &r, false);
         let p = idx.len();
         let npts = self.points.len();
         let mut a = vec![vec![0.0; p]; p];
@@ -485,6 +516,25 @@ impl<'a> Problem<'a> {
                 }
                 _ => break,
             }
+        }
+        // Changes too small to matter are not findings, whatever the criterion says.
+        let model = self.ctx.model;
+        let mut dropped = false;
+        for t in current.terms.iter_mut().filter(|t| t.effect.prunes_parameters()) {
+            for i in 0..t.theta.len() {
+                let neutral = Term::neutral_value(t.effect, model, i);
+                if t.active[i] && neutral != 0.0 && (t.theta[i] - neutral).abs() < MIN_RELATIVE_CHANGE * neutral.abs() {
+                    t.active[i] = false;
+                    t.theta[i] = neutral;
+                    dropped = true;
+                }
+            }
+        }
+        current.terms.retain(|t| t.dof() > 0);
+        if dropped {
+            self.fit(&mut current.terms, &self.points, 30);
+            let (criterion, cv_mse) = self.criterion(&current.terms);
+            current = Fitted { sse: self.sse(&current.terms, &self.points), terms: current.terms, cv_mse, criterion };
         }
         // One backward pass: a family made redundant by later ones goes.
         progress("checking each family is still needed");
