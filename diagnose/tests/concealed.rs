@@ -95,3 +95,25 @@ fn a_clean_recording_gives_no_finding() {
 fn the_papers_model_against_the_sim_vessel_in_disturbances() {
     check(&Case::paper(), &[]);
 }
+
+/// Diagnosing again with the patched model finds nothing left: the patch
+/// carries the whole mismatch (here a current, written as force expressions
+/// over runtime parameters, so the second pass also runs the model through
+/// the code generator's graph rather than the written-out force balance).
+#[test]
+fn the_patched_model_leaves_nothing_to_find() {
+    use diagnose::cases::{recordings, scenario, SIM_HULL};
+    use diagnose::data::Data;
+    use diagnose::model::VesselModel;
+    let case = Case::single(Effect::Current);
+    let (train, _) = recordings(&scenario(&case, &[], 1), 1);
+    let train = Data::new(&train, "train.csv", "training").unwrap();
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let first = diagnose::diagnose(&model, &train, "train.csv", None, &|_| {}).unwrap();
+    assert_eq!(first.diagnosis.findings.len(), 1);
+    let patched = VesselModel::parse(first.patched_source.as_deref().unwrap(), "patched.toml").unwrap();
+    assert!(!patched.spec.forces.is_empty());
+    let second = diagnose::diagnose(&patched, &train, "train.csv", None, &|_| {}).unwrap();
+    let named: Vec<&str> = second.diagnosis.findings.iter().map(|f| f.effect).collect();
+    assert!(named.is_empty() && !second.diagnosis.mismatch, "the patched model still shows {named:?}");
+}
