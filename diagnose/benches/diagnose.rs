@@ -26,7 +26,9 @@ fn bench(c: &mut Criterion) {
         let train = Data::new(&train, "train.csv", "training").unwrap();
         let heldout = Data::new(&heldout, "heldout.csv", "held-out").unwrap();
         group.bench_function(name, |b| {
-            b.iter(|| diagnose::diagnose(&model, &train, "train.csv", Some((&heldout, "heldout.csv")), &|_| {}).unwrap())
+            b.iter(|| {
+                diagnose::diagnose(&model, &train, "train.csv", Some((&heldout, "heldout.csv")), &|_| {}).unwrap()
+            })
         });
     }
     group.finish();

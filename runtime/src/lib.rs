@@ -5,6 +5,7 @@
 //!   recursion, with all storage owned by the model;
 //! - [`Rti`]: the real-time iteration over a model, with preparation and
 //!   feedback phases, statuses, timing and a safe fallback;
+//! - [`delay`]: input-delay compensation, the state when the next command acts;
 //! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
 //!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
 //!   for soft state bounds).
@@ -22,10 +23,12 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod delay;
 pub mod model;
 pub mod qp;
 pub mod rti;
 
+pub use delay::DelayCompensator;
 pub use model::{CondensedQp, Model, WeightsLenError};
 pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;

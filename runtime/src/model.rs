@@ -35,6 +35,8 @@ pub trait Model {
     fn input_lower() -> &'static [f64];
     /// Input upper bounds (length `NU`).
     fn input_upper() -> &'static [f64];
+    /// Names of the runtime parameters, in the order of [`Model::params`].
+    fn param_names() -> &'static [&'static str];
     /// Weight of the soft state-bound slack penalty.
     fn state_penalty() -> f64;
     /// The QP solver the spec selects (`solver.qp`).
@@ -224,6 +226,9 @@ macro_rules! generated_model {
             }
             fn input_upper() -> &'static [f64] {
                 &$krate::INPUT_UPPER
+            }
+            fn param_names() -> &'static [&'static str] {
+                &$krate::PARAM_NAMES
             }
             fn state_penalty() -> f64 {
                 $krate::STATE_PENALTY

@@ -267,9 +267,18 @@ struct Tracking {
     fallbacks: u64,
 }
 
+/// A plant whose commands arrive `steps` control periods late, and whether the
+/// controller compensates it with `runtime::DelayCompensator`.
+#[derive(Clone, Copy, Default)]
+struct Delay {
+    steps: usize,
+    compensate: bool,
+}
+
 /// Closed loop: the plant is the controller's own model (no mismatch, no
-/// disturbance), the reference the paper's sinusoid at 0.2 m/s, the start 0.5 m off.
-fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>) -> Tracking {
+/// disturbance, optionally a command delay), the reference the paper's sinusoid
+/// at 0.2 m/s, the start 0.5 m off.
+fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>, delay: Delay) -> Tracking {
     let mut mpc = Rti::<M>::new(Settings { qp: backend, ..Default::default() }).unwrap();
     let (n, nx, nu, dt) = (M::N, M::NX, M::NU, M::DT);
     let path = Sinusoid::new(1.0, 10.0, 0.2, seconds + n as f64 * dt + 1.0);
@@ -285,22 +294,29 @@ fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>) -> Tr
     let mut q: Vec<f64> = path.state(0.0).to_vec();
     q[1] += 0.5;
     mpc.initialize(&q).unwrap();
+    let mut compensator = runtime::DelayCompensator::new::<M>(if delay.compensate { delay.steps } else { 0 });
+    let mut ahead = vec![0.0; nx];
+    let mut plant_queue: std::collections::VecDeque<Vec<f64>> = (0..delay.steps).map(|_| vec![0.0; nu]).collect();
     let mut x_ref = vec![0.0; (n + 1) * nx];
     let mut u_ref = vec![0.0; n * nu];
     let steps = (seconds / dt).round() as usize;
     let (mut err_sum, mut err_count, mut max_abs, mut saturated) = (0.0, 0, 0.0f64, 0);
     for step in 0..steps {
         let t = step as f64 * dt;
+        // A compensated controller plans from the state the commands in flight
+        // lead to, so its horizon starts that much later.
+        let t_plan = t + compensator.steps() as f64 * dt;
         for k in 0..=n {
-            x_ref[k * nx..(k + 1) * nx].copy_from_slice(&reference(t + k as f64 * dt));
+            x_ref[k * nx..(k + 1) * nx].copy_from_slice(&reference(t_plan + k as f64 * dt));
         }
         for k in 0..n {
-            let f = path.thrust(t + k as f64 * dt, &asv_nominal::MASS, &asv_nominal::DAMPING, &b);
+            let f = path.thrust(t_plan + k as f64 * dt, &asv_nominal::MASS, &asv_nominal::DAMPING, &b);
             u_ref[k * nu..(k + 1) * nu].copy_from_slice(&f);
         }
         mpc.set_reference(&x_ref, &u_ref).unwrap();
         mpc.prepare();
-        let report = mpc.feedback(&q);
+        compensator.predict(mpc.model(), &q, &mut ahead);
+        let report = mpc.feedback(&ahead);
         assert!(report.status == Status::Solved || report.fallback, "{report:?}");
         if report.fallback {
             eprintln!("step {step}: {report:?}");
@@ -312,8 +328,11 @@ fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>) -> Tr
             max_abs = max_abs.max(v.abs());
         }
         saturated += u.iter().any(|v| v.abs() >= 6.0 - 1e-9) as usize;
+        compensator.record(&u);
+        plant_queue.push_back(u);
+        let acting = plant_queue.pop_front().expect("the queue holds the delay");
         let mut next = vec![0.0; nx];
-        mpc.model().rk4_step(&q, &u, &mut next);
+        mpc.model().rk4_step(&q, &acting, &mut next);
         q = next;
         let r = reference(t + dt);
         if t > 30.0 && jump_at.is_none() {
@@ -331,7 +350,7 @@ fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>) -> Tr
 
 #[test]
 fn tracks_the_sinusoid_on_the_exact_model_to_a_centimetre() {
-    let t = track::<Nominal>(QpBackend::ActiveSet, 90.0, None);
+    let t = track::<Nominal>(QpBackend::ActiveSet, 90.0, None, Delay::default());
     eprintln!(
         "active set: mean distance error after 30 s {:.3e} m, max |f| {:.2} N, fallbacks {}",
         t.mean_error, t.max_abs_input, t.fallbacks
@@ -340,16 +359,31 @@ fn tracks_the_sinusoid_on_the_exact_model_to_a_centimetre() {
     assert_eq!(t.fallbacks, 0);
 }
 
+/// A 0.3 s command delay (three periods): planning from the measured state
+/// tracks far worse than planning from the state the commands in flight lead
+/// to, which tracks as well as without delay.
+#[test]
+fn delay_compensation_restores_tracking() {
+    let plain = track::<Nominal>(QpBackend::ActiveSet, 90.0, None, Delay { steps: 3, compensate: false });
+    let compensated = track::<Nominal>(QpBackend::ActiveSet, 90.0, None, Delay { steps: 3, compensate: true });
+    eprintln!(
+        "0.3 s delay: mean distance error after 30 s {:.3e} m uncompensated, {:.3e} m compensated",
+        plain.mean_error, compensated.mean_error
+    );
+    assert!(compensated.mean_error < 1e-3, "compensated: {} m", compensated.mean_error);
+    assert!(!(plain.mean_error < 5.0 * compensated.mean_error), "uncompensated: {} m", plain.mean_error);
+}
+
 #[test]
 fn clarabel_backend_tracks_too() {
-    let t = track::<Nominal>(QpBackend::Clarabel, 40.0, None);
+    let t = track::<Nominal>(QpBackend::Clarabel, 40.0, None, Delay::default());
     eprintln!("clarabel: max |f| {:.2} N, fallbacks {}", t.max_abs_input, t.fallbacks);
     assert_eq!(t.fallbacks, 0);
 }
 
 #[test]
 fn a_reference_jump_saturates_the_thrusters_within_bounds() {
-    let t = track::<Nominal>(QpBackend::ActiveSet, 50.0, Some(20.0));
+    let t = track::<Nominal>(QpBackend::ActiveSet, 50.0, Some(20.0), Delay::default());
     eprintln!(
         "jump: {} saturated steps, max |f| {:.3} N, fallbacks {}",
         t.saturated_steps, t.max_abs_input, t.fallbacks
