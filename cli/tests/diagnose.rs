@@ -40,6 +40,34 @@ fn asv(args: &[&str]) -> (i32, String, String) {
     )
 }
 
+/// `asv diagnose --quiet` with a model, a training recording, and optionally a
+/// held-out recording and a JSON copy.
+fn diagnose(
+    model: &str,
+    train: &Path,
+    heldout: Option<&Path>,
+    out: &Path,
+    json: Option<&Path>,
+) -> (i32, String, String) {
+    let mut args = vec![
+        "diagnose",
+        "--model",
+        model,
+        "--recording",
+        train.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    if let Some(h) = heldout {
+        args.extend(["--heldout", h.to_str().unwrap()]);
+    }
+    if let Some(j) = json {
+        args.extend(["--json", j.to_str().unwrap()]);
+    }
+    asv(&args)
+}
+
 #[test]
 fn concealed_quadratic_damping_is_named_patched_and_the_fit_improves() {
     let dir = scratch("quad");
@@ -54,20 +82,8 @@ fn concealed_quadratic_damping_is_named_patched_and_the_fit_improves() {
     );
     let out = dir.join("out");
     let json = dir.join("d.json");
-    let (code, stdout, stderr) = asv(&[
-        "diagnose",
-        "--model",
-        SIM_HULL,
-        "--recording",
-        dir.join("train.csv").to_str().unwrap(),
-        "--heldout",
-        dir.join("held.csv").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-        json.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let (code, stdout, stderr) =
+        diagnose(SIM_HULL, &dir.join("train.csv"), Some(&dir.join("held.csv")), &out, Some(&json));
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(stdout.contains("quadratic_damping"), "{stdout}");
     let d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -124,16 +140,7 @@ fn a_clean_recording_has_no_mismatch_and_no_patch() {
         &dir.join("train.csv"),
     );
     let out = dir.join("out");
-    let (code, stdout, stderr) = asv(&[
-        "diagnose",
-        "--model",
-        SIM_HULL,
-        "--recording",
-        dir.join("train.csv").to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    let (code, stdout, stderr) = diagnose(SIM_HULL, &dir.join("train.csv"), None, &out, None);
     assert_eq!(code, 0, "{stdout}\n{stderr}");
     assert!(stdout.contains("no significant mismatch"), "{stdout}");
     let d: serde_json::Value =
@@ -169,22 +176,11 @@ fn rejected(name: &str, model: &str, train_csv: &str, heldout_csv: Option<&str>)
     let out = dir.join("out");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("marker.txt"), "earlier run").unwrap();
-    let mut args = vec![
-        "diagnose",
-        "--model",
-        model,
-        "--recording",
-        train.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ];
     let held = dir.join("held.csv");
     if let Some(h) = heldout_csv {
         std::fs::write(&held, h).unwrap();
-        args.extend(["--heldout", held.to_str().unwrap()]);
     }
-    let (code, stdout, stderr) = asv(&args);
+    let (code, stdout, stderr) = diagnose(model, &train, heldout_csv.map(|_| held.as_path()), &out, None);
     assert_eq!(code, 2, "{name}: exit {code}\n{stdout}\n{stderr}");
     let files: Vec<String> =
         std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
