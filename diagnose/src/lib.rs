@@ -99,6 +99,8 @@ pub struct Diagnosis {
     pub fit: Fit,
     /// Path of the patched model, when one was written.
     pub patched_model: Option<String>,
+    /// What the patch changed, one line each.
+    pub patch: Vec<String>,
     /// Axes still above the noise floor after the patch (on the training recording).
     pub unexplained_axes: Vec<&'static str>,
     /// Where the mismatch is, on the training recording with the model as given.
@@ -269,12 +271,14 @@ pub fn diagnose(
     let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
 
     progress("writing and validating the patched model");
+    let mut patch_changes = Vec::new();
     let (patched_source, patched) = if fitted.terms.is_empty() {
         (None, model.clone())
     } else {
         let p = patch::patch(model, &fitted.terms, peak.as_ref(), train_file).map_err(Error::Patch)?;
         let parsed = VesselModel::parse(&p.source, "patched model").map_err(|e| Error::Patch(e.to_string()))?;
         codegen::emit::generate(&parsed.spec).map_err(|e| Error::Patch(e.to_string()))?;
+        patch_changes = p.changes;
         (Some(p.source), parsed)
     };
 
@@ -312,6 +316,7 @@ pub fn diagnose(
         findings,
         fit: Fit { evaluated_on, before, after },
         patched_model: None,
+        patch: patch_changes,
         unexplained_axes,
         location,
         location_after,

@@ -225,7 +225,13 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
         let _ = writeln!(s, "\nStill above the noise floor after the patch: {}.", d.unexplained_axes.join(", "));
     }
     if let Some(p) = &d.patched_model {
-        let _ = writeln!(s, "\n## Patched model\n\n`{p}`: generate its solver with `cargo run -p codegen -- {p}`.");
+        let _ = writeln!(
+            s,
+            "\n## Patched model\n\n`{p}`: generate its solver with `cargo run -p codegen -- {p}`. Changes:\n"
+        );
+        for c in &d.patch {
+            let _ = writeln!(s, "- {c}");
+        }
     }
     if !plots.is_empty() {
         let _ = writeln!(s, "\n## Plots\n");
