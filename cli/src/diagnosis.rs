@@ -79,7 +79,7 @@ pub fn run(req: &Request) -> Result<(Analysis, Vec<PathBuf>), Failure> {
         diagnose::diagnose(&model, &train, &train_name, heldout.as_ref().map(|(d, f)| (d, f.as_str())), &progress)
             .map_err(|e| run_error(e.to_string()))?;
     bar.set_message("writing the report");
-    let written = write_outputs(&mut analysis, &model, req).map_err(run_error)?;
+    let written = write_outputs(&mut analysis, req).map_err(run_error)?;
     bar.finish_and_clear();
     Ok((analysis, written))
 }
@@ -90,7 +90,7 @@ fn patched_name(model: &Path) -> String {
     format!("{stem}.diagnosed.toml")
 }
 
-fn write_outputs(a: &mut Analysis, model: &VesselModel, req: &Request) -> Result<Vec<PathBuf>, String> {
+fn write_outputs(a: &mut Analysis, req: &Request) -> Result<Vec<PathBuf>, String> {
     let out = req.out;
     let parent = out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(parent).map_err(|e| format!("{}: {e}", parent.display()))?;
@@ -141,7 +141,6 @@ fn write_outputs(a: &mut Analysis, model: &VesselModel, req: &Request) -> Result
         std::fs::write(j, json).map_err(|e| format!("{}: {e}", j.display()))?;
         written.push(j.to_path_buf());
     }
-    let _ = model;
     Ok(written)
 }
 
