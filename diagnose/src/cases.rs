@@ -263,10 +263,18 @@ impl Outcome {
     }
 }
 
-/// Runs a case with `seed`: records, diagnoses, compares with the truth.
+/// Runs a case with `seed`: records, writes and reads the CSV, diagnoses with
+/// only the model and the recordings, and compares with the truth.
 pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
     let s = scenario(case, extra, seed);
     let (train, heldout) = recordings(&s, seed);
+    // Only the CSV crosses over: write each recording and read it back as a user's file would be.
+    let through_csv = |r: &Recording, name: &str| {
+        let mut bytes = Vec::new();
+        r.write_csv(&mut bytes).expect("writing to memory");
+        Recording::read_csv(bytes.as_slice(), name).expect("a written recording reads back")
+    };
+    let (train, heldout) = (through_csv(&train, "train.csv"), through_csv(&heldout, "heldout.csv"));
     let model_src = if case.table_i_model { TABLE_I_MODEL } else { SIM_HULL };
     let model = crate::model::VesselModel::parse(model_src, "model.toml").expect("the fixture specs are valid");
     let train = crate::data::Data::new(&train, "train.csv", "training").expect("a campaign is long enough");
