@@ -296,13 +296,7 @@ pub fn diagnose(
 
     let w = train.window;
     let t: Vec<f64> = (0..acc0.len() + 1 - w.min(acc0.len())).map(|k| train.t[k] + 0.5 * w as f64 * train.dt).collect();
-    let regimes = locate::regime_variables(train)
-        .into_iter()
-        .map(|(name, x)| {
-            let xs: Vec<[f64; 3]> = x.iter().map(|v| [*v, 0.0, 0.0]).collect();
-            (name, data::moving_average(&xs, w).into_iter().map(|v| v[0]).collect())
-        })
-        .collect();
+    let regimes = locate::regime_variables(train);
     let series = Series {
         t,
         before: train.smooth(&acc0),

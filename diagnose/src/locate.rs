@@ -99,7 +99,8 @@ pub struct Location {
     pub spectrum: Spectrum,
 }
 
-/// The operating variables a residual is checked against, per interval.
+/// The operating variables a residual is checked against, smoothed over
+/// [`Data::window`] like the residual (entry `k` averages intervals `k..k + window`).
 pub fn regime_variables(data: &Data) -> Vec<(String, Vec<f64>)> {
     let n = data.intervals();
     let col = |f: &dyn Fn(usize) -> f64| (0..n).map(f).collect::<Vec<f64>>();
@@ -117,7 +118,12 @@ pub fn regime_variables(data: &Data) -> Vec<(String, Vec<f64>)> {
         out.push((format!("f{}", j + 1), col(&|k| data.f[k][j])));
         out.push((format!("|f{}|", j + 1), col(&|k| data.f[k][j].abs())));
     }
-    out
+    out.into_iter()
+        .map(|(name, x)| {
+            let xs: Vec<[f64; 3]> = x.iter().map(|v| [*v, 0.0, 0.0]).collect();
+            (name, moving_average(&xs, data.window).into_iter().map(|v| v[0]).collect())
+        })
+        .collect()
 }
 
 /// Quintile bins of `x` (smoothed like the residual) and the residual's mean in each;
@@ -282,9 +288,7 @@ pub fn locate(
         let best = vars
             .iter()
             .map(|(name, x)| {
-                let xs: Vec<[f64; 3]> = x.iter().map(|v| [*v, 0.0, 0.0]).collect();
-                let xs: Vec<f64> = moving_average(&xs, w).into_iter().map(|v| v[0]).collect();
-                let (strength, bins) = binned(&xs, &y);
+                let (strength, bins) = binned(x, &y);
                 Regime { axis: AXES[i], variable: name.clone(), strength, bins }
             })
             .max_by(|a, b| a.strength.total_cmp(&b.strength));
