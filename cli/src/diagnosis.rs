@@ -6,11 +6,11 @@
 //! output folder is assembled next to its destination and renamed into place,
 //! so a failed run leaves `--out` as it was.
 
-use crate::plots::{write_line_plot, write_log_plot, write_scatter_plot};
 use diagnose::data::Data;
 use diagnose::locate::AXES;
 use diagnose::model::VesselModel;
 use diagnose::Analysis;
+use plots::{write_line_plot, write_log_plot, write_scatter_plot};
 use sim::recording::Recording;
 use std::path::{Path, PathBuf};
 
@@ -145,7 +145,7 @@ fn write_outputs(a: &mut Analysis, req: &Request) -> Result<Vec<PathBuf>, String
 }
 
 /// The figures; returns file names relative to `dir`.
-fn write_plots(a: &Analysis, dir: &Path) -> Result<Vec<String>, crate::plots::PlotError> {
+fn write_plots(a: &Analysis, dir: &Path) -> Result<Vec<String>, plots::PlotError> {
     let s = &a.series;
     let units = ["m/s^2", "m/s^2", "rad/s^2"];
     let mut files = Vec::new();

@@ -4,7 +4,7 @@
 
 mod controller;
 mod diagnosis;
-mod plots;
+mod learning;
 mod solve;
 mod track;
 
@@ -57,6 +57,86 @@ enum Command {
         /// With --dump: write every step's instance, not only failed ones.
         #[arg(long, requires = "dump")]
         dump_all: bool,
+        /// `nominal`: the spec's model alone (a residual runs with zero weights);
+        /// `pretrained`: with the residual weights of --weights.
+        #[arg(long, value_enum, default_value_t = ControllerKind::Nominal)]
+        controller: ControllerKind,
+        /// Residual weights (safetensors) for the pretrained controller.
+        #[arg(long, default_value = "weights/paper.safetensors")]
+        weights: PathBuf,
+        /// Run nominal MPC until this time, then the pretrained one (Fig. 6).
+        #[arg(long, value_name = "SECONDS")]
+        switch_at: Option<f64>,
+    },
+    /// Record a pretraining dataset: simulator runs over disturbance combinations
+    /// (excitations of eq. 32 and nominal-MPC tracking), in parallel.
+    Dataset {
+        /// The recipe (TOML, `[dataset]`; default: the built-in one, = datasets/paper.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// The tracking runs' controller spec.
+        #[arg(long, default_value = "specs/nominal.toml")]
+        spec: PathBuf,
+        /// Base scenario (vessel, timing); disturbances are drawn per run.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Output folder: run_NNNN.csv and dataset.json.
+        #[arg(long, default_value = "out/dataset")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Pretrain the spec's residual network on recordings (eq. 17-19, Adam).
+    Train {
+        /// The controller spec; its [residual] fixes the network.
+        #[arg(long, default_value = "asv.toml")]
+        spec: PathBuf,
+        /// Data folders (an `asv dataset` output, or any folder of recordings); repeatable.
+        #[arg(long, required = true)]
+        data: Vec<PathBuf>,
+        /// Training settings (TOML, `[train]`); default: 3000 epochs, batch 32, 1e-4 -> 1e-7.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// A short run for demos and tests (40 epochs, 1e-3 -> 1e-5).
+        #[arg(long, conflicts_with = "config")]
+        quick: bool,
+        /// Epochs (overrides the config).
+        #[arg(long)]
+        epochs: Option<usize>,
+        /// Seed (overrides the config).
+        #[arg(long)]
+        seed: Option<u64>,
+        /// The weights file to write; the loss curve and report go beside it.
+        #[arg(long, default_value = "out/weights.safetensors")]
+        out: PathBuf,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
+    },
+    /// Nominal against pretrained MPC on the same scenario and disturbance seeds: one table.
+    Compare {
+        /// The learning controller's spec.
+        #[arg(long, default_value = "asv.toml")]
+        spec: PathBuf,
+        /// Residual weights (safetensors).
+        #[arg(long, default_value = "weights/paper.safetensors")]
+        weights: PathBuf,
+        /// Scenario file (default: the paper's).
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Seeds 1..=N.
+        #[arg(long, default_value_t = 5)]
+        seeds: u64,
+        /// Folder for the plots.
+        #[arg(long, default_value = "out/compare")]
+        out: PathBuf,
+        /// Also write the comparison as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No progress bar.
+        #[arg(long, short)]
+        quiet: bool,
     },
     /// Solve one optimal-control instance (JSON) and write its solution (JSON).
     Solve {
@@ -135,6 +215,12 @@ enum Command {
 enum Mode {
     Converged,
     Rti,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum ControllerKind {
+    Nominal,
+    Pretrained,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -263,7 +349,104 @@ fn main() -> ExitCode {
                 Err(e) => fail(2, &e),
             }
         }
-        Command::Track { spec, scenario, duration, seed, out, json, solver, qp, quiet, dump, dump_all } => {
+        Command::Dataset { config, spec, scenario, out, quiet } => {
+            let t0 = std::time::Instant::now();
+            match learning::dataset(config.as_deref(), &spec, scenario.as_deref(), &out, !quiet) {
+                Ok(m) => {
+                    let samples: f64 = m.config.duration / 0.1 * m.runs.len() as f64;
+                    println!(
+                        "asv dataset: {} runs ({:.0} samples, seeds {}..{}) in {:.1} s, written to {}",
+                        m.runs.len(),
+                        samples,
+                        m.scenario_seeds.first().copied().unwrap_or(0),
+                        m.scenario_seeds.last().copied().unwrap_or(0),
+                        t0.elapsed().as_secs_f64(),
+                        out.display()
+                    );
+                    ExitCode::SUCCESS
+                }
+                Err(f) => learning_fail(f),
+            }
+        }
+        Command::Train { spec, data, config, quick, epochs, seed, out, quiet } => {
+            let req = learning::TrainRequest {
+                spec: &spec,
+                data: &data,
+                config: config.as_deref(),
+                quick,
+                epochs,
+                seed,
+                out: &out,
+                progress: !quiet,
+            };
+            match learning::train(&req) {
+                Ok(s) => {
+                    let r = &s.report;
+                    println!(
+                        "asv train: {} recordings, {} training and {} validation pairs (built in {:.1} s)",
+                        s.recordings, r.train_pairs, r.validation_pairs, s.dataset_seconds
+                    );
+                    println!(
+                        "  {} epochs in {:.1} s, {:.0} samples/s (batch {}); kept epoch {}",
+                        s.config.epochs, r.seconds, r.samples_per_second, s.config.batch, r.best_epoch
+                    );
+                    let fmt = |v: &[f64]| v.iter().map(|x| format!("{x:.4}")).collect::<Vec<_>>().join(" / ");
+                    println!(
+                        "  validation RMS (surge m/s^2 / sway m/s^2 / yaw rad/s^2): nominal {} -> trained {}",
+                        fmt(&r.validation_rms_nominal),
+                        fmt(&r.validation_rms_trained)
+                    );
+                    for f in &s.files {
+                        println!("  wrote {}", f.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(f) => learning_fail(f),
+            }
+        }
+        Command::Compare { spec, weights, scenario, seeds, out, json, quiet } => {
+            let req = learning::CompareRequest {
+                spec: &spec,
+                weights: &weights,
+                scenario: scenario.as_deref(),
+                seeds,
+                out: &out,
+                progress: !quiet,
+            };
+            match learning::compare(&req) {
+                Ok((c, files)) => {
+                    print!("{}", learning::table(&c));
+                    for f in &files {
+                        println!("  wrote {}", f.display());
+                    }
+                    if let Some(j) = &json {
+                        let text = serde_json::to_string_pretty(&c).unwrap_or_default();
+                        if let Err(e) = std::fs::write(j, text + "\n") {
+                            return fail(1, &format!("{}: {e}", j.display()));
+                        }
+                        println!("  wrote {}", j.display());
+                    }
+                    ExitCode::SUCCESS
+                }
+                Err(f) => learning_fail(f),
+            }
+        }
+        Command::Track {
+            spec,
+            scenario,
+            duration,
+            seed,
+            out,
+            json,
+            solver,
+            qp,
+            quiet,
+            dump,
+            dump_all,
+            controller: kind,
+            weights,
+            switch_at,
+        } => {
             let spec_src = match std::fs::read_to_string(&spec) {
                 Ok(s) => s,
                 Err(e) => return fail(2, &format!("{}: {e}", spec.display())),
@@ -292,13 +475,48 @@ fn main() -> ExitCode {
             if let Some(s) = seed {
                 sc.simulation.seed = s;
             }
-            let mut ctl = match controller::for_spec(&parsed, solver, qp) {
+            let make = |learned: bool| -> Result<Box<dyn closed_loop::Controller>, learning::Failure> {
+                let mut c =
+                    controller::for_spec(&parsed, solver, qp).map_err(|e| learning::Failure { code: 2, message: e })?;
+                if learned {
+                    let w = learning::load_weights(&weights)?;
+                    c.set_weights(&w, &weights.display().to_string())
+                        .map_err(|e| learning::Failure { code: 2, message: e })?;
+                }
+                Ok(c)
+            };
+            let built = match (kind, switch_at) {
+                (ControllerKind::Nominal, None) => make(false),
+                (ControllerKind::Pretrained, None) => make(true),
+                (_, Some(at)) => {
+                    if !(at >= 0.0 && at.is_finite()) {
+                        return fail(2, "--switch-at must be a time in seconds >= 0");
+                    }
+                    match (make(false), make(true)) {
+                        (Ok(a), Ok(b)) => Ok(Box::new(closed_loop::switching::Switching::new(a, b, at, parsed.dt))
+                            as Box<dyn closed_loop::Controller>),
+                        (Err(e), _) | (_, Err(e)) => Err(e),
+                    }
+                }
+            };
+            let mut ctl = match built {
                 Ok(c) => c,
-                Err(e) => return fail(2, &e),
+                Err(f) => return learning_fail(f),
             };
             let progress = !quiet;
             let dump = track::Dump { dir: dump, all: dump_all };
-            match track::run(&spec_name, &parsed, &sc_name, &sc, ctl.as_mut(), &out, json.as_deref(), progress, &dump) {
+            match track::run(
+                &spec_name,
+                &parsed,
+                &sc_name,
+                &sc,
+                ctl.as_mut(),
+                &out,
+                json.as_deref(),
+                progress,
+                &dump,
+                switch_at,
+            ) {
                 Ok(r) => {
                     let m = &r.metrics;
                     println!("asv track: {} on {}, {:.0} s", r.solver, r.scenario, r.duration);
@@ -325,6 +543,16 @@ fn main() -> ExitCode {
                 Err(e) => fail(1, &e),
             }
         }
+    }
+}
+
+fn learning_fail(f: learning::Failure) -> ExitCode {
+    if f.message.contains("-->") {
+        // Rendered spec diagnostics already say "error".
+        eprint!("{}", f.message);
+        ExitCode::from(f.code)
+    } else {
+        fail(f.code, &f.message)
     }
 }
 

@@ -5,6 +5,9 @@
 //!   recursion, with all storage owned by the model;
 //! - [`Rti`]: the real-time iteration over a model, with preparation and
 //!   feedback phases, statuses, timing and a safe fallback;
+//! - [`weights`]: residual weights files (safetensors, PyTorch names), checked
+//!   against the model and folded into the generated layout;
+//! - [`window`]: the residual's history window, kept from measurements and commands;
 //! - [`delay`]: input-delay compensation, the state when the next command acts;
 //! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
 //!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
@@ -27,6 +30,8 @@ pub mod delay;
 pub mod model;
 pub mod qp;
 pub mod rti;
+pub mod weights;
+pub mod window;
 
 pub use delay::DelayCompensator;
 pub use model::{CondensedQp, Model, WeightsLenError};
@@ -34,3 +39,5 @@ pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;
 pub use qp::QpStatus;
 pub use rti::{wrap_angle, InputError, QpBackend, Rti, Settings, SetupError, Status, StepReport};
+pub use weights::{ResidualLayout, WeightsError, WeightsFile};
+pub use window::HistoryWindow;

@@ -66,6 +66,11 @@ pub trait Model {
     /// Loads residual weights from the generated crate's flat layout. Fails on a
     /// wrong length, or when the model has no residual.
     fn set_weights(&mut self, flat: &[f64]) -> Result<(), WeightsLenError>;
+    /// The residual network's window, period, sizes and outputs (`None` without
+    /// a residual): what a weights file must have been trained for.
+    fn residual_layout() -> Option<crate::weights::ResidualLayout> {
+        None
+    }
 
     /// Linearises the horizon around the guess: sensitivities and defects.
     fn linearize(&mut self);
@@ -160,7 +165,7 @@ macro_rules! generated_model {
                 Err($crate::WeightsLenError { expected: 0, found: flat.len() })
             }
         }
-        $crate::generated_model!(@impl $name = $krate, 0, 0, (), ());
+        $crate::generated_model!(@impl $name = $krate, 0, 0, (), (),);
     };
     ($(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, residual) => {
         $crate::generated_model!(@define $(#[$meta])* $vis $name = $krate,
@@ -177,7 +182,18 @@ macro_rules! generated_model {
             }
         }
         $crate::generated_model!(@impl $name = $krate, $krate::RESIDUAL_WEIGHTS,
-            $krate::RESIDUAL_FEATURES * $krate::RESIDUAL_HISTORY, (weights), (history));
+            $krate::RESIDUAL_FEATURES * $krate::RESIDUAL_HISTORY, (weights), (history),
+            fn residual_layout() -> Option<$crate::weights::ResidualLayout> {
+                const AXES: [&str; 3] = ["surge", "sway", "yaw"];
+                Some($crate::weights::ResidualLayout {
+                    features: $krate::RESIDUAL_FEATURE_NAMES.iter().map(|s| s.to_string()).collect(),
+                    history: $krate::RESIDUAL_HISTORY,
+                    dt: $krate::DT,
+                    hidden: $krate::RESIDUAL_HIDDEN.to_vec(),
+                    outputs: $krate::RESIDUAL_OUTPUT_ROWS.iter().map(|r| AXES[r - 3].to_string()).collect(),
+                })
+            }
+        );
     };
     (@define $(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, [$($field:ident: $ty:ty),*], [$($init:ident: $value:expr),*]) => {
         $(#[$meta])*
@@ -209,8 +225,9 @@ macro_rules! generated_model {
             }
         }
     };
-    (@impl $name:ident = $krate:ident, $wlen:expr, $hlen:expr, ($($w:ident)?), ($($h:ident)?)) => {
+    (@impl $name:ident = $krate:ident, $wlen:expr, $hlen:expr, ($($w:ident)?), ($($h:ident)?), $($layout:item)?) => {
         impl $crate::Model for $name {
+            $($layout)?
             const NX: usize = $krate::NX;
             const NU: usize = $krate::NU;
             const N: usize = $krate::N;

@@ -17,6 +17,7 @@
 use crate::qp::active_set::{ActiveSet, ActiveSetSettings};
 use crate::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
 use crate::qp::QpStatus;
+use crate::weights::{WeightsError, WeightsFile};
 use crate::Model;
 use std::time::{Duration, Instant};
 
@@ -268,6 +269,24 @@ impl<M: Model> Rti<M> {
         })?;
         self.prepared = false;
         Ok(())
+    }
+
+    /// Checks a weights file's network against the model's residual (window,
+    /// period, sizes, outputs) and swaps it in, normalisation folded. On any
+    /// error the weights in use are kept. `name` labels errors (the file name).
+    pub fn set_weights_file(&mut self, weights: &WeightsFile, name: &str) -> Result<(), WeightsError> {
+        let layout = M::residual_layout().ok_or_else(|| WeightsError::NoResidual { file: name.to_string() })?;
+        weights.check(&layout, name)?;
+        let flat = weights.flat();
+        self.set_weights(&flat).map_err(|e| WeightsError::Content { file: name.to_string(), message: e.to_string() })
+    }
+
+    /// Reads a safetensors weights file and swaps it in ([`Rti::set_weights_file`]);
+    /// returns what was loaded. On any error the weights in use are kept.
+    pub fn load_weights(&mut self, path: &std::path::Path) -> Result<WeightsFile, WeightsError> {
+        let weights = WeightsFile::load(path)?;
+        self.set_weights_file(&weights, &path.display().to_string())?;
+        Ok(weights)
     }
 
     /// The preparation phase: shift the last plan, linearise, and prepare the QP.

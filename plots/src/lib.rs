@@ -1,4 +1,7 @@
-//! Plots for the closed-loop experiments, each written as SVG and as PNG (1200x800 px).
+//! Plots for the closed-loop experiments and the diagnosis, each written as SVG and as PNG (1200x800 px).
+//!
+//! Every function takes plain data (slices and the small structs defined here), so any crate can draw
+//! without depending on the one that produced the numbers.
 //!
 //! - [`write_tracking_plots`]: the `asv track` figures (the paper's Fig. 6 and Fig. 8): the trajectory
 //!   against the reference (equal aspect), the distance and heading errors, and the four thruster commands
@@ -8,14 +11,15 @@
 //!   (e.g. binned means, drawn thick with markers).
 //! - [`write_log_plot`]: like [`write_line_plot`] with a logarithmic y axis (e.g. power spectral densities);
 //!   samples with y <= 0 are skipped like non-finite ones.
+//! - [`line_chart`]: the general form of the two above, described by a [`LineChart`]: linear or log y, and
+//!   labelled vertical [`Marker`] lines (e.g. the moment a controller is switched).
 //!
 //! Text is rasterised by plotters' `ab_glyph` backend from an embedded copy of DejaVu Sans
-//! (`cli/assets/DejaVuSans.ttf`, license in `cli/assets/DejaVuSans-LICENSE.txt`), so PNG output does not
+//! (`plots/assets/DejaVuSans.ttf`, license in `plots/assets/DejaVuSans-LICENSE.txt`), so PNG output does not
 //! depend on the fonts installed on the machine. Non-finite samples are skipped (lines break there); a
 //! series with no finite sample at all, empty input and mismatched lengths are errors.
 
-// used by `asv track` (in progress)
-#![allow(dead_code)]
+#![deny(missing_docs)]
 
 use std::ops::Range;
 use std::path::{Path, PathBuf};
@@ -53,6 +57,8 @@ const REFERENCE: RGBColor = RGBColor(30, 30, 30);
 const START: RGBColor = RGBColor(44, 160, 44);
 const BOUND: RGBColor = RGBColor(214, 39, 40);
 const EXCLUDED: RGBColor = RGBColor(140, 140, 140);
+/// Vertical event markers: dark like the reference, so they read as annotations rather than data.
+const MARKER: RGBColor = RGBColor(30, 30, 30);
 /// Major and minor grid lines.
 const GRID: RGBColor = RGBColor(222, 222, 222);
 const GRID_FINE: RGBColor = RGBColor(245, 245, 245);
@@ -70,14 +76,17 @@ const PALETTE: [RGBColor; 8] = [
 
 /// Everything `asv track` plots for one closed-loop run. All series are sampled at the times `t`.
 pub struct TrackingPlot<'a> {
+    /// Figure title prefix (each figure appends what it shows).
     pub title: &'a str,
     /// Time, s.
     pub t: &'a [f64],
-    /// Vessel position, m.
+    /// Vessel position x (north), m.
     pub x: &'a [f64],
+    /// Vessel position y (east), m.
     pub y: &'a [f64],
-    /// Reference position, m.
+    /// Reference position x, m.
     pub x_ref: &'a [f64],
+    /// Reference position y, m.
     pub y_ref: &'a [f64],
     /// Distance to the reference, m.
     pub distance_error: &'a [f64],
@@ -89,33 +98,64 @@ pub struct TrackingPlot<'a> {
     pub force_bound: f64,
     /// Initial span excluded from the statistics, s: shaded in the time plots, lighter in the trajectory.
     pub convergence_time: f64,
+    /// When the controller switched (e.g. nominal to learned MPC, Fig. 6): a
+    /// labelled vertical marker on every time axis.
+    pub switch_time: Option<f64>,
 }
 
 /// Why a plot could not be written.
 #[derive(Debug, thiserror::Error)]
 pub enum PlotError {
+    /// An input (named) has no samples.
     #[error("nothing to plot: `{0}` is empty")]
     Empty(String),
+    /// Two inputs that are sampled together have different lengths.
     #[error("length mismatch: `{name}` has {len} samples but `{reference}` has {expected}")]
-    LengthMismatch { name: String, len: usize, reference: String, expected: usize },
+    LengthMismatch {
+        /// The input whose length is wrong.
+        name: String,
+        /// Its length.
+        len: usize,
+        /// The input it must match.
+        reference: String,
+        /// That input's length.
+        expected: usize,
+    },
+    /// An input (named) has no sample that can be drawn.
     #[error("nothing to plot: `{0}` has no finite values")]
     NoFiniteData(String),
+    /// An input's finite values are so far apart that their span overflows.
     #[error("cannot plot `{0}`: its values span more than the f64 range")]
     Unplottable(String),
+    /// A scalar parameter is out of its domain.
     #[error("invalid `{name}` = {value}: {reason}")]
-    InvalidValue { name: String, value: f64, reason: &'static str },
+    InvalidValue {
+        /// The parameter.
+        name: String,
+        /// Its value.
+        value: f64,
+        /// What it must be.
+        reason: &'static str,
+    },
+    /// The output directory could not be created.
     #[error("cannot create directory {}: {source}", path.display())]
     CreateDir {
+        /// The directory.
         path: PathBuf,
+        /// Why.
         #[source]
         source: std::io::Error,
     },
+    /// Drawing or writing a file failed.
     #[error("cannot draw {}: {source}", path.display())]
     Draw {
+        /// The file.
         path: PathBuf,
+        /// The backend's error.
         #[source]
         source: Box<dyn std::error::Error + Send + Sync>,
     },
+    /// The embedded font could not be registered, so no text could be drawn.
     #[error("the embedded font could not be registered with plotters")]
     Font,
 }
@@ -144,12 +184,76 @@ pub fn write_line_plot(
     y_label: &str,
     series: &[(&str, &[f64], &[f64])],
 ) -> Result<Vec<PathBuf>, PlotError> {
-    let lines = line_series(series, |_| true)?;
-    let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
-    let x_range = time_range("x of all series", all().map(|p| p.0))?;
-    let y_range = padded(value_range("y of all series", all().map(|p| p.1))?, 0.05);
-    let panel = Panel::new(x_label, y_label, y_range, lines);
-    write_figure(path_without_ext, &LineFigure { title, panel, x_range })
+    let chart = LineChart { title, x_label, y_label, series, ..LineChart::default() };
+    write_figure(path_without_ext, &series_figure(&chart)?)
+}
+
+/// A vertical line across a [`LineChart`] at `x`, labelled at its top, e.g. "switch to learned MPC" at
+/// 90 s. Marks an event on the x axis that no series shows by itself.
+#[derive(Clone, Copy, Debug)]
+pub struct Marker<'a> {
+    /// Where, in x axis units; must be finite. The x axis is widened to include it.
+    pub x: f64,
+    /// The text written next to the line.
+    pub label: &'a str,
+}
+
+/// A titled chart of named (x, y) series for [`line_chart`].
+///
+/// `Default` is an empty linear chart, so callers name only what they set:
+/// `LineChart { title, series, log_y: true, ..LineChart::default() }`.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LineChart<'a> {
+    /// Figure title.
+    pub title: &'a str,
+    /// x axis description, with unit.
+    pub x_label: &'a str,
+    /// y axis description, with unit.
+    pub y_label: &'a str,
+    /// `(label, x, y)`: one line each, in palette order, named in the legend. At least one, each non-empty
+    /// with `x` and `y` of equal length.
+    pub series: &'a [(&'a str, &'a [f64], &'a [f64])],
+    /// Logarithmic y axis (e.g. loss curves, spectra): samples with y <= 0 are skipped like non-finite ones.
+    pub log_y: bool,
+    /// Vertical marker lines, drawn over the series.
+    pub markers: &'a [Marker<'a>],
+}
+
+/// Writes `dir/<stem>.svg` and `dir/<stem>.png`: `chart`'s series on one panel with a legend, a linear or
+/// logarithmic y axis and its labelled vertical markers. Creates `dir` if needed. Returns the paths written.
+///
+/// Non-finite samples (and with `log_y` non-positive ones) break the lines; a series with nothing drawable,
+/// mismatched lengths and non-finite marker positions are errors, reported before anything is written.
+pub fn line_chart(dir: &Path, stem: &str, chart: &LineChart) -> Result<Vec<PathBuf>, PlotError> {
+    write_figure(&dir.join(stem), &series_figure(chart)?)
+}
+
+/// The validated figure of a [`LineChart`], shared by [`line_chart`], [`write_line_plot`] and
+/// [`write_log_plot`] so that the three draw identically.
+fn series_figure<'a>(chart: &LineChart<'a>) -> Result<LineFigure<'a>, PlotError> {
+    for m in chart.markers {
+        if !m.x.is_finite() {
+            let name = format!("marker `{}`", m.label);
+            return Err(PlotError::InvalidValue { name, value: m.x, reason: "must be finite" });
+        }
+    }
+    let marker_x = || chart.markers.iter().map(|m| m.x);
+    let (lines, y_range, x_range);
+    if chart.log_y {
+        lines = line_series(chart.series, |y| y > 0.0)?;
+        let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
+        y_range = log_padded(value_range("positive y of all series", all().map(|p| p.1))?, 0.05);
+        x_range = time_range("x of all series", all().map(|p| p.0).chain(marker_x()))?;
+    } else {
+        lines = line_series(chart.series, |_| true)?;
+        let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
+        x_range = time_range("x of all series", all().map(|p| p.0).chain(marker_x()))?;
+        y_range = padded(value_range("y of all series", all().map(|p| p.1))?, 0.05);
+    }
+    let mut panel = Panel::new(chart.x_label, chart.y_label, y_range, lines);
+    panel.log_y = chart.log_y;
+    panel.markers = chart.markers.iter().map(|m| (m.x, m.label.to_string())).collect();
+    Ok(LineFigure { title: chart.title, panel, x_range })
 }
 
 /// Writes `<path_without_ext>.svg` and `<path_without_ext>.png`: each of the labelled (x, y) `points` series
@@ -214,13 +318,8 @@ pub fn write_log_plot(
     y_label: &str,
     series: &[(&str, &[f64], &[f64])],
 ) -> Result<Vec<PathBuf>, PlotError> {
-    let lines = line_series(series, |y| y > 0.0)?;
-    let all = || lines.iter().flat_map(|l| l.segments.iter().flatten());
-    let y_range = log_padded(value_range("positive y of all series", all().map(|p| p.1))?, 0.05);
-    let x_range = time_range("x of all series", all().map(|p| p.0))?;
-    let mut panel = Panel::new(x_label, y_label, y_range, lines);
-    panel.log_y = true;
-    write_figure(path_without_ext, &LineFigure { title, panel, x_range })
+    let chart = LineChart { title, x_label, y_label, series, log_y: true, ..LineChart::default() };
+    write_figure(path_without_ext, &series_figure(&chart)?)
 }
 
 /// Renders a validated `figure` to `<path_without_ext>.{svg,png}`, creating the parent directory if needed.
@@ -470,6 +569,11 @@ fn tick_formatter(range: &Range<f64>, labels: usize) -> impl Fn(&f64) -> String 
             s
         }
     }
+}
+
+/// The switch marker of a tracking plot's time axes, if it has one.
+fn switch_marker(d: &TrackingPlot<'_>) -> Vec<(f64, String)> {
+    d.switch_time.filter(|t| t.is_finite()).map(|t| (t, format!("switch at {} s", fmt_num(t)))).into_iter().collect()
 }
 
 /// A validated [`TrackingPlot`] with the pieces every figure needs.
@@ -737,13 +841,15 @@ struct Panel {
     clouds: Vec<Cloud>,
     lines: Vec<Line>,
     excluded: Option<Range<f64>>,
+    /// Vertical marker lines `(x, label)`, drawn over everything else.
+    markers: Vec<(f64, String)>,
 }
 
 impl Panel {
     /// A panel with x and y axis descriptions, a linear y axis, no scatter series and no shading.
     fn new(x_desc: &str, y_desc: &str, y_range: Range<f64>, lines: Vec<Line>) -> Self {
         let (x_desc, y_desc) = (Some(x_desc.to_string()), y_desc.to_string());
-        Self { x_desc, y_desc, y_range, log_y: false, clouds: vec![], lines, excluded: None }
+        Self { x_desc, y_desc, y_range, log_y: false, clouds: vec![], lines, excluded: None, markers: vec![] }
     }
 }
 
@@ -807,7 +913,36 @@ fn fill_panel<DB: DrawingBackend, Y: Ranged<ValueType = f64> + ValueFormatter<f6
         )))?;
     }
     draw_clouds(&mut chart, &panel.clouds)?;
-    draw_lines(&mut chart, &panel.lines)
+    draw_lines(&mut chart, &panel.lines)?;
+    draw_markers(&mut chart, &panel.markers)
+}
+
+/// Draws each marker as a dashed vertical line over the full height with its label beside the top, one
+/// label row per marker so that labels of nearby markers do not overlap. A label goes to the line's left
+/// in the right half of the chart, so that it stays inside the plotting area, and sits on a translucent
+/// white box, so that it stays legible where it crosses a series (loss curves start high at the left).
+fn draw_markers<DB: DrawingBackend, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart<'_, DB, Y>,
+    markers: &[(f64, String)],
+) -> DrawResult<DB> {
+    const GAP: i32 = 6;
+    let style = MARKER.stroke_width(2);
+    let (x_range, y_range) = (chart.x_range(), chart.y_range());
+    let (y0, y1) = (y_range.start.min(y_range.end), y_range.start.max(y_range.end));
+    for (k, (x, label)) in markers.iter().enumerate() {
+        chart.draw_series(DashedLineSeries::new([(*x, y0), (*x, y1)], 12, 7, style))?;
+        let right_half = *x > (x_range.start + x_range.end) / 2.0;
+        let (hpos, dx) = if right_half { (HPos::Right, -GAP) } else { (HPos::Left, GAP) };
+        let text = TextStyle::from((FONT, LEGEND_PX).into_font()).color(&MARKER).pos(Pos::new(hpos, VPos::Top));
+        let dy = GAP + k as i32 * (LEGEND_PX as i32 + GAP);
+        let (w, h) = chart.plotting_area().estimate_text_size(label, &text)?;
+        let (w, h) = (w as i32, h as i32);
+        let x0 = if right_half { dx - w } else { dx };
+        let backdrop = Rectangle::new([(x0 - 3, dy - 2), (x0 + w + 3, dy + h + 2)], WHITE.mix(0.85).filled());
+        let element = EmptyElement::at((*x, y1)) + backdrop + Text::new(label.clone(), (dx, dy), text);
+        chart.draw_series(std::iter::once(element))?;
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------------------
@@ -929,6 +1064,7 @@ impl Figure for ErrorsFigure<'_> {
                 clouds: vec![],
                 lines: vec![distance],
                 excluded: run.excluded.clone(),
+                markers: switch_marker(run.data),
             },
             Panel {
                 x_desc: Some("time (s)".into()),
@@ -938,6 +1074,7 @@ impl Figure for ErrorsFigure<'_> {
                 clouds: vec![],
                 lines: vec![heading],
                 excluded: run.excluded.clone(),
+                markers: switch_marker(run.data),
             },
         ];
         for (sub, panel) in area.split_evenly((2, 1)).iter().zip(&panels) {
@@ -975,6 +1112,7 @@ impl Figure for ForcesFigure<'_> {
                 clouds: vec![],
                 lines: vec![Line::solid(Some(format!("f{}", k + 1)), segments(d.t, f), PALETTE[k], 2), bound_lines()],
                 excluded: run.excluded.clone(),
+                markers: switch_marker(run.data),
             })
             .collect();
         let mut entries: Vec<_> = panels.iter().filter_map(|p| p.lines[0].swatch()).collect();
@@ -1002,7 +1140,7 @@ mod tests {
 
     /// A directory under the system temp dir that does not exist yet.
     fn fresh_dir(name: &str) -> PathBuf {
-        let dir = std::env::temp_dir().join(format!("asv-cli-plots-{name}-{}", std::process::id()));
+        let dir = std::env::temp_dir().join(format!("plots-{name}-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
         dir
     }
@@ -1050,6 +1188,7 @@ mod tests {
                 forces: std::array::from_fn(|k| self.forces[k].as_slice()),
                 force_bound: 6.0,
                 convergence_time: 10.0,
+                switch_time: Some(30.0),
             }
         }
     }
@@ -1215,6 +1354,46 @@ mod tests {
             &written[0],
             &["Solve time vs horizon", "horizon N (steps)", "solve time (ms)", "PANOC", "SQP"],
         );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn line_chart_with_log_y_and_marker_is_written() {
+        let dir = fresh_dir("line-chart");
+        // Two loss curves over epochs, decaying over four decades, one with a non-positive sample.
+        let epoch: Vec<f64> = (0..200).map(|i| i as f64).collect();
+        let train: Vec<f64> = epoch.iter().map(|e| 10.0 * (-e / 20.0).exp() + 1e-3).collect();
+        let mut held: Vec<f64> = epoch.iter().map(|e| 12.0 * (-e / 25.0).exp() + 3e-3).collect();
+        held[50] = 0.0;
+        let series: [(&str, &[f64], &[f64]); 2] = [("training loss", &epoch, &train), ("held-out loss", &epoch, &held)];
+        let markers = [Marker { x: 90.0, label: "switch to learned MPC at 90 s" }];
+        let chart = LineChart {
+            title: "Residual training",
+            x_label: "epoch",
+            y_label: "loss (m²/s⁴)",
+            series: &series,
+            log_y: true,
+            markers: &markers,
+        };
+        let written = line_chart(&dir, "loss", &chart).unwrap();
+        assert_eq!(written, [dir.join("loss.svg"), dir.join("loss.png")]);
+        assert!(written.iter().all(|p| p.is_file()));
+        assert_png_drawn(&written[1], blank_png_len(&dir));
+        assert_svg_contains(
+            &written[0],
+            &["Residual training", "epoch", "training loss", "held-out loss", "switch to learned MPC at 90 s"],
+        );
+
+        // A marker beyond the data widens the x axis instead of disappearing; linear y works the same way.
+        let late = [Marker { x: 250.0, label: "end" }, Marker { x: 10.0, label: "start" }];
+        let linear = LineChart { series: &series[..1], markers: &late, ..chart };
+        let linear = LineChart { log_y: false, ..linear };
+        assert!(line_chart(&dir, "linear", &linear).unwrap().iter().all(|p| p.is_file()));
+
+        let bad = [Marker { x: f64::NAN, label: "nowhere" }];
+        let err = line_chart(&dir.join("bad"), "bad", &LineChart { markers: &bad, ..chart }).unwrap_err();
+        assert!(matches!(&err, PlotError::InvalidValue { name, .. } if name.contains("nowhere")), "{err}");
+        assert!(!dir.join("bad").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }
 

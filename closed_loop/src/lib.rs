@@ -1,0 +1,305 @@
+//! The closed loop of section V-C: simulator + controller + metrics, shared by
+//! `asv track`, `asv compare` and tests.
+//!
+//! [`run`] drives a [`Controller`] against the simulator of a scenario along the
+//! paper's sinusoid and returns what happened as plain data ([`Run`]); writing
+//! files, plots and reports is left to the caller, so every experiment measures
+//! the same loop. The controllers are the generated solver of any
+//! [`runtime::Model`] ([`Generated`]) and the generic solver for any spec
+//! ([`GenericController`]).
+
+#![deny(missing_docs)]
+
+pub mod dataset;
+pub mod switching;
+
+use runtime::{Model, Rti, Settings};
+use sim::metrics::{tracking, TrackingMetrics};
+use sim::recording::{Recording, Sample};
+use sim::reference::Sinusoid;
+use sim::scenario::{Scenario, Simulator};
+
+/// One controller in a closed loop.
+pub trait Controller {
+    /// A short description for reports.
+    fn name(&self) -> String;
+    /// Resets the plan to the state `q0` (a residual's history window is kept:
+    /// it records what the vessel did, whoever was in control).
+    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String>;
+    /// One control step: references for the horizon, the measured state; returns the input.
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String>;
+    /// Steps that fell back to the previous plan.
+    fn fallbacks(&self) -> u64;
+    /// The guess the last step's QP was built around `(states, inputs)`, when known.
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)>;
+    /// Whether the last step failed (and fell back).
+    fn last_failed(&self) -> bool;
+    /// The command `f` actually applied after the step at the measured state
+    /// `x_hat` (the step's own, or a dithered or switched one): the sample the
+    /// residual's history window records.
+    fn applied(&mut self, _x_hat: &[f64; 6], _f: &[f64]) {}
+    /// Swaps in residual weights (`name` labels errors). Controllers without a
+    /// residual network refuse.
+    fn set_weights(&mut self, _weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
+        Err(format!("{name}: {} has no residual network to load weights into", self.name()))
+    }
+}
+
+/// A generated solver through the real-time iteration.
+///
+/// With a residual, it keeps the history window (eq. 17) from the measured
+/// states and applied commands and holds it over the horizon: every stage sees
+/// the measured past (see `learn::train` on why the window is held).
+pub struct Generated<M: Model> {
+    rti: Rti<M>,
+    label: String,
+    guess: (Vec<f64>, Vec<f64>),
+    failed: bool,
+    window: runtime::HistoryWindow,
+}
+
+impl<M: Model> Generated<M> {
+    /// The real-time iteration of `M` with `settings`; `label` is what [`Controller::name`] reports.
+    pub fn new(settings: Settings, label: String) -> Result<Self, String> {
+        let rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
+        // Sized once here, so that recording the guess in `step` does not allocate.
+        let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
+        Ok(Self { rti, label, guess, failed: false, window: runtime::HistoryWindow::for_model::<M>() })
+    }
+
+    /// The real-time iteration, e.g. for its counters or plan.
+    pub fn rti(&self) -> &Rti<M> {
+        &self.rti
+    }
+}
+
+impl<M: Model> Controller for Generated<M> {
+    fn name(&self) -> String {
+        self.label.clone()
+    }
+    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+        self.rti.initialize(q0).map_err(|e| e.to_string())
+    }
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+        self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
+        if M::HISTORY_LEN > 0 {
+            if self.window.filled() == 0 {
+                // No past yet: the vessel as first seen, thrusters idle.
+                self.window.push(x_hat, &[0.0; 16][..M::NU]);
+            }
+            self.rti.set_history(self.window.as_slice()).map_err(|e| e.to_string())?;
+        }
+        self.rti.prepare();
+        // The shifted guess this step's QP is built around, for instance dumps.
+        self.guess.0.clear();
+        self.guess.0.extend_from_slice(self.rti.model().guess_x());
+        self.guess.1.clear();
+        self.guess.1.extend_from_slice(self.rti.model().guess_u());
+        self.failed = self.rti.feedback(x_hat).fallback;
+        Ok(self.rti.input().to_vec())
+    }
+    fn fallbacks(&self) -> u64 {
+        self.rti.counters().1
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        Some(self.guess.clone())
+    }
+    fn last_failed(&self) -> bool {
+        self.failed
+    }
+    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+        self.window.push(x_hat, f);
+    }
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
+        self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())
+    }
+}
+
+/// The generic solver, one real-time iteration per step with the plan shifted.
+pub struct GenericController {
+    solver: generic::GenericSolver,
+    spec: codegen::Spec,
+    started: bool,
+    fallbacks: u64,
+}
+
+impl GenericController {
+    /// The generic solver of `spec` with its default options: any spec, no code generation.
+    pub fn new(spec: &codegen::Spec) -> Result<Self, String> {
+        let solver = generic::GenericSolver::new(spec, Default::default()).map_err(|e| e.to_string())?;
+        Ok(Self { solver, spec: spec.clone(), started: false, fallbacks: 0 })
+    }
+}
+
+impl Controller for GenericController {
+    fn name(&self) -> String {
+        format!("generic solver ({}, Clarabel)", self.spec.name)
+    }
+    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+        let (n, nu) = (self.spec.horizon, self.spec.nu());
+        let x: Vec<f64> = (0..=n).flat_map(|_| q0.iter().copied()).collect();
+        self.solver.set_guess(&x, &vec![0.0; n * nu]).map_err(|e| e.to_string())?;
+        self.started = false;
+        Ok(())
+    }
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+        if self.started {
+            self.solver.shift();
+        }
+        self.started = true;
+        self.solver.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
+        let (status, u0) = self.solver.rti(x_hat).map_err(|e| e.to_string())?;
+        if status != runtime::QpStatus::Solved {
+            self.fallbacks += 1;
+        }
+        // The plan's first input (the previous one, shifted, on failure), within the bounds.
+        Ok(u0.iter().enumerate().map(|(i, f)| f.clamp(self.spec.input_lower[i], self.spec.input_upper[i])).collect())
+    }
+    fn fallbacks(&self) -> u64 {
+        self.fallbacks
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    fn last_failed(&self) -> bool {
+        false
+    }
+}
+
+/// The feedforward thrust of the controller's own model for the reference at
+/// `t`: inverse dynamics of eq. 5 through the pseudo-inverse of B. With it the
+/// reference is an equilibrium of the controller model, so tracking errors
+/// measure the model mismatch and the disturbances, not the cost trade-off.
+pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
+    let f = path.feedforward(t, &spec.mass, &spec.damping, &spec.damping_quadratic, &spec.thrust_matrix);
+    f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
+}
+
+/// Called after every control step with the step's index, the measured state, the
+/// horizon's reference states and inputs and the controller (for its guess and
+/// status). An error ends the run with that error. `asv track` writes `asv solve`
+/// instances from here, which keeps the instance format out of this crate.
+pub type StepHook<'a> = dyn FnMut(usize, &[f64; 6], &[f64], &[f64], &dyn Controller) -> Result<(), String> + 'a;
+
+/// How [`run`] runs; `Default` is silent with no hook.
+#[derive(Default)]
+pub struct RunOptions<'a> {
+    /// Show a progress bar (on the terminal's standard error) while the loop runs.
+    pub progress: bool,
+    /// The progress bar's message, e.g. the command's name.
+    pub label: &'a str,
+    /// Called after every control step, before the command is applied.
+    pub on_step: Option<&'a mut StepHook<'a>>,
+}
+
+/// What a closed-loop run produced, one entry per control step of `dt`.
+#[derive(Clone, Debug)]
+pub struct Run {
+    /// Time of each step, s.
+    pub t: Vec<f64>,
+    /// The simulator's true state at `t` (before the step's command), `[x, y, psi, u, v, r]`.
+    pub states: Vec<[f64; 6]>,
+    /// The reference state at `t`.
+    pub reference: Vec<[f64; 6]>,
+    /// The command applied from `t` to `t + dt`, N.
+    pub commands: Vec<[f64; 4]>,
+    /// What the controller saw: the measured states with the commands.
+    pub recording: Recording,
+    /// The metrics of the run (errors after the scenario's convergence time, F_RMS).
+    pub metrics: TrackingMetrics,
+    /// Median controller time per step, microseconds.
+    pub step_time_median_us: f64,
+    /// Largest controller time per step, microseconds.
+    pub step_time_max_us: f64,
+    /// Steps whose QP failed and fell back to the previous plan.
+    pub fallbacks: u64,
+}
+
+/// Runs `controller` against the simulator of `scenario` for
+/// `scenario.simulation.duration`, following the scenario's sinusoid from its start
+/// offset, with the feedforward of `spec`'s model as the reference inputs.
+///
+/// The controller runs once per simulation period, so the spec's `dt` must equal
+/// the scenario's, and it must drive the paper's four thrusters. Errors of the
+/// controller or the hook end the run.
+pub fn run(
+    spec: &codegen::Spec,
+    scenario: &Scenario,
+    controller: &mut dyn Controller,
+    mut options: RunOptions<'_>,
+) -> Result<Run, String> {
+    if spec.nu() != 4 {
+        return Err(format!("the closed loop drives the paper's four thrusters; this spec has {}", spec.nu()));
+    }
+    if (spec.dt - scenario.simulation.dt).abs() > 1e-12 {
+        return Err(format!(
+            "the spec's dt ({} s) and the scenario's simulation.dt ({} s) differ; the controller runs once per simulation period",
+            spec.dt, scenario.simulation.dt
+        ));
+    }
+    let (n, dt) = (spec.horizon, spec.dt);
+    let duration = scenario.simulation.duration;
+    let steps = (duration / dt).round() as usize;
+    // Long enough for the last step's horizon.
+    let path = Sinusoid::new(scenario.reference.clone(), duration + (n + 2) as f64 * dt);
+    let q0 = Simulator::start(scenario, path.state(0.0));
+    let mut world = Simulator::new(scenario, q0);
+    controller.initialize(&q0)?;
+    let bar = if options.progress {
+        let b = indicatif::ProgressBar::new(steps as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} steps, {elapsed} (eta {eta})")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+                .progress_chars("=> "),
+        );
+        b.set_message(options.label.to_string());
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let (mut t_log, mut q_true, mut q_ref_log, mut f_log) = (vec![], vec![], vec![], vec![]);
+    let mut samples = Vec::with_capacity(steps);
+    let mut times = Vec::with_capacity(steps);
+    let mut x_ref = vec![0.0; (n + 1) * 6];
+    let mut u_ref = vec![0.0; n * 4];
+    for step in 0..steps {
+        let t = step as f64 * dt;
+        for k in 0..=n {
+            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
+        }
+        for k in 0..n {
+            u_ref[k * 4..(k + 1) * 4].copy_from_slice(&feedforward(spec, &path, t + k as f64 * dt));
+        }
+        let measured = world.measure();
+        let start = std::time::Instant::now();
+        let f = controller.step(&x_ref, &u_ref, &measured)?;
+        times.push(start.elapsed().as_secs_f64() * 1e6);
+        if let Some(hook) = options.on_step.as_mut() {
+            hook(step, &measured, &x_ref, &u_ref, &*controller)?;
+        }
+        let cmd = [f[0], f[1], f[2], f[3]];
+        controller.applied(&measured, &cmd);
+        samples.push(Sample { t, q: measured, f: cmd });
+        t_log.push(t);
+        q_true.push(world.state());
+        q_ref_log.push(path.state(t));
+        f_log.push(cmd);
+        world.step(&cmd);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let metrics = tracking(&t_log, &q_true, &q_ref_log, &f_log, scenario.simulation.convergence_time);
+    let recording = Recording::new(samples).map_err(|e| e.to_string())?;
+    times.sort_by(f64::total_cmp);
+    Ok(Run {
+        t: t_log,
+        states: q_true,
+        reference: q_ref_log,
+        commands: f_log,
+        recording,
+        metrics,
+        step_time_median_us: times.get(times.len() / 2).copied().unwrap_or(0.0),
+        step_time_max_us: times.last().copied().unwrap_or(0.0),
+        fallbacks: controller.fallbacks(),
+    })
+}

@@ -1,0 +1,67 @@
+//! Fig. 6's experiment: nominal MPC first, then the learning MPC from a given time.
+
+use crate::Controller;
+
+/// Runs `first` until `switch_at` seconds, then `second`. Both see every applied
+/// sample, so the second's history window is full when it takes over; its plan is
+/// restarted from the measured state at the switch.
+pub struct Switching {
+    first: Box<dyn Controller>,
+    second: Box<dyn Controller>,
+    switch_step: usize,
+    step: usize,
+}
+
+impl Switching {
+    /// Switches after `switch_at` seconds of `dt`-long steps.
+    pub fn new(first: Box<dyn Controller>, second: Box<dyn Controller>, switch_at: f64, dt: f64) -> Self {
+        Self { first, second, switch_step: (switch_at / dt).round().max(0.0) as usize, step: 0 }
+    }
+
+    fn active(&self) -> &dyn Controller {
+        if self.step > self.switch_step {
+            &*self.second
+        } else {
+            &*self.first
+        }
+    }
+}
+
+impl Controller for Switching {
+    fn name(&self) -> String {
+        format!("{} then {}", self.first.name(), self.second.name())
+    }
+    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+        self.step = 0;
+        self.first.initialize(q0)?;
+        self.second.initialize(q0)
+    }
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+        let k = self.step;
+        self.step += 1;
+        if k < self.switch_step {
+            self.first.step(x_ref, u_ref, x_hat)
+        } else {
+            if k == self.switch_step {
+                self.second.initialize(x_hat)?;
+            }
+            self.second.step(x_ref, u_ref, x_hat)
+        }
+    }
+    fn fallbacks(&self) -> u64 {
+        self.first.fallbacks() + self.second.fallbacks()
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.active().last_guess()
+    }
+    fn last_failed(&self) -> bool {
+        self.active().last_failed()
+    }
+    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+        self.first.applied(x_hat, f);
+        self.second.applied(x_hat, f);
+    }
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
+        self.second.set_weights(weights, name)
+    }
+}

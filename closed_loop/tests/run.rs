@@ -1,0 +1,101 @@
+//! The library loop on its own, without the CLI: what `Run` holds, the hook, the checks.
+
+use closed_loop::{feedforward, run, Controller, Generated, GenericController, RunOptions};
+use std::path::Path;
+
+runtime::generated_model!(Nominal = asv_nominal);
+
+fn nominal_spec() -> codegen::Spec {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../specs/nominal.toml");
+    let src = std::fs::read_to_string(&path).unwrap();
+    codegen::Spec::parse(&src, "specs/nominal.toml").unwrap_or_else(|e| panic!("{}", e.render()))
+}
+
+/// Calm water, no noise, and the controller's own vessel as the truth.
+fn exact_calm(duration: f64) -> sim::scenario::Scenario {
+    let src = "[vessel]\nmass = [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]]\ndamping = [4.0, 5.33, 0.90]\n\
+               [waves]\nenabled = false\n[wind]\nenabled = false\n[current]\nenabled = false\n";
+    let mut sc = sim::scenario::Scenario::parse(src, "calm.toml").unwrap();
+    sc.simulation.duration = duration;
+    sc
+}
+
+fn generated() -> Generated<Nominal> {
+    let settings = runtime::Settings::for_model::<Nominal>();
+    Generated::<Nominal>::new(settings, "generated asv_nominal".into()).unwrap()
+}
+
+#[test]
+fn exact_model_run_is_logged_and_tracks() {
+    let spec = nominal_spec();
+    let sc = exact_calm(40.0);
+    let mut ctl = generated();
+    let mut calls = Vec::new();
+    let mut hook = |step: usize, measured: &[f64; 6], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {
+        assert_eq!(x_ref.len(), (spec.horizon + 1) * 6);
+        assert_eq!(u_ref.len(), spec.horizon * 4);
+        assert!(c.last_guess().is_some());
+        calls.push((step, *measured));
+        Ok(())
+    };
+    let options = RunOptions { on_step: Some(&mut hook), ..RunOptions::default() };
+    let r = run(&spec, &sc, &mut ctl, options).unwrap();
+    let steps = 400;
+    assert_eq!((r.t.len(), r.states.len(), r.reference.len(), r.commands.len()), (steps, steps, steps, steps));
+    assert_eq!(r.recording.samples.len(), steps);
+    assert!((r.recording.dt - 0.1).abs() < 1e-12);
+    // The hook saw every step, with the state the controller was given.
+    assert_eq!(calls.len(), steps);
+    assert!(calls.iter().enumerate().all(|(k, (step, q))| *step == k && *q == r.recording.samples[k].q));
+    assert!(r.commands.iter().all(|f| f.iter().all(|f| f.abs() <= 6.0)));
+    assert_eq!(r.fallbacks, 0);
+    assert!(r.step_time_median_us > 0.0 && r.step_time_max_us >= r.step_time_median_us);
+    let d = r.metrics.mean_distance_error;
+    assert!(d < 0.01, "mean distance error {d} m on the exact model");
+}
+
+#[test]
+fn generic_controller_runs_the_same_loop() {
+    let spec = nominal_spec();
+    let sc = exact_calm(2.0);
+    let mut generic = GenericController::new(&spec).unwrap();
+    let g = run(&spec, &sc, &mut generic, RunOptions::default()).unwrap();
+    let mut ctl = generated();
+    let r = run(&spec, &sc, &mut ctl, RunOptions::default()).unwrap();
+    assert_eq!(g.commands.len(), 20);
+    // The same problem solved by both: the same commands up to solver tolerances.
+    for (a, b) in g.commands.iter().zip(&r.commands) {
+        for (a, b) in a.iter().zip(b) {
+            assert!((a - b).abs() < 1e-3, "generic {a} vs generated {b}");
+        }
+    }
+}
+
+#[test]
+fn hook_errors_and_bad_setups_end_the_run() {
+    let spec = nominal_spec();
+    let mut sc = exact_calm(2.0);
+    let mut hook = |step: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+        if step == 3 {
+            Err("stop at 3".to_string())
+        } else {
+            Ok(())
+        }
+    };
+    let options = RunOptions { on_step: Some(&mut hook), ..RunOptions::default() };
+    assert_eq!(run(&spec, &sc, &mut generated(), options).unwrap_err(), "stop at 3");
+    sc.simulation.dt = 0.05;
+    let err = run(&spec, &sc, &mut generated(), RunOptions::default()).unwrap_err();
+    assert!(err.contains("differ"), "{err}");
+}
+
+#[test]
+fn feedforward_is_within_the_bounds() {
+    let spec = nominal_spec();
+    let path = sim::reference::Sinusoid::new(Default::default(), 100.0);
+    for k in 0..100 {
+        let f = feedforward(&spec, &path, k as f64);
+        assert_eq!(f.len(), 4);
+        assert!(f.iter().enumerate().all(|(c, f)| (spec.input_lower[c]..=spec.input_upper[c]).contains(f)));
+    }
+}

@@ -1,0 +1,190 @@
+//! Training pairs from recordings: the window `h_{k-1}` of eq. 17 and the
+//! residual acceleration `eps_{k-1}` of eq. 19.
+//!
+//! For consecutive samples `k-1`, `k` of a recording (measured state `q_hat`,
+//! command `f` held over the period):
+//!
+//! - `v_k^-` is the *nominal* model's one-step prediction from `q_hat_{k-1}`
+//!   under `f_{k-1}` (the spec's RK4 with its substeps, no residual);
+//! - `eps_{k-1} = (v_hat_k - v_k^-) / dt`, in the rows the residual feeds;
+//! - `h_{k-1} = [x_{k-1}, x_{k-2}, ..., x_{k-1-T}]` with `x_j` the features of
+//!   `(q_hat_j, f_j)`, newest first: exactly the MLP input the controller builds.
+//!
+//! The first `T` samples of a recording have no full window and give no pair.
+//! Any recording in the strict CSV format trains the same way, simulated or real.
+
+use runtime::ResidualLayout;
+use sim::recording::Recording;
+
+/// The residual layout a spec's `[residual]` describes (`None` without one).
+pub fn layout_of(spec: &codegen::Spec) -> Option<ResidualLayout> {
+    const STATES: [&str; 6] = ["x", "y", "psi", "u", "v", "r"];
+    let r = spec.residual.as_ref()?;
+    Some(ResidualLayout {
+        features: r
+            .features
+            .iter()
+            .map(|&i| if i < 6 { STATES[i].to_string() } else { format!("f{}", i - 5) })
+            .collect(),
+        history: r.history_samples,
+        dt: spec.dt,
+        hidden: r.hidden.clone(),
+        outputs: r.outputs.iter().map(|a| a.name().to_string()).collect(),
+    })
+}
+
+/// The nominal model's one-step prediction: the spec's force balance from
+/// codegen's graph through the generic solver's RK4, residual off.
+pub struct NominalModel {
+    solver: generic::GenericSolver,
+    nu: usize,
+}
+
+impl NominalModel {
+    /// The nominal model of `spec` (its residual, if any, contributes zero).
+    pub fn new(spec: &codegen::Spec) -> Result<Self, String> {
+        let solver = generic::GenericSolver::new(spec, Default::default()).map_err(|e| e.to_string())?;
+        Ok(Self { solver, nu: spec.nu() })
+    }
+
+    /// Inputs per sample.
+    pub fn nu(&self) -> usize {
+        self.nu
+    }
+
+    /// The state one period after `q` under the held command `f`.
+    pub fn predict(&mut self, q: &[f64; 6], f: &[f64]) -> [f64; 6] {
+        let next = self.solver.step(q, f);
+        let mut out = [0.0; 6];
+        out.copy_from_slice(&next[..6]);
+        out
+    }
+}
+
+/// Training pairs, row-major: `inputs` is `len * layout.inputs()`, `targets`
+/// `len * layout.outputs.len()`; `groups[i]` is the source recording of pair `i`.
+#[derive(Clone, Debug)]
+pub struct Dataset {
+    /// The window and outputs the pairs are for.
+    pub layout: ResidualLayout,
+    /// MLP inputs `h_{k-1}`.
+    pub inputs: Vec<f64>,
+    /// Targets `eps_{k-1}`, m/s^2 and rad/s^2.
+    pub targets: Vec<f64>,
+    /// Source index of each pair.
+    pub groups: Vec<usize>,
+    /// Source names (file names), by index.
+    pub sources: Vec<String>,
+}
+
+/// A recording that cannot be used for training.
+#[derive(Debug, thiserror::Error)]
+pub enum DatasetError {
+    /// Its sampling period differs from the model's.
+    #[error("{file}: sampled every {found} s, but the model's dt is {expected} s")]
+    Period {
+        /// The recording.
+        file: String,
+        /// Its dt.
+        found: f64,
+        /// The model's dt.
+        expected: f64,
+    },
+    /// Too short for one full window.
+    #[error("{file}: {samples} samples give no training pair; a window needs {needed} (history + 2)")]
+    TooShort {
+        /// The recording.
+        file: String,
+        /// Its samples.
+        samples: usize,
+        /// Needed.
+        needed: usize,
+    },
+    /// The model's thruster count differs from the recording's four commands.
+    #[error("the model has {0} thrusters; recordings carry four commands")]
+    Thrusters(usize),
+}
+
+impl Dataset {
+    /// An empty dataset for `layout`.
+    pub fn new(layout: ResidualLayout) -> Self {
+        Self { layout, inputs: vec![], targets: vec![], groups: vec![], sources: vec![] }
+    }
+
+    /// Pairs held.
+    pub fn len(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Whether there are no pairs.
+    pub fn is_empty(&self) -> bool {
+        self.groups.is_empty()
+    }
+
+    /// Adds every pair of a recording; returns how many.
+    pub fn add_recording(
+        &mut self,
+        rec: &Recording,
+        name: &str,
+        nominal: &mut NominalModel,
+    ) -> Result<usize, DatasetError> {
+        let l = &self.layout;
+        if nominal.nu() != 4 {
+            return Err(DatasetError::Thrusters(nominal.nu()));
+        }
+        if (rec.dt - l.dt).abs() > 1e-6 * l.dt {
+            return Err(DatasetError::Period { file: name.to_string(), found: rec.dt, expected: l.dt });
+        }
+        let t = l.history;
+        let s = &rec.samples;
+        if s.len() < t + 2 {
+            return Err(DatasetError::TooShort { file: name.to_string(), samples: s.len(), needed: t + 2 });
+        }
+        let window = runtime::HistoryWindow::new(&l.features, 0).expect("layout features are states or inputs");
+        let nf = l.features.len();
+        let feats: Vec<f64> = s
+            .iter()
+            .flat_map(|smp| {
+                let mut row = vec![0.0; nf];
+                window.features_of(&smp.q, &smp.f, &mut row);
+                row
+            })
+            .collect();
+        let rows: Vec<usize> = l
+            .outputs
+            .iter()
+            .map(|o| 3 + ["surge", "sway", "yaw"].iter().position(|a| a == o).expect("validated axis name"))
+            .collect();
+        let group = self.sources.len();
+        self.sources.push(name.to_string());
+        let mut added = 0;
+        for k in (t + 1)..s.len() {
+            let pred = nominal.predict(&s[k - 1].q, &s[k - 1].f);
+            for &row in &rows {
+                self.targets.push((s[k].q[row] - pred[row]) / l.dt);
+            }
+            for j in 0..=t {
+                let idx = k - 1 - j;
+                self.inputs.extend_from_slice(&feats[idx * nf..(idx + 1) * nf]);
+            }
+            self.groups.push(group);
+            added += 1;
+        }
+        Ok(added)
+    }
+
+    /// The pairs of the given groups, as a new dataset (sources kept).
+    pub fn subset(&self, keep: impl Fn(usize) -> bool) -> Dataset {
+        let (ni, no) = (self.layout.inputs(), self.layout.outputs.len());
+        let mut out = Dataset::new(self.layout.clone());
+        out.sources = self.sources.clone();
+        for i in 0..self.len() {
+            if keep(self.groups[i]) {
+                out.inputs.extend_from_slice(&self.inputs[i * ni..(i + 1) * ni]);
+                out.targets.extend_from_slice(&self.targets[i * no..(i + 1) * no]);
+                out.groups.push(self.groups[i]);
+            }
+        }
+        out
+    }
+}

@@ -1,0 +1,18 @@
+//! `learn`: the residual network of section IV-A, trained offline (section IV-B).
+//!
+//! - [`dataset`]: training pairs from recordings, the window of eq. 17 and the
+//!   residual acceleration of eq. 19 against the spec's nominal model;
+//! - [`net`]: the batched forward and backward passes (faer matrix products) and Adam;
+//! - [`train`]: the training run: standardisation, split by recording, learning-rate
+//!   decay, the kept weights as a [`runtime::WeightsFile`].
+//!
+//! The weights file format itself lives in [`runtime::weights`], so a deployed
+//! controller reads files without this crate.
+#![deny(missing_docs)]
+
+pub mod dataset;
+pub mod net;
+pub mod train;
+
+pub use dataset::{layout_of, Dataset, DatasetError, NominalModel};
+pub use train::{train, EpochStats, TrainConfig, TrainReport};

@@ -1,0 +1,338 @@
+//! Offline pretraining (section IV-B): Adam on minibatches of the eq. 18 loss,
+//! with the learning rate decaying geometrically from `lr_start` to `lr_end`.
+//!
+//! Inputs are standardised (per column, from the training split) and targets
+//! scaled by their standard deviation, so one learning rate suits every axis;
+//! the scaling is stored beside the layers ([`runtime::weights::Normalization`])
+//! and folded in when the controller loads the file.
+//!
+//! **The window inside the horizon.** The controller evaluates the residual at
+//! every stage of its 4 s horizon with the *measured* history held fixed. A net
+//! that also reads the stage's own velocity learns accelerations from the
+//! difference between the newest velocity and the history; inside the horizon
+//! that difference pairs a planned velocity with a stale history and produces
+//! large spurious residuals (measured: tracking 7x worse than nominal). So by
+//! default the own sample's state features are *masked*: their first-layer
+//! weights are zero and get no gradient. The net then reads the stage's own
+//! thrust and the measured history, which stays consistent along the horizon.
+
+use crate::dataset::Dataset;
+use crate::net::{self, Adam, Scratch};
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use runtime::weights::{Layer, Normalization};
+use runtime::WeightsFile;
+use serde::Serialize;
+use std::time::Instant;
+
+/// Settings of a training run, with the paper's values as defaults.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Passes over the training split (paper: 3000).
+    pub epochs: usize,
+    /// Minibatch size (paper: 32).
+    pub batch: usize,
+    /// Learning rate of the first epoch (paper: 1e-4).
+    pub lr_start: f64,
+    /// Learning rate of the last epoch (paper: 1e-7).
+    pub lr_end: f64,
+    /// Fraction of the recordings held out for validation (whole recordings, so
+    /// the validation windows never overlap training ones).
+    pub validation: f64,
+    /// Seeds the initial weights, the split and the batch order.
+    pub seed: u64,
+    /// Leave the own sample's state features (u, v, r) out, see the module docs.
+    pub mask_own_states: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self { epochs: 3000, batch: 32, lr_start: 1e-4, lr_end: 1e-7, validation: 0.2, seed: 1, mask_own_states: true }
+    }
+}
+
+impl TrainConfig {
+    /// A short run for demos and tests: 40 epochs from 1e-3 to 1e-5.
+    pub fn quick() -> Self {
+        Self { epochs: 40, lr_start: 1e-3, lr_end: 1e-5, ..Self::default() }
+    }
+
+    /// The learning rate of `epoch` (0-based): geometric from `lr_start` to `lr_end`.
+    pub fn learning_rate(&self, epoch: usize) -> f64 {
+        if self.epochs <= 1 {
+            return self.lr_start;
+        }
+        let s = epoch as f64 / (self.epochs - 1) as f64;
+        self.lr_start * (self.lr_end / self.lr_start).powf(s)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        if self.epochs == 0 || self.batch == 0 {
+            return Err("epochs and batch must be at least 1".into());
+        }
+        if !(self.lr_start > 0.0 && self.lr_end > 0.0 && self.lr_start.is_finite() && self.lr_end.is_finite()) {
+            return Err(format!("learning rates must be positive, found {} and {}", self.lr_start, self.lr_end));
+        }
+        if !(0.0..1.0).contains(&self.validation) {
+            return Err(format!("validation must be a fraction in [0, 1), found {}", self.validation));
+        }
+        Ok(())
+    }
+}
+
+/// One epoch's figures.
+#[derive(Clone, Copy, Debug, Serialize)]
+pub struct EpochStats {
+    /// 1-based epoch.
+    pub epoch: usize,
+    /// Its learning rate.
+    pub lr: f64,
+    /// Mean training loss over the epoch's batches (scaled targets).
+    pub train_loss: f64,
+    /// Validation loss after the epoch (scaled targets; NaN without validation data).
+    pub validation_loss: f64,
+}
+
+/// What a training run did.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainReport {
+    /// Every epoch.
+    pub epochs: Vec<EpochStats>,
+    /// The epoch whose weights were kept (lowest validation loss, or the last).
+    pub best_epoch: usize,
+    /// Training pairs and validation pairs.
+    pub train_pairs: usize,
+    /// Validation pairs.
+    pub validation_pairs: usize,
+    /// Recordings used for validation.
+    pub validation_sources: Vec<String>,
+    /// Validation RMS error per output before training (the nominal model alone)
+    /// and with the kept weights, in m/s^2 and rad/s^2.
+    pub validation_rms_nominal: Vec<f64>,
+    /// With the kept weights.
+    pub validation_rms_trained: Vec<f64>,
+    /// Training throughput, samples per second (forward, backward and Adam; batch size as configured).
+    pub samples_per_second: f64,
+    /// Wall time of the whole run, s.
+    pub seconds: f64,
+}
+
+fn split(ds: &Dataset, cfg: &TrainConfig) -> (Vec<usize>, Vec<usize>, Vec<String>) {
+    let n = ds.len();
+    let nsrc = ds.sources.len();
+    if cfg.validation == 0.0 {
+        return ((0..n).collect(), vec![], vec![]);
+    }
+    if nsrc >= 2 {
+        let mut order: Vec<usize> = (0..nsrc).collect();
+        order.shuffle(&mut rand::rngs::StdRng::seed_from_u64(cfg.seed ^ 0x5eed_5eed));
+        let nval = ((cfg.validation * nsrc as f64).round() as usize).clamp(1, nsrc - 1);
+        let held: Vec<bool> = (0..nsrc).map(|s| order[..nval].contains(&s)).collect();
+        let (tr, va) = (0..n).partition(|&i| !held[ds.groups[i]]);
+        let names = order[..nval].iter().map(|&s| ds.sources[s].clone()).collect();
+        return (tr, va, names);
+    }
+    // One recording: its last part validates (contiguous, so windows barely overlap).
+    let cut = ((1.0 - cfg.validation) * n as f64).round() as usize;
+    ((0..cut).collect(), (cut..n).collect(), ds.sources.iter().map(|s| format!("{s} (last part)")).collect())
+}
+
+fn column_stats(data: &[f64], width: usize, rows: &[usize]) -> (Vec<f64>, Vec<f64>) {
+    let mut mean = vec![0.0; width];
+    let mut sq = vec![0.0; width];
+    for &i in rows {
+        for j in 0..width {
+            mean[j] += data[i * width + j];
+        }
+    }
+    let n = rows.len().max(1) as f64;
+    mean.iter_mut().for_each(|m| *m /= n);
+    for &i in rows {
+        for j in 0..width {
+            let d = data[i * width + j] - mean[j];
+            sq[j] += d * d;
+        }
+    }
+    let std = sq.iter().map(|s| (s / n).sqrt()).map(|s| if s > 1e-9 { s } else { 1.0 }).collect();
+    (mean, std)
+}
+
+/// Scaled inputs and targets of `rows` into a batch's column-major buffers.
+struct Batcher<'a> {
+    ds: &'a Dataset,
+    norm: &'a Normalization,
+}
+
+impl Batcher<'_> {
+    fn fill(&self, rows: &[usize], x: &mut [f64], t: &mut [f64]) {
+        let (ni, no) = (self.ds.layout.inputs(), self.ds.layout.outputs.len());
+        let n = self.norm;
+        for (c, &i) in rows.iter().enumerate() {
+            let src = &self.ds.inputs[i * ni..(i + 1) * ni];
+            for j in 0..ni {
+                x[c * ni + j] = (src[j] - n.input_mean[j]) / n.input_std[j];
+            }
+            for o in 0..no {
+                t[c * no + o] = self.ds.targets[i * no + o] / n.output_scale[o];
+            }
+        }
+    }
+}
+
+/// Mean loss (scaled targets) and per-output RMS (physical units) of `layers` on `rows`.
+fn evaluate(layers: &[Layer], b: &Batcher<'_>, rows: &[usize], sizes: &[usize]) -> (f64, Vec<f64>) {
+    let no = b.ds.layout.outputs.len();
+    if rows.is_empty() {
+        return (f64::NAN, vec![f64::NAN; no]);
+    }
+    let chunk = 512;
+    let mut s = Scratch::new(sizes, chunk);
+    let ni = b.ds.layout.inputs();
+    let mut x = vec![0.0; ni * chunk];
+    let mut t = vec![0.0; no * chunk];
+    let (mut loss, mut sq) = (0.0, vec![0.0; no]);
+    for part in rows.chunks(chunk) {
+        let k = part.len();
+        b.fill(part, &mut x[..ni * k], &mut t[..no * k]);
+        s.input_mut(k).copy_from_slice(&x[..ni * k]);
+        net::forward(layers, &mut s, k);
+        let y = s.output(k);
+        for c in 0..k {
+            for o in 0..no {
+                let e = y[c * no + o] - t[c * no + o];
+                loss += e * e;
+                let phys = e * b.norm.output_scale[o];
+                sq[o] += phys * phys;
+            }
+        }
+    }
+    let n = rows.len() as f64;
+    (loss / (n * no as f64), sq.iter().map(|s| (s / n).sqrt()).collect())
+}
+
+/// Trains a residual network on `ds`. `extra` metadata goes into the file
+/// (e.g. the dataset's scenario seeds). `progress` sees every epoch.
+pub fn train(
+    ds: &Dataset,
+    cfg: &TrainConfig,
+    extra: &std::collections::BTreeMap<String, String>,
+    progress: &mut dyn FnMut(&EpochStats),
+) -> Result<(WeightsFile, TrainReport), String> {
+    cfg.check()?;
+    let start = Instant::now();
+    let layout = ds.layout.clone();
+    let (ni, no) = (layout.inputs(), layout.outputs.len());
+    let (train_rows, val_rows, val_names) = split(ds, cfg);
+    if train_rows.is_empty() {
+        return Err("no training pairs (the dataset is empty)".into());
+    }
+    let (mut mean, mut std) = column_stats(&ds.inputs, ni, &train_rows);
+    let (_, tstd) = column_stats(&ds.targets, no, &train_rows);
+    let frozen: Vec<usize> = if cfg.mask_own_states {
+        layout
+            .features
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| ["x", "y", "psi", "u", "v", "r"].contains(&f.as_str()))
+            .map(|(j, _)| j)
+            .collect()
+    } else {
+        vec![]
+    };
+    for &j in &frozen {
+        mean[j] = 0.0;
+        std[j] = 1.0;
+    }
+    let norm = Normalization { input_mean: mean, input_std: std, output_scale: tstd };
+
+    // PyTorch's nn.Linear initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
+    let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
+    let sizes = layout.sizes();
+    let mut layers: Vec<Layer> = sizes
+        .windows(2)
+        .map(|w| {
+            let bound = 1.0 / (w[0] as f64).sqrt();
+            Layer {
+                n_in: w[0],
+                n_out: w[1],
+                w: (0..w[0] * w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
+                b: (0..w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
+            }
+        })
+        .collect();
+    for o in 0..layers[0].n_out {
+        for &j in &frozen {
+            layers[0].w[o * ni + j] = 0.0;
+        }
+    }
+    let batcher = Batcher { ds, norm: &norm };
+    let zero = net::zero_grads(&layers);
+    let nominal_rms = evaluate(&zero, &batcher, &val_rows, &sizes).1;
+
+    let mut adam = Adam::new(&layers);
+    let mut grads = net::zero_grads(&layers);
+    let mut scratch = Scratch::new(&sizes, cfg.batch);
+    let mut x = vec![0.0; ni * cfg.batch];
+    let mut t = vec![0.0; no * cfg.batch];
+    let mut order = train_rows.clone();
+    let mut stats = Vec::with_capacity(cfg.epochs);
+    let (mut best, mut best_epoch, mut best_loss) = (layers.clone(), 0, f64::INFINITY);
+    let mut train_time = 0.0;
+    for epoch in 0..cfg.epochs {
+        let lr = cfg.learning_rate(epoch);
+        order.shuffle(&mut rng);
+        let t0 = Instant::now();
+        let (mut sum, mut batches) = (0.0, 0);
+        for rows in order.chunks(cfg.batch) {
+            let b = rows.len();
+            batcher.fill(rows, &mut x[..ni * b], &mut t[..no * b]);
+            scratch.input_mut(b).copy_from_slice(&x[..ni * b]);
+            sum += net::loss_and_grad(&layers, &mut scratch, b, &t[..no * b], &mut grads, &frozen);
+            adam.step(&mut layers, &grads, lr);
+            batches += 1;
+        }
+        train_time += t0.elapsed().as_secs_f64();
+        let train_loss = sum / batches as f64;
+        if !train_loss.is_finite() {
+            return Err(format!(
+                "training diverged at epoch {} (loss {train_loss}); lower the learning rate",
+                epoch + 1
+            ));
+        }
+        let val = evaluate(&layers, &batcher, &val_rows, &sizes).0;
+        let criterion = if val_rows.is_empty() { train_loss } else { val };
+        if criterion <= best_loss {
+            best_loss = criterion;
+            best_epoch = epoch + 1;
+            best.clone_from(&layers);
+        }
+        let s = EpochStats { epoch: epoch + 1, lr, train_loss, validation_loss: val };
+        progress(&s);
+        stats.push(s);
+    }
+    let trained_rms = evaluate(&best, &batcher, &val_rows, &sizes).1;
+    let mut file = WeightsFile::zeros(layout);
+    file.layers = best;
+    file.normalization = Some(norm);
+    file.extra = extra.clone();
+    file.extra.insert("train_seed".into(), cfg.seed.to_string());
+    file.extra.insert("train_epochs".into(), format!("{} (kept epoch {best_epoch})", cfg.epochs));
+    file.extra.insert("train_pairs".into(), train_rows.len().to_string());
+    // How the controller must build the window inside its horizon.
+    file.extra.insert("window".into(), "held".into());
+    let masked: Vec<&String> = frozen.iter().map(|&j| &file.layout.features[j]).collect();
+    file.extra.insert("masked_own_features".into(), serde_json::to_string(&masked).expect("strings serialise"));
+    let report = TrainReport {
+        epochs: stats,
+        best_epoch,
+        train_pairs: train_rows.len(),
+        validation_pairs: val_rows.len(),
+        validation_sources: val_names,
+        validation_rms_nominal: nominal_rms,
+        validation_rms_trained: trained_rms,
+        samples_per_second: (train_rows.len() * cfg.epochs) as f64 / train_time.max(1e-12),
+        seconds: start.elapsed().as_secs_f64(),
+    };
+    Ok((file, report))
+}
