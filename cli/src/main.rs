@@ -165,6 +165,9 @@ enum Command {
         /// Where to write the solution (default: standard output).
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Residual weights (safetensors); overrides the instance's `weights`.
+        #[arg(long)]
+        weights: Option<PathBuf>,
     },
     /// Locate where a recording and a model differ, name the physics the model left out,
     /// write the patched model, and show the fit improve (report, plots, JSON).
@@ -295,7 +298,7 @@ fn main() -> ExitCode {
                 Err(e) => fail(1, &e.to_string()),
             }
         }
-        Command::Solve { spec, instance, mode, solver, qp, tol, max_iterations, json } => {
+        Command::Solve { spec, instance, mode, solver, qp, tol, max_iterations, json, weights } => {
             let spec_name = spec.display().to_string();
             let parsed = match std::fs::read_to_string(&spec) {
                 Ok(src) => match codegen::Spec::parse(&src, &spec_name) {
@@ -318,8 +321,14 @@ fn main() -> ExitCode {
             if !(tol > 0.0 && tol.is_finite()) {
                 return fail(2, "--tol must be positive");
             }
-            let options =
-                solve::SolveOptions { converged: mode == Mode::Converged, tolerance: tol, max_iterations, solver, qp };
+            let options = solve::SolveOptions {
+                converged: mode == Mode::Converged,
+                tolerance: tol,
+                max_iterations,
+                solver,
+                qp,
+                weights,
+            };
             match solve::solve(&parsed, &problem, &options) {
                 Ok(sol) => {
                     let text = match serde_json::to_string_pretty(&sol) {
@@ -504,7 +513,8 @@ fn main() -> ExitCode {
                 Err(f) => return learning_fail(f),
             };
             let progress = !quiet;
-            let dump = track::Dump { dir: dump, all: dump_all };
+            let learned = kind == ControllerKind::Pretrained || switch_at.is_some();
+            let dump = track::Dump { dir: dump, all: dump_all, weights: learned.then(|| weights.clone()) };
             match track::run(
                 &spec_name,
                 &parsed,

@@ -30,6 +30,15 @@ pub struct Instance {
     /// Runtime parameters by name (default: the spec's defaults).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub parameters: BTreeMap<String, f64>,
+    /// Residual weights file (safetensors), relative to the instance file; `--weights`
+    /// overrides it. Without either a residual runs with zero weights.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<String>,
+    /// The residual's history window: `history` rows of the spec's residual features,
+    /// newest past sample first (default: `q0`'s features with zero thrust, as the
+    /// controller starts).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub history: Option<Vec<Vec<f64>>>,
 }
 
 /// States and inputs, row by row.
@@ -125,6 +134,10 @@ pub struct Problem {
     pub u_guess: Vec<f64>,
     /// Parameters in the spec's order.
     pub p: Vec<f64>,
+    /// The residual's history window, flattened (empty without a residual).
+    pub history: Vec<f64>,
+    /// The weights file named by the instance, resolved against its folder.
+    pub weights: Option<std::path::PathBuf>,
 }
 
 impl Instance {
@@ -159,7 +172,25 @@ impl Instance {
             }
             p[i] = *value;
         }
+        let history = match (&spec.residual, &inst.history) {
+            (None, Some(_)) => return Err(err("`history` is given, but the spec has no [residual]".into())),
+            (None, None) => vec![],
+            (Some(r), Some(h)) => {
+                shape(file, "history", h, r.history_samples, r.features.len())?;
+                h.concat()
+            }
+            (Some(r), None) => {
+                let row: Vec<f64> = r.features.iter().map(|&i| if i < 6 { inst.q0[i] } else { 0.0 }).collect();
+                row.repeat(r.history_samples)
+            }
+        };
+        if inst.weights.is_some() && spec.residual.is_none() {
+            return Err(err("`weights` is given, but the spec has no [residual]".into()));
+        }
+        let dir = std::path::Path::new(file).parent().unwrap_or(std::path::Path::new(""));
         let problem = Problem {
+            history,
+            weights: inst.weights.as_ref().map(|w| dir.join(w)),
             q0: inst.q0.clone(),
             x_ref: inst.reference.states.concat(),
             u_ref: inst.reference.inputs.concat(),
@@ -186,6 +217,8 @@ trait OcpSolver {
     fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64>;
     /// One RK4 step.
     fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64>;
+    /// Loads residual weights (folded, flat layout) and the history window.
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String>;
 }
 
 struct GeneratedOcp<M: Model> {
@@ -238,6 +271,10 @@ impl<M: Model> OcpSolver for GeneratedOcp<M> {
         self.rti.model().rk4_step(q, u, &mut next);
         next
     }
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
+        self.rti.set_weights(flat).map_err(|e| e.to_string())?;
+        self.rti.set_history(history).map_err(|e| e.to_string())
+    }
 }
 
 struct GenericOcp {
@@ -269,6 +306,10 @@ impl OcpSolver for GenericOcp {
     fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
         self.solver.step(q, u)
     }
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
+        self.solver.set_weights(flat).map_err(|e| e.to_string())?;
+        self.solver.set_history(history).map_err(|e| e.to_string())
+    }
 }
 
 /// Settings of a solve.
@@ -283,6 +324,8 @@ pub struct SolveOptions {
     pub solver: SolverChoice,
     /// Which QP solver for a generated solver.
     pub qp: QpChoice,
+    /// Residual weights file (overrides the instance's `weights`).
+    pub weights: Option<std::path::PathBuf>,
 }
 
 fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn OcpSolver>, String> {
@@ -321,6 +364,17 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
     };
     s.set_reference(&pr.x_ref, &pr.u_ref)?;
     s.set_guess(&pr.x_guess, &pr.u_guess);
+    if let Some(r) = &spec.residual {
+        let mut flat = vec![0.0; learn::layout_of(spec).map(|l| l.flat_len()).unwrap_or(0)];
+        if let Some(path) = o.weights.as_ref().or(pr.weights.as_ref()) {
+            let w = runtime::WeightsFile::load(path).map_err(|e| e.to_string())?;
+            let layout = learn::layout_of(spec).expect("the spec has a residual");
+            w.check(&layout, &path.display().to_string()).map_err(|e| e.to_string())?;
+            flat = w.flat();
+        }
+        debug_assert_eq!(pr.history.len(), r.history_samples * r.features.len());
+        s.set_residual(&flat, &pr.history)?;
+    }
     Ok(s)
 }
 
@@ -481,5 +535,7 @@ pub fn instance(q0: &[f64], x_ref: &[f64], u_ref: &[f64], guess: Option<(&[f64],
         reference: Trajectory { states: rows(x_ref, 6), inputs: rows(u_ref, nu) },
         guess: guess.map(|(x, u)| Trajectory { states: rows(x, 6), inputs: rows(u, nu) }),
         parameters: BTreeMap::new(),
+        weights: None,
+        history: None,
     }
 }

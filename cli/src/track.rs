@@ -40,6 +40,8 @@ pub struct Dump {
     pub dir: Option<PathBuf>,
     /// Every step, not only those whose QP failed.
     pub all: bool,
+    /// The residual weights file the controller runs with, recorded in each instance.
+    pub weights: Option<PathBuf>,
 }
 
 /// Runs the experiment and writes the recording, plots and (optionally) JSON.
@@ -77,6 +79,12 @@ pub fn run(
             guess.as_ref().map(|(x, u)| (x.as_slice(), u.as_slice())),
             4,
         );
+        if let (Some(h), Some(r)) = (c.history(), &spec.residual) {
+            inst.history = Some(h.chunks(r.features.len()).map(|c| c.to_vec()).collect());
+            // Absolute, so the instance replays from wherever it is moved.
+            inst.weights =
+                dump.weights.as_ref().map(|w| std::path::absolute(w).unwrap_or(w.clone()).display().to_string());
+        }
         for p in &spec.parameters {
             inst.parameters.insert(p.name.clone(), p.default);
         }

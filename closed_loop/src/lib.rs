@@ -38,6 +38,11 @@ pub trait Controller {
     /// `x_hat` (the step's own, or a dithered or switched one): the sample the
     /// residual's history window records.
     fn applied(&mut self, _x_hat: &[f64; 6], _f: &[f64]) {}
+    /// The residual's history window the last step used (flattened, newest first),
+    /// if the controller has a residual.
+    fn history(&self) -> Option<&[f64]> {
+        None
+    }
     /// Swaps in residual weights (`name` labels errors). Controllers without a
     /// residual network refuse.
     fn set_weights(&mut self, _weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
@@ -109,6 +114,9 @@ impl<M: Model> Controller for Generated<M> {
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.window.push(x_hat, f);
+    }
+    fn history(&self) -> Option<&[f64]> {
+        (M::HISTORY_LEN > 0).then(|| self.window.as_slice())
     }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
         self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())

@@ -57,6 +57,9 @@ impl Controller for Switching {
     fn last_failed(&self) -> bool {
         self.active().last_failed()
     }
+    fn history(&self) -> Option<&[f64]> {
+        self.active().history()
+    }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.first.applied(x_hat, f);
         self.second.applied(x_hat, f);

@@ -1,0 +1,338 @@
+//! `asv dataset`, `asv train`, `asv compare` and the learning options of
+//! `asv track` and `asv solve`, end to end, with every bad-input class.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn asv() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+    c.current_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+    c
+}
+
+fn temp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("asv-learning-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    asv().args(args).output().unwrap()
+}
+
+fn text(o: &Output) -> String {
+    format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
+}
+
+/// A small dataset, a quick training on it, and the comparison it feeds.
+#[test]
+fn dataset_train_compare_pipeline() {
+    let dir = temp("pipeline");
+    let cfg = dir.join("data.toml");
+    std::fs::write(&cfg, "[dataset]\nruns = 4\nduration = 30.0\nseed = 500\n").unwrap();
+    let data = dir.join("data");
+    let o = run(&["dataset", "--quiet", "--config", cfg.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(data.join("dataset.json")).unwrap()).unwrap();
+    assert_eq!(manifest["scenario_seeds"], serde_json::json!([500, 501, 502, 503]));
+    for i in 0..4 {
+        let rec = sim::recording::Recording::load(&data.join(format!("run_{i:04}.csv"))).unwrap();
+        assert_eq!(rec.samples.len(), 300);
+    }
+    // Reproducible: the same recipe writes the same recordings.
+    let again = dir.join("again");
+    assert!(run(&["dataset", "-q", "--config", cfg.to_str().unwrap(), "--out", again.to_str().unwrap()])
+        .status
+        .success());
+    for f in ["run_0000.csv", "run_0003.csv", "dataset.json"] {
+        assert_eq!(std::fs::read(data.join(f)).unwrap(), std::fs::read(again.join(f)).unwrap(), "{f}");
+    }
+
+    let w = dir.join("w.safetensors");
+    let o = run(&[
+        "train",
+        "-q",
+        "--quick",
+        "--epochs",
+        "3",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        w.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("validation RMS"), "{}", text(&o));
+    for f in ["w.safetensors", "w_loss.svg", "w_loss.png", "w_train.json"] {
+        assert!(dir.join(f).exists(), "{f} missing");
+    }
+    let weights = runtime::WeightsFile::load(&w).unwrap();
+    assert_eq!(weights.extra["train_scenario_seeds"], "[500,501,502,503]");
+    // Reproducible from the seed.
+    let w2 = dir.join("w2.safetensors");
+    let o = run(&[
+        "train",
+        "-q",
+        "--quick",
+        "--epochs",
+        "3",
+        "--data",
+        data.to_str().unwrap(),
+        "--out",
+        w2.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert_eq!(std::fs::read(&w).unwrap(), std::fs::read(&w2).unwrap());
+
+    let json = dir.join("compare.json");
+    let out = dir.join("compare");
+    let o = run(&[
+        "compare",
+        "-q",
+        "--seeds",
+        "2",
+        "--weights",
+        w.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let t = text(&o);
+    assert!(t.contains("nominal") && t.contains("pretrained"), "{t}");
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    assert_eq!(c["seeds"], serde_json::json!([1, 2]));
+    let nominal = &c["controllers"]["nominal"];
+    let pre = &c["controllers"]["pretrained"];
+    assert_eq!(nominal["per_seed"].as_array().unwrap().len(), 2);
+    // The reduction is what the per-controller means say.
+    let red = c["reduction_vs_nominal"]["pretrained"]["distance"].as_f64().unwrap();
+    let want = 1.0 - pre["distance_mean"].as_f64().unwrap() / nominal["distance_mean"].as_f64().unwrap();
+    assert!((red - want).abs() < 1e-12);
+    for f in ["compare_distance.svg", "compare_distance.png", "compare_heading.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+
+    // Weights trained on an evaluation seed are refused.
+    let cfg1 = dir.join("data1.toml");
+    std::fs::write(&cfg1, "[dataset]\nruns = 1\nduration = 30.0\nseed = 2\n").unwrap();
+    let data1 = dir.join("data1");
+    assert!(run(&["dataset", "-q", "--config", cfg1.to_str().unwrap(), "--out", data1.to_str().unwrap()])
+        .status
+        .success());
+    let w1 = dir.join("w1.safetensors");
+    let o = run(&[
+        "train",
+        "-q",
+        "--quick",
+        "--epochs",
+        "1",
+        "--data",
+        data1.to_str().unwrap(),
+        "--out",
+        w1.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&["compare", "-q", "--seeds", "3", "--weights", w1.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("was trained on scenario seed 2, which this comparison evaluates"), "{}", text(&o));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bad_learning_inputs_exit_2_with_a_message() {
+    let dir = temp("bad");
+    let cfg = dir.join("bad.toml");
+    std::fs::write(&cfg, "[dataset]\nruns = 4\ndurations = 30.0\n").unwrap();
+    let o = run(&["dataset", "-q", "--config", cfg.to_str().unwrap(), "--out", dir.join("d").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("bad.toml") && text(&o).contains("durations"), "{}", text(&o));
+    std::fs::write(&cfg, "[dataset]\n[dataset.ranges]\nwind_speed = [5.0, 1.0]\n").unwrap();
+    let o = run(&["dataset", "-q", "--config", cfg.to_str().unwrap(), "--out", dir.join("d").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("wind_speed must be [low, high]"), "{}", text(&o));
+
+    // A spec without a residual has nothing to train.
+    let rec_dir = dir.join("recs");
+    std::fs::create_dir_all(&rec_dir).unwrap();
+    let o = run(&["excite", "--duration", "20", "--out", rec_dir.join("a.csv").to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let o = run(&[
+        "train",
+        "-q",
+        "--spec",
+        "specs/nominal.toml",
+        "--data",
+        rec_dir.to_str().unwrap(),
+        "--out",
+        "/dev/null",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("no [residual] section"), "{}", text(&o));
+    // A folder without recordings.
+    let empty = dir.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let o =
+        run(&["train", "-q", "--data", empty.to_str().unwrap(), "--out", dir.join("x.safetensors").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("no dataset.json and no .csv recordings"), "{}", text(&o));
+    // A broken recording is named with its line.
+    std::fs::write(rec_dir.join("b.csv"), "t,x,y,psi,u,v,r,f1,f2,f3,f4\n0,0,0,0,0,0,0,0,0,0,nan\n").unwrap();
+    let o = run(&[
+        "train",
+        "-q",
+        "--data",
+        rec_dir.to_str().unwrap(),
+        "--out",
+        dir.join("x.safetensors").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("b.csv"), "{}", text(&o));
+
+    // Weights files: missing, garbage, for another model.
+    let garbage = dir.join("garbage.safetensors");
+    std::fs::write(&garbage, b"not weights").unwrap();
+    for (w, msg) in
+        [(dir.join("missing.safetensors"), "missing.safetensors"), (garbage.clone(), "not a valid safetensors file")]
+    {
+        let o =
+            run(&["track", "-q", "--duration", "2", "--controller", "pretrained", "--weights", w.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains(msg), "{}", text(&o));
+        let o = run(&["compare", "-q", "--weights", w.to_str().unwrap()]);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    }
+    let o = run(&[
+        "track",
+        "-q",
+        "--duration",
+        "2",
+        "--spec",
+        "specs/nominal.toml",
+        "--controller",
+        "pretrained",
+        "--weights",
+        "learn/tests/fixtures/torch_residual.safetensors",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("has no residual"), "{}", text(&o));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn track_switches_from_nominal_to_pretrained() {
+    let dir = temp("switch");
+    let json = dir.join("t.json");
+    let o = run(&[
+        "track",
+        "-q",
+        "--duration",
+        "30",
+        "--switch-at",
+        "15",
+        "--out",
+        dir.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("then"), "{}", text(&o));
+    let svg = std::fs::read_to_string(dir.join("track_errors.svg")).unwrap();
+    assert!(svg.contains("switch at 15 s"));
+    // Up to the switch the run is the nominal controller's, to the bit.
+    let nominal = dir.join("nominal");
+    let o = run(&["track", "-q", "--duration", "30", "--out", nominal.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let a = sim::recording::Recording::load(&dir.join("track.csv")).unwrap();
+    let b = sim::recording::Recording::load(&nominal.join("track.csv")).unwrap();
+    assert_eq!(a.samples[..150], b.samples[..150]);
+    assert_ne!(a.samples[160..], b.samples[160..]);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn solve_takes_weights_and_history() {
+    let dir = temp("solve");
+    // One step's instance from a short pretrained run.
+    let dump = dir.join("dump");
+    let o = run(&[
+        "track",
+        "-q",
+        "--duration",
+        "3",
+        "--controller",
+        "pretrained",
+        "--dump",
+        dump.to_str().unwrap(),
+        "--dump-all",
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    let inst = dump.join("step_00020.json");
+    // The dump carries the window and the weights, and replays to the applied command.
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&inst).unwrap()).unwrap();
+    assert_eq!(v["history"].as_array().unwrap().len(), 22);
+    assert!(v["weights"].as_str().unwrap().ends_with("weights/paper.safetensors"));
+    let replay = run(&["solve", "--instance", inst.to_str().unwrap(), "--mode", "rti"]);
+    assert!(replay.status.success(), "{}", text(&replay));
+    let rec = sim::recording::Recording::load(&dir.join("track.csv")).unwrap();
+    let u0: Vec<f64> = serde_json::from_slice::<serde_json::Value>(&replay.stdout).unwrap()["inputs"][0]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    for (a, b) in u0.iter().zip(rec.samples[20].f) {
+        assert!((a - b.clamp(-6.0, 6.0)).abs() < 1e-9, "{u0:?} vs {:?}", rec.samples[20].f);
+    }
+    v.as_object_mut().unwrap().remove("weights");
+    let plain_inst = dir.join("plain.json");
+    std::fs::write(&plain_inst, v.to_string()).unwrap();
+    let plain = run(&["solve", "--instance", plain_inst.to_str().unwrap(), "--mode", "rti"]);
+    assert!(plain.status.success(), "{}", text(&plain));
+    let with = run(&[
+        "solve",
+        "--instance",
+        plain_inst.to_str().unwrap(),
+        "--mode",
+        "rti",
+        "--weights",
+        "weights/paper.safetensors",
+    ]);
+    assert!(with.status.success(), "{}", text(&with));
+    let u = |o: &Output| -> serde_json::Value {
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()["inputs"].clone()
+    };
+    assert_ne!(u(&plain), u(&with), "the weights change the plan");
+    // The generic solver agrees with the generated one under the same weights.
+    let generic = run(&[
+        "solve",
+        "--instance",
+        inst.to_str().unwrap(),
+        "--mode",
+        "rti",
+        "--solver",
+        "generic",
+        "--weights",
+        "weights/paper.safetensors",
+    ]);
+    assert!(generic.status.success(), "{}", text(&generic));
+    let (a, b) = (u(&with), u(&generic));
+    let first =
+        |v: &serde_json::Value| v[0].as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect::<Vec<_>>();
+    for (x, y) in first(&a).iter().zip(first(&b)) {
+        assert!((x - y).abs() < 1e-4, "{a} vs {b}");
+    }
+    // A history of the wrong shape is named.
+    let mut v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&inst).unwrap()).unwrap();
+    v["history"] = serde_json::json!(vec![vec![0.0; 7]; 3]);
+    let bad = dir.join("bad.json");
+    std::fs::write(&bad, v.to_string()).unwrap();
+    let o = run(&["solve", "--instance", bad.to_str().unwrap(), "--mode", "rti"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("`history` needs 22 rows, found 3"), "{}", text(&o));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -1,0 +1,226 @@
+//! Residual learning against independent truths: a trained network runs the
+//! same in the generated kernels, the training pairs are the controller's own
+//! windows, targets vanish where the model is exact, a bad weights file leaves
+//! the controller's weights untouched, and the shipped weights never track
+//! worse than nominal on scenarios drawn from their training distribution.
+
+use rand::{Rng, SeedableRng};
+use runtime::{HistoryWindow, Model, Rti, Settings, WeightsFile};
+use sim::recording::{Recording, Sample};
+use sim::scenario::{Scenario, Simulator};
+use std::path::PathBuf;
+
+runtime::generated_model!(Paper = asv, residual);
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn spec(path: &str) -> codegen::Spec {
+    let p = root().join(path);
+    codegen::Spec::parse(&std::fs::read_to_string(&p).unwrap(), path).unwrap()
+}
+
+/// A random-walk excitation recording of `scenario` (eq. 32).
+fn excitation(scenario: &Scenario, seconds: f64, seed: u64) -> Recording {
+    let b = sim::vessel::thrust_matrix(0.45, 0.9);
+    let kind = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
+    let mut ex = sim::excitation::Excitation::new(kind, &b, 6.0, seed);
+    let mut world = Simulator::new(scenario, [0.0; 6]);
+    let dt = scenario.simulation.dt;
+    let samples = (0..(seconds / dt) as usize)
+        .map(|k| {
+            let q = world.measure();
+            let f = ex.next(dt);
+            world.step(&f);
+            Sample { t: k as f64 * dt, q, f }
+        })
+        .collect();
+    Recording::new(samples).unwrap()
+}
+
+fn quick_trained() -> WeightsFile {
+    let spec = spec("asv.toml");
+    let mut nominal = learn::NominalModel::new(&spec).unwrap();
+    let mut ds = learn::Dataset::new(learn::layout_of(&spec).unwrap());
+    for seed in [31, 32, 33] {
+        let mut sc = Scenario::paper();
+        sc.simulation.seed = seed;
+        ds.add_recording(&excitation(&sc, 30.0, seed), &format!("run{seed}"), &mut nominal).unwrap();
+    }
+    let cfg = learn::TrainConfig { epochs: 3, ..learn::TrainConfig::quick() };
+    learn::train(&ds, &cfg, &Default::default(), &mut |_| {}).unwrap().0
+}
+
+#[test]
+fn a_trained_network_runs_the_same_in_the_generated_kernels() {
+    let w = quick_trained();
+    // Written and read back as f64, then loaded into the generated weights.
+    let back = WeightsFile::from_bytes(&w.to_bytes(runtime::weights::Precision::F64), "mem").unwrap();
+    let mut gen = asv::ResidualWeights::ZERO;
+    gen.copy_from_flat(&back.flat()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(17);
+    let mut worst: f64 = 0.0;
+    for _ in 0..200 {
+        let h: Vec<f64> = (0..asv::RESIDUAL_INPUTS)
+            .map(|j| if j % 7 < 3 { rng.random_range(-0.4..0.4) } else { rng.random_range(-6.0..6.0) })
+            .collect();
+        let want = w.forward(&h);
+        let mut history: asv::History = [[0.0; 7]; 22];
+        history.as_flattened_mut().copy_from_slice(&h[7..]);
+        let mut term = [0.0; 64];
+        asv::residual::history_term(&gen, &history, &mut term);
+        let features: [f64; 7] = h[..7].try_into().unwrap();
+        let mut y = [0.0; 3];
+        asv::residual::forward(&gen, &term, &features, &mut y);
+        for o in 0..3 {
+            worst = worst.max((y[o] - want[o]).abs() / (1.0 + want[o].abs()));
+        }
+    }
+    assert!(worst < 1e-12, "generated forward differs from the trained network by {worst:e}");
+    // The own-sample velocities are masked: the net does not read them.
+    let l0 = &back.folded()[0];
+    for o in 0..l0.n_out {
+        assert_eq!(&l0.w[o * l0.n_in..o * l0.n_in + 3], &[0.0; 3]);
+    }
+}
+
+#[test]
+fn training_windows_are_the_controllers_windows_and_targets_follow_eq_19() {
+    let spec = spec("asv.toml");
+    let layout = learn::layout_of(&spec).unwrap();
+    let rec = excitation(&Scenario::paper(), 12.0, 3);
+    let mut nominal = learn::NominalModel::new(&spec).unwrap();
+    let mut ds = learn::Dataset::new(layout.clone());
+    let n = ds.add_recording(&rec, "r", &mut nominal).unwrap();
+    assert_eq!(n, rec.samples.len() - 23);
+    // The controller's window, pushed sample by sample.
+    let mut window = HistoryWindow::new(&layout.features, layout.history).unwrap();
+    let mut generic = generic::GenericSolver::new(&spec, Default::default()).unwrap();
+    for (k, s) in rec.samples.iter().enumerate() {
+        if k >= 23 {
+            let i = k - 23;
+            let h = &ds.inputs[i * 161..(i + 1) * 161];
+            // h_{k-1}: the newest sample's features, then the window before it.
+            let mut own = [0.0; 7];
+            window.features_of(&rec.samples[k - 1].q, &rec.samples[k - 1].f, &mut own);
+            assert_eq!(&h[..7], &own);
+            // The window the controller holds at step k starts with sample k-1; h_{k-1}
+            // continues with k-2, ...: the window of step k-1.
+            let mut w_prev = HistoryWindow::new(&layout.features, layout.history).unwrap();
+            for s in &rec.samples[..k - 1] {
+                w_prev.push(&s.q, &s.f);
+            }
+            assert_eq!(&h[7..], w_prev.as_slice());
+            let pred = generic.step(&rec.samples[k - 1].q, &rec.samples[k - 1].f);
+            for o in 0..3 {
+                let want = (s.q[3 + o] - pred[3 + o]) / 0.1;
+                assert!((ds.targets[i * 3 + o] - want).abs() < 1e-12);
+            }
+        }
+        window.push(&s.q, &s.f);
+    }
+}
+
+#[test]
+fn targets_vanish_where_the_model_is_exact() {
+    // The truth set to the spec's hull, calm water: eps is only the RK4 error.
+    let spec = spec("asv.toml");
+    let mut sc = Scenario::paper();
+    sc.vessel.mass = [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]];
+    sc.vessel.damping = [4.0, 5.33, 0.9];
+    sc.waves.enabled = false;
+    sc.wind.enabled = false;
+    sc.current.enabled = false;
+    let rec = excitation(&sc, 20.0, 5);
+    let mut nominal = learn::NominalModel::new(&spec).unwrap();
+    let mut ds = learn::Dataset::new(learn::layout_of(&spec).unwrap());
+    ds.add_recording(&rec, "exact", &mut nominal).unwrap();
+    let worst = ds.targets.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(worst < 1e-4, "largest target {worst} m/s^2 on an exact model");
+    // And with the paper's mismatch they are large.
+    let rec = excitation(&Scenario::paper(), 20.0, 5);
+    let mut ds2 = learn::Dataset::new(learn::layout_of(&spec).unwrap());
+    ds2.add_recording(&rec, "paper", &mut nominal).unwrap();
+    let rms = (ds2.targets.iter().map(|v| v * v).sum::<f64>() / ds2.targets.len() as f64).sqrt();
+    assert!(rms > 0.05, "RMS target {rms} on the paper's mismatch");
+}
+
+#[test]
+fn a_bad_weights_file_leaves_the_controllers_weights_in_use() {
+    let good = root().join("learn/tests/fixtures/torch_residual.safetensors");
+    let mut rti = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
+    rti.load_weights(&good).unwrap();
+    let q = [0.1, -0.2, 0.3, 0.2, 0.05, -0.1];
+    let f = [1.0, -0.5, 0.3, 0.7];
+    let step = |rti: &Rti<Paper>| {
+        let mut next = [0.0; 6];
+        rti.model().rk4_step(&q, &f, &mut next);
+        next
+    };
+    let before = step(&rti);
+    let dir = std::env::temp_dir().join(format!("asv-bad-weights-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let bytes = std::fs::read(&good).unwrap();
+    let truncated = dir.join("truncated.safetensors");
+    std::fs::write(&truncated, &bytes[..bytes.len() - 100]).unwrap();
+    let e = rti.load_weights(&truncated).unwrap_err().to_string();
+    assert!(e.contains("not a valid safetensors file"), "{e}");
+    // A network for another window (history 10 samples).
+    let mut other = WeightsFile::load(&good).unwrap();
+    other.layout.history = 10;
+    let mut l0 = other.layers[0].clone();
+    l0.n_in = 77;
+    l0.w = vec![0.1; 64 * 77];
+    other.layers[0] = l0;
+    other.normalization = None;
+    let wrong = dir.join("wrong.safetensors");
+    other.save(&wrong, runtime::weights::Precision::F32).unwrap();
+    let e = rti.load_weights(&wrong).unwrap_err().to_string();
+    assert!(e.contains("history of 10 samples, but the model has 22"), "{e}");
+    assert_eq!(step(&rti), before);
+    // A nominal model has no residual to load into.
+    runtime::generated_model!(Nominal = asv_nominal);
+    let mut nominal = Rti::<Nominal>::new(Settings::default()).unwrap();
+    let e = nominal.load_weights(&good).unwrap_err().to_string();
+    assert!(e.contains("the model has no residual network"), "{e}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The shipped weights against nominal on scenarios drawn from the pretraining
+/// distribution (datasets/paper.toml's ranges) with seeds the data never used.
+#[test]
+fn learned_weights_never_track_worse_than_nominal_in_distribution() {
+    let spec = spec("asv.toml");
+    let weights = WeightsFile::load(&root().join("weights/paper.safetensors")).unwrap();
+    let cfg_text = std::fs::read_to_string(root().join("datasets/paper.toml")).unwrap();
+    let mut cfg = closed_loop::dataset::DatasetConfig::parse(&cfg_text, "datasets/paper.toml").unwrap();
+    let trained: Vec<u64> = serde_json_seeds(&weights);
+    cfg.seed = 70_000;
+    cfg.duration = 80.0;
+    cfg.kinds = vec![closed_loop::dataset::RunKind::Track];
+    for i in 0..4 {
+        let (mut sc, _, cond) = closed_loop::dataset::run_scenario(&Scenario::paper(), &cfg, i);
+        assert!(!trained.contains(&sc.simulation.seed));
+        sc.simulation.convergence_time = 20.0;
+        let mut errs = [0.0; 2];
+        for (c, err) in errs.iter_mut().enumerate() {
+            let mut ctl = closed_loop::Generated::<Paper>::new(Settings::for_model::<Paper>(), "asv".into()).unwrap();
+            if c == 1 {
+                closed_loop::Controller::set_weights(&mut ctl, &weights, "weights/paper.safetensors").unwrap();
+            }
+            let run = closed_loop::run(&spec, &sc, &mut ctl, Default::default()).unwrap();
+            *err = run.metrics.mean_distance_error;
+        }
+        assert!(errs[1] <= errs[0], "scenario {i} ({cond:?}): learned {} m, nominal {} m", errs[1], errs[0]);
+    }
+}
+
+fn serde_json_seeds(w: &WeightsFile) -> Vec<u64> {
+    let text = w.extra.get("train_scenario_seeds").expect("the shipped weights record their seeds");
+    text.trim_matches(['[', ']'])
+        .split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|s| s.trim().parse().unwrap())
+        .collect()
+}
