@@ -105,8 +105,8 @@ pub struct DatasetConfig {
 impl Default for DatasetConfig {
     fn default() -> Self {
         Self {
-            runs: 48,
-            duration: 120.0,
+            runs: 400,
+            duration: 60.0,
             seed: 1000,
             kinds: vec![RunKind::Track, RunKind::Track, RunKind::Walk, RunKind::Track, RunKind::Track, RunKind::Random],
             dither: 0.5,

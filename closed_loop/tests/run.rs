@@ -99,3 +99,34 @@ fn feedforward_is_within_the_bounds() {
         assert!(f.iter().enumerate().all(|(c, f)| (spec.input_lower[c]..=spec.input_upper[c]).contains(f)));
     }
 }
+
+#[test]
+fn the_dataset_recipe_file_is_the_built_in_default() {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../datasets/paper.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let parsed = closed_loop::dataset::DatasetConfig::parse(&text, "datasets/paper.toml").unwrap();
+    assert_eq!(parsed, closed_loop::dataset::DatasetConfig::default());
+}
+
+#[test]
+fn dataset_runs_draw_their_conditions_from_the_ranges_and_keep_the_vessel() {
+    let cfg = closed_loop::dataset::DatasetConfig::default();
+    let base = sim::scenario::Scenario::paper();
+    let mut seen_dirs = Vec::new();
+    for i in 0..50 {
+        let (s, kind, c) = closed_loop::dataset::run_scenario(&base, &cfg, i);
+        assert_eq!(s.simulation.seed, cfg.seed + i as u64);
+        assert_eq!(kind, cfg.kinds[i % cfg.kinds.len()]);
+        assert_eq!(s.vessel, base.vessel);
+        let r = &cfg.ranges;
+        assert!(c.wind_speed >= r.wind_speed[0] && c.wind_speed <= r.wind_speed[1]);
+        assert!(c.current_mean >= r.current_mean[0] && c.current_mean <= r.current_mean[1]);
+        assert!(c.wave_force_noise >= r.wave_force_noise[0] && c.wave_force_noise <= r.wave_force_noise[1]);
+        assert!(c.wind_direction.abs() <= std::f64::consts::PI);
+        seen_dirs.push(c.wind_direction);
+        // Reproducible from the seed.
+        assert_eq!(closed_loop::dataset::run_scenario(&base, &cfg, i).2, c);
+    }
+    // Directions cover the circle (50 uniform draws leave no half-plane empty).
+    assert!(seen_dirs.iter().any(|d| *d > 1.5) && seen_dirs.iter().any(|d| *d < -1.5));
+}

@@ -15,4 +15,4 @@ pub mod net;
 pub mod train;
 
 pub use dataset::{layout_of, Dataset, DatasetError, NominalModel};
-pub use train::{train, EpochStats, TrainConfig, TrainReport};
+pub use train::{train, EpochStats, TrainConfig, TrainReport, WindowMode};

@@ -15,6 +15,8 @@
 //! default the own sample's state features are *masked*: their first-layer
 //! weights are zero and get no gradient. The net then reads the stage's own
 //! thrust and the measured history, which stays consistent along the horizon.
+//! The alternative, [`WindowMode::Rolling`], keeps the full window and has the
+//! controller roll its plan into the window stage by stage (`ocp::linearize_rolling`).
 
 use crate::dataset::Dataset;
 use crate::net::{self, Adam, Scratch};
@@ -42,13 +44,44 @@ pub struct TrainConfig {
     pub validation: f64,
     /// Seeds the initial weights, the split and the batch order.
     pub seed: u64,
-    /// Leave the own sample's state features (u, v, r) out, see the module docs.
-    pub mask_own_states: bool,
+    /// How the controller builds the window inside its horizon, see the module
+    /// docs: `held` (the measured window at every stage; the own sample's state
+    /// features are masked) or `rolling` (the planned samples roll into the window;
+    /// the full window is learned).
+    pub window: WindowMode,
+}
+
+/// How the residual's window is built inside the horizon.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum WindowMode {
+    /// The measured window at every stage; the own sample's states are left out.
+    Held,
+    /// The plan's samples roll into the window stage by stage.
+    Rolling,
+}
+
+impl WindowMode {
+    /// The metadata value.
+    pub fn name(self) -> &'static str {
+        match self {
+            WindowMode::Held => "held",
+            WindowMode::Rolling => "rolling",
+        }
+    }
 }
 
 impl Default for TrainConfig {
     fn default() -> Self {
-        Self { epochs: 3000, batch: 32, lr_start: 1e-4, lr_end: 1e-7, validation: 0.2, seed: 1, mask_own_states: true }
+        Self {
+            epochs: 3000,
+            batch: 32,
+            lr_start: 1e-4,
+            lr_end: 1e-7,
+            validation: 0.2,
+            seed: 1,
+            window: WindowMode::Held,
+        }
     }
 }
 
@@ -229,7 +262,7 @@ pub fn train(
     }
     let (mut mean, mut std) = column_stats(&ds.inputs, ni, &train_rows);
     let (_, tstd) = column_stats(&ds.targets, no, &train_rows);
-    let frozen: Vec<usize> = if cfg.mask_own_states {
+    let frozen: Vec<usize> = if cfg.window == WindowMode::Held {
         layout
             .features
             .iter()
@@ -320,7 +353,7 @@ pub fn train(
     file.extra.insert("train_epochs".into(), format!("{} (kept epoch {best_epoch})", cfg.epochs));
     file.extra.insert("train_pairs".into(), train_rows.len().to_string());
     // How the controller must build the window inside its horizon.
-    file.extra.insert("window".into(), "held".into());
+    file.extra.insert("window".into(), cfg.window.name().into());
     let masked: Vec<&String> = frozen.iter().map(|&j| &file.layout.features[j]).collect();
     file.extra.insert("masked_own_features".into(), serde_json::to_string(&masked).expect("strings serialise"));
     let report = TrainReport {

@@ -66,6 +66,10 @@ pub trait Model {
     /// Loads residual weights from the generated crate's flat layout. Fails on a
     /// wrong length, or when the model has no residual.
     fn set_weights(&mut self, flat: &[f64]) -> Result<(), WeightsLenError>;
+    /// Rolls the residual's window along the plan inside the horizon (`true`) or
+    /// holds the measured window at every stage (`false`, the default). Returns
+    /// whether the model has a residual whose window this sets.
+    fn set_rolling_window(&mut self, rolling: bool) -> bool;
     /// The residual network's window, period, sizes and outputs (`None` without
     /// a residual): what a weights file must have been trained for.
     fn residual_layout() -> Option<crate::weights::ResidualLayout> {
@@ -164,13 +168,19 @@ macro_rules! generated_model {
             fn load_residual_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
                 Err($crate::WeightsLenError { expected: 0, found: flat.len() })
             }
+            fn rolling_window(&mut self, _rolling: bool) -> bool {
+                false
+            }
+            fn linearize_horizon(&mut self) {
+                $krate::ocp::linearize(&mut self.lin, &self.p);
+            }
         }
         $crate::generated_model!(@impl $name = $krate, 0, 0, (), (),);
     };
     ($(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, residual) => {
         $crate::generated_model!(@define $(#[$meta])* $vis $name = $krate,
-            [weights: Box<$krate::ResidualWeights>, history: Box<$krate::History>],
-            [weights: Box::new($krate::ResidualWeights::ZERO), history: Box::new([[0.0; $krate::RESIDUAL_FEATURES]; $krate::RESIDUAL_HISTORY])]);
+            [weights: Box<$krate::ResidualWeights>, history: Box<$krate::History>, rolling: bool],
+            [weights: Box::new($krate::ResidualWeights::ZERO), history: Box::new([[0.0; $krate::RESIDUAL_FEATURES]; $krate::RESIDUAL_HISTORY]), rolling: false]);
         impl $name {
             fn residual_history(&mut self) -> &mut [f64] {
                 self.history.as_flattened_mut()
@@ -179,6 +189,17 @@ macro_rules! generated_model {
                 self.weights
                     .copy_from_flat(flat)
                     .map_err(|e| $crate::WeightsLenError { expected: e.expected, found: e.found })
+            }
+            fn rolling_window(&mut self, rolling: bool) -> bool {
+                self.rolling = rolling;
+                true
+            }
+            fn linearize_horizon(&mut self) {
+                if self.rolling {
+                    $krate::ocp::linearize_rolling(&mut self.lin, &self.p, &self.weights, &self.history);
+                } else {
+                    $krate::ocp::linearize(&mut self.lin, &self.p, &self.weights, &self.history);
+                }
             }
         }
         $crate::generated_model!(@impl $name = $krate, $krate::RESIDUAL_WEIGHTS,
@@ -291,7 +312,10 @@ macro_rules! generated_model {
                 self.load_residual_weights(flat)
             }
             fn linearize(&mut self) {
-                $krate::ocp::linearize(&mut self.lin, &self.p $(, &self.$w)? $(, &self.$h)?);
+                self.linearize_horizon();
+            }
+            fn set_rolling_window(&mut self, rolling: bool) -> bool {
+                self.rolling_window(rolling)
             }
             fn shift(&mut self) {
                 $krate::ocp::shift(&mut self.lin, &self.p $(, &self.$w)? $(, &self.$h)?);

@@ -277,8 +277,30 @@ impl<M: Model> Rti<M> {
     pub fn set_weights_file(&mut self, weights: &WeightsFile, name: &str) -> Result<(), WeightsError> {
         let layout = M::residual_layout().ok_or_else(|| WeightsError::NoResidual { file: name.to_string() })?;
         weights.check(&layout, name)?;
+        let rolling = match weights.extra.get("window").map(String::as_str) {
+            None | Some("held") => false,
+            Some("rolling") => true,
+            Some(other) => {
+                return Err(WeightsError::Content {
+                    file: name.to_string(),
+                    message: format!("metadata `window` is `{other}`; `held` or `rolling` expected"),
+                })
+            }
+        };
         let flat = weights.flat();
-        self.set_weights(&flat).map_err(|e| WeightsError::Content { file: name.to_string(), message: e.to_string() })
+        self.set_weights(&flat)
+            .map_err(|e| WeightsError::Content { file: name.to_string(), message: e.to_string() })?;
+        // How the window is built inside the horizon is part of what the net was trained for.
+        self.model.set_rolling_window(rolling);
+        Ok(())
+    }
+
+    /// Rolls the residual's window along the plan inside the horizon (`true`), or
+    /// holds the measured window at every stage (`false`, the default). A weights
+    /// file sets this from its `window` metadata. Returns whether the model has a residual.
+    pub fn set_rolling_window(&mut self, rolling: bool) -> bool {
+        self.prepared = false;
+        self.model.set_rolling_window(rolling)
     }
 
     /// Reads a safetensors weights file and swaps it in ([`Rti::set_weights_file`]);

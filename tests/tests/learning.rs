@@ -224,3 +224,56 @@ fn serde_json_seeds(w: &WeightsFile) -> Vec<u64> {
         .map(|s| s.trim().parse().unwrap())
         .collect()
 }
+
+/// The rolled window of `ocp::linearize_rolling` against windows built by hand:
+/// interval `k` sees the planned samples `k-1 .. 0`, then the measured history.
+#[test]
+fn the_rolling_window_is_the_plan_then_the_measured_past() {
+    let w = WeightsFile::load(&root().join("learn/tests/fixtures/torch_residual.safetensors")).unwrap();
+    let mut weights = asv::ResidualWeights::ZERO;
+    weights.copy_from_flat(&w.flat()).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+    let mut history: asv::History = [[0.0; 7]; 22];
+    for row in history.iter_mut() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = if j < 3 { rng.random_range(-0.3..0.3) } else { rng.random_range(-6.0..6.0) };
+        }
+    }
+    let mut lin = asv::ocp::Linearization::ZERO;
+    for k in 0..=asv::N {
+        lin.x[k] = std::array::from_fn(|i| rng.random_range(-0.5..0.5) * if i < 3 { 4.0 } else { 1.0 });
+    }
+    for k in 0..asv::N {
+        lin.u[k] = std::array::from_fn(|_| rng.random_range(-6.0..6.0));
+    }
+    let p = [0.0; asv::NP];
+    asv::ocp::linearize_rolling(&mut lin, &p, &weights, &history);
+    for k in 0..asv::N {
+        let mut window: asv::History = [[0.0; 7]; 22];
+        for (j, row) in window.iter_mut().enumerate() {
+            *row = if j < k {
+                asv::model::residual_features(&lin.x[k - 1 - j], &lin.u[k - 1 - j])
+            } else {
+                history[j - k]
+            };
+        }
+        let (mut next, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; 4]; 6]);
+        asv::rk4_step_jac(&lin.x[k], &lin.u[k], &p, &weights, &window, &mut next, &mut a, &mut b);
+        for i in 0..6 {
+            assert!((lin.defect[k][i] - (next[i] - lin.x[k + 1][i])).abs() < 1e-13, "stage {k}");
+            for j in 0..6 {
+                assert!((lin.a[k][i][j] - a[i][j]).abs() < 1e-13);
+            }
+            for j in 0..4 {
+                assert!((lin.b[k][i][j] - b[i][j]).abs() < 1e-13);
+            }
+        }
+    }
+    // Held, every stage sees the measured history.
+    let mut held = lin.clone();
+    asv::ocp::linearize(&mut held, &p, &weights, &history);
+    let (mut next, mut a, mut b) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; 4]; 6]);
+    asv::rk4_step_jac(&held.x[7], &held.u[7], &p, &weights, &history, &mut next, &mut a, &mut b);
+    assert!((held.defect[7][4] - (next[4] - held.x[8][4])).abs() < 1e-13);
+    assert!((held.defect[7][4] - lin.defect[7][4]).abs() > 1e-9, "rolling and held differ inside the horizon");
+}

@@ -205,6 +205,44 @@ pub fn linearize(
     }
 }
 
+/// [`linearize`] with the residual's window *rolled* along the plan: at interval
+/// `k` the window holds the planned samples `k-1, ..., 0` (newest first), then the
+/// measured history. The planned samples are held constant in the sensitivities
+/// (their dependence on earlier stages is dropped, as in the Gauss-Newton model of
+/// the cost), so every stage pairs its own state with a consistent past.
+pub fn linearize_rolling(
+    lin: &mut Linearization,
+    p: &[f64; NP],
+    weights: &ResidualWeights,
+    history: &History,
+) {
+    let mut window: History = *history;
+    let mut term = [0.0; crate::RESIDUAL_HIDDEN[0]];
+    for k in 0..N {
+        if k > 0 && crate::RESIDUAL_HISTORY > 0 {
+            for j in (1..crate::RESIDUAL_HISTORY).rev() {
+                window[j] = window[j - 1];
+            }
+            window[0] = crate::model::residual_features(&lin.x[k - 1], &lin.u[k - 1]);
+        }
+        crate::residual::history_term(weights, &window, &mut term);
+        let mut next = [0.0; NX];
+        rk4_step_jac_with_term(
+            &lin.x[k],
+            &lin.u[k],
+            p,
+            weights,
+            &term,
+            &mut next,
+            &mut lin.a[k],
+            &mut lin.b[k],
+        );
+        for i in 0..NX {
+            lin.defect[k][i] = next[i] - lin.x[k + 1][i];
+        }
+    }
+}
+
 /// Shifts the guess one control period ahead for the next real-time iteration:
 /// `x_k <- x_{k+1}`, `u_k <- u_{k+1}`, the last input repeated and the last state
 /// simulated with it.
