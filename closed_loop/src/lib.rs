@@ -119,7 +119,10 @@ impl<M: Model> Controller for Generated<M> {
         (M::HISTORY_LEN > 0).then(|| self.window.as_slice())
     }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())
+        self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())?;
+        let base = self.label.split(" with residual ").next().unwrap_or_default().to_string();
+        self.label = format!("{base} with residual {name}");
+        Ok(())
     }
 }
 

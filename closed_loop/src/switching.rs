@@ -10,12 +10,13 @@ pub struct Switching {
     second: Box<dyn Controller>,
     switch_step: usize,
     step: usize,
+    switch_at: f64,
 }
 
 impl Switching {
     /// Switches after `switch_at` seconds of `dt`-long steps.
     pub fn new(first: Box<dyn Controller>, second: Box<dyn Controller>, switch_at: f64, dt: f64) -> Self {
-        Self { first, second, switch_step: (switch_at / dt).round().max(0.0) as usize, step: 0 }
+        Self { first, second, switch_step: (switch_at / dt).round().max(0.0) as usize, step: 0, switch_at }
     }
 
     fn active(&self) -> &dyn Controller {
@@ -29,7 +30,12 @@ impl Switching {
 
 impl Controller for Switching {
     fn name(&self) -> String {
-        format!("{} then {}", self.first.name(), self.second.name())
+        let (a, b) = (self.first.name(), self.second.name());
+        match b.strip_prefix(a.as_str()) {
+            // The same solver with other weights: say it once.
+            Some(rest) if !rest.is_empty() => format!("{a}: nominal until {} s, then{rest}", self.switch_at),
+            _ => format!("{a} until {} s, then {b}", self.switch_at),
+        }
     }
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         self.step = 0;

@@ -6,23 +6,11 @@
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use learn::net::{self, Adam, Scratch};
 use rand::{Rng, SeedableRng};
-use runtime::weights::Layer;
 
 fn train_step(c: &mut Criterion) {
     let sizes = [161usize, 64, 64, 3];
     let mut rng = rand::rngs::StdRng::seed_from_u64(1);
-    let mut layers: Vec<Layer> = sizes
-        .windows(2)
-        .map(|w| {
-            let bound = 1.0 / (w[0] as f64).sqrt();
-            Layer {
-                n_in: w[0],
-                n_out: w[1],
-                w: (0..w[0] * w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
-                b: (0..w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
-            }
-        })
-        .collect();
+    let mut layers = learn::train::init_layers(&sizes, &mut rng);
     let batch = 32;
     let n = 20_000;
     let x: Vec<f64> = (0..n * 161).map(|_| rng.random_range(-1.0..1.0)).collect();

@@ -244,6 +244,23 @@ fn evaluate(layers: &[Layer], b: &Batcher<'_>, rows: &[usize], sizes: &[usize]) 
     (loss / (n * no as f64), sq.iter().map(|s| (s / n).sqrt()).collect())
 }
 
+/// Layers of `sizes` initialised as PyTorch's nn.Linear: weights and biases
+/// uniform in `(-1/sqrt(fan_in), 1/sqrt(fan_in))`.
+pub fn init_layers(sizes: &[usize], rng: &mut impl Rng) -> Vec<Layer> {
+    sizes
+        .windows(2)
+        .map(|w| {
+            let bound = 1.0 / (w[0] as f64).sqrt();
+            Layer {
+                n_in: w[0],
+                n_out: w[1],
+                w: (0..w[0] * w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
+                b: (0..w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
+            }
+        })
+        .collect()
+}
+
 /// Trains a residual network on `ds`. `extra` metadata goes into the file
 /// (e.g. the dataset's scenario seeds). `progress` sees every epoch.
 pub fn train(
@@ -279,21 +296,9 @@ pub fn train(
     }
     let norm = Normalization { input_mean: mean, input_std: std, output_scale: tstd };
 
-    // PyTorch's nn.Linear initialisation: U(-1/sqrt(fan_in), 1/sqrt(fan_in)).
     let mut rng = rand::rngs::StdRng::seed_from_u64(cfg.seed);
     let sizes = layout.sizes();
-    let mut layers: Vec<Layer> = sizes
-        .windows(2)
-        .map(|w| {
-            let bound = 1.0 / (w[0] as f64).sqrt();
-            Layer {
-                n_in: w[0],
-                n_out: w[1],
-                w: (0..w[0] * w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
-                b: (0..w[1]).map(|_| rng.random_range(-bound..bound)).collect(),
-            }
-        })
-        .collect();
+    let mut layers = init_layers(&sizes, &mut rng);
     for o in 0..layers[0].n_out {
         for &j in &frozen {
             layers[0].w[o * ni + j] = 0.0;

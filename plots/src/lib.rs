@@ -757,7 +757,11 @@ fn titled<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     title: &str,
 ) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
-    root.margin(8, 0, 0, 0).titled(title, (FONT, TITLE_PX))
+    // A long title shrinks to fit the width rather than being cut off at both ends.
+    let width = root.dim_in_pixel().0 as f64 - 24.0;
+    let natural = root.estimate_text_size(title, &TextStyle::from((FONT, TITLE_PX).into_font()))?.0 as f64;
+    let px = if natural > width { (TITLE_PX as f64 * width / natural).floor().max(12.0) } else { TITLE_PX as f64 };
+    root.margin(8, 0, 0, 0).titled(title, (FONT, px))
 }
 
 /// Draws a horizontal legend (wrapping into rows, each centred) at the top of `area` and returns the area

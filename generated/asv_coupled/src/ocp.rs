@@ -185,24 +185,7 @@ pub fn linearize(
     weights: &ResidualWeights,
     history: &History,
 ) {
-    let mut term = [0.0; crate::RESIDUAL_HIDDEN[0]];
-    crate::residual::history_term(weights, history, &mut term);
-    for k in 0..N {
-        let mut next = [0.0; NX];
-        rk4_step_jac_with_term(
-            &lin.x[k],
-            &lin.u[k],
-            p,
-            weights,
-            &term,
-            &mut next,
-            &mut lin.a[k],
-            &mut lin.b[k],
-        );
-        for i in 0..NX {
-            lin.defect[k][i] = next[i] - lin.x[k + 1][i];
-        }
-    }
+    linearize_window(lin, p, weights, history, false);
 }
 
 /// [`linearize`] with the residual's window *rolled* along the plan: at interval
@@ -216,16 +199,27 @@ pub fn linearize_rolling(
     weights: &ResidualWeights,
     history: &History,
 ) {
+    linearize_window(lin, p, weights, history, true);
+}
+
+fn linearize_window(
+    lin: &mut Linearization,
+    p: &[f64; NP],
+    weights: &ResidualWeights,
+    history: &History,
+    rolling: bool,
+) {
     let mut window: History = *history;
     let mut term = [0.0; crate::RESIDUAL_HIDDEN[0]];
+    crate::residual::history_term(weights, &window, &mut term);
     for k in 0..N {
-        if k > 0 && crate::RESIDUAL_HISTORY > 0 {
+        if rolling && k > 0 && crate::RESIDUAL_HISTORY > 0 {
             for j in (1..crate::RESIDUAL_HISTORY).rev() {
                 window[j] = window[j - 1];
             }
             window[0] = crate::model::residual_features(&lin.x[k - 1], &lin.u[k - 1]);
+            crate::residual::history_term(weights, &window, &mut term);
         }
-        crate::residual::history_term(weights, &window, &mut term);
         let mut next = [0.0; NX];
         rk4_step_jac_with_term(
             &lin.x[k],
