@@ -238,7 +238,7 @@ fn track_switches_from_nominal_to_pretrained() {
         json.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("until 15 s, then generated asv"), "{}", text(&o));
+    assert!(text(&o).contains("nominal until 15 s, then with residual weights/paper.safetensors"), "{}", text(&o));
     let svg = std::fs::read_to_string(dir.join("track_errors.svg")).unwrap();
     assert!(svg.contains("switch at 15 s"));
     // Up to the switch the run is the nominal controller's, to the bit.
