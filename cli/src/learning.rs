@@ -317,6 +317,8 @@ pub struct CompareRequest<'a> {
     pub out: &'a Path,
     /// Progress bar.
     pub progress: bool,
+    /// Also run the pretrained MPC with online learning (Algorithm 1), with these settings.
+    pub online: Option<learn::online::OnlineConfig>,
 }
 
 /// `asv compare`: nominal and pretrained MPC on the same scenario and seeds.
@@ -340,15 +342,20 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
         )));
     }
     // Build one controller first so bad weights or a missing solver fail before the runs.
-    let make = |learned: bool| -> Result<Box<dyn Controller>, String> {
+    let make = |kind: usize| -> Result<Box<dyn Controller>, String> {
         let mut c = controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
-        if learned {
+        if kind >= 1 {
             c.set_weights(&weights, &wname)?;
+        }
+        if kind == 2 {
+            let cfg = req.online.clone().unwrap_or_default();
+            return Ok(Box::new(closed_loop::online::Online::new(c, &spec, &weights, cfg)?));
         }
         Ok(c)
     };
-    make(true).map_err(bad)?;
-    let names = ["nominal", "pretrained"];
+    make(1).map_err(bad)?;
+    let names: &[&str] =
+        if req.online.is_some() { &["nominal", "pretrained", "online"] } else { &["nominal", "pretrained"] };
     let jobs: Vec<(usize, u64)> =
         names.iter().enumerate().flat_map(|(c, _)| seeds.iter().map(move |&s| (c, s))).collect();
     let pb = bar(jobs.len() as u64, "asv compare [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
@@ -357,7 +364,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
         .map(|&(c, seed)| {
             let mut sc = base.clone();
             sc.simulation.seed = seed;
-            let mut ctl = make(c == 1)?;
+            let mut ctl = make(c)?;
             let r = closed_loop::run(&spec, &sc, ctl.as_mut(), RunOptions::default())?;
             pb.inc(1);
             Ok((c, seed, r))

@@ -134,6 +134,12 @@ enum Command {
         /// Also write the comparison as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Also run the pretrained MPC with online learning (Algorithm 1, step-locked).
+        #[arg(long)]
+        online: bool,
+        /// Online learning rate (with --online; scaled targets).
+        #[arg(long, default_value_t = 1e-4)]
+        online_lr: f64,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -413,7 +419,10 @@ fn main() -> ExitCode {
                 Err(f) => learning_fail(f),
             }
         }
-        Command::Compare { spec, weights, scenario, seeds, out, json, quiet } => {
+        Command::Compare { spec, weights, scenario, seeds, out, json, online, online_lr, quiet } => {
+            if !(online_lr > 0.0 && online_lr.is_finite()) {
+                return fail(2, "--online-lr must be positive");
+            }
             let req = learning::CompareRequest {
                 spec: &spec,
                 weights: &weights,
@@ -421,6 +430,7 @@ fn main() -> ExitCode {
                 seeds,
                 out: &out,
                 progress: !quiet,
+                online: online.then(|| learn::online::OnlineConfig { lr: online_lr, ..Default::default() }),
             };
             match learning::compare(&req) {
                 Ok((c, files)) => {

@@ -92,6 +92,7 @@ fn dataset_train_compare_pipeline() {
         "-q",
         "--seeds",
         "2",
+        "--online",
         "--weights",
         w.to_str().unwrap(),
         "--out",
@@ -107,6 +108,8 @@ fn dataset_train_compare_pipeline() {
     let nominal = &c["controllers"]["nominal"];
     let pre = &c["controllers"]["pretrained"];
     assert_eq!(nominal["per_seed"].as_array().unwrap().len(), 2);
+    assert_eq!(c["controllers"]["online"]["per_seed"].as_array().unwrap().len(), 2);
+    assert!(c["reduction_vs_nominal"]["online"]["distance"].is_f64());
     // The reduction is what the per-controller means say.
     let red = c["reduction_vs_nominal"]["pretrained"]["distance"].as_f64().unwrap();
     let want = 1.0 - pre["distance_mean"].as_f64().unwrap() / nominal["distance_mean"].as_f64().unwrap();

@@ -11,6 +11,7 @@
 #![deny(missing_docs)]
 
 pub mod dataset;
+pub mod online;
 pub mod switching;
 
 use runtime::{Model, Rti, Settings};

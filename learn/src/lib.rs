@@ -12,6 +12,7 @@
 
 pub mod dataset;
 pub mod net;
+pub mod online;
 pub mod train;
 
 pub use dataset::{layout_of, Dataset, DatasetError, NominalModel};
