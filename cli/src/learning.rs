@@ -311,8 +311,10 @@ pub struct CompareRequest<'a> {
     pub weights: &'a Path,
     /// Scenario (default: the paper's).
     pub scenario: Option<&'a Path>,
-    /// Seeds 1..=seeds.
+    /// How many seeds.
     pub seeds: u64,
+    /// The first seed: the run uses `first_seed .. first_seed + seeds`.
+    pub first_seed: u64,
     /// Plots folder.
     pub out: &'a Path,
     /// Progress bar.
@@ -334,7 +336,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
     if req.seeds == 0 {
         return Err(bad("--seeds must be at least 1"));
     }
-    let seeds: Vec<u64> = (1..=req.seeds).collect();
+    let seeds: Vec<u64> = (req.first_seed..req.first_seed + req.seeds).collect();
     let trained_on = training_seeds(&weights);
     if let Some(s) = seeds.iter().find(|s| trained_on.contains(s)) {
         return Err(bad(format!(

@@ -125,9 +125,12 @@ enum Command {
         /// Scenario file (default: the paper's).
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// Seeds 1..=N.
+        /// How many disturbance seeds (consecutive, from --first-seed).
         #[arg(long, default_value_t = 5)]
         seeds: u64,
+        /// The first seed.
+        #[arg(long, default_value_t = 1)]
+        first_seed: u64,
         /// Folder for the plots.
         #[arg(long, default_value = "out/compare")]
         out: PathBuf,
@@ -280,23 +283,17 @@ fn main() -> ExitCode {
                 ExciteKind::Random => sim::excitation::Kind::Random,
                 ExciteKind::Walk => sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 },
             };
-            let b = sim::vessel::thrust_matrix(0.45, 0.90);
-            let mut ex = sim::excitation::Excitation::new(kind, &b, bound, seed);
-            let mut world = sim::scenario::Simulator::new(&sc, [0.0; 6]);
-            let dt = sc.simulation.dt;
-            let steps = (duration / dt).round() as usize;
-            let mut samples = Vec::with_capacity(steps);
-            for i in 0..steps {
-                let f = ex.next(dt);
-                samples.push(sim::recording::Sample { t: i as f64 * dt, q: world.measure(), f });
-                world.step(&f);
-            }
+            let recording = match sim::excitation::record(&sc, kind, bound, duration, seed) {
+                Ok(r) => r,
+                Err(e) => return fail(2, &e.to_string()),
+            };
+            let (steps, dt) = (recording.samples.len(), recording.dt);
             if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
                 if let Err(e) = std::fs::create_dir_all(dir) {
                     return fail(1, &format!("{}: {e}", dir.display()));
                 }
             }
-            match sim::recording::Recording::new(samples).and_then(|r| r.save(&out)) {
+            match recording.save(&out) {
                 Ok(()) => {
                     println!("asv excite: {steps} samples of {dt} s written to {}", out.display());
                     ExitCode::SUCCESS
@@ -419,7 +416,7 @@ fn main() -> ExitCode {
                 Err(f) => learning_fail(f),
             }
         }
-        Command::Compare { spec, weights, scenario, seeds, out, json, online, online_lr, quiet } => {
+        Command::Compare { spec, weights, scenario, seeds, first_seed, out, json, online, online_lr, quiet } => {
             if !(online_lr > 0.0 && online_lr.is_finite()) {
                 return fail(2, "--online-lr must be positive");
             }
@@ -428,6 +425,7 @@ fn main() -> ExitCode {
                 weights: &weights,
                 scenario: scenario.as_deref(),
                 seeds,
+                first_seed,
                 out: &out,
                 progress: !quiet,
                 online: online.then(|| learn::online::OnlineConfig { lr: online_lr, ..Default::default() }),

@@ -20,9 +20,9 @@ use crate::{run, Controller, RunOptions};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
-use sim::excitation::{Excitation, Kind};
-use sim::recording::{Recording, Sample};
-use sim::scenario::{Scenario, Simulator};
+use sim::excitation::Kind;
+use sim::recording::Recording;
+use sim::scenario::Scenario;
 use std::f64::consts::PI;
 use std::path::Path;
 
@@ -346,19 +346,7 @@ pub fn record_run(
             } else {
                 Kind::Random
             };
-            let b = sim::vessel::thrust_matrix(scenario.vessel.a, scenario.vessel.b);
-            let mut ex = Excitation::new(ex_kind, &b, bound, seed);
-            let dt = scenario.simulation.dt;
-            let mut world = Simulator::new(&scenario, [0.0; 6]);
-            let steps = (cfg.duration / dt).round() as usize;
-            let mut samples = Vec::with_capacity(steps);
-            for k in 0..steps {
-                let q = world.measure();
-                let f = ex.next(dt);
-                samples.push(Sample { t: k as f64 * dt, q, f });
-                world.step(&f);
-            }
-            Recording::new(samples).map_err(|e| e.to_string())?
+            sim::excitation::record(&scenario, ex_kind, bound, cfg.duration, seed).map_err(|e| e.to_string())?
         }
     };
     let info = RunInfo { file: format!("run_{i:04}.csv"), seed, kind, conditions };

@@ -95,6 +95,8 @@ pub struct OnlineLearner {
     frozen: Vec<usize>,
     largest_target: Vec<f64>,
     stats: OnlineStats,
+    /// Buffer slots of the pairs being batched, reused so a step does not allocate.
+    slots: Vec<usize>,
 }
 
 impl OnlineLearner {
@@ -133,6 +135,7 @@ impl OnlineLearner {
             frozen,
             largest_target: vec![0.0; no],
             stats: OnlineStats::default(),
+            slots: Vec::with_capacity(window),
             file: pretrained.clone(),
             norm,
             cfg,
@@ -176,8 +179,11 @@ impl OnlineLearner {
     fn recent_error(&mut self, which: Which) -> Option<(f64, f64)> {
         let (ni, no) = (self.norm.input_mean.len(), self.norm.output_scale.len());
         let n = self.cfg.guard_window.min(self.len);
-        let slots: Vec<usize> = (0..n).map(|i| self.newest(i)).collect();
+        let mut slots = std::mem::take(&mut self.slots);
+        slots.clear();
+        slots.extend((0..n).map(|i| self.newest(i)));
         self.fill(&slots);
+        self.slots = slots;
         self.eval.input_mut(n).copy_from_slice(&self.x[..ni * n]);
         let layers = match which {
             Which::Current => &self.layers,
@@ -213,16 +219,17 @@ impl OnlineLearner {
         for _ in 0..self.cfg.steps_per_tick {
             // The newest pair always, the rest drawn from the buffer.
             let b = self.cfg.batch;
-            let mut slots = Vec::with_capacity(b);
+            let mut slots = std::mem::take(&mut self.slots);
+            slots.clear();
             slots.push(self.newest(0));
             while slots.len() < b {
                 let i = self.rng.random_range(0..self.len);
                 slots.push(self.newest(i));
             }
             self.fill(&slots);
+            self.slots = slots;
             self.scratch.input_mut(b).copy_from_slice(&self.x[..ni * b]);
-            let t = self.t[..no * b].to_vec();
-            net::loss_and_grad(&self.layers, &mut self.scratch, b, &t, &mut self.grads, &self.frozen);
+            net::loss_and_grad(&self.layers, &mut self.scratch, b, &self.t[..no * b], &mut self.grads, &self.frozen);
             self.adam.step(&mut self.layers, &self.grads, self.cfg.lr);
         }
         // Kept when it is no worse than nominal, or better than the weights it

@@ -74,6 +74,32 @@ impl Excitation {
     }
 }
 
+/// Drives `scenario`'s simulator from rest with the excitation `kind` (commands
+/// within `±bound`, allocated through the paper's nominal thruster layout) for
+/// `seconds`, and returns what the sensors and the command log recorded (an
+/// error when that is too short to be a recording).
+pub fn record(
+    scenario: &crate::scenario::Scenario,
+    kind: Kind,
+    bound: f64,
+    seconds: f64,
+    seed: u64,
+) -> Result<crate::recording::Recording, crate::recording::RecordingError> {
+    let b = crate::vessel::thrust_matrix(0.45, 0.90);
+    let mut ex = Excitation::new(kind, &b, bound, seed);
+    let mut world = crate::scenario::Simulator::new(scenario, [0.0; 6]);
+    let dt = scenario.simulation.dt;
+    let steps = (seconds / dt).round() as usize;
+    let mut samples = Vec::with_capacity(steps);
+    for k in 0..steps {
+        let q = world.measure();
+        let f = ex.next(dt);
+        samples.push(crate::recording::Sample { t: k as f64 * dt, q, f });
+        world.step(&f);
+    }
+    crate::recording::Recording::new(samples)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

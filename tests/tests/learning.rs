@@ -6,8 +6,8 @@
 
 use rand::{Rng, SeedableRng};
 use runtime::{HistoryWindow, Model, Rti, Settings, WeightsFile};
-use sim::recording::{Recording, Sample};
-use sim::scenario::{Scenario, Simulator};
+use sim::recording::Recording;
+use sim::scenario::Scenario;
 use std::path::PathBuf;
 
 runtime::generated_model!(Paper = asv, residual);
@@ -23,20 +23,8 @@ fn spec(path: &str) -> codegen::Spec {
 
 /// A random-walk excitation recording of `scenario` (eq. 32).
 fn excitation(scenario: &Scenario, seconds: f64, seed: u64) -> Recording {
-    let b = sim::vessel::thrust_matrix(0.45, 0.9);
     let kind = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
-    let mut ex = sim::excitation::Excitation::new(kind, &b, 6.0, seed);
-    let mut world = Simulator::new(scenario, [0.0; 6]);
-    let dt = scenario.simulation.dt;
-    let samples = (0..(seconds / dt) as usize)
-        .map(|k| {
-            let q = world.measure();
-            let f = ex.next(dt);
-            world.step(&f);
-            Sample { t: k as f64 * dt, q, f }
-        })
-        .collect();
-    Recording::new(samples).unwrap()
+    sim::excitation::record(scenario, kind, 6.0, seconds, seed).unwrap()
 }
 
 fn quick_trained() -> WeightsFile {
