@@ -58,9 +58,23 @@ enum Command {
         #[arg(long, requires = "dump")]
         dump_all: bool,
         /// `nominal`: the spec's model alone (a residual runs with zero weights);
-        /// `pretrained`: with the residual weights of --weights.
+        /// `pretrained`: with the residual weights of --weights; `online`:
+        /// pretrained, and learning online (Algorithm 1).
         #[arg(long, value_enum, default_value_t = ControllerKind::Nominal)]
         controller: ControllerKind,
+        /// With --controller online: where the learner runs.
+        #[arg(long, value_enum, default_value_t = LearnerMode::Thread)]
+        learner: LearnerMode,
+        /// With --controller online: the settings (`paper`: learning rate 3e-7).
+        #[arg(long, value_enum, default_value_t = OnlinePreset::Default)]
+        online_preset: OnlinePreset,
+        /// With --controller online: the learning rate (overrides the preset's).
+        #[arg(long)]
+        online_lr: Option<f64>,
+        /// Pace the loop at the wall clock, one step per control period, as on the
+        /// vessel (for timing with a learner thread; a 180 s run takes 180 s).
+        #[arg(long)]
+        realtime: bool,
         /// Residual weights (safetensors) for the pretrained controller.
         #[arg(long, default_value = "weights/paper.safetensors")]
         weights: PathBuf,
@@ -233,6 +247,40 @@ enum Mode {
 enum ControllerKind {
     Nominal,
     Pretrained,
+    /// Pretrained, and learning online (Algorithm 1).
+    Online,
+}
+
+/// Where the online learner runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum LearnerMode {
+    /// In its own thread, publishing weights to the control thread (deployment).
+    Thread,
+    /// Synchronously after each control step (reproducible bit for bit).
+    StepLocked,
+}
+
+/// Online learning settings.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum OnlinePreset {
+    /// `learn::online::OnlineConfig::default()`.
+    Default,
+    /// The paper's: learning rate 3e-7.
+    Paper,
+}
+
+fn online_config(preset: OnlinePreset, lr: Option<f64>) -> Result<learn::online::OnlineConfig, String> {
+    let mut cfg = match preset {
+        OnlinePreset::Default => learn::online::OnlineConfig::default(),
+        OnlinePreset::Paper => learn::online::OnlineConfig::paper(),
+    };
+    if let Some(lr) = lr {
+        if !(lr > 0.0 && lr.is_finite()) {
+            return Err("--online-lr must be a positive number".into());
+        }
+        cfg.lr = lr;
+    }
+    Ok(cfg)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -461,6 +509,10 @@ fn main() -> ExitCode {
             dump,
             dump_all,
             controller: kind,
+            learner,
+            online_preset,
+            online_lr,
+            realtime,
             weights,
             switch_at,
         } => {
@@ -502,9 +554,32 @@ fn main() -> ExitCode {
                 }
                 Ok(c)
             };
+            let online = match online_config(online_preset, online_lr) {
+                Ok(c) => c,
+                Err(e) => return fail(2, &e),
+            };
             let built = match (kind, switch_at) {
                 (ControllerKind::Nominal, None) => make(false),
                 (ControllerKind::Pretrained, None) => make(true),
+                (ControllerKind::Online, None) => make(true).and_then(|c| {
+                    let w = learning::load_weights(&weights)?;
+                    let wrapped: Result<Box<dyn closed_loop::Controller>, String> = match learner {
+                        LearnerMode::StepLocked => {
+                            closed_loop::online::Online::new(c, &parsed, &w, online).map(|o| Box::new(o) as _)
+                        }
+                        LearnerMode::Thread => {
+                            closed_loop::online::Deployed::new(c, &parsed, &w, online, learn::deploy::DEFAULT_CAPACITY)
+                                .map(|o| Box::new(o) as _)
+                        }
+                    };
+                    wrapped.map_err(|e| learning::Failure { code: 2, message: e })
+                }),
+                (ControllerKind::Online, Some(_)) => {
+                    return fail(
+                        2,
+                        "--switch-at switches nominal to pretrained; it does not combine with --controller online",
+                    )
+                }
                 (_, Some(at)) => {
                     if !(at >= 0.0 && at.is_finite()) {
                         return fail(2, "--switch-at must be a time in seconds >= 0");
@@ -521,7 +596,7 @@ fn main() -> ExitCode {
                 Err(f) => return learning_fail(f),
             };
             let progress = !quiet;
-            let learned = kind == ControllerKind::Pretrained || switch_at.is_some();
+            let learned = kind != ControllerKind::Nominal || switch_at.is_some();
             let dump = track::Dump { dir: dump, all: dump_all, weights: learned.then(|| weights.clone()) };
             match track::run(
                 &spec_name,
@@ -534,6 +609,7 @@ fn main() -> ExitCode {
                 progress,
                 &dump,
                 switch_at,
+                realtime,
             ) {
                 Ok(r) => {
                     let m = &r.metrics;
@@ -547,9 +623,27 @@ fn main() -> ExitCode {
                         m.mean_heading_error.to_degrees()
                     );
                     println!(
-                        "  F_RMS {:.3} N; controller step median {:.1} us, max {:.1} us; {} fallbacks",
-                        m.f_rms, r.step_time_median_us, r.step_time_max_us, r.fallbacks
+                        "  F_RMS {:.3} N; controller step median {:.1} us, p99 {:.1} us, max {:.1} us; {} deadline misses at {:.0} Hz; {} fallbacks",
+                        m.f_rms,
+                        r.step_time_median_us,
+                        r.step_time_p99_us,
+                        r.step_time_max_us,
+                        r.deadline_misses,
+                        1.0 / parsed.dt,
+                        r.fallbacks
                     );
+                    if let Some(o) = &r.online {
+                        println!(
+                            "  online learning ({}): {} pairs, {} updates kept, {} rolled back",
+                            o.mode, o.learner.pairs, o.learner.updates, o.learner.rollbacks
+                        );
+                        if let (Some(t), Some(l)) = (&o.thread, &o.link) {
+                            println!(
+                                "  learner thread: {} samples sent, {} dropped, {} gaps; {} weight sets published, {} applied, {} refused",
+                                l.samples_sent, l.samples_dropped, t.gaps, t.published, l.weights_applied, l.weights_rejected
+                            );
+                        }
+                    }
                     for f in &r.files {
                         println!("  wrote {}", f.display());
                     }

@@ -27,8 +27,16 @@ pub struct TrackReport {
     pub fallbacks: u64,
     /// Median and largest controller time per step, microseconds.
     pub step_time_median_us: f64,
+    /// 99th percentile of the controller time per step, microseconds.
+    pub step_time_p99_us: f64,
     /// Largest controller time per step, microseconds.
     pub step_time_max_us: f64,
+    /// Steps whose controller time exceeded the control period.
+    pub deadline_misses: u64,
+    /// Whether the loop was paced at the wall clock (`--realtime`).
+    pub realtime: bool,
+    /// What online learning did (`--controller online`).
+    pub online: Option<closed_loop::online::OnlineReport>,
     /// Files written.
     pub files: Vec<PathBuf>,
 }
@@ -57,6 +65,7 @@ pub fn run(
     progress: bool,
     dump: &Dump,
     switch_at: Option<f64>,
+    realtime: bool,
 ) -> Result<TrackReport, String> {
     if let Some(d) = &dump.dir {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
@@ -92,8 +101,9 @@ pub fn run(
         let file = dir.join(format!("step_{step:05}.json"));
         std::fs::write(&file, text + "\n").map_err(|e| format!("{}: {e}", file.display()))
     };
-    let options = RunOptions { progress, label: "asv track", on_step: Some(&mut write_dump) };
+    let options = RunOptions { progress, label: "asv track", on_step: Some(&mut write_dump), realtime };
     let run = closed_loop::run(spec, scenario, controller, options)?;
+    let online = controller.finish_learning();
     let duration = scenario.simulation.duration;
     let (t_log, q_true, q_ref_log, f_log) = (&run.t, &run.states, &run.reference, &run.commands);
 
@@ -133,7 +143,11 @@ pub fn run(
         metrics: run.metrics,
         fallbacks: run.fallbacks,
         step_time_median_us: run.step_time_median_us,
+        step_time_p99_us: run.step_time_p99_us,
         step_time_max_us: run.step_time_max_us,
+        deadline_misses: run.deadline_misses,
+        realtime,
+        online,
         files,
     };
     if let Some(json) = json {

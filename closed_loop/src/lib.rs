@@ -49,6 +49,21 @@ pub trait Controller {
     fn set_weights(&mut self, _weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
         Err(format!("{name}: {} has no residual network to load weights into", self.name()))
     }
+    /// Connects a learner thread (deployment mode): from now on each step takes
+    /// the newest published weights before it plans, and each applied command
+    /// is sent to the learner. Controllers without a residual refuse.
+    fn attach_learner(&mut self, _link: runtime::LearnerLink) -> Result<(), String> {
+        Err(format!("{} has no residual network to learn", self.name()))
+    }
+    /// The learner link's counters, when a learner is attached.
+    fn link_counters(&self) -> Option<runtime::LinkCounters> {
+        None
+    }
+    /// What online learning did, for controllers that learn; a learner thread
+    /// is stopped here (after it has used every sample sent).
+    fn finish_learning(&mut self) -> Option<online::OnlineReport> {
+        None
+    }
 }
 
 /// A generated solver through the real-time iteration.
@@ -62,6 +77,9 @@ pub struct Generated<M: Model> {
     guess: (Vec<f64>, Vec<f64>),
     failed: bool,
     window: runtime::HistoryWindow,
+    link: Option<runtime::LearnerLink>,
+    /// Control steps taken (the sample numbers the learner checks for gaps).
+    steps: u64,
 }
 
 impl<M: Model> Generated<M> {
@@ -70,7 +88,8 @@ impl<M: Model> Generated<M> {
         let rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
         // Sized once here, so that recording the guess in `step` does not allocate.
         let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
-        Ok(Self { rti, label, guess, failed: false, window: runtime::HistoryWindow::for_model::<M>() })
+        let window = runtime::HistoryWindow::for_model::<M>();
+        Ok(Self { rti, label, guess, failed: false, window, link: None, steps: 0 })
     }
 
     /// The real-time iteration, e.g. for its counters or plan.
@@ -88,6 +107,11 @@ impl<M: Model> Controller for Generated<M> {
     }
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
         self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
+        if let Some(link) = &mut self.link {
+            // The newest weights the learner published, if any; a refused set
+            // (non-finite) is counted by the link and the weights in use stay.
+            let _ = link.weights.apply(&mut self.rti);
+        }
         if M::HISTORY_LEN > 0 {
             if self.window.filled() == 0 {
                 // No past yet: the vessel as first seen, thrusters idle.
@@ -115,9 +139,24 @@ impl<M: Model> Controller for Generated<M> {
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.window.push(x_hat, f);
+        if let Some(link) = &mut self.link {
+            // Wait-free; a full ring drops the sample and counts it.
+            link.samples.send(self.steps, x_hat, f);
+        }
+        self.steps += 1;
     }
     fn history(&self) -> Option<&[f64]> {
         (M::HISTORY_LEN > 0).then(|| self.window.as_slice())
+    }
+    fn attach_learner(&mut self, link: runtime::LearnerLink) -> Result<(), String> {
+        if M::WEIGHTS_LEN == 0 {
+            return Err(format!("{} has no residual network to learn", self.label));
+        }
+        self.link = Some(link);
+        Ok(())
+    }
+    fn link_counters(&self) -> Option<runtime::LinkCounters> {
+        self.link.as_ref().map(|l| l.counters())
     }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
         self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())?;
@@ -202,6 +241,10 @@ pub struct RunOptions<'a> {
     pub label: &'a str,
     /// Called after every control step, before the command is applied.
     pub on_step: Option<&'a mut StepHook<'a>>,
+    /// Paces the loop at the wall clock: each step starts one `dt` after the
+    /// previous one, as on the vessel (a 180 s scenario takes 180 s). Without it
+    /// the loop runs as fast as it can.
+    pub realtime: bool,
 }
 
 /// What a closed-loop run produced, one entry per control step of `dt`.
@@ -221,10 +264,17 @@ pub struct Run {
     pub metrics: TrackingMetrics,
     /// Median controller time per step, microseconds.
     pub step_time_median_us: f64,
+    /// 99th percentile of the controller time per step, microseconds.
+    pub step_time_p99_us: f64,
     /// Largest controller time per step, microseconds.
     pub step_time_max_us: f64,
+    /// Steps whose controller time exceeded the control period `dt` (the
+    /// command would not have been ready at the next tick).
+    pub deadline_misses: u64,
     /// Steps whose QP failed and fell back to the previous plan.
     pub fallbacks: u64,
+    /// The learner link's counters at the end, when a learner thread was attached.
+    pub link: Option<runtime::LinkCounters>,
 }
 
 /// Runs `controller` against the simulator of `scenario` for
@@ -274,8 +324,15 @@ pub fn run(
     let mut times = Vec::with_capacity(steps);
     let mut x_ref = vec![0.0; (n + 1) * 6];
     let mut u_ref = vec![0.0; n * 4];
+    let clock = std::time::Instant::now();
     for step in 0..steps {
         let t = step as f64 * dt;
+        if options.realtime {
+            let due = std::time::Duration::from_secs_f64(t);
+            if let Some(wait) = due.checked_sub(clock.elapsed()) {
+                std::thread::sleep(wait);
+            }
+        }
         for k in 0..=n {
             x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
         }
@@ -302,7 +359,10 @@ pub fn run(
     bar.finish_and_clear();
     let metrics = tracking(&t_log, &q_true, &q_ref_log, &f_log, scenario.simulation.convergence_time);
     let recording = Recording::new(samples).map_err(|e| e.to_string())?;
+    let deadline_misses = times.iter().filter(|&&us| us > dt * 1e6).count() as u64;
     times.sort_by(f64::total_cmp);
+    let percentile =
+        |p: f64| times.get(((times.len() as f64 * p) as usize).min(times.len().saturating_sub(1))).copied();
     Ok(Run {
         t: t_log,
         states: q_true,
@@ -310,8 +370,11 @@ pub fn run(
         commands: f_log,
         recording,
         metrics,
-        step_time_median_us: times.get(times.len() / 2).copied().unwrap_or(0.0),
+        step_time_median_us: percentile(0.5).unwrap_or(0.0),
+        step_time_p99_us: percentile(0.99).unwrap_or(0.0),
         step_time_max_us: times.last().copied().unwrap_or(0.0),
+        deadline_misses,
         fallbacks: controller.fallbacks(),
+        link: controller.link_counters(),
     })
 }

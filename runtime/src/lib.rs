@@ -8,6 +8,8 @@
 //! - [`weights`]: residual weights files (safetensors, PyTorch names), checked
 //!   against the model and folded into the generated layout;
 //! - [`window`]: the residual's history window, kept from measurements and commands;
+//! - [`hot_swap`]: online learning in deployment mode: weights from a learner
+//!   thread and samples to it, with no lock, allocation or free on the control thread;
 //! - [`delay`]: input-delay compensation, the state when the next command acts;
 //! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
 //!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
@@ -27,6 +29,7 @@
 #![deny(missing_docs)]
 
 pub mod delay;
+pub mod hot_swap;
 pub mod model;
 pub mod qp;
 pub mod rti;
@@ -34,6 +37,7 @@ pub mod weights;
 pub mod window;
 
 pub use delay::DelayCompensator;
+pub use hot_swap::{LearnerLink, LinkCounters};
 pub use model::{CondensedQp, Model, WeightsLenError};
 pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;

@@ -66,6 +66,9 @@ pub trait Model {
     /// Loads residual weights from the generated crate's flat layout. Fails on a
     /// wrong length, or when the model has no residual.
     fn set_weights(&mut self, flat: &[f64]) -> Result<(), WeightsLenError>;
+    /// Writes the residual weights in use, in the same flat layout, into `out`
+    /// (which tells what the model really runs with, e.g. after a hot swap).
+    fn weights(&self, out: &mut [f64]) -> Result<(), WeightsLenError>;
     /// Rolls the residual's window along the plan inside the horizon (`true`) or
     /// holds the measured window at every stage (`false`, the default). Returns
     /// whether the model has a residual whose window this sets.
@@ -168,6 +171,9 @@ macro_rules! generated_model {
             fn load_residual_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
                 Err($crate::WeightsLenError { expected: 0, found: flat.len() })
             }
+            fn residual_weights(&self, out: &mut [f64]) -> Result<(), $crate::WeightsLenError> {
+                Err($crate::WeightsLenError { expected: 0, found: out.len() })
+            }
             fn rolling_window(&mut self, _rolling: bool) -> bool {
                 false
             }
@@ -188,6 +194,11 @@ macro_rules! generated_model {
             fn load_residual_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
                 self.weights
                     .copy_from_flat(flat)
+                    .map_err(|e| $crate::WeightsLenError { expected: e.expected, found: e.found })
+            }
+            fn residual_weights(&self, out: &mut [f64]) -> Result<(), $crate::WeightsLenError> {
+                self.weights
+                    .write_flat(out)
                     .map_err(|e| $crate::WeightsLenError { expected: e.expected, found: e.found })
             }
             fn rolling_window(&mut self, rolling: bool) -> bool {
@@ -310,6 +321,9 @@ macro_rules! generated_model {
             }
             fn set_weights(&mut self, flat: &[f64]) -> Result<(), $crate::WeightsLenError> {
                 self.load_residual_weights(flat)
+            }
+            fn weights(&self, out: &mut [f64]) -> Result<(), $crate::WeightsLenError> {
+                self.residual_weights(out)
             }
             fn linearize(&mut self) {
                 self.linearize_horizon();

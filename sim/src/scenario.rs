@@ -74,6 +74,62 @@ pub struct Scenario {
     pub noise: NoiseParams,
     /// `[reference]`.
     pub reference: SinusoidParams,
+    /// `[[change]]`: conditions that change during the run, in time order.
+    #[serde(rename = "change")]
+    pub changes: Vec<Change>,
+}
+
+/// A change of conditions at a time of the run (`[[change]]`): every key given
+/// replaces the scenario's value from `at` on; keys left out stay as they were.
+/// For example, the current doubling mid-run:
+///
+/// ```toml
+/// [[change]]
+/// at = 60.0
+/// current_mean = 0.3
+/// current_limits = [0.0, 0.6]
+/// ```
+#[derive(Clone, Debug, PartialEq, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Change {
+    /// When, s from the start.
+    pub at: f64,
+    /// `current.mean`, m/s.
+    pub current_mean: Option<f64>,
+    /// `current.limits`, m/s.
+    pub current_limits: Option<[f64; 2]>,
+    /// `current.direction`, rad.
+    pub current_direction: Option<f64>,
+    /// `wind.speed`, m/s.
+    pub wind_speed: Option<f64>,
+    /// `wind.direction`, rad.
+    pub wind_direction: Option<f64>,
+    /// `vessel.actuators.efficiency`, per thruster.
+    pub efficiency: Option<[f64; 4]>,
+}
+
+impl Change {
+    fn apply(&self, world: &mut Simulator) {
+        let d = &mut world.disturbances;
+        if let Some(v) = self.current_mean {
+            d.current.mean = v;
+        }
+        if let Some(v) = self.current_limits {
+            d.current.limits = v;
+        }
+        if let Some(v) = self.current_direction {
+            d.current.direction = v;
+        }
+        if let Some(v) = self.wind_speed {
+            d.wind.speed = v;
+        }
+        if let Some(v) = self.wind_direction {
+            d.wind.direction = v;
+        }
+        if let Some(v) = self.efficiency {
+            world.vessel.params.actuators.efficiency = v;
+        }
+    }
 }
 
 /// A scenario file that does not parse or does not make sense.
@@ -134,6 +190,30 @@ impl Scenario {
                 return Err(at(0, message.to_string()));
             }
         }
+        let mut previous = 0.0;
+        for (i, c) in s.changes.iter().enumerate() {
+            let finite = [c.current_mean, c.current_direction, c.wind_speed, c.wind_direction]
+                .iter()
+                .flatten()
+                .chain(c.current_limits.iter().flatten())
+                .chain(c.efficiency.iter().flatten())
+                .all(|v| v.is_finite());
+            let problem = if !(c.at >= previous && c.at.is_finite()) {
+                Some("must come in time order, at a finite time >= 0")
+            } else if !finite {
+                Some("has a value that is not a finite number")
+            } else if c.current_limits.is_some_and(|l| !(l[0] <= l[1])) {
+                Some("current_limits must be [low, high] with low <= high")
+            } else {
+                None
+            };
+            if let Some(problem) = problem {
+                // Point at the i-th [[change]] table.
+                let offset = src.match_indices("[[change]]").nth(i).map_or(0, |m| m.0);
+                return Err(at(offset, format!("[[change]] number {} (at = {}) {problem}", i + 1, c.at)));
+            }
+            previous = c.at;
+        }
         Ok(s)
     }
 
@@ -157,6 +237,9 @@ pub struct Simulator {
     dt: f64,
     substeps: usize,
     t: f64,
+    changes: Vec<Change>,
+    /// Changes applied so far.
+    applied: usize,
 }
 
 impl Simulator {
@@ -178,6 +261,8 @@ impl Simulator {
             dt: scenario.simulation.dt,
             substeps: scenario.simulation.substeps,
             t: 0.0,
+            changes: scenario.changes.clone(),
+            applied: 0,
         }
     }
 
@@ -223,6 +308,12 @@ impl Simulator {
 
     /// One control period with `command` held.
     pub fn step(&mut self, command: &[f64; 4]) {
+        // Changes due by now act from this period on (a change is due at the
+        // first period that starts at or after its time, within rounding).
+        while let Some(c) = self.changes.get(self.applied).filter(|c| c.at <= self.t + 1e-9).cloned() {
+            c.apply(self);
+            self.applied += 1;
+        }
         let h = self.dt / self.substeps as f64;
         for _ in 0..self.substeps {
             let env = self.disturbances.environment(&self.vessel.q);
@@ -287,5 +378,36 @@ mod tests {
         }
         assert_eq!(sim.state(), v.q);
         assert!((sim.time() - 5.0).abs() < 1e-9);
+    }
+
+    /// A `[[change]]` acts from its time on, and only from then: before it the
+    /// run is identical to the run without it; after it the current relaxes to
+    /// the new mean (the Gauss-Markov process's stationary mean).
+    #[test]
+    fn a_change_acts_from_its_time_on() {
+        let base = "[waves]\nenabled = false\n[wind]\nenabled = false\n[current]\nmean = 0.1\nlimits = [0.0, 0.2]\n";
+        let changed = format!("{base}[[change]]\nat = 20.0\ncurrent_mean = 0.4\ncurrent_limits = [0.0, 0.8]\n");
+        let (a, b) = (Scenario::parse(base, "a.toml").unwrap(), Scenario::parse(&changed, "b.toml").unwrap());
+        let (mut wa, mut wb) = (Simulator::new(&a, [0.0; 6]), Simulator::new(&b, [0.0; 6]));
+        let mut after = Vec::new();
+        for k in 0..600 {
+            if k == 200 {
+                assert_eq!(wa.state(), wb.state(), "identical before the change");
+            }
+            wa.step(&[1.0, 1.0, 0.0, 0.0]);
+            wb.step(&[1.0, 1.0, 0.0, 0.0]);
+            if k >= 300 {
+                after.push(wb.disturbances.current_speed());
+            }
+        }
+        let mean = after.iter().sum::<f64>() / after.len() as f64;
+        assert!((mean - 0.4).abs() < 0.1, "mean current after the change {mean}");
+        assert!(wa.disturbances.current_speed() <= 0.2);
+        // Out of order, or a non-finite value: a located error.
+        let bad = format!("{base}[[change]]\nat = 20.0\n[[change]]\nat = 10.0\n");
+        let e = Scenario::parse(&bad, "c.toml").unwrap_err().to_string();
+        assert!(e.starts_with("c.toml:10:") && e.contains("time order"), "{e}");
+        let e = Scenario::parse(&format!("{base}[[change]]\nat = 5.0\nwind_speed = nan\n"), "d.toml").unwrap_err();
+        assert!(e.to_string().contains("not a finite number"), "{e}");
     }
 }
