@@ -31,6 +31,35 @@ pub fn load_spec(path: &Path) -> Result<codegen::Spec, Failure> {
     codegen::Spec::parse(&src, &name).map_err(|errors| Failure { code: 2, message: errors.render() })
 }
 
+/// The online learner's settings: the preset (`paper`: the paper's learning
+/// rate), then an `[online]` table from a TOML file, then `lr` over both.
+pub fn online_config(
+    paper: bool,
+    file: Option<&Path>,
+    lr: Option<f64>,
+) -> Result<learn::online::OnlineConfig, Failure> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct OnlineFile {
+        online: learn::online::OnlineConfig,
+    }
+    let mut cfg = if paper { learn::online::OnlineConfig::paper() } else { learn::online::OnlineConfig::default() };
+    if let Some(p) = file {
+        let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+        let parsed: OnlineFile = toml::from_str(&text).map_err(|e| {
+            let offset = e.span().map_or(0, |r| r.start).min(text.len());
+            let line = text[..offset].matches('\n').count() + 1;
+            bad(format!("{}:{line}: {}", p.display(), e.message()))
+        })?;
+        cfg = parsed.online;
+    }
+    if let Some(lr) = lr {
+        cfg.lr = lr;
+    }
+    learn::online::OnlineLearner::check(&cfg).map_err(bad)?;
+    Ok(cfg)
+}
+
 /// The scenario file, or the paper's.
 pub fn load_scenario(path: Option<&Path>) -> Result<(sim::scenario::Scenario, String), Failure> {
     match path {

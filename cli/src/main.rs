@@ -68,7 +68,11 @@ enum Command {
         /// With --controller online: the settings (`paper`: learning rate 3e-7).
         #[arg(long, value_enum, default_value_t = OnlinePreset::Default)]
         online_preset: OnlinePreset,
-        /// With --controller online: the learning rate (overrides the preset's).
+        /// With --controller online: an `[online]` table of settings (see
+        /// `learn::online::OnlineConfig`), replacing the preset's.
+        #[arg(long, value_name = "FILE")]
+        online_config: Option<PathBuf>,
+        /// With --controller online: the learning rate (overrides the preset's and the file's).
         #[arg(long)]
         online_lr: Option<f64>,
         /// Pace the loop at the wall clock, one step per control period, as on the
@@ -151,12 +155,19 @@ enum Command {
         /// Also write the comparison as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
-        /// Also run the pretrained MPC with online learning (Algorithm 1, step-locked).
+        /// Also run the pretrained MPC with online learning (Algorithm 1, step-locked,
+        /// so the comparison reproduces bit for bit).
         #[arg(long)]
         online: bool,
-        /// Online learning rate (with --online; scaled targets).
-        #[arg(long, default_value_t = 1e-4)]
-        online_lr: f64,
+        /// With --online: the settings (`paper`: learning rate 3e-7).
+        #[arg(long, value_enum, default_value_t = OnlinePreset::Default)]
+        online_preset: OnlinePreset,
+        /// With --online: an `[online]` table of settings, replacing the preset's.
+        #[arg(long, value_name = "FILE")]
+        online_config: Option<PathBuf>,
+        /// With --online: the learning rate (overrides the preset's and the file's).
+        #[arg(long)]
+        online_lr: Option<f64>,
         /// No progress bar.
         #[arg(long, short)]
         quiet: bool,
@@ -267,20 +278,6 @@ enum OnlinePreset {
     Default,
     /// The paper's: learning rate 3e-7.
     Paper,
-}
-
-fn online_config(preset: OnlinePreset, lr: Option<f64>) -> Result<learn::online::OnlineConfig, String> {
-    let mut cfg = match preset {
-        OnlinePreset::Default => learn::online::OnlineConfig::default(),
-        OnlinePreset::Paper => learn::online::OnlineConfig::paper(),
-    };
-    if let Some(lr) = lr {
-        if !(lr > 0.0 && lr.is_finite()) {
-            return Err("--online-lr must be a positive number".into());
-        }
-        cfg.lr = lr;
-    }
-    Ok(cfg)
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -464,10 +461,28 @@ fn main() -> ExitCode {
                 Err(f) => learning_fail(f),
             }
         }
-        Command::Compare { spec, weights, scenario, seeds, first_seed, out, json, online, online_lr, quiet } => {
-            if !(online_lr > 0.0 && online_lr.is_finite()) {
-                return fail(2, "--online-lr must be positive");
-            }
+        Command::Compare {
+            spec,
+            weights,
+            scenario,
+            seeds,
+            first_seed,
+            out,
+            json,
+            online,
+            online_preset,
+            online_config,
+            online_lr,
+            quiet,
+        } => {
+            let cfg = match learning::online_config(
+                online_preset == OnlinePreset::Paper,
+                online_config.as_deref(),
+                online_lr,
+            ) {
+                Ok(c) => c,
+                Err(f) => return learning_fail(f),
+            };
             let req = learning::CompareRequest {
                 spec: &spec,
                 weights: &weights,
@@ -476,7 +491,7 @@ fn main() -> ExitCode {
                 first_seed,
                 out: &out,
                 progress: !quiet,
-                online: online.then(|| learn::online::OnlineConfig { lr: online_lr, ..Default::default() }),
+                online: online.then_some(cfg),
             };
             match learning::compare(&req) {
                 Ok((c, files)) => {
@@ -511,6 +526,7 @@ fn main() -> ExitCode {
             controller: kind,
             learner,
             online_preset,
+            online_config,
             online_lr,
             realtime,
             weights,
@@ -554,9 +570,13 @@ fn main() -> ExitCode {
                 }
                 Ok(c)
             };
-            let online = match online_config(online_preset, online_lr) {
+            let online = match learning::online_config(
+                online_preset == OnlinePreset::Paper,
+                online_config.as_deref(),
+                online_lr,
+            ) {
                 Ok(c) => c,
-                Err(e) => return fail(2, &e),
+                Err(f) => return learning_fail(f),
             };
             let built = match (kind, switch_at) {
                 (ControllerKind::Nominal, None) => make(false),

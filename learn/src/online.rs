@@ -103,9 +103,7 @@ impl OnlineLearner {
     /// A learner that starts from `pretrained` (its normalisation, if any, is kept
     /// and the layers train in that scaled space; masked inputs stay masked).
     pub fn new(pretrained: &WeightsFile, cfg: OnlineConfig) -> Result<Self, String> {
-        if cfg.batch == 0 || cfg.buffer < cfg.batch || cfg.guard_window == 0 || !(cfg.lr > 0.0) {
-            return Err(format!("invalid online settings: {cfg:?}"));
-        }
+        Self::check(&cfg)?;
         let l = &pretrained.layout;
         let (ni, no) = (l.inputs(), l.outputs.len());
         let norm = pretrained.normalization.clone().unwrap_or(Normalization {
@@ -140,6 +138,22 @@ impl OnlineLearner {
             norm,
             cfg,
         })
+    }
+
+    /// Whether `cfg` is usable; the error says which setting is not.
+    pub fn check(cfg: &OnlineConfig) -> Result<(), String> {
+        let problems = [
+            (cfg.lr > 0.0 && cfg.lr.is_finite(), "lr must be a positive number"),
+            (cfg.batch >= 1, "batch must be at least 1"),
+            (cfg.buffer >= cfg.batch, "buffer must hold at least one batch"),
+            (cfg.steps_per_tick >= 1, "steps_per_tick must be at least 1"),
+            (cfg.guard_window >= 1, "guard_window must be at least 1"),
+            (cfg.plausible > 0.0, "plausible must be positive"),
+        ];
+        match problems.iter().find(|p| !p.0) {
+            Some((_, what)) => Err(format!("online learning settings: {what}")),
+            None => Ok(()),
+        }
     }
 
     /// Adds the pair of raw window `h` and residual acceleration `eps`.

@@ -139,3 +139,73 @@ fn clarabel_allocations_are_measured() {
     // Clarabel's solve() allocates once per call (its per-solve timer/info); nothing else should.
     assert!(n <= 2 * 200, "{n} allocations in 200 steps");
 }
+
+/// Deployment mode, as on the vessel: the generated solver with the shipped
+/// pretrained (non-zero) weights runs against the simulator while a real
+/// learner thread trains and publishes. Everything the control thread does per
+/// step (take the newest weights, plan, send the sample) allocates nothing,
+/// while weight sets really arrive. The simulator and the reference are the
+/// plant's and the caller's business and run outside the count.
+#[test]
+fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
+    use runtime::{HistoryWindow, Rti, Settings};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let spec_src = std::fs::read_to_string(root.join("asv.toml")).unwrap();
+    let spec = codegen::Spec::parse(&spec_src, "asv.toml").unwrap();
+    let pretrained = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
+    let mut mpc = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
+    mpc.set_weights_file(&pretrained, "paper.safetensors").unwrap();
+    let cfg = learn::online::OnlineConfig { lr: 1e-4, ..Default::default() };
+    let (mut link, learner) = learn::deploy::spawn(&spec, &pretrained, cfg, 100).unwrap();
+
+    let scenario = sim::scenario::Scenario::paper();
+    let (n, dt) = (<Paper as runtime::Model>::N, scenario.simulation.dt);
+    let steps = 600;
+    let path = sim::reference::Sinusoid::new(scenario.reference.clone(), (steps + n + 2) as f64 * dt);
+    let q0 = sim::scenario::Simulator::start(&scenario, path.state(0.0));
+    let mut world = sim::scenario::Simulator::new(&scenario, q0);
+    mpc.initialize(&q0).unwrap();
+    let mut window = HistoryWindow::for_model::<Paper>();
+    let (mut x_ref, mut u_ref) = (vec![0.0; (n + 1) * 6], vec![0.0; n * 4]);
+    let (mut allocations, mut applied_in_count, mut fallbacks) = (0, 0, 0);
+    for step in 0..steps {
+        let t = step as f64 * dt;
+        for k in 0..=n {
+            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
+            if k < n {
+                u_ref[k * 4..(k + 1) * 4].copy_from_slice(&closed_loop::feedforward(&spec, &path, t + k as f64 * dt));
+            }
+        }
+        let x_hat = world.measure();
+        let mut f = [0.0; 4];
+        allocations += count(|| {
+            if link.weights.apply(&mut mpc).unwrap().is_some() {
+                applied_in_count += 1;
+            }
+            mpc.set_reference(&x_ref, &u_ref).unwrap();
+            if window.filled() == 0 {
+                window.push(&x_hat, &[0.0; 4]);
+            }
+            mpc.set_history(window.as_slice()).unwrap();
+            mpc.prepare();
+            fallbacks += mpc.feedback(&x_hat).fallback as usize;
+            f.copy_from_slice(mpc.input());
+            window.push(&x_hat, &f);
+            link.samples.send(step as u64, &x_hat, &f);
+        });
+        world.step(&f);
+    }
+    let report = learner.stop().expect("the learner thread ran to the end");
+    let counters = link.counters();
+    eprintln!("learner {report:?}; link {counters:?}; {allocations} allocations on the control thread");
+    assert_eq!(allocations, 0, "the control thread allocated {allocations} times in {steps} steps");
+    assert_eq!(fallbacks, 0);
+    // Real swaps happened inside the counted steps, of real (non-zero) weights.
+    assert!(applied_in_count >= 50, "only {applied_in_count} weight sets applied: {counters:?}");
+    let mut flat = vec![0.0; <Paper as runtime::Model>::WEIGHTS_LEN];
+    runtime::Model::weights(mpc.model(), &mut flat).unwrap();
+    assert!(flat.iter().filter(|v| **v != 0.0).count() > flat.len() / 2);
+    assert_eq!(counters.samples_sent + counters.samples_dropped, steps as u64);
+    assert_eq!(report.samples, counters.samples_sent);
+    assert!(report.learner.updates > 0 && report.published >= counters.weights_applied);
+}
