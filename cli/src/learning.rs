@@ -280,8 +280,23 @@ pub struct ControllerResult {
     pub step_median_us: f64,
     /// Fallbacks over all seeds.
     pub fallbacks: u64,
+    /// Online learning over all seeds (pairs, kept updates, rollbacks), for the
+    /// controller that learns.
+    pub learner: Option<learn::online::OnlineStats>,
     /// Each seed's metrics.
     pub per_seed: Vec<SeedResult>,
+}
+
+/// How the error recovers after the scenario's first `[[change]]`: each
+/// controller's distance error (mean over seeds) in windows after the change.
+#[derive(Clone, Debug, Serialize)]
+pub struct AfterChange {
+    /// The change's time, s.
+    pub at: f64,
+    /// The windows, s after the change, `[start, end)`; the first is the 30 s before it.
+    pub windows: Vec<[f64; 2]>,
+    /// Per controller, the mean distance error in each window, m.
+    pub distance: BTreeMap<String, Vec<f64>>,
 }
 
 /// One seed's metrics.
@@ -323,6 +338,10 @@ pub struct Comparison {
     pub controllers: BTreeMap<String, ControllerResult>,
     /// Per learned controller, against nominal.
     pub reduction_vs_nominal: BTreeMap<String, Reduction>,
+    /// The online learner's settings, when it ran.
+    pub online: Option<learn::online::OnlineConfig>,
+    /// The recovery after a mid-run change, when the scenario has one.
+    pub after_change: Option<AfterChange>,
 }
 
 fn mean_std(v: &[f64]) -> (f64, f64) {
@@ -390,7 +409,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
     let jobs: Vec<(usize, u64)> =
         names.iter().enumerate().flat_map(|(c, _)| seeds.iter().map(move |&s| (c, s))).collect();
     let pb = bar(jobs.len() as u64, "asv compare [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
-    let runs: Vec<(usize, u64, closed_loop::Run)> = jobs
+    let results: Vec<(usize, u64, closed_loop::Run, Option<learn::online::OnlineStats>)> = jobs
         .par_iter()
         .map(|&(c, seed)| {
             let mut sc = base.clone();
@@ -398,10 +417,12 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             let mut ctl = make(c)?;
             let r = closed_loop::run(&spec, &sc, ctl.as_mut(), RunOptions::default())?;
             pb.inc(1);
-            Ok((c, seed, r))
+            Ok((c, seed, r, ctl.finish_learning().map(|o| o.learner)))
         })
         .collect::<Result<_, String>>()
         .map_err(failed)?;
+    let learned: Vec<Option<learn::online::OnlineStats>> = results.iter().map(|r| r.3).collect();
+    let runs: Vec<(usize, u64, closed_loop::Run)> = results.into_iter().map(|(c, s, r, _)| (c, s, r)).collect();
     pb.finish_and_clear();
     let mut controllers = BTreeMap::new();
     for (c, name) in names.iter().enumerate() {
@@ -419,6 +440,13 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
         let (dm, ds) = mean_std(&per_seed.iter().map(|s| s.distance).collect::<Vec<_>>());
         let (hm, hs) = mean_std(&per_seed.iter().map(|s| s.heading).collect::<Vec<_>>());
         let (fm, fs) = mean_std(&per_seed.iter().map(|s| s.f_rms).collect::<Vec<_>>());
+        let stats: Vec<learn::online::OnlineStats> =
+            runs.iter().zip(&learned).filter(|(r, _)| r.0 == c).filter_map(|(_, l)| *l).collect();
+        let learner = (!stats.is_empty()).then(|| learn::online::OnlineStats {
+            pairs: stats.iter().map(|s| s.pairs).sum(),
+            updates: stats.iter().map(|s| s.updates).sum(),
+            rollbacks: stats.iter().map(|s| s.rollbacks).sum(),
+        });
         let mut steps: Vec<f64> = mine.iter().map(|r| r.2.step_time_median_us).collect();
         steps.sort_by(f64::total_cmp);
         controllers.insert(
@@ -432,6 +460,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
                 f_rms_std: fs,
                 step_median_us: steps[steps.len() / 2],
                 fallbacks: per_seed.iter().map(|s| s.fallbacks).sum(),
+                learner,
                 per_seed,
             },
         );
@@ -450,6 +479,40 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             );
         }
     }
+    // The distance error of run `r` at step `k`.
+    let distance = |r: &closed_loop::Run, k: usize| {
+        let (q, p) = (r.states[k], r.reference[k]);
+        ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt()
+    };
+    let after_change = base.changes.first().map(|change| {
+        let end = base.simulation.duration - change.at;
+        let windows: Vec<[f64; 2]> = [[-30.0, 0.0], [0.0, 10.0], [10.0, 20.0], [20.0, 40.0], [40.0, 80.0], [80.0, end]]
+            .into_iter()
+            .filter(|w| w[0] < end && w[0] + change.at >= 0.0)
+            .map(|w| [w[0], w[1].min(end)])
+            .collect();
+        let mut per = BTreeMap::new();
+        for (c, name) in names.iter().enumerate() {
+            let mine: Vec<&closed_loop::Run> = runs.iter().filter(|r| r.0 == c).map(|r| &r.2).collect();
+            let means = windows
+                .iter()
+                .map(|w| {
+                    let (mut sum, mut n) = (0.0, 0);
+                    for r in &mine {
+                        for (k, t) in r.t.iter().enumerate() {
+                            if *t >= change.at + w[0] && *t < change.at + w[1] {
+                                sum += distance(r, k);
+                                n += 1;
+                            }
+                        }
+                    }
+                    sum / n.max(1) as f64
+                })
+                .collect();
+            per.insert(name.to_string(), means);
+        }
+        AfterChange { at: change.at, windows, distance: per }
+    });
     // Error over time, per controller: the first seed's run, and the mean over seeds.
     std::fs::create_dir_all(req.out).map_err(|e| failed(format!("{}: {e}", req.out.display())))?;
     let mut files = Vec::new();
@@ -459,10 +522,10 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             let mine: Vec<&closed_loop::Run> = runs.iter().filter(|r| r.0 == c).map(|r| &r.2).collect();
             let t = mine[0].t.clone();
             let err = |r: &closed_loop::Run, k: usize| {
-                let (q, p) = (r.states[k], r.reference[k]);
                 if what == 0 {
-                    ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt()
+                    distance(r, k)
                 } else {
+                    let (q, p) = (r.states[k], r.reference[k]);
                     sim::metrics::wrap(q[2] - p[2]).abs()
                 }
             };
@@ -474,7 +537,9 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             curves.iter().map(|(n, t, e)| (n.as_str(), t.as_slice(), e.as_slice())).collect();
         let title = format!("asv compare: {label} over time, {sc_name}");
         let ylabel = format!("{label} ({unit})");
-        let conv = [plots::Marker { x: base.simulation.convergence_time, label: "metrics from here" }];
+        let change_labels: Vec<String> = base.changes.iter().map(|c| format!("change at {} s", c.at)).collect();
+        let mut conv = vec![plots::Marker { x: base.simulation.convergence_time, label: "metrics from here" }];
+        conv.extend(base.changes.iter().zip(&change_labels).map(|(c, l)| plots::Marker { x: c.at, label: l }));
         let chart = plots::LineChart {
             title: &title,
             x_label: "t (s)",
@@ -486,7 +551,16 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
         let stem = if what == 0 { "compare_distance" } else { "compare_heading" };
         files.extend(plots::line_chart(req.out, stem, &chart).map_err(|e| failed(e.to_string()))?);
     }
-    Ok((Comparison { seeds, scenario: sc_name, weights: wname, controllers, reduction_vs_nominal }, files))
+    let comparison = Comparison {
+        seeds,
+        scenario: sc_name,
+        weights: wname,
+        controllers,
+        reduction_vs_nominal,
+        online: req.online.clone(),
+        after_change,
+    };
+    Ok((comparison, files))
 }
 
 /// The comparison as a table.
@@ -524,5 +598,28 @@ pub fn table(c: &Comparison) -> String {
         ));
     }
     s.push_str("  (mean over seeds ± spread across seeds; % against nominal)\n");
+    if let Some(a) = &c.after_change {
+        s.push_str(&format!("  distance error (m) around the change at {} s, mean over seeds:\n", a.at));
+        s.push_str(&format!("  {:<11}", "controller"));
+        for w in &a.windows {
+            s.push_str(&format!(" {:>11}", format!("{:+.0}..{:+.0} s", w[0], w[1])));
+        }
+        s.push('\n');
+        for (name, v) in &a.distance {
+            s.push_str(&format!("  {name:<11}"));
+            for e in v {
+                s.push_str(&format!(" {e:>11.4}"));
+            }
+            s.push('\n');
+        }
+    }
+    for (name, r) in &c.controllers {
+        if let Some(l) = &r.learner {
+            s.push_str(&format!(
+                "  {name}: {} pairs learned from, {} updates kept, {} rolled back by the guard rails\n",
+                l.pairs, l.updates, l.rollbacks
+            ));
+        }
+    }
     s
 }

@@ -46,6 +46,13 @@ impl Scratch {
         &mut self.a[0][..n * b]
     }
 
+    /// Layer `l`'s output (0: the input) of the last forward pass of `b`
+    /// samples, column-major `[width x b]`.
+    pub fn activation(&self, l: usize, b: usize) -> &[f64] {
+        let n = self.a[l].len() / self.batch;
+        &self.a[l][..n * b]
+    }
+
     /// The outputs of the last forward pass of `b` samples, column-major `[outputs x b]`.
     pub fn output(&self, b: usize) -> &[f64] {
         let last = self.a.last().expect("at least two sizes");

@@ -19,12 +19,42 @@ use rand::{Rng, SeedableRng};
 use runtime::weights::{Layer, Normalization};
 use runtime::WeightsFile;
 
+/// How the online learner updates the network.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OnlineMethod {
+    /// Algorithm 1 as in the paper: Adam steps on every layer, on minibatches
+    /// from the replay buffer.
+    Adam,
+    /// Recursive least squares on the output layer, with exponential
+    /// forgetting: the hidden layers are kept as pretrained features and the
+    /// output layer is the exact least-squares fit to the recent pairs,
+    /// weighted by `forgetting^age`. It adapts within a few forgetting time
+    /// constants, and each update costs `O(hidden^2)`.
+    LastLayerRls,
+    /// Only the output layer's bias follows the recent error: each pair moves
+    /// it by `1 - forgetting` of the network's error there, so the bias is the
+    /// exponentially weighted mean of what the network leaves unexplained (a
+    /// disturbance estimate, as in offset-free MPC). The network's shape is
+    /// kept, so it cannot learn closed-loop correlations between the commands
+    /// and the disturbance it is fighting.
+    OutputBias,
+}
+
 /// Settings of the online learner.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OnlineConfig {
+    /// What an update is.
+    pub method: OnlineMethod,
     /// Adam learning rate (scaled targets).
     pub lr: f64,
+    /// RLS: the weight of a pair one step older (time constant `dt / (1 - forgetting)`).
+    pub forgetting: f64,
+    /// RLS: the initial covariance `P = prior I` (larger trusts the first pairs more),
+    /// and `P`'s trace is kept below `prior` times its size, so that directions the
+    /// data stop exciting do not wind up.
+    pub prior: f64,
     /// Minibatch size.
     pub batch: usize,
     /// Adam steps per control step.
@@ -44,7 +74,10 @@ pub struct OnlineConfig {
 impl Default for OnlineConfig {
     fn default() -> Self {
         Self {
+            method: OnlineMethod::Adam,
             lr: 1e-4,
+            forgetting: 0.995,
+            prior: 1.0,
             batch: 32,
             steps_per_tick: 1,
             buffer: 3000,
@@ -57,9 +90,9 @@ impl Default for OnlineConfig {
 }
 
 impl OnlineConfig {
-    /// The paper's setting: one pass at learning rate 3e-7 (section IV-C).
+    /// The paper's setting: Adam at learning rate 3e-7 (section IV-C).
     pub fn paper() -> Self {
-        Self { lr: 3e-7, ..Self::default() }
+        Self { method: OnlineMethod::Adam, lr: 3e-7, ..Self::default() }
     }
 }
 
@@ -97,6 +130,15 @@ pub struct OnlineLearner {
     stats: OnlineStats,
     /// Buffer slots of the pairs being batched, reused so a step does not allocate.
     slots: Vec<usize>,
+    /// RLS: the covariance of the output layer's `[weights | bias]`, row-major
+    /// `m x m` with `m` the last hidden width + 1, and two work vectors.
+    rls_p: Vec<f64>,
+    /// The covariance before the last update, restored with the weights on a rollback.
+    rls_p_previous: Vec<f64>,
+    rls_phi: Vec<f64>,
+    rls_pphi: Vec<f64>,
+    /// The scratch of a one-sample forward pass.
+    one: Scratch,
 }
 
 impl OnlineLearner {
@@ -134,6 +176,16 @@ impl OnlineLearner {
             largest_target: vec![0.0; no],
             stats: OnlineStats::default(),
             slots: Vec::with_capacity(window),
+            rls_p: {
+                let m = sizes[sizes.len() - 2] + 1;
+                let mut p = vec![0.0; m * m];
+                (0..m).for_each(|i| p[i * m + i] = cfg.prior);
+                p
+            },
+            rls_p_previous: Vec::new(),
+            rls_phi: vec![0.0; sizes[sizes.len() - 2] + 1],
+            rls_pphi: vec![0.0; sizes[sizes.len() - 2] + 1],
+            one: Scratch::new(&sizes, 1),
             file: pretrained.clone(),
             norm,
             cfg,
@@ -149,6 +201,8 @@ impl OnlineLearner {
             (cfg.steps_per_tick >= 1, "steps_per_tick must be at least 1"),
             (cfg.guard_window >= 1, "guard_window must be at least 1"),
             (cfg.plausible > 0.0, "plausible must be positive"),
+            (cfg.forgetting > 0.0 && cfg.forgetting <= 1.0, "forgetting must be in (0, 1]"),
+            (cfg.prior > 0.0 && cfg.prior.is_finite(), "prior must be a positive number"),
         ];
         match problems.iter().find(|p| !p.0) {
             Some((_, what)) => Err(format!("online learning settings: {what}")),
@@ -230,6 +284,16 @@ impl OnlineLearner {
         let ni = self.norm.input_mean.len();
         let no = self.norm.output_scale.len();
         self.previous.clone_from(&self.layers);
+        match self.cfg.method {
+            OnlineMethod::Adam => self.adam_steps(ni, no),
+            OnlineMethod::LastLayerRls => self.rls_step(ni, no),
+            OnlineMethod::OutputBias => self.bias_step(ni, no),
+        }
+        self.judge()
+    }
+
+    /// The configured Adam steps on minibatches (the newest pair always in).
+    fn adam_steps(&mut self, ni: usize, no: usize) {
         for _ in 0..self.cfg.steps_per_tick {
             // The newest pair always, the rest drawn from the buffer.
             let b = self.cfg.batch;
@@ -246,6 +310,63 @@ impl OnlineLearner {
             net::loss_and_grad(&self.layers, &mut self.scratch, b, &self.t[..no * b], &mut self.grads, &self.frozen);
             self.adam.step(&mut self.layers, &self.grads, self.cfg.lr);
         }
+    }
+
+    /// One recursive-least-squares update of the output layer on the newest pair.
+    fn rls_step(&mut self, ni: usize, no: usize) {
+        self.rls_p_previous.clone_from(&self.rls_p);
+        let slot = self.newest(0);
+        self.one.input_mut(1).copy_from_slice(&self.inputs[slot * ni..(slot + 1) * ni]);
+        let last = self.layers.len() - 1;
+        net::forward(&self.layers, &mut self.one, 1);
+        let m = self.rls_phi.len();
+        self.rls_phi[..m - 1].copy_from_slice(self.one.activation(last, 1));
+        self.rls_phi[m - 1] = 1.0;
+        let (p, phi, pphi) = (&mut self.rls_p, &self.rls_phi, &mut self.rls_pphi);
+        for i in 0..m {
+            pphi[i] = (0..m).map(|j| p[i * m + j] * phi[j]).sum();
+        }
+        let lambda = self.cfg.forgetting;
+        let denom = lambda + phi.iter().zip(pphi.iter()).map(|(a, b)| a * b).sum::<f64>();
+        let y = self.one.output(1);
+        let layer = &mut self.layers[last];
+        for o in 0..no {
+            // The a-priori error of output o, and its gain k = P phi / denom.
+            let e = self.targets[slot * no + o] - y[o];
+            for j in 0..m - 1 {
+                layer.w[o * (m - 1) + j] += e * pphi[j] / denom;
+            }
+            layer.b[o] += e * pphi[m - 1] / denom;
+        }
+        // P = (P - P phi phi' P / denom) / lambda, then its trace bounded.
+        let mut trace = 0.0;
+        for i in 0..m {
+            for j in 0..m {
+                p[i * m + j] = (p[i * m + j] - pphi[i] * pphi[j] / denom) / lambda;
+            }
+            trace += p[i * m + i];
+        }
+        let cap = self.cfg.prior * m as f64;
+        if trace > cap {
+            p.iter_mut().for_each(|v| *v *= cap / trace);
+        }
+    }
+
+    /// The output bias moved towards the newest pair's error.
+    fn bias_step(&mut self, ni: usize, no: usize) {
+        let slot = self.newest(0);
+        self.one.input_mut(1).copy_from_slice(&self.inputs[slot * ni..(slot + 1) * ni]);
+        net::forward(&self.layers, &mut self.one, 1);
+        let gain = 1.0 - self.cfg.forgetting;
+        let last = self.layers.len() - 1;
+        for o in 0..no {
+            let e = self.targets[slot * no + o] - self.one.output(1)[o];
+            self.layers[last].b[o] += gain * e;
+        }
+    }
+
+    /// The guard rails on the update just taken: kept, or rolled back.
+    fn judge(&mut self) -> bool {
         // Kept when it is no worse than nominal, or better than the weights it
         // replaces (a start worse than nominal must be able to improve).
         let keep = match (self.recent_error(Which::Current), self.recent_error(Which::Previous)) {
@@ -257,6 +378,9 @@ impl OnlineLearner {
             true
         } else {
             self.layers.clone_from(&self.previous);
+            if self.cfg.method == OnlineMethod::LastLayerRls {
+                self.rls_p.clone_from(&self.rls_p_previous);
+            }
             self.stats.rollbacks += 1;
             false
         }

@@ -80,3 +80,133 @@ fn bad_pairs_are_ignored() {
     assert_eq!(learner.stats().pairs, 0);
     assert!(OnlineLearner::new(&start(), OnlineConfig { lr: 0.0, ..Default::default() }).is_err());
 }
+
+/// The last hidden layer's activations of `w` at `h` (the features RLS fits on),
+/// computed here from the layers directly.
+fn last_hidden(w: &WeightsFile, h: &[f64]) -> Vec<f64> {
+    let mut a = h.to_vec();
+    for layer in &w.layers[..w.layers.len() - 1] {
+        a = (0..layer.n_out)
+            .map(|o| (layer.b[o] + (0..layer.n_in).map(|j| layer.w[o * layer.n_in + j] * a[j]).sum::<f64>()).tanh())
+            .collect();
+    }
+    a
+}
+
+/// Without forgetting, recursive least squares from `P = prior I` is ridge
+/// regression with penalty `1 / prior` towards the start: the learned output
+/// layer equals that fit, solved here from the normal equations over the same
+/// pairs (the ones from the warm-up on), and the hidden layers stay as they were.
+#[test]
+fn last_layer_rls_is_the_ridge_fit_of_the_pairs_it_saw() {
+    use learn::online::OnlineMethod;
+    let w0 = start();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    let cfg = OnlineConfig {
+        method: OnlineMethod::LastLayerRls,
+        forgetting: 1.0,
+        prior: 10.0,
+        buffer: 200,
+        warmup: 32,
+        ..Default::default()
+    };
+    let mut learner = OnlineLearner::new(&w0, cfg).unwrap();
+    let m = 17; // 16 hidden features and the bias
+    let (mut ata, mut atb) = (vec![0.0; m * m], vec![[0.0; 2]; m]);
+    for k in 0..400 {
+        let h: Vec<f64> = (0..8).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let t = truth(&h);
+        learner.push(&h, &t);
+        learner.step();
+        if k >= 31 {
+            let mut phi = last_hidden(&w0, &h);
+            phi.push(1.0);
+            for i in 0..m {
+                for j in 0..m {
+                    ata[i * m + j] += phi[i] * phi[j];
+                }
+                for o in 0..2 {
+                    atb[i][o] += phi[i] * t[o];
+                }
+            }
+        }
+    }
+    assert_eq!(learner.stats().rollbacks, 0);
+    // (A'A + I / prior) theta = A'b + theta_0 / prior, where the start's output
+    // weights are zero and its bias is theta_0's last row.
+    for i in 0..m {
+        ata[i * m + i] += 1.0 / 10.0;
+    }
+    for o in 0..2 {
+        atb[16][o] += w0.layers[2].b[o] / 10.0;
+    }
+    let theta = solve(ata, atb, m);
+    let now = learner.weights();
+    assert_eq!(now.layers[..2], w0.layers[..2], "RLS moves only the output layer");
+    let out = &now.layers[2];
+    for o in 0..2 {
+        for j in 0..16 {
+            assert!(
+                (out.w[o * 16 + j] - theta[j][o]).abs() < 1e-8,
+                "w[{o}][{j}]: {} against {}",
+                out.w[o * 16 + j],
+                theta[j][o]
+            );
+        }
+        assert!((out.b[o] - theta[16][o]).abs() < 1e-8);
+    }
+}
+
+/// Gaussian elimination with partial pivoting for two right-hand sides.
+fn solve(mut a: Vec<f64>, mut b: Vec<[f64; 2]>, m: usize) -> Vec<[f64; 2]> {
+    for c in 0..m {
+        let p = (c..m).max_by(|&i, &j| a[i * m + c].abs().total_cmp(&a[j * m + c].abs())).unwrap();
+        for j in 0..m {
+            a.swap(c * m + j, p * m + j);
+        }
+        b.swap(c, p);
+        for r in c + 1..m {
+            let f = a[r * m + c] / a[c * m + c];
+            for j in c..m {
+                a[r * m + j] -= f * a[c * m + j];
+            }
+            for o in 0..2 {
+                b[r][o] -= f * b[c][o];
+            }
+        }
+    }
+    let mut x = vec![[0.0; 2]; m];
+    for r in (0..m).rev() {
+        for o in 0..2 {
+            let s: f64 = (r + 1..m).map(|j| a[r * m + j] * x[j][o]).sum();
+            x[r][o] = (b[r][o] - s) / a[r * m + r];
+        }
+    }
+    x
+}
+
+/// A constant offset on top of what the network already predicts: the
+/// output-bias method converges to it geometrically, at `forgetting` per pair.
+#[test]
+fn the_output_bias_follows_a_constant_offset_at_its_rate() {
+    use learn::online::OnlineMethod;
+    let w0 = start();
+    let offset = [0.25, -0.4];
+    let cfg = OnlineConfig { method: OnlineMethod::OutputBias, forgetting: 0.95, warmup: 32, ..Default::default() };
+    let mut learner = OnlineLearner::new(&w0, cfg).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let steps = 200;
+    for _ in 0..steps {
+        let h: Vec<f64> = (0..8).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let y = w0.forward(&h);
+        learner.push(&h, &[y[0] + offset[0], y[1] + offset[1]]);
+        learner.step();
+    }
+    let (b0, b1) = (&w0.layers[2].b, &learner.weights().layers[2].b);
+    // Learning starts at the warmup's 32nd pair; the gap left is 0.95^(steps - 31).
+    let left = 0.95f64.powi(steps - 31);
+    for o in 0..2 {
+        let moved = b1[o] - b0[o];
+        assert!((moved - offset[o]).abs() <= 1.01 * left * offset[o].abs() + 1e-12, "bias {o} moved {moved}");
+    }
+}
