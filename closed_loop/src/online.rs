@@ -77,8 +77,8 @@ impl Controller for Online {
         self.inner.applied(x_hat, f);
         // eps_{k-1} from the previous sample and this measurement (eq. 19), then one
         // learning step, then the new weights for the next plan (Algorithm 1).
-        if let Some((h, eps)) = self.pairs.observe(x_hat, f) {
-            self.learner.push(h, eps);
+        if let Some((h, eps, psi)) = self.pairs.observe(x_hat, f) {
+            self.learner.push_at(h, eps, psi);
             if self.learner.step() {
                 // The learner guarantees shapes and finiteness; a refusal keeps the old weights.
                 let _ = self.inner.set_weights(&self.learner.weights(), "online");

@@ -92,8 +92,8 @@ fn learn_loop(
             report.gaps += 1;
         }
         expected = Some(step + 1);
-        let Some((h, eps)) = pairs.observe(&x, &f) else { continue };
-        learner.push(h, eps);
+        let Some((h, eps, psi)) = pairs.observe(&x, &f) else { continue };
+        learner.push_at(h, eps, psi);
         if learner.step() {
             // The folded flat layout the model runs with; the learner keeps
             // outputs finite and plausible, the receiver checks finiteness again.

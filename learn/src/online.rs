@@ -39,6 +39,23 @@ pub enum OnlineMethod {
     /// kept, so it cannot learn closed-loop correlations between the commands
     /// and the disturbance it is fighting.
     OutputBias,
+    /// Both: the Adam steps of Algorithm 1 learn the residual's shape slowly,
+    /// and the output bias then follows what they leave, fast.
+    AdamAndBias,
+}
+
+/// The frame the output bias is tracked in.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BiasFrame {
+    /// Each output's bias on its own, in the body frame the network predicts in.
+    Body,
+    /// Surge and sway as one world-frame vector, rotated into the body frame at
+    /// the pair's heading (yaw stays as it is): a current or a wave drift is
+    /// fixed in the world, so it turns in the body frame as the vessel turns,
+    /// and the network's features (body-frame velocities and thrusts) do not
+    /// say where the vessel points.
+    World,
 }
 
 /// Settings of the online learner.
@@ -55,9 +72,11 @@ pub struct OnlineConfig {
     /// and `P`'s trace is kept below `prior` times its size, so that directions the
     /// data stop exciting do not wind up.
     pub prior: f64,
+    /// Output bias: the frame it is tracked in.
+    pub frame: BiasFrame,
     /// Minibatch size.
     pub batch: usize,
-    /// Adam steps per control step.
+    /// Adam steps per control step (the bias and RLS methods take one update per pair).
     pub steps_per_tick: usize,
     /// Pairs kept in the replay buffer (oldest dropped first).
     pub buffer: usize,
@@ -72,12 +91,20 @@ pub struct OnlineConfig {
 }
 
 impl Default for OnlineConfig {
+    /// The world-frame output bias with a 5 s time constant (forgetting 0.98 at
+    /// 10 Hz): on the paper's scenario and with the current doubling mid-run it
+    /// tracked better than Adam on the whole network (Algorithm 1 as in the
+    /// paper) at every learning rate tried, and than last-layer RLS; see the
+    /// README's online learning section for the figures. The Adam settings
+    /// (`lr` 1e-5, batch 32, a 3000-pair buffer) are the best measured for
+    /// `method = "adam"`.
     fn default() -> Self {
         Self {
-            method: OnlineMethod::Adam,
-            lr: 1e-4,
-            forgetting: 0.995,
+            method: OnlineMethod::OutputBias,
+            lr: 1e-5,
+            forgetting: 0.98,
             prior: 1.0,
+            frame: BiasFrame::World,
             batch: 32,
             steps_per_tick: 1,
             buffer: 3000,
@@ -90,9 +117,15 @@ impl Default for OnlineConfig {
 }
 
 impl OnlineConfig {
-    /// The paper's setting: Adam at learning rate 3e-7 (section IV-C).
+    /// The paper's setting: Adam on the whole network at learning rate 3e-7
+    /// (section IV-C, Algorithm 1).
     pub fn paper() -> Self {
         Self { method: OnlineMethod::Adam, lr: 3e-7, ..Self::default() }
+    }
+
+    /// Algorithm 1 with the best learning rate measured here (1e-5).
+    pub fn adam() -> Self {
+        Self { method: OnlineMethod::Adam, ..Self::default() }
     }
 }
 
@@ -139,6 +172,22 @@ pub struct OnlineLearner {
     rls_pphi: Vec<f64>,
     /// The scratch of a one-sample forward pass.
     one: Scratch,
+    /// The heading of each buffered pair's step, rad.
+    headings: Vec<f64>,
+    /// The tracked output offsets, and those before the last update.
+    bias: BiasState,
+    bias_previous: BiasState,
+    /// Indices of the surge and sway outputs, when the network has both.
+    planar: Option<(usize, usize)>,
+}
+
+/// The output offsets the bias methods track, in physical units (m/s^2, rad/s^2).
+#[derive(Clone, Debug, Default)]
+struct BiasState {
+    /// Per output, in the body frame (what is added to the pretrained bias).
+    body: Vec<f64>,
+    /// The world-frame surge-sway offset (world frame only).
+    world: [f64; 2],
 }
 
 impl OnlineLearner {
@@ -186,6 +235,13 @@ impl OnlineLearner {
             rls_phi: vec![0.0; sizes[sizes.len() - 2] + 1],
             rls_pphi: vec![0.0; sizes[sizes.len() - 2] + 1],
             one: Scratch::new(&sizes, 1),
+            headings: vec![0.0; cfg.buffer],
+            bias: BiasState { body: vec![0.0; no], world: [0.0; 2] },
+            bias_previous: BiasState::default(),
+            planar: {
+                let at = |n: &str| l.outputs.iter().position(|o| o == n);
+                at("surge").zip(at("sway"))
+            },
             file: pretrained.clone(),
             norm,
             cfg,
@@ -210,13 +266,21 @@ impl OnlineLearner {
         }
     }
 
-    /// Adds the pair of raw window `h` and residual acceleration `eps`.
+    /// Adds the pair of raw window `h` and residual acceleration `eps` (the
+    /// heading is taken as 0: see [`OnlineLearner::push_at`]).
     pub fn push(&mut self, h: &[f64], eps: &[f64]) {
+        self.push_at(h, eps, 0.0);
+    }
+
+    /// Adds a pair whose step started at heading `psi` (rad), which the
+    /// world-frame bias needs.
+    pub fn push_at(&mut self, h: &[f64], eps: &[f64], psi: f64) {
         let (ni, no) = (self.norm.input_mean.len(), self.norm.output_scale.len());
-        if h.len() != ni || eps.len() != no || h.iter().chain(eps).any(|v| !v.is_finite()) {
+        if h.len() != ni || eps.len() != no || h.iter().chain(eps).any(|v| !v.is_finite()) || !psi.is_finite() {
             return;
         }
         let slot = self.head;
+        self.headings[slot] = psi;
         for j in 0..ni {
             self.inputs[slot * ni + j] = (h[j] - self.norm.input_mean[j]) / self.norm.input_std[j];
         }
@@ -284,10 +348,15 @@ impl OnlineLearner {
         let ni = self.norm.input_mean.len();
         let no = self.norm.output_scale.len();
         self.previous.clone_from(&self.layers);
+        self.bias_previous.clone_from(&self.bias);
         match self.cfg.method {
             OnlineMethod::Adam => self.adam_steps(ni, no),
             OnlineMethod::LastLayerRls => self.rls_step(ni, no),
             OnlineMethod::OutputBias => self.bias_step(ni, no),
+            OnlineMethod::AdamAndBias => {
+                self.adam_steps(ni, no);
+                self.bias_step(ni, no);
+            }
         }
         self.judge()
     }
@@ -355,14 +424,51 @@ impl OnlineLearner {
     /// The output bias moved towards the newest pair's error.
     fn bias_step(&mut self, ni: usize, no: usize) {
         let slot = self.newest(0);
+        let world = self.cfg.frame == BiasFrame::World && self.planar.is_some();
+        let (c, s) = (self.headings[slot].cos(), self.headings[slot].sin());
+        if world {
+            // The world-frame offset as it acts at this pair's heading.
+            self.rotate_world_bias(c, s);
+        }
         self.one.input_mut(1).copy_from_slice(&self.inputs[slot * ni..(slot + 1) * ni]);
         net::forward(&self.layers, &mut self.one, 1);
         let gain = 1.0 - self.cfg.forgetting;
-        let last = self.layers.len() - 1;
-        for o in 0..no {
-            let e = self.targets[slot * no + o] - self.one.output(1)[o];
-            self.layers[last].b[o] += gain * e;
+        let e: Vec<f64> = (0..no)
+            .map(|o| (self.targets[slot * no + o] - self.one.output(1)[o]) * self.norm.output_scale[o])
+            .collect();
+        match (world, self.planar) {
+            (true, Some((i, j))) => {
+                // The body-frame error turned into the world frame, R(psi) e.
+                self.bias.world[0] += gain * (c * e[i] - s * e[j]);
+                self.bias.world[1] += gain * (s * e[i] + c * e[j]);
+                self.rotate_world_bias(c, s);
+                for o in (0..no).filter(|&o| o != i && o != j) {
+                    self.set_offset(o, self.bias.body[o] + gain * e[o]);
+                }
+            }
+            _ => {
+                for (o, e) in e.iter().enumerate() {
+                    self.set_offset(o, self.bias.body[o] + gain * e);
+                }
+            }
         }
+    }
+
+    /// Sets output `o`'s tracked offset (physical units), moving the output
+    /// layer's bias by the change (so Adam's own bias updates are kept).
+    fn set_offset(&mut self, o: usize, value: f64) {
+        let last = self.layers.len() - 1;
+        self.layers[last].b[o] += (value - self.bias.body[o]) / self.norm.output_scale[o];
+        self.bias.body[o] = value;
+    }
+
+    /// Sets the surge and sway offsets to the world-frame offset seen at heading
+    /// `(cos, sin)`: `R(psi)' w`.
+    fn rotate_world_bias(&mut self, c: f64, s: f64) {
+        let Some((i, j)) = self.planar else { return };
+        let w = self.bias.world;
+        self.set_offset(i, c * w[0] + s * w[1]);
+        self.set_offset(j, -s * w[0] + c * w[1]);
     }
 
     /// The guard rails on the update just taken: kept, or rolled back.
@@ -381,6 +487,7 @@ impl OnlineLearner {
             if self.cfg.method == OnlineMethod::LastLayerRls {
                 self.rls_p.clone_from(&self.rls_p_previous);
             }
+            self.bias.clone_from(&self.bias_previous);
             self.stats.rollbacks += 1;
             false
         }
@@ -456,16 +563,17 @@ impl PairBuilder {
 
     /// Takes the sample of the next step (measured state `x`, command `f`
     /// applied from it); returns the pair it completes, once the window is full.
-    pub fn observe(&mut self, x: &[f64; 6], f: &[f64]) -> Option<(&[f64], &[f64])> {
+    /// Also returns the heading the pair's step started at.
+    pub fn observe(&mut self, x: &[f64; 6], f: &[f64]) -> Option<(&[f64], &[f64], f64)> {
         let previous = self.last.take();
-        let mut pair = false;
+        let mut pair = None;
         if let Some((q, fp, h)) = &previous {
             let pred = self.nominal.predict(q, fp);
             for (e, &r) in self.eps.iter_mut().zip(&self.rows) {
                 *e = (x[r] - pred[r]) / self.dt;
             }
             self.h.clone_from(h);
-            pair = true;
+            pair = Some(q[2]);
         }
         // h_k: this sample's features, then the window before it (reusing the
         // previous pair's buffer).
@@ -481,6 +589,6 @@ impl PairBuilder {
         if self.window.filled() >= self.window.as_slice().len() / nf.max(1) {
             self.last = Some((*x, f.to_vec(), h));
         }
-        pair.then_some((self.h.as_slice(), self.eps.as_slice()))
+        pair.map(|psi| (self.h.as_slice(), self.eps.as_slice(), psi))
     }
 }

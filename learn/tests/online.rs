@@ -52,7 +52,7 @@ fn run(cfg: OnlineConfig, steps: usize) -> (OnlineLearner, f64, f64) {
 
 #[test]
 fn it_learns_a_residual_it_has_not_seen() {
-    let cfg = OnlineConfig { lr: 3e-3, buffer: 500, warmup: 32, ..Default::default() };
+    let cfg = OnlineConfig { lr: 3e-3, buffer: 500, warmup: 32, ..OnlineConfig::adam() };
     let (learner, err, nominal) = run(cfg, 1500);
     assert!(err < 0.1 * nominal, "error {err} against nominal {nominal}");
     let s = learner.stats();
@@ -62,7 +62,7 @@ fn it_learns_a_residual_it_has_not_seen() {
 
 #[test]
 fn diverging_updates_are_rolled_back() {
-    let cfg = OnlineConfig { lr: 5.0, buffer: 500, warmup: 32, ..Default::default() };
+    let cfg = OnlineConfig { lr: 5.0, buffer: 500, warmup: 32, ..OnlineConfig::adam() };
     let (learner, err, nominal) = run(cfg, 300);
     let s = learner.stats();
     assert!(s.rollbacks > 0, "{s:?}");
@@ -209,4 +209,48 @@ fn the_output_bias_follows_a_constant_offset_at_its_rate() {
         let moved = b1[o] - b0[o];
         assert!((moved - offset[o]).abs() <= 1.01 * left * offset[o].abs() + 1e-12, "bias {o} moved {moved}");
     }
+}
+
+/// A force fixed in the world (a current's drag, a wave drift) seen from a
+/// turning vessel: in the body frame it rotates with the heading. The
+/// world-frame bias recovers the world vector, so the bias at any heading is
+/// `R(psi)' w`; the body-frame bias only averages what it saw recently.
+#[test]
+fn the_world_frame_bias_recovers_a_force_fixed_in_the_world() {
+    use learn::online::{BiasFrame, OnlineMethod};
+    let layout = ResidualLayout {
+        features: vec!["u".into()],
+        history: 1,
+        dt: 0.1,
+        hidden: vec![4],
+        outputs: vec!["surge".into(), "sway".into(), "yaw".into()],
+    };
+    let mut w0 = WeightsFile::zeros(layout.clone());
+    let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+    w0.layers = learn::train::init_layers(&layout.sizes(), &mut rng);
+    let (w, yaw) = ([0.3, -0.2], 0.05);
+    let run = |frame: BiasFrame| {
+        let cfg =
+            OnlineConfig { method: OnlineMethod::OutputBias, frame, forgetting: 0.9, warmup: 32, ..Default::default() };
+        let mut learner = OnlineLearner::new(&w0, cfg).unwrap();
+        let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+        let mut psi = 0.0;
+        for _ in 0..400 {
+            // The vessel turns steadily; what the network already predicts plus R(psi)' w.
+            psi += 0.05;
+            let h = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+            let y = w0.forward(&h);
+            let (c, s) = (f64::cos(psi), f64::sin(psi));
+            learner.push_at(&h, &[y[0] + c * w[0] + s * w[1], y[1] - s * w[0] + c * w[1], y[2] + yaw], psi);
+            learner.step();
+        }
+        // The offset now in the output bias, at the last heading.
+        let b = learner.weights().layers[1].b.clone();
+        let (c, s) = (f64::cos(psi), f64::sin(psi));
+        let truth = [c * w[0] + s * w[1], -s * w[0] + c * w[1], yaw];
+        (0..3).map(|o| (b[o] - w0.layers[1].b[o] - truth[o]).abs()).fold(0.0, f64::max)
+    };
+    let (world, body) = (run(BiasFrame::World), run(BiasFrame::Body));
+    assert!(world < 1e-9, "world-frame bias off by {world}");
+    assert!(body > 0.05, "the body-frame bias lags the turning offset by only {body}");
 }

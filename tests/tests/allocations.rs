@@ -155,7 +155,7 @@ fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
     let pretrained = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
     let mut mpc = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
     mpc.set_weights_file(&pretrained, "paper.safetensors").unwrap();
-    let cfg = learn::online::OnlineConfig { lr: 1e-4, ..Default::default() };
+    let cfg = learn::online::OnlineConfig::default();
     let (mut link, learner) = learn::deploy::spawn(&spec, &pretrained, cfg, 100).unwrap();
 
     let scenario = sim::scenario::Scenario::paper();

@@ -33,8 +33,9 @@ fn pretrained(weights: &WeightsFile) -> Box<dyn Controller> {
     Box::new(c)
 }
 
+/// The shipped default (the world-frame output bias).
 fn cfg() -> OnlineConfig {
-    OnlineConfig { lr: 1e-4, ..Default::default() }
+    OnlineConfig::default()
 }
 
 #[test]
@@ -95,7 +96,7 @@ fn a_learner_that_falls_behind_drops_samples_and_the_loop_goes_on() {
     let (spec, weights, mut sc) = setup();
     sc.simulation.duration = 30.0;
     // 400 Adam steps per pair: far slower than the control loop; a ring of 4.
-    let slow = OnlineConfig { steps_per_tick: 400, warmup: 32, ..cfg() };
+    let slow = OnlineConfig { steps_per_tick: 400, warmup: 32, ..OnlineConfig::adam() };
     let mut deployed = Deployed::new(pretrained(&weights), &spec, &weights, slow, 4).unwrap();
     let run = closed_loop::run(&spec, &sc, &mut deployed, Default::default()).unwrap();
     let report = deployed.finish_learning().unwrap();
