@@ -339,3 +339,92 @@ fn solve_takes_weights_and_history() {
     assert!(text(&o).contains("`history` needs 22 rows, found 3"), "{}", text(&o));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `asv track --controller online` in both learner modes, on a scenario with a
+/// mid-run change; `asv compare` reports the recovery after it; bad online
+/// settings are located errors.
+#[test]
+fn online_learning_in_track_and_compare() {
+    let dir = temp("online");
+    let sc = dir.join("change.toml");
+    std::fs::write(
+        &sc,
+        "[simulation]\nduration = 40.0\n[[change]]\nat = 25.0\ncurrent_mean = 0.2\ncurrent_limits = [0.0, 0.4]\n",
+    )
+    .unwrap();
+    for mode in ["thread", "step-locked"] {
+        let json = dir.join(format!("{mode}.json"));
+        let o = run(&[
+            "track",
+            "-q",
+            "--controller",
+            "online",
+            "--learner",
+            mode,
+            "--scenario",
+            sc.to_str().unwrap(),
+            "--out",
+            dir.join(mode).to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        assert!(text(&o).contains("online learning"), "{}", text(&o));
+        let r: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let online = &r["online"];
+        assert!(online["learner"]["updates"].as_u64().unwrap() > 0, "{online}");
+        assert_eq!(r["deadline_misses"].as_u64(), Some(0), "{r}");
+        assert!(r["step_time_p99_us"].as_f64().unwrap() >= r["step_time_median_us"].as_f64().unwrap());
+        if mode == "thread" {
+            let link = &online["link"];
+            assert_eq!(link["samples_sent"].as_u64().unwrap() + link["samples_dropped"].as_u64().unwrap(), 400);
+            assert!(link["weights_applied"].as_u64().unwrap() > 0, "{link}");
+            assert_eq!(online["thread"]["samples"], link["samples_sent"]);
+        } else {
+            assert!(online["link"].is_null());
+        }
+    }
+
+    let json = dir.join("compare.json");
+    let o = run(&[
+        "compare",
+        "-q",
+        "--seeds",
+        "1",
+        "--online",
+        "--scenario",
+        sc.to_str().unwrap(),
+        "--out",
+        dir.join("compare").to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("around the change at 25 s"), "{}", text(&o));
+    let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let after = &c["after_change"];
+    assert_eq!(after["at"].as_f64(), Some(25.0));
+    // The 30 s before the change are cut at the start; windows end at the run's end.
+    assert_eq!(after["windows"], serde_json::json!([[0.0, 10.0], [10.0, 15.0]]));
+    assert_eq!(after["distance"]["online"].as_array().unwrap().len(), 2);
+    assert_eq!(c["online"]["method"], "output_bias");
+    assert!(c["controllers"]["online"]["learner"]["pairs"].as_u64().unwrap() > 0);
+
+    // Bad settings: a located error, exit 2, for both commands.
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[online]\nforgetting = 0.98\nmethod = \"sgd\"\n").unwrap();
+    for cmd in [&["track", "--controller", "online"][..], &["compare", "--online"][..]] {
+        let mut args = cmd.to_vec();
+        args.extend(["-q", "--online-config", bad.to_str().unwrap()]);
+        let o = run(&args);
+        assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+        assert!(text(&o).contains("bad.toml:3"), "{}", text(&o));
+    }
+    std::fs::write(&bad, "[online]\nforgetting = 1.5\n").unwrap();
+    let o = run(&["track", "--controller", "online", "-q", "--online-config", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("forgetting must be in (0, 1]"), "{}", text(&o));
+    let o = run(&["track", "--controller", "online", "-q", "--online-lr", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("lr must be a positive number"), "{}", text(&o));
+}
