@@ -47,7 +47,7 @@ impl Online {
         pretrained: &WeightsFile,
         cfg: OnlineConfig,
     ) -> Result<Self, String> {
-        let name = format!("{} + online learning (step-locked, lr {:e})", inner.name(), cfg.lr);
+        let name = format!("{} + online learning (step-locked, {})", inner.name(), cfg.describe());
         Ok(Self {
             learner: OnlineLearner::new(pretrained, cfg.clone())?,
             cfg,
@@ -131,7 +131,7 @@ impl Deployed {
         cfg: OnlineConfig,
         capacity: usize,
     ) -> Result<Self, String> {
-        let name = format!("{} + online learning (learner thread, lr {:e})", inner.name(), cfg.lr);
+        let name = format!("{} + online learning (learner thread, {})", inner.name(), cfg.describe());
         let (link, thread) = learn::deploy::spawn(spec, pretrained, cfg.clone(), capacity)?;
         inner.attach_learner(link)?;
         Ok(Self { inner, thread: Some(thread), name, cfg, report: None })

@@ -123,6 +123,23 @@ impl OnlineConfig {
         Self { method: OnlineMethod::Adam, lr: 3e-7, ..Self::default() }
     }
 
+    /// A short description for reports, e.g. "output bias (world frame, forgetting 0.98)".
+    pub fn describe(&self) -> String {
+        match self.method {
+            OnlineMethod::Adam => format!("Adam, lr {:e}", self.lr),
+            OnlineMethod::LastLayerRls => format!("last-layer RLS, forgetting {}", self.forgetting),
+            OnlineMethod::OutputBias => {
+                format!("output bias ({:?} frame, forgetting {})", self.frame, self.forgetting).to_lowercase()
+            }
+            OnlineMethod::AdamAndBias => format!(
+                "Adam, lr {:e}, and output bias ({} frame, forgetting {})",
+                self.lr,
+                format!("{:?}", self.frame).to_lowercase(),
+                self.forgetting
+            ),
+        }
+    }
+
     /// Algorithm 1 with the best learning rate measured here (1e-5).
     pub fn adam() -> Self {
         Self { method: OnlineMethod::Adam, ..Self::default() }
