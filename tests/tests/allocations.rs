@@ -194,6 +194,9 @@ fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
             link.samples.send(step as u64, &x_hat, &f);
         });
         world.step(&f);
+        // A paced loop's pause (outside the count), so the learner thread runs
+        // during the loop even when the test harness loads every core.
+        std::thread::sleep(std::time::Duration::from_micros(300));
     }
     let report = learner.stop().expect("the learner thread ran to the end");
     let counters = link.counters();

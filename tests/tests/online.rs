@@ -72,7 +72,14 @@ fn the_learner_thread_learns_from_the_step_locked_pairs_and_its_weights_reach_th
     let locked = locked.finish_learning().unwrap().learner;
 
     let mut deployed = Deployed::new(pretrained(&weights), &spec, &weights, cfg(), 200).unwrap();
-    let run = closed_loop::run(&spec, &sc, &mut deployed, Default::default()).unwrap();
+    // A short pause per step, as a paced loop has, so the learner thread runs
+    // during the loop even when the test harness loads every core.
+    let mut pause = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+        std::thread::sleep(std::time::Duration::from_micros(300));
+        Ok(())
+    };
+    let options = closed_loop::RunOptions { on_step: Some(&mut pause), ..Default::default() };
+    let run = closed_loop::run(&spec, &sc, &mut deployed, options).unwrap();
     let report = deployed.finish_learning().unwrap();
     let (thread, link) = (report.thread.expect("the learner thread did not panic"), report.link.unwrap());
     eprintln!("thread {thread:?}\nlink {link:?}\nstep-locked {locked:?}");
@@ -106,7 +113,36 @@ fn a_learner_that_falls_behind_drops_samples_and_the_loop_goes_on() {
     assert!(link.samples_dropped > 0, "{link:?}");
     assert_eq!(link.samples_sent + link.samples_dropped, 300);
     assert_eq!(thread.samples, link.samples_sent);
-    // Each run of drops is one gap where the window restarted, so no pair straddles it.
-    assert!(thread.gaps >= 1 && thread.gaps <= link.samples_dropped);
+    // A run of drops is a gap only if a later sample arrives (here the ring may
+    // stay full to the end); `gaps_restart_the_window` checks the restart itself.
+    assert!(thread.gaps <= link.samples_dropped);
     assert!(run.metrics.mean_distance_error.is_finite());
+}
+
+/// Samples sent straight into a learner thread, with steps 40-44 missing: the
+/// learner sees one gap and restarts its window there, so each side of the gap
+/// gives the pairs a gap-free stream of its length gives, and no pair straddles it.
+#[test]
+fn gaps_restart_the_window() {
+    let (spec, weights, _) = setup();
+    let feed = |steps: &[u64]| {
+        let (mut link, thread) = learn::deploy::spawn(&spec, &weights, cfg(), 200).unwrap();
+        for &k in steps {
+            let t = k as f64 * 0.1;
+            let x = [t * 0.2, 0.01 * t, 0.1, 0.2, 0.01, 0.02 * t.sin()];
+            assert!(link.samples.send(k, &x, &[1.0, 1.0, 0.5 * t.cos(), -0.5]));
+        }
+        thread.stop().unwrap()
+    };
+    let whole: Vec<u64> = (0..80).collect();
+    let full = feed(&whole);
+    assert_eq!(full.gaps, 0);
+    // Pairs a gap-free stream of `len` samples gives: len minus the samples it takes
+    // to fill the window.
+    let fill = 80 - full.learner.pairs;
+    let split: Vec<u64> = (0..40).chain(45..80).collect();
+    let gapped = feed(&split);
+    assert_eq!(gapped.gaps, 1);
+    assert_eq!(gapped.samples, 75);
+    assert_eq!(gapped.learner.pairs, (40 - fill) + (35 - fill));
 }

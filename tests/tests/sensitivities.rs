@@ -237,3 +237,99 @@ fn flat_weights_round_trip() {
     assert_eq!(asv::RESIDUAL_INPUTS, 161);
     assert_eq!(asv::RESIDUAL_WEIGHTS, 64 * 162 + 64 * 65 + 3 * 65);
 }
+
+/// The batched RK4 step (every interval's stage at once, the MLP as products over
+/// the batch) against the per-interval step and against forward AD of the
+/// reference, at random points in batches; and the batched horizon linearisation
+/// against the per-interval one on random guesses.
+macro_rules! batched_equals_per_interval {
+    ($g:ident, $vessel:expr, $features:expr, $rows:expr, $seed:expr, $params:expr) => {{
+        use $g as g;
+        // A full block of 8 columns and a narrower one of 3.
+        const B: usize = 11;
+        let vessel = $vessel;
+        let mut r = rng($seed);
+        let mlp = Mlp::random(&mut r, $features, g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, $rows);
+        let mut weights = Box::new(g::ResidualWeights::ZERO);
+        weights.copy_from_flat(&mlp.flat).unwrap();
+        let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
+        let mut term = [0.0; g::RESIDUAL_HIDDEN[0]];
+        g::residual::history_term(&weights, &history, &mut term);
+        let mut work = Box::new(g::rk4::StepBatch::<B>::ZERO);
+        let (mut per, mut ad) = (0.0f64, 0.0f64);
+        for _ in 0..POINTS / B {
+            let p = $params(&mut r);
+            let q: [[f64; 6]; B] = std::array::from_fn(|_| random_state(&mut r));
+            let f: [[f64; g::NU]; B] = std::array::from_fn(|_| random_input(&mut r));
+            let (mut next, mut a, mut b) = ([[0.0; 6]; B], [[[0.0; 6]; 6]; B], [[[0.0; g::NU]; 6]; B]);
+            g::rk4::rk4_step_jac_batch(&q, &f, &p, &weights, &term, &mut next, &mut a, &mut b, &mut work);
+            for c in 0..B {
+                let (mut n1, mut a1, mut b1) = ([0.0; 6], [[0.0; 6]; 6], [[0.0; g::NU]; 6]);
+                g::rk4::rk4_step_jac_with_term(&q[c], &f[c], &p, &weights, &term, &mut n1, &mut a1, &mut b1);
+                for i in 0..6 {
+                    per = per.max(rel(next[c][i], n1[i]));
+                    for j in 0..6 {
+                        per = per.max(rel(a[c][i][j], a1[i][j]));
+                    }
+                    for j in 0..g::NU {
+                        per = per.max(rel(b[c][i][j], b1[i][j]));
+                    }
+                }
+                let (_, step_ad) = vessel.jacobian(&q[c], &f[c], &p, Some(&mlp), true);
+                ad = ad.max(max_err_jac(&a[c], &b[c], &step_ad));
+            }
+        }
+        // The whole horizon, on random guesses.
+        let mut lin = Box::new(g::ocp::Linearization::ZERO);
+        let mut lin2 = Box::new(g::ocp::Linearization::ZERO);
+        let mut horizon = 0.0f64;
+        for _ in 0..5 {
+            let p = $params(&mut r);
+            for k in 0..=g::N {
+                lin.x[k] = random_state(&mut r);
+            }
+            for k in 0..g::N {
+                lin.u[k] = random_input(&mut r);
+            }
+            lin2.x = lin.x;
+            lin2.u = lin.u;
+            g::ocp::linearize(&mut lin, &p, &weights, &history);
+            g::ocp::linearize_per_interval(&mut lin2, &p, &weights, &history);
+            for k in 0..g::N {
+                for i in 0..6 {
+                    horizon = horizon.max(rel(lin.defect[k][i], lin2.defect[k][i]));
+                    for j in 0..6 {
+                        horizon = horizon.max(rel(lin.a[k][i][j], lin2.a[k][i][j]));
+                    }
+                    for j in 0..g::NU {
+                        horizon = horizon.max(rel(lin.b[k][i][j], lin2.b[k][i][j]));
+                    }
+                }
+            }
+        }
+        eprintln!(
+            "{}: batched against per-interval {per:e}, against forward AD {ad:e}, horizon {horizon:e}",
+            stringify!($g)
+        );
+        assert!(per < 1e-12, "batched step differs from the per-interval one by {per:e}");
+        assert!(ad < 1e-10, "batched sensitivities differ from forward AD by {ad:e}");
+        assert!(horizon < 1e-12, "batched linearisation differs from the per-interval one by {horizon:e}");
+    }};
+}
+
+#[test]
+fn batched_linearisation_equals_the_per_interval_one() {
+    batched_equals_per_interval!(
+        asv,
+        Vessel::paper_model(),
+        vec![3, 4, 5, 6, 7, 8, 9],
+        vec![3, 4, 5],
+        11,
+        |_: &mut StdRng| []
+    );
+    let params = |r: &mut StdRng| {
+        let pi = std::f64::consts::PI;
+        [r.random_range(0.0..0.5), r.random_range(-pi..pi), r.random_range(0.0..6.0), r.random_range(-pi..pi)]
+    };
+    batched_equals_per_interval!(asv_coupled, Vessel::coupled(), vec![3, 5, 8], vec![4, 5], 12, params);
+}

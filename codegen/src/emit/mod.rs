@@ -110,9 +110,78 @@ pub fn generate(spec: &Spec) -> Result<Vec<GeneratedFile>, GenerateError> {
     ];
     if let Some(t) = residual_tokens {
         files.push(rust_file("src/residual.rs", &header, syn::parse2(plain_indices(t)), "residual.rs")?);
+        files.push(rust_file("src/cpu.rs", &header, syn::parse2(cpu_module()), "cpu.rs")?);
     }
     files.sort_by(|a, b| a.path.cmp(&b.path));
     Ok(files)
+}
+
+/// `src/cpu.rs`: which vector instructions the processor has, found once with
+/// `cpuid` (the crate is `no_std`, so `std::is_x86_feature_detected` is not there).
+fn cpu_module() -> TokenStream {
+    quote! {
+        //! Run-time detection of the processor's vector instructions, for the MLP's
+        //! batch kernels ([`crate::residual::forward_jac_batch`]). `no_std`, so done
+        //! here with `cpuid` and `xgetbv`, as the standard library does it.
+
+        #[cfg(target_arch = "x86_64")]
+        use core::sync::atomic::{AtomicU8, Ordering};
+
+        /// 0: not checked yet, 1: no, 2: yes.
+        #[cfg(target_arch = "x86_64")]
+        static AVX2_FMA: AtomicU8 = AtomicU8::new(0);
+
+        /// Whether the processor has AVX2 and FMA and the operating system saves the
+        /// 256-bit registers; checked at the first call, then cached.
+        #[cfg(target_arch = "x86_64")]
+        #[inline]
+        pub(crate) fn has_avx2_fma() -> bool {
+            match AVX2_FMA.load(Ordering::Relaxed) {
+                1 => false,
+                2 => true,
+                _ => {
+                    let yes = detect();
+                    AVX2_FMA.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
+                    yes
+                }
+            }
+        }
+
+        #[cfg(target_arch = "x86_64")]
+        #[allow(unused_unsafe)] // cpuid is an unsafe fn before Rust 1.89, safe after.
+        fn detect() -> bool {
+            use core::arch::x86_64::{__cpuid, __cpuid_count};
+            // SAFETY: cpuid exists on every x86-64 processor.
+            let max_leaf = unsafe { __cpuid(0) }.eax;
+            if max_leaf < 7 {
+                return false;
+            }
+            let leaf1 = unsafe { __cpuid(1) };
+            let (fma, osxsave, avx) =
+                (leaf1.ecx & (1 << 12) != 0, leaf1.ecx & (1 << 27) != 0, leaf1.ecx & (1 << 28) != 0);
+            if !(fma && osxsave && avx) {
+                return false;
+            }
+            // SAFETY: OSXSAVE is set, so xgetbv is available.
+            let xcr0 = unsafe { xcr0() };
+            if xcr0 & 0b110 != 0b110 {
+                // The OS does not save the SSE and AVX register state.
+                return false;
+            }
+            let leaf7 = unsafe { __cpuid_count(7, 0) };
+            leaf7.ebx & (1 << 5) != 0
+        }
+
+        /// The extended control register 0 (which register states the OS saves).
+        ///
+        /// # Safety
+        /// The processor must report OSXSAVE.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "xsave")]
+        unsafe fn xcr0() -> u64 {
+            core::arch::x86_64::_xgetbv(0)
+        }
+    }
 }
 
 fn rust_file(
@@ -240,16 +309,44 @@ fn math_module(math: &MathUse) -> TokenStream {
                 }
             },
             "tanh" => quote! {
-                /// `tanh(x) = expm1(2x) / (expm1(2x) + 2)`: within a few ulp of `libm::tanh`
-                /// and about twice as fast, which matters in the MLP's hidden layers.
+                /// `tanh(x) = sign(x) e / (e + 2)` with `e = expm1(2|x|)`, written without
+                /// branches or library calls so that the MLP's loops over a batch vectorise.
+                ///
+                /// `expm1(a)` is `2^n expm1(r) + (2^n - 1)` with `a = n ln 2 + r`,
+                /// `|r| <= ln 2 / 2` (Cody-Waite reduction with `ln 2` in two parts) and
+                /// `expm1(r)` by its Taylor series to `r^13`, whose remainder is below
+                /// 1e-17 relative there. `|x|` is clamped at 22, where tanh is 1 in f64;
+                /// NaN stays NaN. Measured against `libm::tanh` over 10^6 random points
+                /// on [-25, 25] and near 0, the largest relative error is below 1e-15
+                /// (tests/tests/fast_tanh.rs).
                 #[inline(always)]
-                pub(crate) fn tanh(x: f64) -> f64 {
-                    if x.abs() > 22.0 {
-                        // tanh is 1 to double precision here; expm1 would overflow for large x.
-                        return if x > 0.0 { 1.0 } else { -1.0 };
-                    }
-                    let e = libm::expm1(2.0 * x);
-                    e / (e + 2.0)
+                pub fn tanh(x: f64) -> f64 {
+                    const SHIFT: f64 = 6755399441055744.0; // 1.5 * 2^52: adding it rounds to an integer
+                    const LN2_HI: f64 = 6.93147180369123816490e-01;
+                    const LN2_LO: f64 = 1.90821492927058770002e-10;
+                    let a = 2.0 * x.abs();
+                    // A comparison, not f64::min, so that NaN passes through.
+                    let a = if a > 44.0 { 44.0 } else { a };
+                    let t = a * core::f64::consts::LOG2_E + SHIFT;
+                    let n = t - SHIFT;
+                    let r = (a - n * LN2_HI) - n * LN2_LO;
+                    let mut p = 1.0 / 6227020800.0;
+                    p = p * r + 1.0 / 479001600.0;
+                    p = p * r + 1.0 / 39916800.0;
+                    p = p * r + 1.0 / 3628800.0;
+                    p = p * r + 1.0 / 362880.0;
+                    p = p * r + 1.0 / 40320.0;
+                    p = p * r + 1.0 / 5040.0;
+                    p = p * r + 1.0 / 720.0;
+                    p = p * r + 1.0 / 120.0;
+                    p = p * r + 1.0 / 24.0;
+                    p = p * r + 1.0 / 6.0;
+                    p = p * r + 0.5;
+                    let expm1_r = r + r * r * p;
+                    // 2^n from n's bits in t (0 <= n <= 64 here), as integer arithmetic.
+                    let scale = f64::from_bits((t.to_bits().wrapping_sub(SHIFT.to_bits()) + 1023) << 52);
+                    let e = scale * expm1_r + (scale - 1.0);
+                    (e / (e + 2.0)).copysign(x)
                 }
             },
             "atan2" | "pow" => {

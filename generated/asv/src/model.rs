@@ -144,10 +144,26 @@ pub fn dynamics_jac_with_term(
     jac_q: &mut [[f64; NX]; NX],
     jac_f: &mut [[f64; NU]; NX],
 ) {
-    nominal_dynamics_jac(q, f, p, qdot, jac_q, jac_f);
     let mut y = [0.0; RESIDUAL_OUTPUTS];
     let mut dy = [[0.0; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS];
     residual::forward_jac(weights, term, &residual_features(q, f), &mut y, &mut dy);
+    dynamics_jac_with_output(q, f, p, &y, &dy, qdot, jac_q, jac_f);
+}
+
+/// [`dynamics_jac_with_term`] given the MLP's output `y` and its Jacobian `dy`
+/// at `(q, f)` (e.g. from [`residual::forward_jac_batch`]).
+#[inline]
+pub fn dynamics_jac_with_output(
+    q: &[f64; NX],
+    f: &[f64; NU],
+    p: &[f64; NP],
+    y: &[f64; RESIDUAL_OUTPUTS],
+    dy: &[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS],
+    qdot: &mut [f64; NX],
+    jac_q: &mut [[f64; NX]; NX],
+    jac_f: &mut [[f64; NU]; NX],
+) {
+    nominal_dynamics_jac(q, f, p, qdot, jac_q, jac_f);
     qdot[3] += y[0];
     qdot[4] += y[1];
     qdot[5] += y[2];

@@ -28,6 +28,8 @@
 #[rustfmt::skip]
 mod consts;
 #[rustfmt::skip]
+mod cpu;
+#[rustfmt::skip]
 mod math;
 #[rustfmt::skip]
 pub mod model;
@@ -39,6 +41,8 @@ pub mod residual;
 pub mod rk4;
 
 pub use consts::*;
+/// The MLP's activation, vectorisable; its error bound is in its docs.
+pub use math::tanh;
 pub use model::{dynamics, dynamics_jac};
 pub use residual::{History, HistoryTerm, ResidualWeights};
 pub use rk4::{rk4_step, rk4_step_jac};

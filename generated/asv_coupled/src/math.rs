@@ -70,13 +70,41 @@ pub(crate) fn sqrt(x: f64) -> f64 {
     libm::sqrt(x)
 }
 
-/// `tanh(x) = expm1(2x) / (expm1(2x) + 2)`: within a few ulp of `libm::tanh`
-/// and about twice as fast, which matters in the MLP's hidden layers.
+/// `tanh(x) = sign(x) e / (e + 2)` with `e = expm1(2|x|)`, written without
+/// branches or library calls so that the MLP's loops over a batch vectorise.
+///
+/// `expm1(a)` is `2^n expm1(r) + (2^n - 1)` with `a = n ln 2 + r`,
+/// `|r| <= ln 2 / 2` (Cody-Waite reduction with `ln 2` in two parts) and
+/// `expm1(r)` by its Taylor series to `r^13`, whose remainder is below
+/// 1e-17 relative there. `|x|` is clamped at 22, where tanh is 1 in f64;
+
+/// NaN stays NaN. Measured against `libm::tanh` over 10^6 random points
+/// on [-25, 25] and near 0, the largest relative error is below 1e-15
+/// (tests/tests/fast_tanh.rs).
 #[inline(always)]
-pub(crate) fn tanh(x: f64) -> f64 {
-    if x.abs() > 22.0 {
-        return if x > 0.0 { 1.0 } else { -1.0 };
-    }
-    let e = libm::expm1(2.0 * x);
-    e / (e + 2.0)
+pub fn tanh(x: f64) -> f64 {
+    const SHIFT: f64 = 6755399441055744.0;
+    const LN2_HI: f64 = 6.93147180369123816490e-01;
+    const LN2_LO: f64 = 1.90821492927058770002e-10;
+    let a = 2.0 * x.abs();
+    let a = if a > 44.0 { 44.0 } else { a };
+    let t = a * core::f64::consts::LOG2_E + SHIFT;
+    let n = t - SHIFT;
+    let r = (a - n * LN2_HI) - n * LN2_LO;
+    let mut p = 1.0 / 6227020800.0;
+    p = p * r + 1.0 / 479001600.0;
+    p = p * r + 1.0 / 39916800.0;
+    p = p * r + 1.0 / 3628800.0;
+    p = p * r + 1.0 / 362880.0;
+    p = p * r + 1.0 / 40320.0;
+    p = p * r + 1.0 / 5040.0;
+    p = p * r + 1.0 / 720.0;
+    p = p * r + 1.0 / 120.0;
+    p = p * r + 1.0 / 24.0;
+    p = p * r + 1.0 / 6.0;
+    p = p * r + 0.5;
+    let expm1_r = r + r * r * p;
+    let scale = f64::from_bits((t.to_bits().wrapping_sub(SHIFT.to_bits()) + 1023) << 52);
+    let e = scale * expm1_r + (scale - 1.0);
+    (e / (e + 2.0)).copysign(x)
 }

@@ -163,6 +163,8 @@ pub struct Linearization {
     pub b: [[[f64; NU]; NX]; N],
     /// `d_k = Phi(x_k, u_k) - x_{k+1}`: zero for a guess consistent with the model.
     pub defect: [[f64; NX]; N],
+    /// Working storage of the batched linearisation ([`linearize`]).
+    pub batch: crate::rk4::StepBatch<N>,
 }
 
 impl Linearization {
@@ -173,13 +175,48 @@ impl Linearization {
         a: [[[0.0; NX]; NX]; N],
         b: [[[0.0; NU]; NX]; N],
         defect: [[0.0; NX]; N],
+        batch: crate::rk4::StepBatch::ZERO,
     };
 }
 
-/// Linearises the horizon around `lin.x`, `lin.u`: one [`rk4_step_jac`] per interval.
-/// The residual's history window is the measured one, held over the horizon; the
-/// newest sample follows each stage's state and input.
+/// Linearises the horizon around `lin.x`, `lin.u`. The residual's history window
+/// is the measured one, held over the horizon; the newest sample follows each
+/// stage's state and input. All intervals share the history term, so each RK4
+/// stage runs the MLP for every interval at once ([`crate::rk4::rk4_step_jac_batch`]);
+
+/// [`linearize_per_interval`] is the same, one interval at a time.
 pub fn linearize(
+    lin: &mut Linearization,
+    p: &[f64; NP],
+    weights: &ResidualWeights,
+    history: &History,
+) {
+    let mut term = [0.0; crate::RESIDUAL_HIDDEN[0]];
+    crate::residual::history_term(weights, history, &mut term);
+    let mut x = [[0.0; NX]; N];
+    x.copy_from_slice(&lin.x[..N]);
+    let mut next = [[0.0; NX]; N];
+    crate::rk4::rk4_step_jac_batch(
+        &x,
+        &lin.u,
+        p,
+        weights,
+        &term,
+        &mut next,
+        &mut lin.a,
+        &mut lin.b,
+        &mut lin.batch,
+    );
+    for k in 0..N {
+        for i in 0..NX {
+            lin.defect[k][i] = next[k][i] - lin.x[k + 1][i];
+        }
+    }
+}
+
+/// [`linearize`] one interval at a time ([`rk4_step_jac_with_term`] per interval):
+/// the reference the batched path is checked against.
+pub fn linearize_per_interval(
     lin: &mut Linearization,
     p: &[f64; NP],
     weights: &ResidualWeights,

@@ -202,3 +202,293 @@ pub fn forward_jac(
         dy[o] = row;
     }
 }
+
+/// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
+/// activations and slopes, and the adjoints of the reverse sweep, a column per
+/// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct BatchScratch<const B: usize> {
+    /// The newest samples' features, `[feature][column]`.
+    features: [[f64; B]; RESIDUAL_FEATURES],
+    /// The first layer's feature columns transposed, `[feature][unit]`.
+    w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+    /// Activations of hidden layer 1, `[unit][column]`.
+    a0: [[f64; B]; RESIDUAL_HIDDEN[0]],
+    /// Their slopes `1 - a^2`.
+    d0: [[f64; B]; RESIDUAL_HIDDEN[0]],
+    /// Adjoints of hidden layer 1's pre-activations, `[output][unit][column]`.
+    g0: [[[f64; B]; RESIDUAL_HIDDEN[0]]; RESIDUAL_OUTPUTS],
+}
+
+impl<const B: usize> BatchScratch<B> {
+    /// All zeros.
+    pub const ZERO: Self = Self {
+        features: [[0.0; B]; RESIDUAL_FEATURES],
+        w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+        a0: [[0.0; B]; RESIDUAL_HIDDEN[0]],
+        d0: [[0.0; B]; RESIDUAL_HIDDEN[0]],
+        g0: [[[0.0; B]; RESIDUAL_HIDDEN[0]]; RESIDUAL_OUTPUTS],
+    };
+}
+
+/// Columns per block of the batch products: 8 accumulators fit the vector
+/// registers of SSE2 (4 x 2) and AVX2 (2 x 4).
+const COLUMNS: usize = 8;
+
+/// `init + sum_m w[m] x[m][c]` for the `n <= COLUMNS` columns `c0..c0 + n`,
+/// with the accumulators in registers (a full block unrolls completely).
+#[inline(always)]
+fn column_block<const B: usize>(
+    w: &[f64],
+    x: &[[f64; B]],
+    c0: usize,
+    n: usize,
+    init: f64,
+) -> [f64; COLUMNS] {
+    let mut acc = [init; COLUMNS];
+    if n == COLUMNS {
+        for (&wm, row) in w.iter().zip(x) {
+            let xs = &row[c0..c0 + COLUMNS];
+            for c in 0..COLUMNS {
+                acc[c] += wm * xs[c];
+            }
+        }
+    } else {
+        for (&wm, row) in w.iter().zip(x) {
+            for c in 0..n {
+                acc[c] += wm * row[c0 + c];
+            }
+        }
+    }
+    acc
+}
+
+/// The product kernel of [`batch_body`]: one block of `init + W x` columns.
+trait Kernel {
+    /// `init + sum_m w[m] x[m][c]` for the columns `c0..c0 + n`.
+    fn block<const B: usize>(
+        w: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: f64,
+    ) -> [f64; COLUMNS];
+}
+
+/// Plain loops, for any processor.
+struct Portable;
+
+impl Kernel for Portable {
+    #[inline(always)]
+    fn block<const B: usize>(
+        w: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: f64,
+    ) -> [f64; COLUMNS] {
+        column_block(w, x, c0, n, init)
+    }
+}
+
+/// AVX2 with fused multiply-adds: the 8 columns in two 256-bit accumulators.
+#[cfg(target_arch = "x86_64")]
+struct Avx2;
+
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Avx2 {
+    #[inline(always)]
+    fn block<const B: usize>(
+        w: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: f64,
+    ) -> [f64; COLUMNS] {
+        if n < COLUMNS {
+            return column_block(w, x, c0, n, init);
+        }
+        unsafe { avx2_block(w, x, c0, init) }
+    }
+}
+
+/// A full block of [`column_block`] with AVX2 and FMA.
+///
+/// # Safety
+/// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn avx2_block<const B: usize>(
+    w: &[f64],
+    x: &[[f64; B]],
+    c0: usize,
+    init: f64,
+) -> [f64; COLUMNS] {
+    use core::arch::x86_64::{
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd,
+        _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+    let mut acc = [_mm256_setzero_pd(); 8];
+    let rows = w.len().min(x.len());
+    let mut m = 0;
+    while m + 4 <= rows {
+        for r in 0..4 {
+            let wv = _mm256_set1_pd(w[m + r]);
+            let xs = &x[m + r][c0..c0 + COLUMNS];
+            unsafe {
+                acc[2 * r] = _mm256_fmadd_pd(
+                    wv,
+                    _mm256_loadu_pd(xs.as_ptr()),
+                    acc[2 * r],
+                );
+                acc[2 * r + 1] = _mm256_fmadd_pd(
+                    wv,
+                    _mm256_loadu_pd(xs.as_ptr().add(4)),
+                    acc[2 * r + 1],
+                );
+            }
+        }
+        m += 4;
+    }
+    while m < rows {
+        let wv = _mm256_set1_pd(w[m]);
+        let xs = &x[m][c0..c0 + COLUMNS];
+        unsafe {
+            acc[0] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr()), acc[0]);
+            acc[1] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr().add(4)), acc[1]);
+        }
+        m += 1;
+    }
+    let init = _mm256_set1_pd(init);
+    let lo = _mm256_add_pd(_mm256_add_pd(acc[0], acc[2]), _mm256_add_pd(acc[4], acc[6]));
+    let hi = _mm256_add_pd(_mm256_add_pd(acc[1], acc[3]), _mm256_add_pd(acc[5], acc[7]));
+    let (lo, hi) = (_mm256_add_pd(lo, init), _mm256_add_pd(hi, init));
+    let mut out = [0.0; COLUMNS];
+    unsafe {
+        _mm256_storeu_pd(out.as_mut_ptr(), lo);
+        _mm256_storeu_pd(out.as_mut_ptr().add(4), hi);
+    }
+    out
+}
+
+/// [`forward_jac`] for `B` samples that share the history term (the held
+/// window of every interval of the horizon): the same numbers up to rounding,
+/// computed layer by layer for all samples, so every weight is loaded once per
+/// block of columns instead of once per sample.
+///
+/// On x86-64 processors with AVX2 and FMA (checked once, at the first call)
+/// the same code runs compiled for them; elsewhere it is
+/// [`forward_jac_batch_portable`].
+pub fn forward_jac_batch<const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::cpu::has_avx2_fma() {
+        unsafe { forward_jac_batch_avx2(weights, term, features, y, dy, s) };
+        return;
+    }
+    forward_jac_batch_portable(weights, term, features, y, dy, s);
+}
+
+/// [`forward_jac_batch`] compiled for AVX2 and FMA.
+///
+/// # Safety
+/// The processor must support AVX2 and FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+unsafe fn forward_jac_batch_avx2<const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    batch_body::<Avx2, B>(weights, term, features, y, dy, s);
+}
+
+/// [`forward_jac_batch`] for any processor (the baseline instruction set).
+pub fn forward_jac_batch_portable<const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    batch_body::<Portable, B>(weights, term, features, y, dy, s);
+}
+
+/// The batch's forward pass and reverse sweep, inlined into each entry point
+/// so that it is compiled for that entry point's instruction set.
+#[inline(always)]
+fn batch_body<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    for (j, row) in weights.w0.iter().enumerate() {
+        for k in 0..RESIDUAL_FEATURES {
+            s.w0t[k][j] = row[k];
+        }
+    }
+    for c in 0..B {
+        for k in 0..RESIDUAL_FEATURES {
+            s.features[k][c] = features[c][k];
+        }
+    }
+    for i in 0..RESIDUAL_HIDDEN[0] {
+        let w = &weights.w0[i][..RESIDUAL_FEATURES];
+        let mut c0 = 0;
+        while c0 < B {
+            let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
+            let z = K::block(w, &s.features, c0, n, term[i]);
+            let t = z.map(tanh);
+            for c in 0..n {
+                s.a0[i][c0 + c] = t[c];
+                s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+            }
+            c0 += n;
+        }
+    }
+    for o in 0..RESIDUAL_OUTPUTS {
+        let (w, bias) = (&weights.w1[o], weights.b1[o]);
+        let mut c0 = 0;
+        while c0 < B {
+            let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
+            let z = K::block(w, &s.a0, c0, n, bias);
+            for c in 0..n {
+                y[c0 + c][o] = z[c];
+            }
+            c0 += n;
+        }
+    }
+    for o in 0..RESIDUAL_OUTPUTS {
+        for m in 0..RESIDUAL_HIDDEN[0] {
+            let w = weights.w1[o][m];
+            for c in 0..B {
+                s.g0[o][m][c] = w * s.d0[m][c];
+            }
+        }
+        for k in 0..RESIDUAL_FEATURES {
+            let mut c0 = 0;
+            while c0 < B {
+                let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
+                let z = K::block(&s.w0t[k], &s.g0[o], c0, n, 0.0);
+                for c in 0..n {
+                    dy[c0 + c][o][k] = z[c];
+                }
+                c0 += n;
+            }
+        }
+    }
+}

@@ -225,3 +225,138 @@ pub fn rk4_step_jac_with_term(
         b[i].copy_from_slice(&s[i][NX..]);
     }
 }
+
+/// Working storage of [`rk4_step_jac_batch`] for `B` intervals (about
+/// `1.3 kB B` plus the MLP's batch scratch: box it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StepBatch<const B: usize> {
+    /// Each interval's substep start and its sensitivity.
+    qs: [[f64; NX]; B],
+    s: [[[f64; NZ]; NX]; B],
+    /// The current stage's state.
+    stage: [[f64; NX]; B],
+    /// The previous stage's slope and its sensitivity.
+    k: [[f64; NX]; B],
+    ks: [[[f64; NZ]; NX]; B],
+    /// The weighted sums `k1 + 2 k2 + 2 k3 + k4` and their sensitivities.
+    sum: [[f64; NX]; B],
+    sums: [[[f64; NZ]; NX]; B],
+    /// The MLP's inputs, outputs and Jacobians at the stage.
+    features: [[f64; crate::RESIDUAL_FEATURES]; B],
+    y: [[f64; crate::RESIDUAL_OUTPUTS]; B],
+    dy: [[[f64; crate::RESIDUAL_FEATURES]; crate::RESIDUAL_OUTPUTS]; B],
+    mlp: residual::BatchScratch<B>,
+}
+
+impl<const B: usize> StepBatch<B> {
+    /// All zeros.
+    pub const ZERO: Self = Self {
+        qs: [[0.0; NX]; B],
+        s: [[[0.0; NZ]; NX]; B],
+        stage: [[0.0; NX]; B],
+        k: [[0.0; NX]; B],
+        ks: [[[0.0; NZ]; NX]; B],
+        sum: [[0.0; NX]; B],
+        sums: [[[0.0; NZ]; NX]; B],
+        features: [[0.0; crate::RESIDUAL_FEATURES]; B],
+        y: [[0.0; crate::RESIDUAL_OUTPUTS]; B],
+        dy: [[[0.0; crate::RESIDUAL_FEATURES]; crate::RESIDUAL_OUTPUTS]; B],
+        mlp: residual::BatchScratch::ZERO,
+    };
+}
+
+/// [`rk4_step_jac_with_term`] for `B` intervals that share the history term,
+/// stage by stage: each stage's MLP runs for all intervals at once
+/// ([`residual::forward_jac_batch`]), since stage `s` of an interval only needs
+/// its stage `s - 1`. The same numbers up to rounding.
+pub fn rk4_step_jac_batch<const B: usize>(
+    q: &[[f64; NX]; B],
+    f: &[[f64; NU]; B],
+    p: &[f64; NP],
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    q_next: &mut [[f64; NX]; B],
+    a: &mut [[[f64; NX]; NX]; B],
+    b: &mut [[[f64; NU]; NX]; B],
+    w: &mut StepBatch<B>,
+) {
+    for c in 0..B {
+        w.qs[c] = q[c];
+        w.s[c] = [[0.0; NZ]; NX];
+        for i in 0..NX {
+            w.s[c][i][i] = 1.0;
+        }
+    }
+    let mut jac_q = [[0.0; NX]; NX];
+    let mut jac_f = [[0.0; NU]; NX];
+    for _ in 0..SUBSTEPS {
+        for (stage, (shift, weight)) in [
+            (0.0, 1.0),
+            (0.5 * H, 2.0),
+            (0.5 * H, 2.0),
+            (H, 1.0),
+        ]
+            .into_iter()
+            .enumerate()
+        {
+            for c in 0..B {
+                w.stage[c] = offset(&w.qs[c], shift, &w.k[c]);
+                w.features[c] = model::residual_features(&w.stage[c], &f[c]);
+            }
+            residual::forward_jac_batch(
+                weights,
+                term,
+                &w.features,
+                &mut w.y,
+                &mut w.dy,
+                &mut w.mlp,
+            );
+            for c in 0..B {
+                let mut slope = [0.0; NX];
+                model::dynamics_jac_with_output(
+                    &w.stage[c],
+                    &f[c],
+                    p,
+                    &w.y[c],
+                    &w.dy[c],
+                    &mut slope,
+                    &mut jac_q,
+                    &mut jac_f,
+                );
+                let ks = stage_sensitivity(
+                    &jac_q,
+                    &jac_f,
+                    &offset_sensitivity(&w.s[c], shift, &w.ks[c]),
+                );
+                for i in 0..NX {
+                    if stage == 0 {
+                        w.sum[c][i] = slope[i];
+                        w.sums[c][i] = ks[i];
+                    } else {
+                        w.sum[c][i] += weight * slope[i];
+                        for j in 0..NZ {
+                            w.sums[c][i][j] += weight * ks[i][j];
+                        }
+                    }
+                }
+                w.k[c] = slope;
+                w.ks[c] = ks;
+            }
+        }
+        for c in 0..B {
+            for i in 0..NX {
+                w.qs[c][i] += H / 6.0 * w.sum[c][i];
+                for j in 0..NZ {
+                    w.s[c][i][j] += H / 6.0 * w.sums[c][i][j];
+                }
+            }
+        }
+    }
+    for c in 0..B {
+        q_next[c] = w.qs[c];
+        for i in 0..NX {
+            a[c][i].copy_from_slice(&w.s[c][i][..NX]);
+            b[c][i].copy_from_slice(&w.s[c][i][NX..]);
+        }
+    }
+}
