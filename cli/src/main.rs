@@ -2,6 +2,7 @@
 //!
 //! Exit codes: 0 success, 1 a run failed, 2 bad input (arguments, spec, scenario).
 
+mod bench;
 mod controller;
 mod diagnosis;
 mod learning;
@@ -13,6 +14,42 @@ use controller::{QpChoice, SolverChoice};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+/// Counts heap allocations per thread, for `asv bench`'s allocations per step.
+/// The cost is one thread-local increment per allocation.
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    thread_local! {
+        static ALLOCATIONS: Cell<u64> = const { Cell::new(0) };
+    }
+
+    pub struct Counting;
+
+    // SAFETY: every call is forwarded to the system allocator unchanged.
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+            unsafe { System.alloc(layout) }
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) }
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+            unsafe { System.realloc(ptr, layout, new_size) }
+        }
+    }
+
+    /// Allocations this thread has made.
+    pub fn allocations() -> u64 {
+        ALLOCATIONS.try_with(Cell::get).unwrap_or(0)
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: counting::Counting = counting::Counting;
+
 #[derive(Parser)]
 #[command(name = "asv", version, about = "Closed-loop experiments and tools for the generated ASV MPC")]
 struct Cli {
@@ -22,6 +59,25 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Benchmark the closed loop: generated solver (active set; Clarabel) against
+    /// the generic solver, on the nominal and the MLP spec, in one run.
+    Bench {
+        /// A spec to bench (repeatable; default: asv.toml and specs/nominal.toml).
+        #[arg(long)]
+        spec: Vec<PathBuf>,
+        /// Closed-loop steps per solver (of the paper's scenario, 10 Hz).
+        #[arg(long, default_value_t = 300)]
+        steps: usize,
+        /// Residual weights for specs with a residual (used when the file exists).
+        #[arg(long, default_value = "weights/paper.safetensors")]
+        weights: PathBuf,
+        /// Also write the results as JSON.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        /// No progress lines.
+        #[arg(long, short)]
+        quiet: bool,
+    },
     /// Run the MPC of a spec against the simulator following the paper's sinusoid.
     Track {
         /// The controller's spec.
@@ -461,6 +517,27 @@ fn main() -> ExitCode {
                 Err(f) => learning_fail(f),
             }
         }
+        Command::Bench { spec, steps, weights, json, quiet } => {
+            let specs = if spec.is_empty() {
+                vec![PathBuf::from("asv.toml"), PathBuf::from("specs/nominal.toml")]
+            } else {
+                spec
+            };
+            let req = bench::BenchRequest {
+                specs: &specs,
+                steps,
+                weights: &weights,
+                allocations: counting::allocations,
+                progress: !quiet,
+            };
+            match bench::bench(&req) {
+                Ok(b) => {
+                    print!("{}", bench::table(&b));
+                    write_json(json.as_deref(), &b)
+                }
+                Err(f) => learning_fail(f),
+            }
+        }
         Command::Compare {
             spec,
             weights,
@@ -499,14 +576,7 @@ fn main() -> ExitCode {
                     for f in &files {
                         println!("  wrote {}", f.display());
                     }
-                    if let Some(j) = &json {
-                        let text = serde_json::to_string_pretty(&c).unwrap_or_default();
-                        if let Err(e) = std::fs::write(j, text + "\n") {
-                            return fail(1, &format!("{}: {e}", j.display()));
-                        }
-                        println!("  wrote {}", j.display());
-                    }
-                    ExitCode::SUCCESS
+                    write_json(json.as_deref(), &c)
                 }
                 Err(f) => learning_fail(f),
             }
@@ -686,6 +756,17 @@ fn learning_fail(f: learning::Failure) -> ExitCode {
     } else {
         fail(f.code, &f.message)
     }
+}
+
+/// Writes `value` as pretty JSON to `path` (when given) and says so.
+fn write_json(path: Option<&std::path::Path>, value: &impl serde::Serialize) -> ExitCode {
+    let Some(path) = path else { return ExitCode::SUCCESS };
+    let text = serde_json::to_string_pretty(value).unwrap_or_default();
+    if let Err(e) = std::fs::write(path, text + "\n") {
+        return fail(1, &format!("{}: {e}", path.display()));
+    }
+    println!("  wrote {}", path.display());
+    ExitCode::SUCCESS
 }
 
 fn fail(code: u8, message: &str) -> ExitCode {

@@ -105,3 +105,50 @@ fn excitation_runs_write_readable_recordings() {
         assert!(last[0].hypot(last[1]) > 0.05, "{kind}: the vessel did not move");
     }
 }
+
+/// `asv bench`: every solver on both default specs, in one run, with the JSON the
+/// README documents; the generated active-set step allocates nothing, even with
+/// the shipped (non-zero) weights.
+#[test]
+fn bench_runs_every_solver_and_writes_the_json() {
+    let dir = std::env::temp_dir().join(format!("asv-bench-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let json = dir.join("bench.json");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+        .current_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(["bench", "-q", "--steps", "12", "--json", json.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = b["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 6, "{b}");
+    for r in runs {
+        assert_eq!(r["steps"], 12);
+        let (median, p99, max) =
+            (r["median_us"].as_f64().unwrap(), r["p99_us"].as_f64().unwrap(), r["max_us"].as_f64().unwrap());
+        assert!(0.0 < median && median <= p99 && p99 <= max, "{r}");
+        if r["solver"] == "generated" {
+            assert!(r["prepare_us"].as_f64().unwrap() > 0.0 && r["feedback_us"].as_f64().unwrap() > 0.0, "{r}");
+        } else {
+            assert!(r["prepare_us"].is_null());
+            assert!(r["allocs_per_step"].as_f64().unwrap() > 0.0, "the generic solver allocates: {r}");
+        }
+        if r["solver"] == "generated" && r["qp"] == "active_set" {
+            assert_eq!(r["allocs_per_step"].as_f64(), Some(0.0), "{r}");
+        }
+        assert_eq!(r["residual"].as_bool(), Some(r["spec"] == "asv.toml"));
+        assert_eq!(r["weights"].is_string(), r["spec"] == "asv.toml");
+    }
+    let ratio = b["ratios"]["asv.toml: generic / generated active_set"].as_f64().unwrap();
+    assert!(ratio > 1.0, "{ratio}");
+    // Bad input: a located message and exit 2.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+        .current_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(["bench", "-q", "--steps", "3"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--steps must be at least 10"));
+}

@@ -290,15 +290,15 @@ impl Controller for Dithered {
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
-        let mut f = self.inner.step(x_ref, u_ref, x_hat)?;
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+        self.inner.step(x_ref, u_ref, x_hat, f)?;
         let tau = 2.0;
         for (k, fk) in f.iter_mut().enumerate().take(4) {
             let w: f64 = StandardNormal.sample(&mut self.rng);
             self.state[k] += -self.state[k] / tau * self.dt + self.sigma * (2.0 * self.dt / tau).sqrt() * w;
             *fk = (*fk + self.state[k]).clamp(self.lower[k], self.upper[k]);
         }
-        Ok(f)
+        Ok(())
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.inner.applied(x_hat, f);

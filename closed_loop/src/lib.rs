@@ -27,8 +27,9 @@ pub trait Controller {
     /// Resets the plan to the state `q0` (a residual's history window is kept:
     /// it records what the vessel did, whoever was in control).
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String>;
-    /// One control step: references for the horizon, the measured state; returns the input.
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String>;
+    /// One control step: references for the horizon, the measured state; writes the
+    /// input into `f` (the spec's `NU` numbers). Generated controllers do not allocate.
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String>;
     /// Steps that fell back to the previous plan.
     fn fallbacks(&self) -> u64;
     /// The guess the last step's QP was built around `(states, inputs)`, when known.
@@ -59,6 +60,11 @@ pub trait Controller {
     fn link_counters(&self) -> Option<runtime::LinkCounters> {
         None
     }
+    /// The last step's preparation (before the measurement) and feedback times,
+    /// for controllers that split their step that way.
+    fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
+        None
+    }
     /// What online learning did, for controllers that learn; a learner thread
     /// is stopped here (after it has used every sample sent).
     fn finish_learning(&mut self) -> Option<online::OnlineReport> {
@@ -80,6 +86,8 @@ pub struct Generated<M: Model> {
     link: Option<runtime::LearnerLink>,
     /// Control steps taken (the sample numbers the learner checks for gaps).
     steps: u64,
+    /// The last step's preparation and feedback times.
+    split: Option<(std::time::Duration, std::time::Duration)>,
 }
 
 impl<M: Model> Generated<M> {
@@ -89,7 +97,7 @@ impl<M: Model> Generated<M> {
         // Sized once here, so that recording the guess in `step` does not allocate.
         let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
         let window = runtime::HistoryWindow::for_model::<M>();
-        Ok(Self { rti, label, guess, failed: false, window, link: None, steps: 0 })
+        Ok(Self { rti, label, guess, failed: false, window, link: None, steps: 0, split: None })
     }
 
     /// The real-time iteration, e.g. for its counters or plan.
@@ -105,7 +113,7 @@ impl<M: Model> Controller for Generated<M> {
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         self.rti.initialize(q0).map_err(|e| e.to_string())
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
         self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
         if let Some(link) = &mut self.link {
             // The newest weights the learner published, if any; a refused set
@@ -125,8 +133,17 @@ impl<M: Model> Controller for Generated<M> {
         self.guess.0.extend_from_slice(self.rti.model().guess_x());
         self.guess.1.clear();
         self.guess.1.extend_from_slice(self.rti.model().guess_u());
-        self.failed = self.rti.feedback(x_hat).fallback;
-        Ok(self.rti.input().to_vec())
+        let report = self.rti.feedback(x_hat);
+        self.failed = report.fallback;
+        self.split = Some((report.prepare_time, report.feedback_time));
+        if f.len() != M::NU {
+            return Err(format!("the input buffer holds {} numbers; the model has {} inputs", f.len(), M::NU));
+        }
+        f.copy_from_slice(self.rti.input());
+        Ok(())
+    }
+    fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
+        self.split
     }
     fn fallbacks(&self) -> u64 {
         self.rti.counters().1
@@ -172,19 +189,27 @@ pub struct GenericController {
     spec: codegen::Spec,
     started: bool,
     fallbacks: u64,
+    /// The residual's history window (as [`Generated`] keeps it), when the spec has one.
+    window: Option<runtime::HistoryWindow>,
+    label: String,
 }
 
 impl GenericController {
     /// The generic solver of `spec` with its default options: any spec, no code generation.
     pub fn new(spec: &codegen::Spec) -> Result<Self, String> {
         let solver = generic::GenericSolver::new(spec, Default::default()).map_err(|e| e.to_string())?;
-        Ok(Self { solver, spec: spec.clone(), started: false, fallbacks: 0 })
+        let window = match learn::layout_of(spec) {
+            Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history).map_err(|e| e.to_string())?),
+            None => None,
+        };
+        let label = format!("generic solver ({}, Clarabel)", spec.name);
+        Ok(Self { solver, spec: spec.clone(), started: false, fallbacks: 0, window, label })
     }
 }
 
 impl Controller for GenericController {
     fn name(&self) -> String {
-        format!("generic solver ({}, Clarabel)", self.spec.name)
+        self.label.clone()
     }
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         let (n, nu) = (self.spec.horizon, self.spec.nu());
@@ -193,21 +218,50 @@ impl Controller for GenericController {
         self.started = false;
         Ok(())
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
         if self.started {
             self.solver.shift();
         }
         self.started = true;
         self.solver.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
+        if let Some(w) = &mut self.window {
+            if w.filled() == 0 {
+                w.push(x_hat, &[0.0; 16][..self.spec.nu()]);
+            }
+            self.solver.set_history(w.as_slice()).map_err(|e| e.to_string())?;
+        }
         let (status, u0) = self.solver.rti(x_hat).map_err(|e| e.to_string())?;
         if status != runtime::QpStatus::Solved {
             self.fallbacks += 1;
         }
         // The plan's first input (the previous one, shifted, on failure), within the bounds.
-        Ok(u0.iter().enumerate().map(|(i, f)| f.clamp(self.spec.input_lower[i], self.spec.input_upper[i])).collect())
+        if f.len() != u0.len() {
+            return Err(format!("the input buffer holds {} numbers; the spec has {} inputs", f.len(), u0.len()));
+        }
+        for (i, (out, v)) in f.iter_mut().zip(&u0).enumerate() {
+            *out = v.clamp(self.spec.input_lower[i], self.spec.input_upper[i]);
+        }
+        Ok(())
     }
     fn fallbacks(&self) -> u64 {
         self.fallbacks
+    }
+    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+        if let Some(w) = &mut self.window {
+            w.push(x_hat, f);
+        }
+    }
+    fn history(&self) -> Option<&[f64]> {
+        self.window.as_ref().map(|w| w.as_slice())
+    }
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
+        let layout = learn::layout_of(&self.spec)
+            .ok_or_else(|| format!("{name}: {} has no residual network to load weights into", self.label))?;
+        weights.check(&layout, name).map_err(|e| e.to_string())?;
+        self.solver.set_weights(&weights.flat()).map_err(|e| format!("{name}: {e}"))?;
+        let base = self.label.split(" with residual ").next().unwrap_or_default().to_string();
+        self.label = format!("{base} with residual {name}");
+        Ok(())
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         None
@@ -324,6 +378,7 @@ pub fn run(
     let mut times = Vec::with_capacity(steps);
     let mut x_ref = vec![0.0; (n + 1) * 6];
     let mut u_ref = vec![0.0; n * 4];
+    let mut f = [0.0; 4];
     let clock = std::time::Instant::now();
     for step in 0..steps {
         let t = step as f64 * dt;
@@ -341,7 +396,7 @@ pub fn run(
         }
         let measured = world.measure();
         let start = std::time::Instant::now();
-        let f = controller.step(&x_ref, &u_ref, &measured)?;
+        controller.step(&x_ref, &u_ref, &measured, &mut f)?;
         times.push(start.elapsed().as_secs_f64() * 1e6);
         if let Some(hook) = options.on_step.as_mut() {
             hook(step, &measured, &x_ref, &u_ref, &*controller)?;

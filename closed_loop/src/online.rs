@@ -70,8 +70,8 @@ impl Controller for Online {
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
-        self.inner.step(x_ref, u_ref, x_hat)
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+        self.inner.step(x_ref, u_ref, x_hat, f)
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.inner.applied(x_hat, f);
@@ -154,8 +154,8 @@ impl Controller for Deployed {
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
-        self.inner.step(x_ref, u_ref, x_hat)
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+        self.inner.step(x_ref, u_ref, x_hat, f)
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
         self.inner.applied(x_hat, f);

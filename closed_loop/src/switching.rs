@@ -42,16 +42,16 @@ impl Controller for Switching {
         self.first.initialize(q0)?;
         self.second.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6]) -> Result<Vec<f64>, String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
         let k = self.step;
         self.step += 1;
         if k < self.switch_step {
-            self.first.step(x_ref, u_ref, x_hat)
+            self.first.step(x_ref, u_ref, x_hat, f)
         } else {
             if k == self.switch_step {
                 self.second.initialize(x_hat)?;
             }
-            self.second.step(x_ref, u_ref, x_hat)
+            self.second.step(x_ref, u_ref, x_hat, f)
         }
     }
     fn fallbacks(&self) -> u64 {

@@ -1,0 +1,225 @@
+//! `asv bench`: the paper's closed loop on the generated solver (active-set and
+//! Clarabel QP) and on the generic solver, for the nominal and the MLP spec, in
+//! one run: step time median, p99 and max, the preparation/feedback split,
+//! heap allocations per step, and the ratios between the solvers.
+//!
+//! Every solver runs the same loop (`closed_loop::run` on the paper's scenario,
+//! seed 1). The step is timed, and its allocations counted, around
+//! `Controller::step` only, which for a generated solver is the real-time
+//! iteration itself.
+
+use crate::controller::{self, QpChoice, SolverChoice};
+use crate::learning::{bad, failed, Failure};
+use closed_loop::{Controller, RunOptions};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Allocations made by this thread so far (the binary's counting allocator).
+pub type AllocationCounter = fn() -> u64;
+
+/// One solver on one spec.
+#[derive(Clone, Debug, Serialize)]
+pub struct BenchRun {
+    /// The spec file.
+    pub spec: String,
+    /// Whether the spec has the MLP residual.
+    pub residual: bool,
+    /// The weights file the residual ran with (`None`: zero weights, or no residual).
+    pub weights: Option<String>,
+    /// `"generated"` or `"generic"`.
+    pub solver: &'static str,
+    /// `"active_set"` or `"clarabel"`.
+    pub qp: &'static str,
+    /// Steps measured.
+    pub steps: usize,
+    /// Step time median, p99 and max, microseconds.
+    pub median_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
+    /// Median preparation time (linearise, condense; before the measurement), us.
+    pub prepare_us: Option<f64>,
+    /// Median feedback time (the QP with the measurement), us.
+    pub feedback_us: Option<f64>,
+    /// Heap allocations per step, mean.
+    pub allocs_per_step: f64,
+    /// Steps that fell back to the previous plan.
+    pub fallbacks: u64,
+}
+
+/// The `asv bench` JSON.
+#[derive(Clone, Debug, Serialize)]
+pub struct Bench {
+    /// Every run.
+    pub runs: Vec<BenchRun>,
+    /// Median step ratios, e.g. `"asv.toml: generic / generated active_set"`.
+    pub ratios: BTreeMap<String, f64>,
+}
+
+/// What to bench.
+pub struct BenchRequest<'a> {
+    /// Specs (default: the MLP spec `asv.toml` and the nominal `specs/nominal.toml`).
+    pub specs: &'a [PathBuf],
+    /// Closed-loop steps per run.
+    pub steps: usize,
+    /// Residual weights for specs with a residual, when the file exists.
+    pub weights: &'a Path,
+    /// Allocations of the current thread.
+    pub allocations: AllocationCounter,
+    /// Progress lines on standard error.
+    pub progress: bool,
+}
+
+/// A controller whose steps are timed and whose allocations are counted.
+struct Measured<'a> {
+    inner: Box<dyn Controller>,
+    count: AllocationCounter,
+    times: &'a mut Vec<f64>,
+    splits: &'a mut Vec<(f64, f64)>,
+    allocations: &'a mut u64,
+}
+
+impl Controller for Measured<'_> {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+        self.inner.initialize(q0)
+    }
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+        let before = (self.count)();
+        let start = Instant::now();
+        let r = self.inner.step(x_ref, u_ref, x_hat, f);
+        let elapsed = start.elapsed().as_secs_f64() * 1e6;
+        *self.allocations += (self.count)() - before;
+        // Pushed into storage reserved up front, outside the counted span.
+        self.times.push(elapsed);
+        if let Some((p, fb)) = self.inner.last_split() {
+            self.splits.push((p.as_secs_f64() * 1e6, fb.as_secs_f64() * 1e6));
+        }
+        r
+    }
+    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+        self.inner.applied(x_hat, f);
+    }
+    fn fallbacks(&self) -> u64 {
+        self.inner.fallbacks()
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        None
+    }
+    fn last_failed(&self) -> bool {
+        self.inner.last_failed()
+    }
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * p).round() as usize]
+}
+
+/// Runs every solver on every spec; the table is [`table`].
+pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
+    if req.steps < 10 {
+        return Err(bad("--steps must be at least 10"));
+    }
+    let mut runs = Vec::new();
+    for spec_path in req.specs {
+        let spec = crate::learning::load_spec(spec_path)?;
+        let residual = spec.residual.is_some();
+        let weights =
+            if residual && req.weights.exists() { Some(crate::learning::load_weights(req.weights)?) } else { None };
+        let mut scenario = sim::scenario::Scenario::paper();
+        scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
+        let choices = [
+            (SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"),
+            (SolverChoice::Generated, QpChoice::Clarabel, "generated", "clarabel"),
+            (SolverChoice::Generic, QpChoice::Spec, "generic", "clarabel"),
+        ];
+        for (solver, qp, solver_name, qp_name) in choices {
+            let mut ctl = controller::for_spec(&spec, solver, qp).map_err(bad)?;
+            if let Some(w) = &weights {
+                ctl.set_weights(w, &req.weights.display().to_string()).map_err(bad)?;
+            }
+            if req.progress {
+                eprintln!("asv bench: {} on {} ({} steps)", ctl.name(), spec_path.display(), req.steps);
+            }
+            let (mut times, mut splits, mut allocations) =
+                (Vec::with_capacity(req.steps), Vec::with_capacity(req.steps), 0u64);
+            let mut measured = Measured {
+                inner: ctl,
+                count: req.allocations,
+                times: &mut times,
+                splits: &mut splits,
+                allocations: &mut allocations,
+            };
+            let run = closed_loop::run(&spec, &scenario, &mut measured, RunOptions::default()).map_err(failed)?;
+            let fallbacks = measured.fallbacks();
+            times.sort_by(f64::total_cmp);
+            let median_of = |mut v: Vec<f64>| {
+                v.sort_by(f64::total_cmp);
+                (!v.is_empty()).then(|| percentile(&v, 0.5))
+            };
+            runs.push(BenchRun {
+                spec: spec_path.display().to_string(),
+                residual,
+                weights: weights.as_ref().map(|_| req.weights.display().to_string()),
+                solver: solver_name,
+                qp: qp_name,
+                steps: times.len(),
+                median_us: percentile(&times, 0.5),
+                p99_us: percentile(&times, 0.99),
+                max_us: *times.last().unwrap_or(&0.0),
+                prepare_us: median_of(splits.iter().map(|s| s.0).collect()),
+                feedback_us: median_of(splits.iter().map(|s| s.1).collect()),
+                allocs_per_step: allocations as f64 / run.t.len().max(1) as f64,
+                fallbacks,
+            });
+        }
+    }
+    let mut ratios = BTreeMap::new();
+    for spec in req.specs {
+        let spec = spec.display().to_string();
+        let median = |solver: &str, qp: &str| {
+            runs.iter().find(|r| r.spec == spec && r.solver == solver && r.qp == qp).map(|r| r.median_us)
+        };
+        if let (Some(fast), Some(clarabel), Some(generic)) =
+            (median("generated", "active_set"), median("generated", "clarabel"), median("generic", "clarabel"))
+        {
+            ratios.insert(format!("{spec}: generic / generated active_set"), generic / fast);
+            ratios.insert(format!("{spec}: generic / generated clarabel"), generic / clarabel);
+            ratios.insert(format!("{spec}: generated clarabel / generated active_set"), clarabel / fast);
+        }
+    }
+    Ok(Bench { runs, ratios })
+}
+
+/// The bench as a table.
+pub fn table(b: &Bench) -> String {
+    let mut s = format!(
+        "  {:<20} {:<9} {:<10} {:>10} {:>10} {:>10} {:>11} {:>11} {:>12}\n",
+        "spec", "solver", "qp", "median us", "p99 us", "max us", "prepare us", "feedback us", "allocs/step"
+    );
+    let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
+    for r in &b.runs {
+        let spec = if r.weights.is_some() { format!("{} (weights)", r.spec) } else { r.spec.clone() };
+        s.push_str(&format!(
+            "  {:<20} {:<9} {:<10} {:>10.1} {:>10.1} {:>10.1} {:>11} {:>11} {:>12.1}\n",
+            spec,
+            r.solver,
+            r.qp,
+            r.median_us,
+            r.p99_us,
+            r.max_us,
+            opt(r.prepare_us),
+            opt(r.feedback_us),
+            r.allocs_per_step
+        ));
+    }
+    for (k, v) in &b.ratios {
+        s.push_str(&format!("  {k}: {v:.1}x\n"));
+    }
+    s
+}
