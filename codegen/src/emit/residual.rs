@@ -35,6 +35,42 @@ fn names(l: usize) -> (Ident, Ident, Ident, Ident) {
     (format_ident!("w{}", l), format_ident!("b{}", l), format_ident!("a{}", l), format_ident!("d{}", l))
 }
 
+/// A batch product `init(i) + W(i) x` over its rows two at a time (the pair
+/// shares the loads of `x`: `Kernel::block2`) and over the column blocks
+/// `c0..c0 + n`; `store(i, z)` consumes row `i`'s block `z`.
+fn paired_rows(
+    rows: TokenStream,
+    x: TokenStream,
+    w: impl Fn(&TokenStream) -> TokenStream,
+    init: impl Fn(&TokenStream) -> TokenStream,
+    store: impl Fn(&TokenStream, &Ident) -> TokenStream,
+) -> TokenStream {
+    // Row indices only ever appear as indices, so `i + 1` needs no parentheses.
+    let (i, i1) = (quote!(i), quote!(i + 1));
+    let (wa, wb, ia, ib) = (w(&i), w(&i1), init(&i), init(&i1));
+    let (za, zb) = (format_ident!("za"), format_ident!("zb"));
+    let (sa, sb) = (store(&i, &za), store(&i1, &zb));
+    quote! {
+        let mut i = 0;
+        while i < #rows {
+            let mut c0 = 0;
+            while c0 < B {
+                let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
+                if i + 1 < #rows {
+                    let (za, zb) = K::block2(#wa, #wb, #x, c0, n, #ia, #ib);
+                    #sa
+                    #sb
+                } else {
+                    let za = K::block(#wa, #x, c0, n, #ia);
+                    #sa
+                }
+                c0 += n;
+            }
+            i += 2;
+        }
+    }
+}
+
 /// Emits the module.
 pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
     let layers = res.hidden.len() + 1;
@@ -202,9 +238,29 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             scratch_zero.push(quote!(#wt: [[0.0; #rows]; #prev_rows],));
         }
     }
-    // Each product runs over the blocks `c0..c0 + n` of the batch, written out as a
-    // plain loop (a closure would not be compiled for the AVX2 entry point).
+    // Each product runs over its rows two at a time (they share the loads of `x`)
+    // and over the blocks `c0..c0 + n` of the batch, written out as plain loops
+    // (a closure would not be compiled for the AVX2 entry point).
     let mut batch_fwd = Vec::new();
+    let tanh_store = |a: &Ident, d: &Ident| {
+        let (a, d) = (a.clone(), d.clone());
+        move |i: &TokenStream, z: &Ident| {
+            quote! {
+                let t = #z.map(tanh);
+                for c in 0..n {
+                    s.#a[#i][c0 + c] = t[c];
+                    s.#d[#i][c0 + c] = 1.0 - t[c] * t[c];
+                }
+            }
+        }
+    };
+    let layer0 = paired_rows(
+        quote!(RESIDUAL_HIDDEN[0]),
+        quote!(&s.features),
+        |i| quote!(&weights.w0[#i][..RESIDUAL_FEATURES]),
+        |i| quote!(term[#i]),
+        tanh_store(&format_ident!("a0"), &format_ident!("d0")),
+    );
     batch_fwd.push(quote! {
         for (j, row) in weights.w0.iter().enumerate() {
             for k in 0..RESIDUAL_FEATURES {
@@ -216,65 +272,45 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
                 s.features[k][c] = features[c][k];
             }
         }
-        for i in 0..RESIDUAL_HIDDEN[0] {
-            let w = &weights.w0[i][..RESIDUAL_FEATURES];
-            let mut c0 = 0;
-                while c0 < B {
-                    let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                let z = K::block(w, &s.features, c0, n, term[i]);
-                let t = z.map(tanh);
-                for c in 0..n {
-                    s.a0[i][c0 + c] = t[c];
-                    s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
-                }
-                c0 += n;
-                }
-        }
+        #layer0
     });
     for l in 1..out {
         let (w, b, a, d) = names(l);
         let wt = format_ident!("w{}t", l);
         let prev = names(l - 1).2;
         let rows = width(res, l);
+        let body = paired_rows(
+            rows,
+            quote!(&s.#prev),
+            |i| quote!(&weights.#w[#i]),
+            |i| quote!(weights.#b[#i]),
+            tanh_store(&a, &d),
+        );
         batch_fwd.push(quote! {
             for (i, row) in weights.#w.iter().enumerate() {
                 for (m, &v) in row.iter().enumerate() {
                     s.#wt[m][i] = v;
                 }
             }
-            for i in 0..#rows {
-                let (w, bias) = (&weights.#w[i], weights.#b[i]);
-                let mut c0 = 0;
-                while c0 < B {
-                    let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                    let z = K::block(w, &s.#prev, c0, n, bias);
-                    let t = z.map(tanh);
-                    for c in 0..n {
-                        s.#a[i][c0 + c] = t[c];
-                        s.#d[i][c0 + c] = 1.0 - t[c] * t[c];
-                    }
-                    c0 += n;
-                }
-            }
+            #body
         });
     }
     {
         let (w, b, _, _) = names(out);
         let last = names(out - 1).2;
-        batch_fwd.push(quote! {
-            for o in 0..RESIDUAL_OUTPUTS {
-                let (w, bias) = (&weights.#w[o], weights.#b[o]);
-                let mut c0 = 0;
-                while c0 < B {
-                    let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                    let z = K::block(w, &s.#last, c0, n, bias);
+        batch_fwd.push(paired_rows(
+            quote!(RESIDUAL_OUTPUTS),
+            quote!(&s.#last),
+            |i| quote!(&weights.#w[#i]),
+            |i| quote!(weights.#b[#i]),
+            |i, z| {
+                quote! {
                     for c in 0..n {
-                        y[c0 + c][o] = z[c];
+                        y[c0 + c][#i] = #z[c];
                     }
-                    c0 += n;
                 }
-            }
-        });
+            },
+        ));
     }
     let mut batch_back = Vec::new();
     {
@@ -296,33 +332,33 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             let d = names(l).3;
             let wt = format_ident!("w{}t", l + 1);
             let rows = width(res, l);
-            batch_back.push(quote! {
-                for j in 0..#rows {
-                    let mut c0 = 0;
-                while c0 < B {
-                    let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                        let z = K::block(&s.#wt[j], &s.#g_next[o], c0, n, 0.0);
+            batch_back.push(paired_rows(
+                rows,
+                quote!(&s.#g_next[o]),
+                |i| quote!(&s.#wt[#i]),
+                |_| quote!(0.0),
+                |i, z| {
+                    quote! {
                         for c in 0..n {
-                            s.#g[o][j][c0 + c] = z[c] * s.#d[j][c0 + c];
+                            s.#g[o][#i][c0 + c] = #z[c] * s.#d[#i][c0 + c];
                         }
-                        c0 += n;
-                }
-                }
-            });
-        }
-        batch_back.push(quote! {
-            for k in 0..RESIDUAL_FEATURES {
-                let mut c0 = 0;
-                while c0 < B {
-                    let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                    let z = K::block(&s.w0t[k], &s.g0[o], c0, n, 0.0);
-                    for c in 0..n {
-                        dy[c0 + c][o][k] = z[c];
                     }
-                    c0 += n;
+                },
+            ));
+        }
+        batch_back.push(paired_rows(
+            quote!(RESIDUAL_FEATURES),
+            quote!(&s.g0[o]),
+            |i| quote!(&s.w0t[#i]),
+            |_| quote!(0.0),
+            |i, z| {
+                quote! {
+                    for c in 0..n {
+                        dy[c0 + c][o][#i] = #z[c];
+                    }
                 }
-            }
-        });
+            },
+        ));
     }
 
     let math_use = quote!(
@@ -511,6 +547,16 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
         trait Kernel {
             /// `init + sum_m w[m] x[m][c]` for the columns `c0..c0 + n`.
             fn block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS];
+            /// Two rows `wa`, `wb` of [`Kernel::block`] at once, sharing the loads of `x`.
+            fn block2<const B: usize>(
+                wa: &[f64],
+                wb: &[f64],
+                x: &[[f64; B]],
+                c0: usize,
+                n: usize,
+                ia: f64,
+                ib: f64,
+            ) -> ([f64; COLUMNS], [f64; COLUMNS]);
         }
 
         /// Plain loops, for any processor.
@@ -520,6 +566,18 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             #[inline(always)]
             fn block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS] {
                 column_block(w, x, c0, n, init)
+            }
+            #[inline(always)]
+            fn block2<const B: usize>(
+                wa: &[f64],
+                wb: &[f64],
+                x: &[[f64; B]],
+                c0: usize,
+                n: usize,
+                ia: f64,
+                ib: f64,
+            ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+                (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib))
             }
         }
 
@@ -538,6 +596,77 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
                 // processors with AVX2 and FMA.
                 unsafe { avx2_block(w, x, c0, init) }
             }
+            #[inline(always)]
+            fn block2<const B: usize>(
+                wa: &[f64],
+                wb: &[f64],
+                x: &[[f64; B]],
+                c0: usize,
+                n: usize,
+                ia: f64,
+                ib: f64,
+            ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+                if n < COLUMNS {
+                    return (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib));
+                }
+                // SAFETY: as in `block`.
+                unsafe { avx2_block2(wa, wb, x, c0, ia, ib) }
+            }
+        }
+
+        /// Two rows of [`avx2_block`] at once: each load of `x` feeds four fused
+        /// multiply-adds.
+        ///
+        /// # Safety
+        /// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
+        #[cfg(target_arch = "x86_64")]
+        #[target_feature(enable = "avx2,fma")]
+        #[inline]
+        unsafe fn avx2_block2<const B: usize>(
+            wa: &[f64],
+            wb: &[f64],
+            x: &[[f64; B]],
+            c0: usize,
+            ia: f64,
+            ib: f64,
+        ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+            use core::arch::x86_64::{
+                _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+            };
+            // Two rows of x per round, so that eight accumulators are in flight.
+            let mut acc = [_mm256_setzero_pd(); 8];
+            let rows = wa.len().min(wb.len()).min(x.len());
+            let mut m = 0;
+            while m < rows {
+                let r = if m + 1 < rows { 2 } else { 1 };
+                for k in 0..r {
+                    let xs = &x[m + k][c0..c0 + COLUMNS];
+                    // SAFETY: `xs` holds COLUMNS = 8 numbers.
+                    let (lo, hi) = unsafe { (_mm256_loadu_pd(xs.as_ptr()), _mm256_loadu_pd(xs.as_ptr().add(4))) };
+                    let (va, vb) = (_mm256_set1_pd(wa[m + k]), _mm256_set1_pd(wb[m + k]));
+                    acc[4 * k] = _mm256_fmadd_pd(va, lo, acc[4 * k]);
+                    acc[4 * k + 1] = _mm256_fmadd_pd(va, hi, acc[4 * k + 1]);
+                    acc[4 * k + 2] = _mm256_fmadd_pd(vb, lo, acc[4 * k + 2]);
+                    acc[4 * k + 3] = _mm256_fmadd_pd(vb, hi, acc[4 * k + 3]);
+                }
+                m += r;
+            }
+            let (ia, ib) = (_mm256_set1_pd(ia), _mm256_set1_pd(ib));
+            let parts = [
+                _mm256_add_pd(_mm256_add_pd(acc[0], acc[4]), ia),
+                _mm256_add_pd(_mm256_add_pd(acc[1], acc[5]), ia),
+                _mm256_add_pd(_mm256_add_pd(acc[2], acc[6]), ib),
+                _mm256_add_pd(_mm256_add_pd(acc[3], acc[7]), ib),
+            ];
+            let (mut a, mut b) = ([0.0; COLUMNS], [0.0; COLUMNS]);
+            // SAFETY: `a` and `b` hold 8 numbers each.
+            unsafe {
+                _mm256_storeu_pd(a.as_mut_ptr(), parts[0]);
+                _mm256_storeu_pd(a.as_mut_ptr().add(4), parts[1]);
+                _mm256_storeu_pd(b.as_mut_ptr(), parts[2]);
+                _mm256_storeu_pd(b.as_mut_ptr().add(4), parts[3]);
+            }
+            (a, b)
         }
 
         /// A full block of [`column_block`] with AVX2 and FMA.

@@ -273,6 +273,16 @@ trait Kernel {
         n: usize,
         init: f64,
     ) -> [f64; COLUMNS];
+    /// Two rows `wa`, `wb` of [`Kernel::block`] at once, sharing the loads of `x`.
+    fn block2<const B: usize>(
+        wa: &[f64],
+        wb: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        ia: f64,
+        ib: f64,
+    ) -> ([f64; COLUMNS], [f64; COLUMNS]);
 }
 
 /// Plain loops, for any processor.
@@ -288,6 +298,19 @@ impl Kernel for Portable {
         init: f64,
     ) -> [f64; COLUMNS] {
         column_block(w, x, c0, n, init)
+    }
+
+    #[inline(always)]
+    fn block2<const B: usize>(
+        wa: &[f64],
+        wb: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        ia: f64,
+        ib: f64,
+    ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+        (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib))
     }
 }
 
@@ -310,6 +333,77 @@ impl Kernel for Avx2 {
         }
         unsafe { avx2_block(w, x, c0, init) }
     }
+
+    #[inline(always)]
+    fn block2<const B: usize>(
+        wa: &[f64],
+        wb: &[f64],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        ia: f64,
+        ib: f64,
+    ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+        if n < COLUMNS {
+            return (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib));
+        }
+        unsafe { avx2_block2(wa, wb, x, c0, ia, ib) }
+    }
+}
+
+/// Two rows of [`avx2_block`] at once: each load of `x` feeds four fused
+/// multiply-adds.
+///
+/// # Safety
+/// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn avx2_block2<const B: usize>(
+    wa: &[f64],
+    wb: &[f64],
+    x: &[[f64; B]],
+    c0: usize,
+    ia: f64,
+    ib: f64,
+) -> ([f64; COLUMNS], [f64; COLUMNS]) {
+    use core::arch::x86_64::{
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd,
+        _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+    let mut acc = [_mm256_setzero_pd(); 8];
+    let rows = wa.len().min(wb.len()).min(x.len());
+    let mut m = 0;
+    while m < rows {
+        let r = if m + 1 < rows { 2 } else { 1 };
+        for k in 0..r {
+            let xs = &x[m + k][c0..c0 + COLUMNS];
+            let (lo, hi) = unsafe {
+                (_mm256_loadu_pd(xs.as_ptr()), _mm256_loadu_pd(xs.as_ptr().add(4)))
+            };
+            let (va, vb) = (_mm256_set1_pd(wa[m + k]), _mm256_set1_pd(wb[m + k]));
+            acc[4 * k] = _mm256_fmadd_pd(va, lo, acc[4 * k]);
+            acc[4 * k + 1] = _mm256_fmadd_pd(va, hi, acc[4 * k + 1]);
+            acc[4 * k + 2] = _mm256_fmadd_pd(vb, lo, acc[4 * k + 2]);
+            acc[4 * k + 3] = _mm256_fmadd_pd(vb, hi, acc[4 * k + 3]);
+        }
+        m += r;
+    }
+    let (ia, ib) = (_mm256_set1_pd(ia), _mm256_set1_pd(ib));
+    let parts = [
+        _mm256_add_pd(_mm256_add_pd(acc[0], acc[4]), ia),
+        _mm256_add_pd(_mm256_add_pd(acc[1], acc[5]), ia),
+        _mm256_add_pd(_mm256_add_pd(acc[2], acc[6]), ib),
+        _mm256_add_pd(_mm256_add_pd(acc[3], acc[7]), ib),
+    ];
+    let (mut a, mut b) = ([0.0; COLUMNS], [0.0; COLUMNS]);
+    unsafe {
+        _mm256_storeu_pd(a.as_mut_ptr(), parts[0]);
+        _mm256_storeu_pd(a.as_mut_ptr().add(4), parts[1]);
+        _mm256_storeu_pd(b.as_mut_ptr(), parts[2]);
+        _mm256_storeu_pd(b.as_mut_ptr().add(4), parts[3]);
+    }
+    (a, b)
 }
 
 /// A full block of [`column_block`] with AVX2 and FMA.
@@ -446,31 +540,79 @@ fn batch_body<K: Kernel, const B: usize>(
             s.features[k][c] = features[c][k];
         }
     }
-    for i in 0..RESIDUAL_HIDDEN[0] {
-        let w = &weights.w0[i][..RESIDUAL_FEATURES];
+    let mut i = 0;
+    while i < RESIDUAL_HIDDEN[0] {
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            let z = K::block(w, &s.features, c0, n, term[i]);
-            let t = z.map(tanh);
-            for c in 0..n {
-                s.a0[i][c0 + c] = t[c];
-                s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+            if i + 1 < RESIDUAL_HIDDEN[0] {
+                let (za, zb) = K::block2(
+                    &weights.w0[i][..RESIDUAL_FEATURES],
+                    &weights.w0[i + 1][..RESIDUAL_FEATURES],
+                    &s.features,
+                    c0,
+                    n,
+                    term[i],
+                    term[i + 1],
+                );
+                let t = za.map(tanh);
+                for c in 0..n {
+                    s.a0[i][c0 + c] = t[c];
+                    s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zb.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 1][c0 + c] = t[c];
+                    s.d0[i + 1][c0 + c] = 1.0 - t[c] * t[c];
+                }
+            } else {
+                let za = K::block(
+                    &weights.w0[i][..RESIDUAL_FEATURES],
+                    &s.features,
+                    c0,
+                    n,
+                    term[i],
+                );
+                let t = za.map(tanh);
+                for c in 0..n {
+                    s.a0[i][c0 + c] = t[c];
+                    s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+                }
             }
             c0 += n;
         }
+        i += 2;
     }
-    for o in 0..RESIDUAL_OUTPUTS {
-        let (w, bias) = (&weights.w1[o], weights.b1[o]);
+    let mut i = 0;
+    while i < RESIDUAL_OUTPUTS {
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            let z = K::block(w, &s.a0, c0, n, bias);
-            for c in 0..n {
-                y[c0 + c][o] = z[c];
+            if i + 1 < RESIDUAL_OUTPUTS {
+                let (za, zb) = K::block2(
+                    &weights.w1[i],
+                    &weights.w1[i + 1],
+                    &s.a0,
+                    c0,
+                    n,
+                    weights.b1[i],
+                    weights.b1[i + 1],
+                );
+                for c in 0..n {
+                    y[c0 + c][i] = za[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 1] = zb[c];
+                }
+            } else {
+                let za = K::block(&weights.w1[i], &s.a0, c0, n, weights.b1[i]);
+                for c in 0..n {
+                    y[c0 + c][i] = za[c];
+                }
             }
             c0 += n;
         }
+        i += 2;
     }
     for o in 0..RESIDUAL_OUTPUTS {
         for m in 0..RESIDUAL_HIDDEN[0] {
@@ -479,16 +621,36 @@ fn batch_body<K: Kernel, const B: usize>(
                 s.g0[o][m][c] = w * s.d0[m][c];
             }
         }
-        for k in 0..RESIDUAL_FEATURES {
+        let mut i = 0;
+        while i < RESIDUAL_FEATURES {
             let mut c0 = 0;
             while c0 < B {
                 let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                let z = K::block(&s.w0t[k], &s.g0[o], c0, n, 0.0);
-                for c in 0..n {
-                    dy[c0 + c][o][k] = z[c];
+                if i + 1 < RESIDUAL_FEATURES {
+                    let (za, zb) = K::block2(
+                        &s.w0t[i],
+                        &s.w0t[i + 1],
+                        &s.g0[o],
+                        c0,
+                        n,
+                        0.0,
+                        0.0,
+                    );
+                    for c in 0..n {
+                        dy[c0 + c][o][i] = za[c];
+                    }
+                    for c in 0..n {
+                        dy[c0 + c][o][i + 1] = zb[c];
+                    }
+                } else {
+                    let za = K::block(&s.w0t[i], &s.g0[o], c0, n, 0.0);
+                    for c in 0..n {
+                        dy[c0 + c][o][i] = za[c];
+                    }
                 }
                 c0 += n;
             }
+            i += 2;
         }
     }
 }
