@@ -47,14 +47,14 @@ pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Res
     if solver == SolverChoice::Generic {
         return Ok(Box::new(GenericController::new(spec)?));
     }
-    match spec.source_hash {
+    match spec.semantic_hash {
         h if h == asv::SPEC_HASH => generated::<Paper>(qp, "asv"),
         h if h == asv_nominal::SPEC_HASH => generated::<Nominal>(qp, "asv_nominal"),
         h if h == asv_coupled::SPEC_HASH => generated::<Coupled>(qp, "asv_coupled"),
         _ => Err(format!(
             "no generated solver for this spec is compiled into asv (spec hash {:#018x}); generate it with \
              `cargo run -p codegen -- <spec>`, add it to cli/Cargo.toml and rebuild, or run with --solver generic",
-            spec.source_hash
+            spec.semantic_hash
         )),
     }
 }

@@ -350,14 +350,14 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
             solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
             Box::new(GenericOcp { solver })
         }
-        SolverChoice::Generated => match spec.source_hash {
+        SolverChoice::Generated => match spec.semantic_hash {
             h if h == asv::SPEC_HASH => generated::<Paper>(o.qp, "asv", &pr.p)?,
             h if h == asv_nominal::SPEC_HASH => generated::<Nominal>(o.qp, "asv_nominal", &pr.p)?,
             h if h == asv_coupled::SPEC_HASH => generated::<Coupled>(o.qp, "asv_coupled", &pr.p)?,
             _ => {
                 return Err(format!(
                     "no generated solver for this spec is compiled into asv (spec hash {:#018x}); use --solver generic",
-                    spec.source_hash
+                    spec.semantic_hash
                 ))
             }
         },

@@ -152,3 +152,32 @@ fn bench_runs_every_solver_and_writes_the_json() {
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--steps must be at least 10"));
 }
+
+/// A spec that differs from `asv.toml` only in comments and formatting still runs
+/// on the compiled-in generated solver (the dispatch keys on the semantic hash).
+#[test]
+fn an_edited_comment_keeps_the_generated_solver() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = std::env::temp_dir().join(format!("asv-semantic-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let spec = dir.join("my_asv.toml");
+    let text = std::fs::read_to_string(root.join("asv.toml")).unwrap();
+    std::fs::write(&spec, format!("# my vessel, my notes\n\n{}", text.replace("= [", "=  ["))).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+        .current_dir(&root)
+        .args([
+            "track",
+            "-q",
+            "--duration",
+            "25",
+            "--spec",
+            spec.to_str().unwrap(),
+            "--out",
+            dir.join("out").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("generated asv (ActiveSet QP)"), "{text}");
+}

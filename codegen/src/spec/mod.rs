@@ -214,9 +214,89 @@ pub struct Spec {
     pub source_name: String,
     /// FNV-1a hash of the spec file's bytes.
     pub source_hash: u64,
+    /// Hash of what the generated solver's behaviour depends on ([`Spec::semantic_hash`]):
+    /// comments, formatting, key order and documentation strings do not change it.
+    pub semantic_hash: u64,
 }
 
 impl Spec {
+    /// FNV-1a of [`Spec::canonical`]: equal for specs whose generated solvers
+    /// compute the same thing, whatever their comments, formatting, key order,
+    /// number spelling (`4` or `4.0`) or documentation strings.
+    pub fn semantic_hash(&self) -> u64 {
+        fnv1a(self.canonical().as_bytes())
+    }
+
+    /// The spec's content as one canonical text: every value the generated code
+    /// depends on, numbers by their bits, expressions without their spacing.
+    pub fn canonical(&self) -> String {
+        use std::fmt::Write;
+        let num = |v: f64| format!("{:016x}", v.to_bits());
+        let nums = |v: &[f64]| v.iter().map(|&x| num(x)).collect::<Vec<_>>().join(",");
+        let mut c = String::new();
+        let _ = write!(
+            c,
+            "name={};N={};dt={};substeps={};qp={};",
+            self.name,
+            self.horizon,
+            num(self.dt),
+            self.substeps,
+            self.qp.name()
+        );
+        let _ = write!(
+            c,
+            "M={};D={};Dq={};",
+            nums(self.mass.as_flattened()),
+            nums(&self.damping),
+            nums(&self.damping_quadratic)
+        );
+        let _ = write!(
+            c,
+            "B={}|{}|{};",
+            nums(&self.thrust_matrix[0]),
+            nums(&self.thrust_matrix[1]),
+            nums(&self.thrust_matrix[2])
+        );
+        match self.thruster_layout {
+            ThrusterLayout::Paper { a, b } => {
+                let _ = write!(c, "layout=paper({},{});", num(a), num(b));
+            }
+            ThrusterLayout::Matrix => c.push_str("layout=matrix;"),
+        }
+        for f in &self.forces {
+            let _ = write!(c, "force[{}]={};", f.axis.name(), canonical_expr(&f.expr));
+        }
+        for p in &self.parameters {
+            let _ = write!(c, "param[{}]={};", p.name, num(p.default));
+        }
+        let _ = write!(
+            c,
+            "Q={};R={};QN={};",
+            nums(&self.weight_state),
+            nums(&self.weight_input),
+            nums(&self.weight_terminal)
+        );
+        let _ = write!(c, "lower={};upper={};", nums(&self.input_lower), nums(&self.input_upper));
+        if let Some(b) = &self.state_bounds {
+            let _ = write!(c, "state_bounds={}|{}|{};", nums(&b.lower), nums(&b.upper), num(b.penalty));
+        }
+        if let Some(r) = &self.residual {
+            let feats = r.features.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(",");
+            let outs = r.outputs.iter().map(|a| a.name()).collect::<Vec<_>>().join(",");
+            let hidden = r.hidden.iter().map(|h| h.to_string()).collect::<Vec<_>>().join(",");
+            let _ = write!(
+                c,
+                "residual=history{}:hidden{}:{}:features{}:outputs{};",
+                r.history_samples,
+                hidden,
+                r.activation.name(),
+                feats,
+                outs
+            );
+        }
+        c
+    }
+
     /// Number of inputs (thrusters).
     pub fn nu(&self) -> usize {
         self.thrust_matrix[0].len()
@@ -250,6 +330,24 @@ impl Spec {
             v.errors.sort_by_key(|d| d.span.start);
             Err(fail(v.errors))
         }
+    }
+}
+
+impl Spec {
+    fn with_semantic_hash(mut self) -> Spec {
+        self.semantic_hash = self.semantic_hash();
+        self
+    }
+}
+
+/// An expression as canonical text: the structure, without spacing or offsets.
+fn canonical_expr(e: &Expr) -> String {
+    match e {
+        Expr::Number(v) => format!("#{:016x}", v.to_bits()),
+        Expr::Name(n, _) => n.clone(),
+        Expr::Call(f, _, args) => format!("{f}({})", args.iter().map(canonical_expr).collect::<Vec<_>>().join(",")),
+        Expr::Neg(a) => format!("neg({})", canonical_expr(a)),
+        Expr::Binary(op, a, b) => format!("{op:?}({},{})", canonical_expr(a), canonical_expr(b)),
     }
 }
 
@@ -697,7 +795,9 @@ impl Validator<'_> {
                 .file_name()
                 .map_or_else(|| file.to_string(), |f| f.to_string_lossy().into_owned()),
             source_hash: fnv1a(self.src.as_bytes()),
+            semantic_hash: 0,
         }
+        .with_semantic_hash()
     }
 
     /// Six bounds, each finite or infinite but not NaN.
