@@ -41,20 +41,42 @@ fn generated<M: Model + 'static>(qp: QpChoice, name: &str) -> Result<Box<dyn Con
     Ok(Box::new(Generated::<M>::new(settings, label)?))
 }
 
-/// The controller for `spec`: the compiled-in generated solver whose spec hash
-/// matches, or the generic solver.
-pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, String> {
-    if solver == SolverChoice::Generic {
-        return Ok(Box::new(GenericController::new(spec)?));
-    }
+/// What to build from a compiled-in generated model: [`with_generated`] calls
+/// `build` with the model whose spec matches.
+pub trait WithModel {
+    /// What is built.
+    type Output;
+    /// Builds it from model `M` (`name`: the generated crate).
+    fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output;
+}
+
+/// The one table of the generated crates compiled into `asv`, keyed by the
+/// semantic spec hash (comments and formatting do not matter).
+pub fn with_generated<W: WithModel>(spec: &codegen::Spec, what: W) -> Result<W::Output, String> {
     match spec.semantic_hash {
-        h if h == asv::SPEC_HASH => generated::<Paper>(qp, "asv"),
-        h if h == asv_nominal::SPEC_HASH => generated::<Nominal>(qp, "asv_nominal"),
-        h if h == asv_coupled::SPEC_HASH => generated::<Coupled>(qp, "asv_coupled"),
+        h if h == asv::SPEC_HASH => Ok(what.build::<Paper>("asv")),
+        h if h == asv_nominal::SPEC_HASH => Ok(what.build::<Nominal>("asv_nominal")),
+        h if h == asv_coupled::SPEC_HASH => Ok(what.build::<Coupled>("asv_coupled")),
         _ => Err(format!(
             "no generated solver for this spec is compiled into asv (spec hash {:#018x}); generate it with \
              `cargo run -p codegen -- <spec>`, add it to cli/Cargo.toml and rebuild, or run with --solver generic",
             spec.semantic_hash
         )),
     }
+}
+
+/// The controller for `spec`: the compiled-in generated solver whose spec hash
+/// matches, or the generic solver.
+pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, String> {
+    if solver == SolverChoice::Generic {
+        return Ok(Box::new(GenericController::new(spec)?));
+    }
+    struct Build(QpChoice);
+    impl WithModel for Build {
+        type Output = Result<Box<dyn Controller>, String>;
+        fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output {
+            generated::<M>(self.0, name)
+        }
+    }
+    with_generated(spec, Build(qp))?
 }

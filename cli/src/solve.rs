@@ -10,7 +10,7 @@
 //!   the only constraints are the bounds, which every trial point keeps), until
 //!   the KKT residuals are below the tolerance.
 
-use crate::controller::{Coupled, Nominal, Paper, QpChoice, SolverChoice};
+use crate::controller::{QpChoice, SolverChoice, WithModel};
 use runtime::{Model, QpBackend, QpStatus, Rti, Settings, Status};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -350,17 +350,16 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
             solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
             Box::new(GenericOcp { solver })
         }
-        SolverChoice::Generated => match spec.semantic_hash {
-            h if h == asv::SPEC_HASH => generated::<Paper>(o.qp, "asv", &pr.p)?,
-            h if h == asv_nominal::SPEC_HASH => generated::<Nominal>(o.qp, "asv_nominal", &pr.p)?,
-            h if h == asv_coupled::SPEC_HASH => generated::<Coupled>(o.qp, "asv_coupled", &pr.p)?,
-            _ => {
-                return Err(format!(
-                    "no generated solver for this spec is compiled into asv (spec hash {:#018x}); use --solver generic",
-                    spec.semantic_hash
-                ))
+        SolverChoice::Generated => {
+            struct Build<'a>(QpChoice, &'a [f64]);
+            impl WithModel for Build<'_> {
+                type Output = Result<Box<dyn OcpSolver>, String>;
+                fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output {
+                    generated::<M>(self.0, name, self.1)
+                }
             }
-        },
+            crate::controller::with_generated(spec, Build(o.qp, &pr.p))??
+        }
     };
     s.set_reference(&pr.x_ref, &pr.u_ref)?;
     s.set_guess(&pr.x_guess, &pr.u_guess);
