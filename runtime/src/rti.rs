@@ -69,8 +69,10 @@ pub enum Status {
     Infeasible,
     /// A factorisation or the solver failed numerically; the fallback input was applied.
     NumericalError,
-    /// The state estimate had a NaN or infinity, or the wrong length; the fallback input was applied.
+    /// The state estimate had a NaN or infinity; the fallback input was applied.
     NonFiniteInput,
+    /// The state estimate did not have `NX` numbers; the fallback input was applied.
+    WrongLengthInput,
 }
 
 impl From<QpStatus> for Status {
@@ -113,6 +115,12 @@ pub enum InputError {
         expected: usize,
         /// Given length.
         found: usize,
+    },
+    /// Weights were given to a model that has no residual network.
+    #[error("this model has no residual network, so it takes no {what}")]
+    NoResidual {
+        /// Which input.
+        what: &'static str,
     },
     /// A value was NaN or infinite.
     #[error("{what}[{index}] is not finite")]
@@ -261,6 +269,9 @@ impl<M: Model> Rti<M> {
 
     /// Swaps in new residual weights (flat layout); no regeneration, no recompilation.
     pub fn set_weights(&mut self, flat: &[f64]) -> Result<(), InputError> {
+        if M::WEIGHTS_LEN == 0 {
+            return Err(InputError::NoResidual { what: "weights" });
+        }
         check("weights", flat, M::WEIGHTS_LEN)?;
         self.model.set_weights(flat).map_err(|e| InputError::Length {
             what: "weights",
@@ -351,7 +362,9 @@ impl<M: Model> Rti<M> {
             prepare_time: self.prepare_time,
             feedback_time: Duration::ZERO,
         };
-        let status = if check("x_hat", x_hat, M::NX).is_err() {
+        let status = if x_hat.len() != M::NX {
+            Status::WrongLengthInput
+        } else if check("x_hat", x_hat, M::NX).is_err() {
             Status::NonFiniteInput
         } else {
             let x0 = &self.model.guess_x()[..M::NX];

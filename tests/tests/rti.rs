@@ -414,6 +414,14 @@ fn bad_measurements_fall_back_to_the_previous_plan() {
     assert_eq!(mpc.counters(), (2, 1));
     // And the controller recovers on the next step.
     assert_eq!(mpc.step(&x0).status, Status::Solved);
+    // A measurement of the wrong length is its own status, and falls back too.
+    let report = mpc.step(&x0[..5]);
+    assert_eq!(report.status, Status::WrongLengthInput);
+    assert!(report.fallback);
+    assert_eq!(mpc.step(&x0).status, Status::Solved);
+    // Weights for a model without a residual: an error that says so.
+    let e = mpc.set_weights(&[]).unwrap_err();
+    assert_eq!(e.to_string(), "this model has no residual network, so it takes no weights");
     // Wrong lengths are input errors, not panics.
     assert!(mpc.set_reference(&x_ref[1..], &vec![0.0; n * nu]).is_err());
     assert!(mpc.set_parameters(&[1.0]).is_err());
