@@ -196,6 +196,8 @@ pub struct OnlineLearner {
     bias_previous: BiasState,
     /// Indices of the surge and sway outputs, when the network has both.
     planar: Option<(usize, usize)>,
+    /// The bias methods' per-output error, reused so a step does not allocate.
+    bias_err: Vec<f64>,
 }
 
 /// The output offsets the bias methods track, in physical units (m/s^2, rad/s^2).
@@ -255,6 +257,7 @@ impl OnlineLearner {
             headings: vec![0.0; cfg.buffer],
             bias: BiasState { body: vec![0.0; no], world: [0.0; 2] },
             bias_previous: BiasState::default(),
+            bias_err: Vec::with_capacity(no),
             planar: {
                 let at = |n: &str| l.outputs.iter().position(|o| o == n);
                 at("surge").zip(at("sway"))
@@ -450,9 +453,10 @@ impl OnlineLearner {
         self.one.input_mut(1).copy_from_slice(&self.inputs[slot * ni..(slot + 1) * ni]);
         net::forward(&self.layers, &mut self.one, 1);
         let gain = 1.0 - self.cfg.forgetting;
-        let e: Vec<f64> = (0..no)
-            .map(|o| (self.targets[slot * no + o] - self.one.output(1)[o]) * self.norm.output_scale[o])
-            .collect();
+        // The network's error on the pair, in physical units (reused buffer).
+        let mut e = std::mem::take(&mut self.bias_err);
+        e.clear();
+        e.extend((0..no).map(|o| (self.targets[slot * no + o] - self.one.output(1)[o]) * self.norm.output_scale[o]));
         match (world, self.planar) {
             (true, Some((i, j))) => {
                 // The body-frame error turned into the world frame, R(psi) e.
@@ -469,6 +473,7 @@ impl OnlineLearner {
                 }
             }
         }
+        self.bias_err = e;
     }
 
     /// Sets output `o`'s tracked offset (physical units), moving the output

@@ -279,6 +279,22 @@ macro_rules! batched_equals_per_interval {
                 ad = ad.max(max_err_jac(&a[c], &b[c], &step_ad));
             }
         }
+        // A call that went non-finite leaves nothing behind in the scratch: the
+        // next finite call gives what a fresh scratch gives.
+        {
+            let p = $params(&mut r);
+            let q: [[f64; 6]; B] = std::array::from_fn(|_| random_state(&mut r));
+            let f: [[f64; g::NU]; B] = std::array::from_fn(|_| random_input(&mut r));
+            let mut bad = q;
+            bad[0][3] = f64::NAN;
+            let (mut n1, mut a1, mut b1) = ([[0.0; 6]; B], [[[0.0; 6]; 6]; B], [[[0.0; g::NU]; 6]; B]);
+            g::rk4::rk4_step_jac_batch(&bad, &f, &p, &weights, &term, &mut n1, &mut a1, &mut b1, &mut work);
+            g::rk4::rk4_step_jac_batch(&q, &f, &p, &weights, &term, &mut n1, &mut a1, &mut b1, &mut work);
+            let mut fresh = Box::new(g::rk4::StepBatch::<B>::ZERO);
+            let (mut n2, mut a2, mut b2) = ([[0.0; 6]; B], [[[0.0; 6]; 6]; B], [[[0.0; g::NU]; 6]; B]);
+            g::rk4::rk4_step_jac_batch(&q, &f, &p, &weights, &term, &mut n2, &mut a2, &mut b2, &mut fresh);
+            assert_eq!((n1, a1, b1), (n2, a2, b2), "state left in the scratch changed the step");
+        }
         // The whole horizon, on random guesses.
         let mut lin = Box::new(g::ocp::Linearization::ZERO);
         let mut lin2 = Box::new(g::ocp::Linearization::ZERO);

@@ -194,14 +194,17 @@ pub fn emit(
                     // (offset of the stage state along the previous slope, weight in the sum)
                     for (stage, (shift, weight)) in [(0.0, 1.0), (0.5 * H, 2.0), (0.5 * H, 2.0), (H, 1.0)].into_iter().enumerate() {
                         for c in 0..B {
-                            w.stage[c] = offset(&w.qs[c], shift, &w.k[c]);
+                            // Stage 1 starts at the substep's state itself: the previous
+                            // slope in the scratch is from another call and is not read.
+                            w.stage[c] = if stage == 0 { w.qs[c] } else { offset(&w.qs[c], shift, &w.k[c]) };
                             w.features[c] = model::residual_features(&w.stage[c], &f[c]);
                         }
                         residual::forward_jac_batch(weights, term, &w.features, &mut w.y, &mut w.dy, &mut w.mlp);
                         for c in 0..B {
                             let mut slope = [0.0; NX];
                             model::dynamics_jac_with_output(&w.stage[c], &f[c], p, &w.y[c], &w.dy[c], &mut slope, &mut jac_q, &mut jac_f);
-                            let ks = stage_sensitivity(&jac_q, &jac_f, &offset_sensitivity(&w.s[c], shift, &w.ks[c]));
+                            let s_in = if stage == 0 { w.s[c] } else { offset_sensitivity(&w.s[c], shift, &w.ks[c]) };
+                            let ks = stage_sensitivity(&jac_q, &jac_f, &s_in);
                             for i in 0..NX {
                                 if stage == 0 {
                                     w.sum[c][i] = slope[i];

@@ -300,7 +300,11 @@ pub fn rk4_step_jac_batch<const B: usize>(
             .enumerate()
         {
             for c in 0..B {
-                w.stage[c] = offset(&w.qs[c], shift, &w.k[c]);
+                w.stage[c] = if stage == 0 {
+                    w.qs[c]
+                } else {
+                    offset(&w.qs[c], shift, &w.k[c])
+                };
                 w.features[c] = model::residual_features(&w.stage[c], &f[c]);
             }
             residual::forward_jac_batch(
@@ -323,11 +327,12 @@ pub fn rk4_step_jac_batch<const B: usize>(
                     &mut jac_q,
                     &mut jac_f,
                 );
-                let ks = stage_sensitivity(
-                    &jac_q,
-                    &jac_f,
-                    &offset_sensitivity(&w.s[c], shift, &w.ks[c]),
-                );
+                let s_in = if stage == 0 {
+                    w.s[c]
+                } else {
+                    offset_sensitivity(&w.s[c], shift, &w.ks[c])
+                };
+                let ks = stage_sensitivity(&jac_q, &jac_f, &s_in);
                 for i in 0..NX {
                     if stage == 0 {
                         w.sum[c][i] = slope[i];
