@@ -14,7 +14,7 @@ pub mod dataset;
 pub mod online;
 pub mod switching;
 
-use runtime::{Model, Rti, Settings};
+use runtime::{Model, Mpc, Rti, Settings};
 use sim::metrics::{tracking, TrackingMetrics};
 use sim::recording::{Recording, Sample};
 use sim::reference::Sinusoid;
@@ -78,14 +78,10 @@ pub trait Controller {
 /// states and applied commands and holds it over the horizon: every stage sees
 /// the measured past (see `learn::train` on why the window is held).
 pub struct Generated<M: Model> {
-    rti: Rti<M>,
+    mpc: Mpc<M>,
     label: String,
     guess: (Vec<f64>, Vec<f64>),
     failed: bool,
-    window: runtime::HistoryWindow,
-    link: Option<runtime::LearnerLink>,
-    /// Control steps taken (the sample numbers the learner checks for gaps).
-    steps: u64,
     /// The last step's preparation and feedback times.
     split: Option<(std::time::Duration, std::time::Duration)>,
 }
@@ -93,16 +89,15 @@ pub struct Generated<M: Model> {
 impl<M: Model> Generated<M> {
     /// The real-time iteration of `M` with `settings`; `label` is what [`Controller::name`] reports.
     pub fn new(settings: Settings, label: String) -> Result<Self, String> {
-        let rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
+        let mpc = Mpc::<M>::new(settings).map_err(|e| e.to_string())?;
         // Sized once here, so that recording the guess in `step` does not allocate.
         let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
-        let window = runtime::HistoryWindow::for_model::<M>();
-        Ok(Self { rti, label, guess, failed: false, window, link: None, steps: 0, split: None })
+        Ok(Self { mpc, label, guess, failed: false, split: None })
     }
 
     /// The real-time iteration, e.g. for its counters or plan.
     pub fn rti(&self) -> &Rti<M> {
-        &self.rti
+        self.mpc.rti()
     }
 }
 
@@ -111,42 +106,33 @@ impl<M: Model> Controller for Generated<M> {
         self.label.clone()
     }
     fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
-        self.rti.initialize(q0).map_err(|e| e.to_string())
+        self.mpc.initialize(q0).map_err(|e| e.to_string())
     }
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
-        self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
-        if let Some(link) = &mut self.link {
-            // The newest weights the learner published, if any; a refused set
-            // (non-finite) is counted by the link and the weights in use stay.
-            let _ = link.weights.apply(&mut self.rti);
-        }
-        if M::HISTORY_LEN > 0 {
-            if self.window.filled() == 0 {
-                // No past yet: the vessel as first seen, thrusters idle.
-                self.window.push(x_hat, &[0.0; 16][..M::NU]);
-            }
-            self.rti.set_history(self.window.as_slice()).map_err(|e| e.to_string())?;
-        }
-        self.rti.prepare();
-        // The shifted guess this step's QP is built around, for instance dumps.
-        self.guess.0.clear();
-        self.guess.0.extend_from_slice(self.rti.model().guess_x());
-        self.guess.1.clear();
-        self.guess.1.extend_from_slice(self.rti.model().guess_u());
-        let report = self.rti.feedback(x_hat);
-        self.failed = report.fallback;
-        self.split = Some((report.prepare_time, report.feedback_time));
         if f.len() != M::NU {
             return Err(format!("the input buffer holds {} numbers; the model has {} inputs", f.len(), M::NU));
         }
-        f.copy_from_slice(self.rti.input());
+        let guess = &mut self.guess;
+        let report = self
+            .mpc
+            .step_with(x_ref, u_ref, x_hat, |rti| {
+                // The shifted guess this step's QP is built around, for instance dumps.
+                guess.0.clear();
+                guess.0.extend_from_slice(rti.model().guess_x());
+                guess.1.clear();
+                guess.1.extend_from_slice(rti.model().guess_u());
+            })
+            .map_err(|e| e.to_string())?;
+        self.failed = report.fallback;
+        self.split = Some((report.prepare_time, report.feedback_time));
+        f.copy_from_slice(self.mpc.input());
         Ok(())
     }
     fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
         self.split
     }
     fn fallbacks(&self) -> u64 {
-        self.rti.counters().1
+        self.mpc.rti().counters().1
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         Some(self.guess.clone())
@@ -155,32 +141,29 @@ impl<M: Model> Controller for Generated<M> {
         self.failed
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
-        self.window.push(x_hat, f);
-        if let Some(link) = &mut self.link {
-            // Wait-free; a full ring drops the sample and counts it.
-            link.samples.send(self.steps, x_hat, f);
-        }
-        self.steps += 1;
+        // The loop hands over the model's own NU numbers; a wrong length is not recorded.
+        let _ = self.mpc.applied(x_hat, f);
     }
     fn history(&self) -> Option<&[f64]> {
-        (M::HISTORY_LEN > 0).then(|| self.window.as_slice())
+        (M::HISTORY_LEN > 0).then(|| self.mpc.history())
     }
     fn attach_learner(&mut self, link: runtime::LearnerLink) -> Result<(), String> {
-        if M::WEIGHTS_LEN == 0 {
-            return Err(format!("{} has no residual network to learn", self.label));
-        }
-        self.link = Some(link);
-        Ok(())
+        self.mpc.attach_learner(link).map_err(|_| format!("{} has no residual network to learn", self.label))
     }
     fn link_counters(&self) -> Option<runtime::LinkCounters> {
-        self.link.as_ref().map(|l| l.counters())
+        self.mpc.link().map(|l| l.counters())
     }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())?;
-        let base = self.label.split(" with residual ").next().unwrap_or_default().to_string();
-        self.label = format!("{base} with residual {name}");
+        self.mpc.rti_mut().set_weights_file(weights, name).map_err(|e| e.to_string())?;
+        self.label = relabel(&self.label, name);
         Ok(())
     }
+}
+
+/// A controller's label with the residual weights it now runs.
+fn relabel(label: &str, weights: &str) -> String {
+    let base = label.split(" with residual ").next().unwrap_or_default();
+    format!("{base} with residual {weights}")
 }
 
 /// The generic solver, one real-time iteration per step with the plan shifted.
@@ -259,8 +242,7 @@ impl Controller for GenericController {
             .ok_or_else(|| format!("{name}: {} has no residual network to load weights into", self.label))?;
         weights.check(&layout, name).map_err(|e| e.to_string())?;
         self.solver.set_weights(&weights.flat()).map_err(|e| format!("{name}: {e}"))?;
-        let base = self.label.split(" with residual ").next().unwrap_or_default().to_string();
-        self.label = format!("{base} with residual {name}");
+        self.label = relabel(&self.label, name);
         Ok(())
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {

@@ -25,6 +25,10 @@ struct Args {
     /// Print nothing on success.
     #[arg(long, short)]
     quiet: bool,
+    /// Also generate the C ABI crate `<solver.name>_capi` next to the crate: a
+    /// cdylib over the workspace's runtime with a C header (`include/<name>.h`).
+    #[arg(long)]
+    c_api: bool,
 }
 
 fn main() -> ExitCode {
@@ -35,44 +39,82 @@ fn main() -> ExitCode {
         Err(e) => return fail(&e),
     };
     let out = args.out.clone().unwrap_or_else(|| codegen::output::default_dir(&args.spec, &spec.name));
-    let report = if args.check { codegen::output::check(&out, &files) } else { codegen::output::write(&out, &files) };
-    let report = match report {
-        Ok(r) => r,
-        Err(e) => return fail(&e),
-    };
-    let ms = start.elapsed().as_secs_f64() * 1e3;
-    if args.check {
-        if report.up_to_date() {
-            if !args.quiet {
-                println!(
-                    "{}: up to date with {} ({} files, {ms:.0} ms)",
-                    out.display(),
-                    args.spec.display(),
-                    files.len()
-                );
+    let mut crates = vec![(out.clone(), files)];
+    if args.c_api {
+        match c_api_crate(&spec, &out) {
+            Ok(c) => crates.push(c),
+            Err(e) => {
+                eprintln!("error: {e}");
+                return ExitCode::from(2);
             }
-            return ExitCode::SUCCESS;
         }
-        eprintln!("error: {} is out of date with {}", out.display(), args.spec.display());
-        for p in &report.changed {
-            eprintln!("  differs: {}", p.display());
-        }
-        for p in &report.stale {
-            eprintln!("  no longer generated: {}", p.display());
-        }
-        eprintln!("  run `cargo run -p codegen -- {}` to regenerate", args.spec.display());
-        return ExitCode::from(1);
     }
-    if !args.quiet {
-        println!(
-            "{}: {} written, {} unchanged, {} removed ({ms:.0} ms)",
-            out.display(),
-            report.changed.len(),
-            report.unchanged.len(),
-            report.stale.len()
-        );
+    let mut stale = false;
+    for (dir, files) in &crates {
+        let report = if args.check { codegen::output::check(dir, files) } else { codegen::output::write(dir, files) };
+        let report = match report {
+            Ok(r) => r,
+            Err(e) => return fail(&e),
+        };
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        if args.check {
+            if report.up_to_date() {
+                if !args.quiet {
+                    println!(
+                        "{}: up to date with {} ({} files, {ms:.0} ms)",
+                        dir.display(),
+                        args.spec.display(),
+                        files.len()
+                    );
+                }
+                continue;
+            }
+            stale = true;
+            eprintln!("error: {} is out of date with {}", dir.display(), args.spec.display());
+            for p in &report.changed {
+                eprintln!("  differs: {}", p.display());
+            }
+            for p in &report.stale {
+                eprintln!("  no longer generated: {}", p.display());
+            }
+            let flag = if args.c_api { " --c-api" } else { "" };
+            eprintln!("  run `cargo run -p codegen -- {}{flag}` to regenerate", args.spec.display());
+        } else if !args.quiet {
+            println!(
+                "{}: {} written, {} unchanged, {} removed ({ms:.0} ms)",
+                dir.display(),
+                report.changed.len(),
+                report.unchanged.len(),
+                report.stale.len()
+            );
+        }
     }
-    ExitCode::SUCCESS
+    if stale {
+        ExitCode::from(1)
+    } else {
+        ExitCode::SUCCESS
+    }
+}
+
+/// The C ABI crate beside the model crate at `out`: `<out>_capi`, depending on
+/// it and on the workspace's runtime (found two folders up, as in `generated/`).
+fn c_api_crate(spec: &codegen::Spec, out: &std::path::Path) -> Result<(PathBuf, Vec<codegen::GeneratedFile>), String> {
+    let model_dir = out.file_name().and_then(|n| n.to_str()).ok_or("the output folder has no name")?;
+    let dir = out.with_file_name(format!("{model_dir}_capi"));
+    let base = dir.parent().and_then(|p| p.parent()).map(|p| p.join("runtime").join("Cargo.toml"));
+    if !base.is_some_and(|p| p.is_file()) {
+        return Err(format!(
+            "--c-api: no runtime crate at {}/../../runtime; the C ABI crate must sit in a workspace's generated/ folder",
+            dir.display()
+        ));
+    }
+    let layout = codegen::emit::c_api::CApiLayout {
+        package: format!("{}_capi", spec.name),
+        model_path: format!("../{model_dir}"),
+        runtime_path: "../../runtime".to_string(),
+    };
+    let files = codegen::emit::c_api::generate(spec, &layout).map_err(|e| e.to_string())?;
+    Ok((dir, files))
 }
 
 fn fail(e: &codegen::Error) -> ExitCode {

@@ -8,6 +8,8 @@
 //! - [`weights`]: residual weights files (safetensors, PyTorch names), checked
 //!   against the model and folded into the generated layout;
 //! - [`window`]: the residual's history window, kept from measurements and commands;
+//! - [`Mpc`]: the controller as it runs on a vessel: the iteration with its
+//!   window and learner link, one home for the order of a control step;
 //! - [`hot_swap`]: online learning in deployment mode: weights from a learner
 //!   thread and samples to it, with no lock, allocation or free on the control thread;
 //! - [`delay`]: input-delay compensation, the state when the next command acts;
@@ -31,6 +33,7 @@
 pub mod delay;
 pub mod hot_swap;
 pub mod model;
+pub mod mpc;
 pub mod qp;
 pub mod rti;
 pub mod weights;
@@ -39,6 +42,7 @@ pub mod window;
 pub use delay::DelayCompensator;
 pub use hot_swap::{LearnerLink, LinkCounters};
 pub use model::{CondensedQp, Model, WeightsLenError};
+pub use mpc::Mpc;
 pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;
 pub use qp::QpStatus;

@@ -13,6 +13,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("asv", &[][..]),
         ("asv_nominal", &[][..]),
         ("asv_coupled", &[][..]),
+        ("asv_capi", &["asv", "runtime"][..]),
         ("codegen", &[][..]),
         ("sim", &[][..]),
         ("plots", &[][..]),

@@ -31,6 +31,26 @@ fn checked_in_crates_match_a_fresh_generation() {
     assert!(stale.is_empty(), "{}", stale.join("\n"));
 }
 
+/// The C ABI crate beside the paper's model crate (`codegen asv.toml --c-api`).
+#[test]
+fn checked_in_c_api_crate_matches_a_fresh_generation() {
+    let (spec, _) = codegen::generate_file(&root().join("asv.toml")).unwrap();
+    let layout = codegen::emit::c_api::CApiLayout {
+        package: "asv_capi".into(),
+        model_path: "../asv".into(),
+        runtime_path: "../../runtime".into(),
+    };
+    let files = codegen::emit::c_api::generate(&spec, &layout).unwrap();
+    assert_eq!(files, codegen::emit::c_api::generate(&spec, &layout).unwrap(), "two generations differ");
+    let report = codegen::output::check(&root().join("generated/asv_capi"), &files).unwrap();
+    assert!(
+        report.up_to_date(),
+        "generated/asv_capi is stale (differs: {:?}, no longer generated: {:?}); run `cargo run -p codegen -- asv.toml --c-api`",
+        report.changed,
+        report.stale
+    );
+}
+
 #[test]
 fn generation_is_deterministic() {
     for (spec, _) in SPECS {

@@ -7,6 +7,7 @@
 //! (numbers formatted by [`numfmt`]); code bodies come from quote and are
 //! pretty-printed by prettyplease.
 
+pub mod c_api;
 pub mod code;
 pub mod dynamics;
 pub mod numfmt;
@@ -184,7 +185,7 @@ fn cpu_module() -> TokenStream {
     }
 }
 
-fn rust_file(
+pub(crate) fn rust_file(
     path: &str,
     header: &str,
     parsed: syn::Result<syn::File>,

@@ -1,0 +1,199 @@
+//! The controller as it runs on a vessel: the real-time iteration, the
+//! residual's history window kept from what the vessel did, and optionally a
+//! learner link (online learning in deployment mode).
+//!
+//! This is the one home of a control step's order: take the newest published
+//! weights, hand the measured past to the residual, prepare, feed the
+//! measurement back; after the command is applied, record it. The closed loop
+//! of the experiments (`closed_loop::Generated`) and the C ABI of a generated
+//! solver (`<name>_capi`) both run this type, so a C caller and the Rust tests
+//! take the same steps.
+//!
+//! ```ignore
+//! let mut mpc = runtime::Mpc::<Paper>::new(runtime::Settings::default())?;
+//! mpc.initialize(&x0)?;
+//! loop {
+//!     let report = mpc.step(&x_ref, &u_ref, &x_hat)?;
+//!     apply(mpc.input());
+//!     mpc.applied(&x_hat, mpc.input());
+//! }
+//! ```
+
+use crate::{HistoryWindow, InputError, LearnerLink, Model, Rti, Settings, SetupError, StepReport};
+
+/// The real-time iteration with its residual window and learner link. Allocates
+/// only in [`Mpc::new`].
+pub struct Mpc<M: Model> {
+    rti: Rti<M>,
+    window: HistoryWindow,
+    link: Option<LearnerLink>,
+    /// Commands applied (the sample numbers the learner checks for gaps).
+    applied: u64,
+    /// A zero command of `NU` numbers, for the window's first sample.
+    idle: Vec<f64>,
+}
+
+impl<M: Model> Mpc<M> {
+    /// The controller of model `M` with `settings`, its window empty.
+    pub fn new(settings: Settings) -> Result<Self, SetupError> {
+        Ok(Self {
+            rti: Rti::new(settings)?,
+            window: HistoryWindow::for_model::<M>(),
+            link: None,
+            applied: 0,
+            idle: vec![0.0; M::NU],
+        })
+    }
+
+    /// Resets the plan to the state `x0` (the window is kept: it records what
+    /// the vessel did, whoever was in control).
+    pub fn initialize(&mut self, x0: &[f64]) -> Result<(), InputError> {
+        self.rti.initialize(x0)
+    }
+
+    /// One control step for the horizon's references and the measured state
+    /// `x_hat`; the command is then [`Mpc::input`]. [`Mpc::step_with`] without a hook.
+    pub fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64]) -> Result<StepReport, InputError> {
+        self.step_with(x_ref, u_ref, x_hat, |_| {})
+    }
+
+    /// One control step; `prepared` sees the iteration after its preparation
+    /// and before the feedback (e.g. to record the guess the QP is built around).
+    ///
+    /// The references are checked first (an error leaves the plan as it was).
+    /// Then the newest weights a learner published are taken (a refused set is
+    /// counted by the link, and the weights in use stay); the window goes to
+    /// the residual, padded with `(x_hat, 0)` before any command was applied
+    /// (the vessel as first seen, thrusters idle); then prepare and feedback.
+    pub fn step_with(
+        &mut self,
+        x_ref: &[f64],
+        u_ref: &[f64],
+        x_hat: &[f64],
+        prepared: impl FnOnce(&Rti<M>),
+    ) -> Result<StepReport, InputError> {
+        self.rti.set_reference(x_ref, u_ref)?;
+        if let Some(link) = &mut self.link {
+            let _ = link.weights.apply(&mut self.rti);
+        }
+        self.sync_history(x_hat)?;
+        self.rti.prepare();
+        prepared(&self.rti);
+        Ok(self.rti.feedback(x_hat))
+    }
+
+    /// Hands the window to the residual, padded with `(x_hat, 0)` when no
+    /// command was applied yet.
+    fn sync_history(&mut self, x_hat: &[f64]) -> Result<(), InputError> {
+        if M::HISTORY_LEN == 0 {
+            return Ok(());
+        }
+        if self.window.filled() == 0 {
+            if x_hat.len() != M::NX {
+                return Err(InputError::Length { what: "x_hat", expected: M::NX, found: x_hat.len() });
+            }
+            self.window.push(x_hat, &self.idle);
+        }
+        self.rti.set_history(self.window.as_slice())
+    }
+
+    /// One RK4 step of the model from `q` under the command `f`, with the
+    /// parameters and weights in use and the window the next step will see (the
+    /// commands applied so far): the prediction of what the vessel does next.
+    pub fn predict(&mut self, q: &[f64], f: &[f64], q_next: &mut [f64]) -> Result<(), InputError> {
+        self.check_step(q, f)?;
+        if q_next.len() != M::NX {
+            return Err(InputError::Length { what: "q_next", expected: M::NX, found: q_next.len() });
+        }
+        self.sync_history(q)?;
+        self.rti.model().rk4_step(q, f, q_next);
+        Ok(())
+    }
+
+    /// [`Mpc::predict`] with the sensitivities `a = d q_next / d q` (`NX * NX`,
+    /// row-major) and `b = d q_next / d f` (`NX * NU`).
+    pub fn predict_jac(
+        &mut self,
+        q: &[f64],
+        f: &[f64],
+        q_next: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<(), InputError> {
+        self.check_step(q, f)?;
+        for (what, out, len) in [("q_next", &*q_next, M::NX), ("a", &*a, M::NX * M::NX), ("b", &*b, M::NX * M::NU)] {
+            if out.len() != len {
+                return Err(InputError::Length { what, expected: len, found: out.len() });
+            }
+        }
+        self.sync_history(q)?;
+        self.rti.model().rk4_step_jac(q, f, q_next, a, b);
+        Ok(())
+    }
+
+    fn check_step(&self, q: &[f64], f: &[f64]) -> Result<(), InputError> {
+        for (what, v, len) in [("q", q, M::NX), ("f", f, M::NU)] {
+            if v.len() != len {
+                return Err(InputError::Length { what, expected: len, found: v.len() });
+            }
+            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
+                return Err(InputError::NonFinite { what, index });
+            }
+        }
+        Ok(())
+    }
+
+    /// The command to apply (the plan's first, within the bounds).
+    pub fn input(&self) -> &[f64] {
+        self.rti.input()
+    }
+
+    /// Records the command `f` applied after the step at the measured state
+    /// `x_hat` (the step's own or any other): it joins the window and, with a
+    /// learner attached, is sent to it (wait-free; a full ring drops it and counts).
+    pub fn applied(&mut self, x_hat: &[f64], f: &[f64]) -> Result<(), InputError> {
+        if x_hat.len() != M::NX {
+            return Err(InputError::Length { what: "x_hat", expected: M::NX, found: x_hat.len() });
+        }
+        if f.len() != M::NU {
+            return Err(InputError::Length { what: "applied command", expected: M::NU, found: f.len() });
+        }
+        self.window.push(x_hat, f);
+        if let Some(link) = &mut self.link {
+            link.samples.send(self.applied, x_hat, f);
+        }
+        self.applied += 1;
+        Ok(())
+    }
+
+    /// The residual's window as the next step will see it (flattened, newest
+    /// first; empty without a residual).
+    pub fn history(&self) -> &[f64] {
+        self.window.as_slice()
+    }
+
+    /// Connects a learner thread. Refused (and the link dropped) when the
+    /// model has no residual network.
+    pub fn attach_learner(&mut self, link: LearnerLink) -> Result<(), InputError> {
+        if M::WEIGHTS_LEN == 0 {
+            return Err(InputError::NoResidual { what: "a learner link" });
+        }
+        self.link = Some(link);
+        Ok(())
+    }
+
+    /// The learner link, when one is attached.
+    pub fn link(&self) -> Option<&LearnerLink> {
+        self.link.as_ref()
+    }
+
+    /// The real-time iteration (plan, counters, model).
+    pub fn rti(&self) -> &Rti<M> {
+        &self.rti
+    }
+
+    /// The real-time iteration, mutably (weights, parameters, settings of the plan).
+    pub fn rti_mut(&mut self) -> &mut Rti<M> {
+        &mut self.rti
+    }
+}
