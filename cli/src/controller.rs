@@ -1,7 +1,8 @@
 //! The controllers `asv` can run: a generated solver compiled into this binary
-//! (chosen by the spec's hash), or the generic solver for any spec. The
-//! controllers themselves live in `closed_loop`; this is the choice among them,
-//! which needs the generated crates compiled in here.
+//! (chosen by the spec's semantic hash), a generated solver built for any other
+//! spec into the solver cache and loaded (`solver_cache`), or the generic
+//! solver. The controllers themselves live in `closed_loop`; this is the choice
+//! among them, which needs the generated crates compiled in here.
 
 use closed_loop::{Controller, Generated, GenericController};
 use runtime::{Model, QpBackend, Settings};
@@ -13,8 +14,12 @@ runtime::generated_model!(pub Coupled = asv_coupled, residual);
 /// Which solver to run.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum SolverChoice {
-    /// The generated solver compiled into `asv` for this spec (by its hash).
+    /// The generated solver for this spec: compiled into `asv` (by its hash),
+    /// else generated and built into the solver cache on first use, and loaded.
     Generated,
+    /// The generated solver from the solver cache, even when one is compiled in
+    /// (to compare the two).
+    Cached,
     /// The generic solver (any spec, much slower).
     Generic,
 }
@@ -58,19 +63,25 @@ pub fn with_generated<W: WithModel>(spec: &codegen::Spec, what: W) -> Result<W::
         h if h == asv_nominal::SPEC_HASH => Ok(what.build::<Nominal>("asv_nominal")),
         h if h == asv_coupled::SPEC_HASH => Ok(what.build::<Coupled>("asv_coupled")),
         _ => Err(format!(
-            "no generated solver for this spec is compiled into asv (spec hash {:#018x}); generate it with \
-             `cargo run -p codegen -- <spec>`, add it to cli/Cargo.toml and rebuild, or run with --solver generic",
+            "no generated solver for this spec is compiled into asv (spec hash {:#018x})",
             spec.semantic_hash
         )),
     }
 }
 
-/// The controller for `spec`: the compiled-in generated solver whose spec hash
-/// matches, or the generic solver.
-pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, String> {
-    if solver == SolverChoice::Generic {
-        return Ok(Box::new(GenericController::new(spec)?));
+/// Whether a generated crate for `spec` is compiled into `asv`.
+pub fn is_compiled_in(spec: &codegen::Spec) -> bool {
+    struct Yes;
+    impl WithModel for Yes {
+        type Output = ();
+        fn build<M: Model + 'static>(self, _name: &'static str) {}
     }
+    with_generated(spec, Yes).is_ok()
+}
+
+/// The controller for `spec`: the compiled-in generated solver whose spec hash
+/// matches, else the one from the solver cache; or the generic solver.
+pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, String> {
     struct Build(QpChoice);
     impl WithModel for Build {
         type Output = Result<Box<dyn Controller>, String>;
@@ -78,5 +89,58 @@ pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Res
             generated::<M>(self.0, name)
         }
     }
-    with_generated(spec, Build(qp))?
+    match solver {
+        SolverChoice::Generic => Ok(Box::new(GenericController::new(spec)?)),
+        SolverChoice::Generated if is_compiled_in(spec) => with_generated(spec, Build(qp))?,
+        SolverChoice::Generated | SolverChoice::Cached => {
+            let library = cached_library(spec)?;
+            let label = format!("generated {} (cached library, {qp:?} QP)", spec.name);
+            Ok(Box::new(closed_loop::Loaded::new(&library, spec, qp_code(qp), label)?))
+        }
+    }
+}
+
+/// The C ABI's code of a QP choice (`<name>_new`).
+pub fn qp_code(qp: QpChoice) -> i32 {
+    match qp {
+        QpChoice::Spec => 0,
+        QpChoice::ActiveSet => 1,
+        QpChoice::Clarabel => 2,
+    }
+}
+
+/// The solver cache's library for `spec`, built on first use and opened once
+/// per process (every controller of a run shares it).
+pub fn cached_library(spec: &codegen::Spec) -> Result<solver_cache::Library, String> {
+    use std::collections::HashMap;
+    use std::sync::{Mutex, OnceLock};
+    static OPEN: OnceLock<Mutex<HashMap<u64, solver_cache::Library>>> = OnceLock::new();
+    let mut open = OPEN.get_or_init(Default::default).lock().unwrap_or_else(|e| e.into_inner());
+    if let Some(lib) = open.get(&spec.semantic_hash) {
+        return Ok(lib.clone());
+    }
+    let cache = solver_cache::Cache::at(solver_cache::Cache::default_root());
+    let built = cache
+        .build(spec, |dir| {
+            eprintln!(
+                "asv: no generated solver for spec `{}` (hash {:#018x}) is compiled in or cached; generating and \
+                 building one into {} (later runs reuse it)",
+                spec.name,
+                spec.semantic_hash,
+                dir.display()
+            )
+        })
+        .map_err(|e| e.to_string())?;
+    if let Some(t) = built.build_time {
+        eprintln!(
+            "asv: generated and built `{}` in {:.1} s ({}; log {})",
+            spec.name,
+            t.as_secs_f64(),
+            built.library.display(),
+            built.log.display()
+        );
+    }
+    let lib = solver_cache::Library::open(&built).map_err(|e| e.to_string())?;
+    open.insert(spec.semantic_hash, lib.clone());
+    Ok(lib)
 }

@@ -312,6 +312,56 @@ impl OcpSolver for GenericOcp {
     }
 }
 
+/// A generated solver from the solver cache, through its C ABI.
+struct LoadedOcp {
+    solver: solver_cache::LoadedSolver,
+    label: String,
+}
+
+impl OcpSolver for LoadedOcp {
+    fn name(&self) -> String {
+        self.label.clone()
+    }
+    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
+        let status = match self.solver.iterate(q0) {
+            Ok(0) => QpStatus::Solved,
+            Ok(1) => QpStatus::MaxIterations,
+            Ok(2) => QpStatus::Infeasible,
+            _ => QpStatus::NumericalError,
+        };
+        let (x, u) = self.solver.plan();
+        (status, u, x)
+    }
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
+        self.solver.set_reference(x_ref, u_ref)
+    }
+    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
+        let _ = self.solver.set_guess(x, u);
+    }
+    fn gradient(&mut self) -> Vec<f64> {
+        self.solver.gradient()
+    }
+    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
+        let nu = self.solver.sizes().nu;
+        let mut x = q0.to_vec();
+        for k in 0..self.solver.sizes().n {
+            let q = x[k * 6..(k + 1) * 6].to_vec();
+            let next = self.step(&q, &u[k * nu..(k + 1) * nu]);
+            x.extend(next);
+        }
+        x
+    }
+    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
+        let mut next = vec![0.0; 6];
+        let _ = self.solver.model_step(q, u, &mut next);
+        next
+    }
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
+        self.solver.set_weights(flat)?;
+        self.solver.set_history(history)
+    }
+}
+
 /// Settings of a solve.
 pub struct SolveOptions {
     /// `rti` or converged.
@@ -350,7 +400,7 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
             solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
             Box::new(GenericOcp { solver })
         }
-        SolverChoice::Generated => {
+        SolverChoice::Generated if crate::controller::is_compiled_in(spec) => {
             struct Build<'a>(QpChoice, &'a [f64]);
             impl WithModel for Build<'_> {
                 type Output = Result<Box<dyn OcpSolver>, String>;
@@ -359,6 +409,13 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
                 }
             }
             crate::controller::with_generated(spec, Build(o.qp, &pr.p))??
+        }
+        SolverChoice::Generated | SolverChoice::Cached => {
+            let library = crate::controller::cached_library(spec)?;
+            let mut solver =
+                library.solver_with(crate::controller::qp_code(o.qp), 1e-11, 200).map_err(|e| e.to_string())?;
+            solver.set_parameters(&pr.p)?;
+            Box::new(LoadedOcp { solver, label: format!("generated {} (cached library, {:?} QP)", spec.name, o.qp) })
         }
     };
     s.set_reference(&pr.x_ref, &pr.u_ref)?;

@@ -11,8 +11,11 @@
 #![deny(missing_docs)]
 
 pub mod dataset;
+pub mod loaded;
 pub mod online;
 pub mod switching;
+
+pub use loaded::Loaded;
 
 use runtime::{Model, Mpc, Rti, Settings};
 use sim::metrics::{tracking, TrackingMetrics};
@@ -161,7 +164,7 @@ impl<M: Model> Controller for Generated<M> {
 }
 
 /// A controller's label with the residual weights it now runs.
-fn relabel(label: &str, weights: &str) -> String {
+pub(crate) fn relabel(label: &str, weights: &str) -> String {
     let base = label.split(" with residual ").next().unwrap_or_default();
     format!("{base} with residual {weights}")
 }

@@ -125,10 +125,17 @@ impl WeightsReceiver {
     /// numbers is refused and counted (it is not offered again: the next publish
     /// is newer), and the weights in use are kept.
     pub fn apply<M: Model>(&mut self, rti: &mut Rti<M>) -> Result<Option<u64>, InputError> {
+        self.apply_with(|flat| rti.set_weights(flat))
+    }
+
+    /// [`WeightsReceiver::apply`] into any model: `load` copies the newest set
+    /// (if one arrived) where it runs, e.g. through a loaded library's C ABI;
+    /// its error refuses the set, which is counted.
+    pub fn apply_with<E>(&mut self, load: impl FnOnce(&[f64]) -> Result<(), E>) -> Result<Option<u64>, E> {
         let Some(set) = fresh(&mut self.output, &mut self.current) else {
             return Ok(None);
         };
-        match rti.set_weights(&set.flat) {
+        match load(&set.flat) {
             Ok(()) => {
                 self.applied += 1;
                 Ok(Some(set.version))

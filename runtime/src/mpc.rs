@@ -166,6 +166,24 @@ impl<M: Model> Mpc<M> {
         Ok(())
     }
 
+    /// Replaces the residual's window (`HISTORY_LEN` numbers, newest sample
+    /// first), e.g. to solve one recorded instance; later commands push onto it.
+    pub fn set_history(&mut self, history: &[f64]) -> Result<(), InputError> {
+        self.rti.set_history(history)?;
+        self.window.load(history).map_err(|expected| InputError::Length {
+            what: "history",
+            expected,
+            found: history.len(),
+        })
+    }
+
+    /// One full SQP iteration for `x_hat` without shifting the plan
+    /// ([`Rti::iterate`]), with the references and guess as set and the window.
+    pub fn iterate(&mut self, x_hat: &[f64]) -> Result<StepReport, InputError> {
+        self.sync_history(x_hat)?;
+        Ok(self.rti.iterate(x_hat))
+    }
+
     /// The residual's window as the next step will see it (flattened, newest
     /// first; empty without a residual).
     pub fn history(&self) -> &[f64] {

@@ -89,6 +89,18 @@ impl HistoryWindow {
         self.filled = (self.filled + 1).min(self.samples);
     }
 
+    /// Replaces the whole window by `flat` (newest sample first, as
+    /// [`HistoryWindow::as_slice`] gives it), as if that many samples had been pushed.
+    /// Returns the expected length when `flat` has another.
+    pub fn load(&mut self, flat: &[f64]) -> Result<(), usize> {
+        if flat.len() != self.data.len() {
+            return Err(self.data.len());
+        }
+        self.data.copy_from_slice(flat);
+        self.filled = self.samples;
+        Ok(())
+    }
+
     /// Forgets every sample (the next push pads the window again).
     pub fn clear(&mut self) {
         self.data.fill(0.0);

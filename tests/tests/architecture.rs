@@ -20,7 +20,8 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("generic", &["codegen", "runtime"][..]),
         ("diagnose", &["codegen", "sim"][..]),
         ("learn", &["codegen", "generic", "runtime", "sim"][..]),
-        ("closed_loop", &["codegen", "generic", "learn", "runtime", "sim"][..]),
+        ("solver_cache", &["codegen"][..]),
+        ("closed_loop", &["codegen", "generic", "learn", "runtime", "sim", "solver_cache"][..]),
         (
             "asv-cli",
             &[
@@ -35,6 +36,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "plots",
                 "runtime",
                 "sim",
+                "solver_cache",
             ][..],
         ),
         ("asv-tests", &[][..]),

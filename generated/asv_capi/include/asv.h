@@ -76,10 +76,14 @@ typedef struct asv_solver asv_solver;
 
 uint32_t asv_abi_version(void);
 uint64_t asv_spec_hash(void);
+/* The library's sizes, to check against the constants above. */
+int asv_sizes(size_t *nx, size_t *nu, size_t *n, size_t *np, size_t *weights_len, size_t *history_len);
 
 /* A solver with the spec's parameter defaults and zero residual weights;
  * NULL when the QP choice is unknown or the setup fails. */
 asv_solver *asv_new(int qp);
+/* The same with Clarabel's tolerance and iteration limit (0: the defaults, 1e-9 and 100). */
+asv_solver *asv_new_with(int qp, double clarabel_tolerance, uint32_t clarabel_max_iterations);
 /* Frees a solver made by asv_new (NULL is ignored). */
 void asv_free(asv_solver *s);
 /* Why the last refused call on `s` was refused (valid until the next call on s). */
@@ -100,6 +104,16 @@ int asv_load_weights(asv_solver *s, const char *path);
 int asv_step(asv_solver *s, const double *x_ref, const double *u_ref, const double *x_hat, double *u);
 /* Records the command applied after the step at x_hat (the residual's window). */
 int asv_applied(asv_solver *s, const double *x_hat, const double *u);
+
+/* Converged mode (what `asv solve` runs): set references, a guess and a history
+ * window, then iterate full SQP steps for a fixed x_hat without shifting; the
+ * gradient of the cost with respect to the inputs at the guess (N * NU numbers).
+ * asv_set_history replaces the window (applied commands push onto it). */
+int asv_set_reference(asv_solver *s, const double *x_ref, const double *u_ref);
+int asv_set_guess(asv_solver *s, const double *x, const double *u);
+int asv_set_history(asv_solver *s, const double *h);
+int asv_iterate(asv_solver *s, const double *x_hat);
+int asv_gradient(asv_solver *s, double *g);
 
 /* The plan of the last step: states ((N + 1) * NX) and inputs (N * NU). */
 int asv_plan(const asv_solver *s, double *x, double *u);

@@ -82,9 +82,42 @@ pub extern "C" fn asv_spec_hash() -> u64 {
     asv::SPEC_HASH
 }
 
+/// The sizes the header's constants state: states, inputs, horizon,
+/// parameters, residual weights, history window.
+#[no_mangle]
+pub unsafe extern "C" fn asv_sizes(
+    nx: *mut usize,
+    nu: *mut usize,
+    n: *mut usize,
+    np: *mut usize,
+    weights_len: *mut usize,
+    history_len: *mut usize,
+) -> c_int {
+    let out = [nx, nu, n, np, weights_len, history_len];
+    let values = [NX, NU, N, Solver::NP, Solver::WEIGHTS_LEN, Solver::HISTORY_LEN];
+    if out.iter().any(|p| p.is_null()) {
+        return ERR_NULL;
+    }
+    for (p, v) in out.into_iter().zip(values) {
+        *p = v;
+    }
+    SOLVED
+}
+
 /// A solver (`qp`: 0 the spec's QP, 1 active set, 2 Clarabel), or null.
 #[no_mangle]
 pub extern "C" fn asv_new(qp: c_int) -> *mut CSolver {
+    asv_new_with(qp, 0.0, 0)
+}
+
+/// A solver with Clarabel's tolerance and iteration limit (0: the defaults,
+/// 1e-9 and 100), or null.
+#[no_mangle]
+pub extern "C" fn asv_new_with(
+    qp: c_int,
+    clarabel_tolerance: f64,
+    clarabel_max_iterations: u32,
+) -> *mut CSolver {
     let made = catch_unwind(|| {
         let mut settings = Settings::for_model::<Solver>();
         match qp {
@@ -92,6 +125,12 @@ pub extern "C" fn asv_new(qp: c_int) -> *mut CSolver {
             1 => settings.qp = QpBackend::ActiveSet,
             2 => settings.qp = QpBackend::Clarabel,
             _ => return None,
+        }
+        if clarabel_tolerance.is_finite() && clarabel_tolerance > 0.0 {
+            settings.clarabel.tolerance = clarabel_tolerance;
+        }
+        if clarabel_max_iterations > 0 {
+            settings.clarabel.max_iterations = clarabel_max_iterations;
         }
         let mpc = Mpc::<Solver>::new(settings).ok()?;
         let guess = (vec![0.0; (N + 1) * NX], vec![0.0; N * NU]);
@@ -245,15 +284,20 @@ pub unsafe extern "C" fn asv_step(
         };
         s.times = (report.prepare_time, report.feedback_time);
         u.copy_from_slice(s.mpc.input());
-        match report.status {
-            Status::Solved => SOLVED,
-            Status::MaxIterations => MAX_ITERATIONS,
-            Status::Infeasible => INFEASIBLE,
-            Status::NumericalError => NUMERICAL_ERROR,
-            Status::NonFiniteInput => NONFINITE_STATE,
-            Status::WrongLengthInput => ERR_INTERNAL,
-        }
+        status_code(report.status)
     })
+}
+
+/// The header's code of a step status.
+fn status_code(status: Status) -> c_int {
+    match status {
+        Status::Solved => SOLVED,
+        Status::MaxIterations => MAX_ITERATIONS,
+        Status::Infeasible => INFEASIBLE,
+        Status::NumericalError => NUMERICAL_ERROR,
+        Status::NonFiniteInput => NONFINITE_STATE,
+        Status::WrongLengthInput => ERR_INTERNAL,
+    }
 }
 
 /// Records the command `u` applied after the step at `x_hat`.
@@ -277,6 +321,102 @@ pub unsafe extern "C" fn asv_applied(
             Ok(()) => SOLVED,
             Err(e) => s.input_error(e),
         }
+    })
+}
+
+/// Sets the references of the horizon without stepping (converged mode; a
+/// step sets its own).
+#[no_mangle]
+pub unsafe extern "C" fn asv_set_reference(
+    s: *mut CSolver,
+    x_ref: *const f64,
+    u_ref: *const f64,
+) -> c_int {
+    guarded(|| {
+        let Some(s) = s.as_mut() else { return ERR_NULL };
+        let (Some(x_ref), Some(u_ref)) = (
+            slice(x_ref, (N + 1) * NX),
+            slice(u_ref, N * NU),
+        ) else {
+            return s.refuse(ERR_NULL, "a reference pointer is null");
+        };
+        match s.mpc.rti_mut().set_reference(x_ref, u_ref) {
+            Ok(()) => SOLVED,
+            Err(e) => s.input_error(e),
+        }
+    })
+}
+
+/// Sets the guess the next QP is built around (converged mode, with `asv_iterate`).
+#[no_mangle]
+pub unsafe extern "C" fn asv_set_guess(
+    s: *mut CSolver,
+    x: *const f64,
+    u: *const f64,
+) -> c_int {
+    guarded(|| {
+        let Some(s) = s.as_mut() else { return ERR_NULL };
+        let (Some(x), Some(u)) = (slice(x, (N + 1) * NX), slice(u, N * NU)) else {
+            return s.refuse(ERR_NULL, "a guess pointer is null");
+        };
+        if x.iter().chain(u).any(|v| !v.is_finite()) {
+            return s.refuse(ERR_INPUT, "the guess has a NaN or infinity");
+        }
+        let model = s.mpc.rti_mut().model_mut();
+        model.guess_x_mut().copy_from_slice(x);
+        model.guess_u_mut().copy_from_slice(u);
+        SOLVED
+    })
+}
+
+/// Replaces the residual's history window (`HISTORY_LEN` numbers, newest
+/// sample first), e.g. to solve a recorded instance; applied commands push onto it.
+#[no_mangle]
+pub unsafe extern "C" fn asv_set_history(s: *mut CSolver, h: *const f64) -> c_int {
+    guarded(|| {
+        let (Some(s), Some(h)) = (s.as_mut(), slice(h, Solver::HISTORY_LEN)) else {
+            return ERR_NULL
+        };
+        match s.mpc.set_history(h) {
+            Ok(()) => SOLVED,
+            Err(e) => s.input_error(e),
+        }
+    })
+}
+
+/// One full SQP iteration for the state `x_hat` without shifting the plan (with
+/// the references, history and guess as set): repeated, it converges to the
+/// nonlinear problem's solution. Returns a step status; the plan is `asv_plan`.
+#[no_mangle]
+pub unsafe extern "C" fn asv_iterate(s: *mut CSolver, x_hat: *const f64) -> c_int {
+    guarded(|| {
+        let (Some(s), Some(x_hat)) = (s.as_mut(), slice(x_hat, NX)) else {
+            return ERR_NULL
+        };
+        match s.mpc.iterate(x_hat) {
+            Ok(report) => {
+                s.times = (report.prepare_time, report.feedback_time);
+                status_code(report.status)
+            }
+            Err(e) => s.input_error(e),
+        }
+    })
+}
+
+/// The gradient of the cost (eq. 11) with respect to the inputs at the guess
+/// (`N * NU` numbers; exact for a dynamically consistent guess).
+#[no_mangle]
+pub unsafe extern "C" fn asv_gradient(s: *mut CSolver, g: *mut f64) -> c_int {
+    guarded(|| {
+        let (Some(s), Some(g)) = (s.as_mut(), slice_mut(g, N * NU)) else {
+            return ERR_NULL
+        };
+        let model = s.mpc.rti_mut().model_mut();
+        model.linearize();
+        let (dx0, du) = ([0.0; NX], [0.0; N * NU]);
+        model.rollout(&dx0, &du);
+        model.gradient(&du, g);
+        SOLVED
     })
 }
 
