@@ -32,11 +32,22 @@ fn instance(far: bool) -> serde_json::Value {
 }
 
 fn run_solve(dir: &Path, inst: &serde_json::Value, args: &[&str]) -> serde_json::Value {
-    let file = dir.join("instance.json");
+    run_solve_spec(dir, "specs/nominal.toml", inst, args)
+}
+
+/// The solver cache of the tests: in this profile's temporary folder, building
+/// in the workspace's target folder (whose compiled dependencies it reuses).
+pub fn with_test_cache(c: &mut Command) -> &mut Command {
+    let target = Path::new(env!("CARGO_BIN_EXE_asv")).ancestors().nth(2).unwrap().to_path_buf();
+    c.env("ASV_CACHE_DIR", Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache")).env("ASV_CACHE_TARGET_DIR", target)
+}
+
+fn run_solve_spec(dir: &Path, spec: &str, inst: &serde_json::Value, args: &[&str]) -> serde_json::Value {
+    let file = dir.join(format!("instance-{spec}.json").replace('/', "_"));
     std::fs::write(&file, inst.to_string()).unwrap();
-    let out = dir.join(format!("solution-{}.json", args.join("-")));
-    let r = asv()
-        .args(["solve", "--spec", "specs/nominal.toml", "--instance"])
+    let out = dir.join(format!("solution-{}-{}.json", spec, args.join("-")).replace('/', "_"));
+    let r = with_test_cache(&mut asv())
+        .args(["solve", "--spec", spec, "--instance"])
         .arg(&file)
         .args(args)
         .arg("--json")
@@ -75,6 +86,30 @@ fn rk4(q: &[f64], f: &[f64]) -> Vec<f64> {
     let k3 = qdot(&add(q, &k2, h / 2.0));
     let k4 = qdot(&add(q, &k3, h));
     (0..6).map(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])).collect()
+}
+
+/// `--solver cached` runs the spec's generated solver built into the solver
+/// cache and loaded through its C ABI; on the paper's spec with the shipped
+/// weights it gives the compiled-in solver's solution, in both modes.
+#[test]
+fn the_cached_library_solves_as_the_compiled_in_solver() {
+    let dir = temp("cached");
+    for far in [false, true] {
+        let inst = instance(far);
+        for mode in ["rti", "converged"] {
+            let w = ["--mode", mode, "--weights", "weights/paper.safetensors"];
+            let gen = run_solve_spec(&dir, "asv.toml", &inst, &[&w[..], &["--solver", "generated"]].concat());
+            let cached = run_solve_spec(&dir, "asv.toml", &inst, &[&w[..], &["--solver", "cached"]].concat());
+            assert!(cached["solver"].as_str().unwrap().contains("cached library"), "{cached}");
+            assert_eq!(gen["status"], cached["status"]);
+            for key in ["inputs", "states"] {
+                let (a, b) = (matrix(&gen[key]), matrix(&cached[key]));
+                let d = a.iter().flatten().zip(b.iter().flatten()).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+                assert!(d <= 1e-12, "{mode}, far {far}: {key} differ by {d:e}");
+            }
+            assert_eq!(gen["cost"], cached["cost"]);
+        }
+    }
 }
 
 #[test]

@@ -181,3 +181,45 @@ fn an_edited_comment_keeps_the_generated_solver() {
     assert!(out.status.success(), "{text}");
     assert!(text.contains("generated asv (ActiveSet QP)"), "{text}");
 }
+
+/// `asv.toml` without its `[residual]` is compiled in nowhere: `asv track`
+/// generates and builds its solver into the solver cache and runs it (before,
+/// it stopped with "no generated solver ... use --solver generic"). The same
+/// run on the generic solver gives the same metrics.
+#[test]
+fn a_spec_compiled_in_nowhere_runs_on_its_generated_solver_from_the_cache() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = std::env::temp_dir().join(format!("asv-cached-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root.join("asv.toml")).unwrap();
+    let start = text.find("[residual]").expect("asv.toml has a [residual] table");
+    let end = text[start + 1..].find("\n[").map_or(text.len(), |i| start + 2 + i);
+    let spec = dir.join("no_residual.toml");
+    std::fs::write(&spec, format!("{}{}", &text[..start], &text[end..])).unwrap();
+    let target = std::path::Path::new(env!("CARGO_BIN_EXE_asv")).ancestors().nth(2).unwrap().to_path_buf();
+    let track = |solver: &str| {
+        let json = dir.join(format!("{solver}.json"));
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+            .current_dir(&root)
+            .env("ASV_CACHE_DIR", std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache"))
+            .env("ASV_CACHE_TARGET_DIR", &target)
+            .args(["track", "-q", "--duration", "25", "--solver", solver, "--qp", "clarabel", "--spec"])
+            .arg(&spec)
+            .arg("--out")
+            .arg(dir.join(solver))
+            .arg("--json")
+            .arg(&json)
+            .output()
+            .unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+        assert!(out.status.success(), "{text}");
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let cached = track("generated");
+    assert!(cached["solver"].as_str().unwrap().contains("cached library"), "{cached}");
+    let generic = track("generic");
+    for key in ["mean_distance_error", "mean_heading_error", "f_rms"] {
+        let (a, b) = (cached["metrics"][key].as_f64().unwrap(), generic["metrics"][key].as_f64().unwrap());
+        assert!((a - b).abs() <= 1e-6 * b.abs().max(1e-3), "{key}: cached {a}, generic {b}");
+    }
+}

@@ -111,6 +111,7 @@ fn c_api_crate(spec: &codegen::Spec, out: &std::path::Path) -> Result<(PathBuf, 
     let layout = codegen::emit::c_api::CApiLayout {
         package: format!("{}_capi", spec.name),
         model_path: format!("../{model_dir}"),
+        model_package: None,
         runtime_path: "../../runtime".to_string(),
     };
     let files = codegen::emit::c_api::generate(spec, &layout).map_err(|e| e.to_string())?;

@@ -18,6 +18,7 @@ const RUNTIME_DIR: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../runtime");
 #[derive(Clone, Debug)]
 pub struct Cache {
     root: PathBuf,
+    target: PathBuf,
     runtime: PathBuf,
     cargo: OsString,
 }
@@ -102,11 +103,20 @@ fn fnv1a(hash: &mut u64, bytes: &[u8]) {
 impl Cache {
     /// A cache in `root`, building against the runtime sources `asv` was built
     /// from (or `ASV_RUNTIME_DIR`) with the cargo that runs us (`CARGO`) or the
-    /// one on the path.
+    /// one on the path, in the target folder `ASV_CACHE_TARGET_DIR` or `<root>/target`.
     pub fn at(root: impl Into<PathBuf>) -> Self {
         let runtime = std::env::var_os("ASV_RUNTIME_DIR").map(PathBuf::from).unwrap_or_else(|| RUNTIME_DIR.into());
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
-        Self { root: root.into(), runtime, cargo }
+        let root = root.into();
+        let target = std::env::var_os("ASV_CACHE_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
+        Self { target, root, runtime, cargo }
+    }
+
+    /// Builds in this cargo target folder instead of `<root>/target` (e.g. a
+    /// workspace's own, whose compiled dependencies are then reused).
+    pub fn with_target(mut self, target: impl Into<PathBuf>) -> Self {
+        self.target = target.into();
+        self
     }
 
     /// The user's cache: `ASV_CACHE_DIR`, else `$XDG_CACHE_HOME/asv`, else
@@ -161,9 +171,26 @@ impl Cache {
             return Err(CacheError::RuntimeMissing { path: runtime });
         }
 
-        let model = codegen::emit::generate(spec).map_err(|e| CacheError::Generate(e.to_string()))?;
+        let mut model = codegen::emit::generate(spec).map_err(|e| CacheError::Generate(e.to_string()))?;
+        // Every entry's crates get their own package names: entries share the
+        // target folder, and cargo names a path crate's outputs by its name and
+        // its path relative to its workspace ("model"), which are the same in
+        // every entry; with one name two entries would overwrite each other.
+        let model_package = format!("{}_model_{:016x}", spec.name, spec.semantic_hash);
+        let manifest = model.iter_mut().find(|f| f.path == Path::new("Cargo.toml"));
+        let manifest = manifest.ok_or_else(|| CacheError::Generate("the model crate has no Cargo.toml".into()))?;
+        let renamed = manifest.contents.replacen(
+            &format!("\nname = \"{}\"\n", spec.name),
+            &format!("\nname = \"{model_package}\"\n"),
+            1,
+        );
+        if renamed == manifest.contents {
+            return Err(CacheError::Generate("the model crate's Cargo.toml has no package name line".into()));
+        }
+        manifest.contents = renamed;
         let layout = CApiLayout {
             package: package.clone(),
+            model_package: Some(model_package),
             model_path: "../model".into(),
             runtime_path: runtime.display().to_string(),
         };
@@ -188,6 +215,12 @@ impl Cache {
             return Ok(built(None));
         }
 
+        std::fs::create_dir_all(&dir).map_err(io(&dir))?;
+        let _lock = EntryLock::take(&dir)?;
+        // Another process may have built it while we waited for the lock.
+        if library.is_file() && std::fs::read_to_string(&stamp_file).is_ok_and(|s| s == stamp) {
+            return Ok(built(None));
+        }
         starting(&dir);
         // Only changed files are written, so cargo rebuilds only what changed.
         let write = |sub: &str, files: &[GeneratedFile]| {
@@ -201,14 +234,14 @@ impl Cache {
             std::fs::write(&lock, LOCK_FILE).map_err(io(&lock))?;
         }
 
-        let target = self.root.join("target");
+        let target = &self.target;
         let log_file = std::fs::File::create(&log).map_err(io(&log))?;
         let err_file = log_file.try_clone().map_err(io(&log))?;
         let status = Command::new(&self.cargo)
             .args(["build", "--release", "--manifest-path"])
             .arg(dir.join("Cargo.toml"))
             .args(["-p", &package])
-            .env("CARGO_TARGET_DIR", &target)
+            .env("CARGO_TARGET_DIR", target)
             .env("CARGO_TERM_COLOR", "never")
             .stdin(Stdio::null())
             .stdout(log_file)
@@ -229,6 +262,37 @@ impl Cache {
         std::fs::rename(&tmp, &library).map_err(io(&library))?;
         std::fs::write(&stamp_file, stamp).map_err(io(&stamp_file))?;
         Ok(built(Some(start.elapsed())))
+    }
+}
+
+/// One process at a time writes and builds an entry: a lock file made with
+/// `create_new`, removed on drop. A lock older than 30 minutes is taken as left
+/// by a killed process.
+struct EntryLock(PathBuf);
+
+impl EntryLock {
+    fn take(dir: &Path) -> Result<Self, CacheError> {
+        let path = dir.join(".lock");
+        loop {
+            match std::fs::OpenOptions::new().write(true).create_new(true).open(&path) {
+                Ok(_) => return Ok(Self(path)),
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let age = std::fs::metadata(&path).and_then(|m| m.modified()).ok().and_then(|t| t.elapsed().ok());
+                    if age.is_some_and(|a| a > Duration::from_secs(1800)) {
+                        let _ = std::fs::remove_file(&path);
+                    } else {
+                        std::thread::sleep(Duration::from_millis(100));
+                    }
+                }
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+    }
+}
+
+impl Drop for EntryLock {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
     }
 }
 

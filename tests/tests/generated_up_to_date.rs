@@ -38,6 +38,7 @@ fn checked_in_c_api_crate_matches_a_fresh_generation() {
     let layout = codegen::emit::c_api::CApiLayout {
         package: "asv_capi".into(),
         model_path: "../asv".into(),
+        model_package: None,
         runtime_path: "../../runtime".into(),
     };
     let files = codegen::emit::c_api::generate(&spec, &layout).unwrap();

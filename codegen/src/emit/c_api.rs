@@ -22,6 +22,9 @@ pub struct CApiLayout {
     pub package: String,
     /// Path of the generated model crate, as written into `Cargo.toml`.
     pub model_path: String,
+    /// The model crate's package name when it is not the spec's solver name
+    /// (it is still used as `<name>` in the code).
+    pub model_package: Option<String>,
     /// Path of the `runtime` crate, as written into `Cargo.toml`.
     pub runtime_path: String,
 }
@@ -36,6 +39,7 @@ struct CApiCtx {
     name_upper: String,
     package: String,
     model_path: String,
+    model_package: Option<String>,
     runtime_path: String,
     abi_version: u32,
     residual: bool,
@@ -68,6 +72,7 @@ pub fn generate(spec: &Spec, layout: &CApiLayout) -> Result<Vec<GeneratedFile>, 
         name_upper: spec.name.to_uppercase(),
         package: layout.package.clone(),
         model_path: layout.model_path.clone(),
+        model_package: layout.model_package.clone(),
         runtime_path: layout.runtime_path.clone(),
         abi_version: ABI_VERSION,
         residual: spec.residual.is_some(),

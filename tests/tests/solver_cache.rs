@@ -1,0 +1,154 @@
+//! The solver cache: any spec's generated solver, built into a shared library
+//! and loaded (`solver_cache`, `closed_loop::Loaded`).
+//!
+//! - A compiled-in spec taken through the cache closes the paper's loop with
+//!   the compiled-in crate's very commands (a second build of the same code).
+//! - A spec that is compiled in nowhere closes the loop as the generic solver
+//!   (an independent implementation) does.
+//! - A second build reuses the library; no toolchain and a failing build give
+//!   errors that say so, with the build log kept.
+//!
+//! The cache sits in this profile's temporary folder and builds in the
+//! workspace's own target folder, so the runtime's dependencies compiled for
+//! the workspace are reused.
+
+use closed_loop::{Controller, Generated, GenericController, Loaded, RunOptions};
+use std::path::{Path, PathBuf};
+
+runtime::generated_model!(Paper = asv, residual);
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace").to_path_buf()
+}
+
+/// The cache of these tests, building in the workspace's target folder.
+fn cache() -> solver_cache::Cache {
+    let exe = std::env::current_exe().unwrap();
+    let target = exe.ancestors().nth(3).expect("the test runs from <target>/<profile>/deps").to_path_buf();
+    solver_cache::Cache::at(PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache")).with_target(target)
+}
+
+fn spec_from(src: &str, name: &str) -> codegen::Spec {
+    codegen::Spec::parse(src, name).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn library(spec: &codegen::Spec) -> solver_cache::Library {
+    let built = cache().build(spec, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    solver_cache::Library::open(&built).unwrap()
+}
+
+fn scenario(seconds: f64) -> sim::scenario::Scenario {
+    let mut s = sim::scenario::Scenario::paper();
+    s.simulation.duration = seconds;
+    s
+}
+
+#[test]
+fn a_compiled_in_spec_through_the_cache_gives_the_compiled_in_commands() {
+    let src = std::fs::read_to_string(root().join("asv.toml")).unwrap();
+    let spec = spec_from(&src, "asv.toml");
+    let weights = runtime::WeightsFile::load(&root().join("weights/paper.safetensors")).unwrap();
+    let lib = library(&spec);
+
+    let mut loaded = Loaded::new(&lib, &spec, 0, "cached".into()).unwrap();
+    loaded.set_weights(&weights, "paper").unwrap();
+    let settings = runtime::Settings::for_model::<Paper>();
+    let mut compiled = Generated::<Paper>::new(settings, "compiled in".into()).unwrap();
+    compiled.set_weights(&weights, "paper").unwrap();
+
+    let sc = scenario(40.0);
+    // The windows the steps used, as instance dumps record them.
+    let run = |c: &mut dyn Controller| {
+        let mut windows = Vec::new();
+        let mut hook = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], c: &dyn Controller| {
+            windows.push(c.history().unwrap().to_vec());
+            Ok(())
+        };
+        let r = closed_loop::run(&spec, &sc, c, RunOptions { on_step: Some(&mut hook), ..Default::default() });
+        (r.unwrap(), windows)
+    };
+    let (a, windows_a) = run(&mut loaded);
+    let (b, windows_b) = run(&mut compiled);
+    let worst = a
+        .commands
+        .iter()
+        .zip(&b.commands)
+        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
+        .fold(0.0, f64::max);
+    assert_eq!(a.commands.len(), 400);
+    assert!(worst <= 1e-12, "cached and compiled-in commands differ by up to {worst:e} N");
+    assert_eq!(a.metrics.mean_distance_error, b.metrics.mean_distance_error);
+    assert_eq!(windows_a, windows_b, "the windows the steps used differ");
+}
+
+#[test]
+fn a_spec_compiled_in_nowhere_closes_the_loop_as_the_generic_solver() {
+    // The nominal spec with another horizon and hull: no crate of this
+    // workspace is generated from it.
+    let src = std::fs::read_to_string(root().join("specs/nominal.toml")).unwrap();
+    let src =
+        src.replace("horizon = 40", "horizon = 25").replace("mass = [18.0, 36.0, 2.25]", "mass = [21.0, 33.0, 2.6]");
+    let spec = spec_from(&src, "nominal_edited.toml");
+    assert!(
+        ![asv::SPEC_HASH, asv_nominal::SPEC_HASH, asv_coupled::SPEC_HASH].contains(&spec.semantic_hash),
+        "the edit must make a new spec"
+    );
+    assert_eq!(spec.horizon, 25);
+    assert_eq!(spec.mass[0][0], 21.0);
+    let lib = library(&spec);
+    // Clarabel in both, so that the two solve the same QP the same way.
+    let mut loaded = Loaded::new(&lib, &spec, 2, "cached".into()).unwrap();
+    let mut generic = GenericController::new(&spec).unwrap();
+    let sc = scenario(6.0);
+    let a = closed_loop::run(&spec, &sc, &mut loaded, RunOptions::default()).unwrap();
+    let b = closed_loop::run(&spec, &sc, &mut generic, RunOptions::default()).unwrap();
+    let worst = a
+        .commands
+        .iter()
+        .zip(&b.commands)
+        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-5, "loaded and generic commands differ by up to {worst:e} N");
+    let effort: f64 = a.commands.iter().map(|u| u.iter().map(|v| v.abs()).sum::<f64>()).sum();
+    assert!(effort > 1.0, "the loop did nothing: {effort}");
+}
+
+#[test]
+fn a_second_build_reuses_and_failures_say_why() {
+    let src = std::fs::read_to_string(root().join("specs/nominal.toml")).unwrap();
+    let spec = spec_from(&src.replace("horizon = 40", "horizon = 33"), "nominal_33.toml");
+    let first = cache().build(&spec, |_| {}).unwrap();
+    let mut started = false;
+    let again = cache().build(&spec, |_| started = true).unwrap();
+    assert!(again.build_time.is_none() && !started, "an up-to-date entry is rebuilt");
+    assert_eq!(first.library, again.library);
+
+    // No toolchain: a spec not built yet, and a cargo that does not exist.
+    let fresh = spec_from(&src.replace("horizon = 40", "horizon = 34"), "nominal_34.toml");
+    let e = cache().with_cargo("/nonexistent/cargo").build(&fresh, |_| {}).unwrap_err();
+    let text = e.to_string();
+    assert!(matches!(e, solver_cache::CacheError::NoToolchain { .. }), "{text}");
+    assert!(text.contains("/nonexistent/cargo") && text.contains("--solver generic"), "{text}");
+
+    // A build that fails: a runtime crate that does not compile.
+    let broken = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("broken-runtime");
+    std::fs::create_dir_all(broken.join("src")).unwrap();
+    std::fs::write(
+        broken.join("Cargo.toml"),
+        "[package]\nname = \"runtime\"\nversion = \"0.1.0\"\nedition = \"2021\"\n",
+    )
+    .unwrap();
+    std::fs::write(broken.join("src/lib.rs"), "pub fn this_is_not_rust( {}\n").unwrap();
+    let e = solver_cache::Cache::at(PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache-broken"))
+        .with_runtime(&broken)
+        .build(&fresh, |_| {})
+        .unwrap_err();
+    let solver_cache::CacheError::BuildFailed { log, tail } = &e else { panic!("{e}") };
+    assert!(log.is_file(), "the build log is kept");
+    assert!(tail.contains("error"), "{tail}");
+    assert!(e.to_string().contains(&log.display().to_string()), "{e}");
+
+    // Runtime sources that are not there.
+    let e = cache().with_runtime("/nonexistent/runtime").build(&fresh, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("ASV_RUNTIME_DIR"), "{e}");
+}
