@@ -28,7 +28,8 @@ pub struct BenchRun {
     pub residual: bool,
     /// The weights file the residual ran with (`None`: zero weights, or no residual).
     pub weights: Option<String>,
-    /// `"generated"` or `"generic"`.
+    /// `"generated"` (compiled in, or from the solver cache for other specs),
+    /// `"cached"` (the solver cache's library for a compiled-in spec) or `"generic"`.
     pub solver: &'static str,
     /// `"active_set"` or `"clarabel"`.
     pub qp: &'static str,
@@ -44,8 +45,11 @@ pub struct BenchRun {
     pub prepare_us: Option<f64>,
     /// Median feedback time (the QP with the measurement), us.
     pub feedback_us: Option<f64>,
-    /// Heap allocations per step, mean.
-    pub allocs_per_step: f64,
+    /// Heap allocations per step, mean. `None` for the solver cache's library:
+    /// it allocates through its own copy of the standard library, which the
+    /// counting allocator of `asv` does not see (its step is `runtime::Mpc`'s,
+    /// whose allocation-freedom `tests/tests/allocations.rs` checks).
+    pub allocs_per_step: Option<f64>,
     /// Steps that fell back to the previous plan.
     pub fallbacks: u64,
 }
@@ -67,6 +71,8 @@ pub struct BenchRequest<'a> {
     pub steps: usize,
     /// Residual weights for specs with a residual, when the file exists.
     pub weights: &'a Path,
+    /// Also run compiled-in specs through the solver cache's library.
+    pub cached: bool,
     /// Allocations of the current thread.
     pub allocations: AllocationCounter,
     /// Progress lines on standard error.
@@ -133,11 +139,14 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             if residual && req.weights.exists() { Some(crate::learning::load_weights(req.weights)?) } else { None };
         let mut scenario = sim::scenario::Scenario::paper();
         scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
-        let choices = [
+        let mut choices = vec![
             (SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"),
             (SolverChoice::Generated, QpChoice::Clarabel, "generated", "clarabel"),
             (SolverChoice::Generic, QpChoice::Spec, "generic", "clarabel"),
         ];
+        if req.cached && controller::is_compiled_in(&spec) {
+            choices.insert(1, (SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
+        }
         for (solver, qp, solver_name, qp_name) in choices {
             let mut ctl = controller::for_spec(&spec, solver, qp).map_err(bad)?;
             if let Some(w) = &weights {
@@ -174,7 +183,7 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
                 max_us: *times.last().unwrap_or(&0.0),
                 prepare_us: median_of(splits.iter().map(|s| s.0).collect()),
                 feedback_us: median_of(splits.iter().map(|s| s.1).collect()),
-                allocs_per_step: allocations as f64 / run.t.len().max(1) as f64,
+                allocs_per_step: (solver != SolverChoice::Cached).then(|| allocations as f64 / run.t.len().max(1) as f64),
                 fallbacks,
             });
         }
@@ -192,6 +201,9 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             ratios.insert(format!("{spec}: generic / generated clarabel"), generic / clarabel);
             ratios.insert(format!("{spec}: generated clarabel / generated active_set"), clarabel / fast);
         }
+        if let (Some(fast), Some(cached)) = (median("generated", "active_set"), median("cached", "active_set")) {
+            ratios.insert(format!("{spec}: cached / generated active_set"), cached / fast);
+        }
     }
     Ok(Bench { runs, ratios })
 }
@@ -206,7 +218,7 @@ pub fn table(b: &Bench) -> String {
     for r in &b.runs {
         let spec = if r.weights.is_some() { format!("{} (weights)", r.spec) } else { r.spec.clone() };
         s.push_str(&format!(
-            "  {:<20} {:<9} {:<10} {:>10.1} {:>10.1} {:>10.1} {:>11} {:>11} {:>12.1}\n",
+            "  {:<20} {:<9} {:<10} {:>10.1} {:>10.1} {:>10.1} {:>11} {:>11} {:>12}\n",
             spec,
             r.solver,
             r.qp,
@@ -215,11 +227,11 @@ pub fn table(b: &Bench) -> String {
             r.max_us,
             opt(r.prepare_us),
             opt(r.feedback_us),
-            r.allocs_per_step
+            opt(r.allocs_per_step)
         ));
     }
     for (k, v) in &b.ratios {
-        s.push_str(&format!("  {k}: {v:.1}x\n"));
+        s.push_str(&format!("  {k}: {v:.3}x\n"));
     }
     s
 }

@@ -71,6 +71,10 @@ enum Command {
         /// Residual weights for specs with a residual (used when the file exists).
         #[arg(long, default_value = "weights/paper.safetensors")]
         weights: PathBuf,
+        /// Also run each compiled-in spec's generated solver from the solver
+        /// cache (the shared library `asv` builds for other specs), to compare.
+        #[arg(long)]
+        cached: bool,
         /// Also write the results as JSON.
         #[arg(long)]
         json: Option<PathBuf>,
@@ -517,7 +521,7 @@ fn main() -> ExitCode {
                 Err(f) => learning_fail(f),
             }
         }
-        Command::Bench { spec, steps, weights, json, quiet } => {
+        Command::Bench { spec, steps, weights, cached, json, quiet } => {
             let specs = if spec.is_empty() {
                 vec![PathBuf::from("asv.toml"), PathBuf::from("specs/nominal.toml")]
             } else {
@@ -527,6 +531,7 @@ fn main() -> ExitCode {
                 specs: &specs,
                 steps,
                 weights: &weights,
+                cached,
                 allocations: counting::allocations,
                 progress: !quiet,
             };
