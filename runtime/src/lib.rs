@@ -36,7 +36,7 @@ pub mod rti;
 pub mod weights;
 pub mod window;
 
-pub use delay::DelayCompensator;
+pub use delay::{ActuatorError, ActuatorPredictor, DelayCompensator, DELAY_PARAMETER, LAG_PARAMETER};
 pub use hot_swap::{LearnerLink, LinkCounters};
 pub use model::{CondensedQp, Model, WeightsLenError};
 pub use qp::active_set::ActiveSetSettings;
