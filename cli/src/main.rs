@@ -138,6 +138,17 @@ enum Command {
         /// Residual weights (safetensors) for the pretrained controller.
         #[arg(long, default_value = "weights/paper.safetensors")]
         weights: PathBuf,
+        /// The reference inputs: `model`, the least-cost thrust that keeps the
+        /// controller's full model on the path (force terms, parameters such as
+        /// an identified current or wind, the residual); `table-i`, inverse
+        /// dynamics of the mass, damping and thrust matrix only (as `asv compare`).
+        #[arg(long, value_enum, default_value_t = FeedforwardChoice::Model)]
+        feedforward: FeedforwardChoice,
+        /// Do not compensate the spec's `input_delay` and `actuator_lag`
+        /// parameters (by default the controller plans from the state its
+        /// command will act on).
+        #[arg(long)]
+        no_compensation: bool,
         /// Run nominal MPC until this time, then the pretrained one (Fig. 6).
         #[arg(long, value_name = "SECONDS")]
         switch_at: Option<f64>,
@@ -334,6 +345,14 @@ enum OnlinePreset {
     Default,
     /// The paper's: learning rate 3e-7.
     Paper,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum FeedforwardChoice {
+    /// The controller's full model.
+    Model,
+    /// The Table I form (mass, damping, thrust matrix).
+    TableI,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -601,6 +620,8 @@ fn main() -> ExitCode {
             realtime,
             weights,
             switch_at,
+            feedforward,
+            no_compensation,
         } => {
             let spec_src = match std::fs::read_to_string(&spec) {
                 Ok(s) => s,
@@ -682,8 +703,16 @@ fn main() -> ExitCode {
                 }
             };
             let mut ctl = match built {
-                Ok(c) => c,
+                Ok(c) if no_compensation => c,
+                Ok(c) => match closed_loop::Compensated::new(c, &parsed) {
+                    Ok(c) => Box::new(c),
+                    Err(e) => return fail(2, &e),
+                },
                 Err(f) => return learning_fail(f),
+            };
+            let feedforward = match feedforward {
+                FeedforwardChoice::Model => closed_loop::Feedforward::Model,
+                FeedforwardChoice::TableI => closed_loop::Feedforward::TableI,
             };
             let progress = !quiet;
             let learned = kind != ControllerKind::Nominal || switch_at.is_some();
@@ -700,6 +729,7 @@ fn main() -> ExitCode {
                 &dump,
                 switch_at,
                 realtime,
+                feedforward,
             ) {
                 Ok(r) => {
                     let m = &r.metrics;
@@ -721,6 +751,13 @@ fn main() -> ExitCode {
                         r.deadline_misses,
                         1.0 / parsed.dt,
                         r.fallbacks
+                    );
+                    let params: Vec<String> = r.parameters.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+                    println!(
+                        "  feedforward: {}; model parameters: {}; planned {} periods ahead of the measurement",
+                        r.feedforward,
+                        if params.is_empty() { "none".to_string() } else { params.join(", ") },
+                        r.reference_lead
                     );
                     if let Some(o) = &r.online {
                         println!(

@@ -37,6 +37,13 @@ pub struct TrackReport {
     pub realtime: bool,
     /// What online learning did (`--controller online`).
     pub online: Option<closed_loop::online::OnlineReport>,
+    /// The reference inputs: `"model"` (the controller's full model) or `"table-i"`.
+    pub feedforward: &'static str,
+    /// The runtime parameters the controller's model ran with, by name.
+    pub parameters: std::collections::BTreeMap<String, f64>,
+    /// Control periods the controller planned ahead of the measurement
+    /// (delay and lag compensation; 0 without).
+    pub reference_lead: usize,
     /// Files written.
     pub files: Vec<PathBuf>,
 }
@@ -66,6 +73,7 @@ pub fn run(
     dump: &Dump,
     switch_at: Option<f64>,
     realtime: bool,
+    feedforward: closed_loop::Feedforward,
 ) -> Result<TrackReport, String> {
     if let Some(d) = &dump.dir {
         std::fs::create_dir_all(d).map_err(|e| format!("{}: {e}", d.display()))?;
@@ -101,7 +109,11 @@ pub fn run(
         let file = dir.join(format!("step_{step:05}.json"));
         std::fs::write(&file, text + "\n").map_err(|e| format!("{}: {e}", file.display()))
     };
-    let options = RunOptions { progress, label: "asv track", on_step: Some(&mut write_dump), realtime };
+    let options = RunOptions { progress, label: "asv track", on_step: Some(&mut write_dump), realtime, feedforward };
+    // What the model runs with: the spec's defaults unless the controller says otherwise.
+    let parameters =
+        spec.parameters.iter().map(|p| (p.name.clone(), controller.parameter(&p.name).unwrap_or(p.default))).collect();
+    let reference_lead = controller.reference_lead();
     let run = closed_loop::run(spec, scenario, controller, options)?;
     let online = controller.finish_learning();
     let duration = scenario.simulation.duration;
@@ -148,6 +160,12 @@ pub fn run(
         deadline_misses: run.deadline_misses,
         realtime,
         online,
+        feedforward: match feedforward {
+            closed_loop::Feedforward::Model => "model",
+            closed_loop::Feedforward::TableI => "table-i",
+        },
+        parameters,
+        reference_lead,
         files,
     };
     if let Some(json) = json {

@@ -10,9 +10,14 @@
 
 #![deny(missing_docs)]
 
+mod compensation;
 pub mod dataset;
+mod equilibrium;
 pub mod online;
 pub mod switching;
+
+pub use compensation::Compensated;
+pub use equilibrium::model_feedforward;
 
 use runtime::{Model, Rti, Settings};
 use sim::metrics::{tracking, TrackingMetrics};
@@ -70,7 +75,65 @@ pub trait Controller {
     fn finish_learning(&mut self) -> Option<online::OnlineReport> {
         None
     }
+    /// One step of the controller's own model: `q_next` is the RK4 step over
+    /// `dt` from `q` with the thrust `u` held, with the model's parameters,
+    /// residual weights and history window as they are now. `false` (and
+    /// `q_next` untouched) when the controller does not expose its model; then
+    /// [`Compensated`] and [`Feedforward::Model`] are unavailable.
+    fn model_step(&mut self, _q: &[f64], _u: &[f64], _q_next: &mut [f64]) -> bool {
+        false
+    }
+    /// [`Controller::model_step`] with its sensitivities `a = d q_next / d q`
+    /// (`NX x NX`, row-major) and `b = d q_next / d u` (`NX x NU`).
+    fn model_step_jac(&mut self, _q: &[f64], _u: &[f64], _q_next: &mut [f64], _a: &mut [f64], _b: &mut [f64]) -> bool {
+        false
+    }
+    /// The value the model's runtime parameter `name` has now, if the model has it.
+    fn parameter(&self, _name: &str) -> Option<f64> {
+        None
+    }
+    /// Sets the residual's history window (flattened, newest first) that
+    /// [`Controller::model_step`] uses until the next control step, which sets
+    /// the measured window again. Without a residual only an empty window is accepted.
+    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
+        if history.is_empty() {
+            Ok(())
+        } else {
+            Err(format!("{} has no residual whose history window could be set", self.name()))
+        }
+    }
+    /// Control periods between the measured state and the state the plan
+    /// starts from (see [`Compensated`]); [`run`] gives the references from
+    /// that much later.
+    fn reference_lead(&self) -> usize {
+        0
+    }
 }
+
+/// Implements the model methods of [`Controller`] (`model_step`,
+/// `model_step_jac`, `parameter`, `set_model_history`) by forwarding, for
+/// wrappers: `forward_model!(inner)` to the field `inner`, or
+/// `forward_model!([active_mut()] [active()])` to a mutable and a shared accessor.
+macro_rules! forward_model {
+    ($field:ident) => {
+        $crate::forward_model!([$field] [$field]);
+    };
+    ([$($m:tt)+] [$($r:tt)+]) => {
+        fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
+            self.$($m)+.model_step(q, u, q_next)
+        }
+        fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
+            self.$($m)+.model_step_jac(q, u, q_next, a, b)
+        }
+        fn parameter(&self, name: &str) -> Option<f64> {
+            self.$($r)+.parameter(name)
+        }
+        fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
+            self.$($m)+.set_model_history(history)
+        }
+    };
+}
+pub(crate) use forward_model;
 
 /// A generated solver through the real-time iteration.
 ///
@@ -175,6 +238,29 @@ impl<M: Model> Controller for Generated<M> {
     fn link_counters(&self) -> Option<runtime::LinkCounters> {
         self.link.as_ref().map(|l| l.counters())
     }
+    fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
+        if q.len() != M::NX || u.len() != M::NU || q_next.len() != M::NX {
+            return false;
+        }
+        self.rti.model().rk4_step(q, u, q_next);
+        true
+    }
+    fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
+        if q.len() != M::NX || u.len() != M::NU || q_next.len() != M::NX || a.len() != M::NX * M::NX {
+            return false;
+        }
+        if b.len() != M::NX * M::NU {
+            return false;
+        }
+        self.rti.model().rk4_step_jac(q, u, q_next, a, b);
+        true
+    }
+    fn parameter(&self, name: &str) -> Option<f64> {
+        M::param_names().iter().position(|n| *n == name).map(|i| self.rti.model().params()[i])
+    }
+    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
+        self.rti.set_history(history).map_err(|e| e.to_string())
+    }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
         self.rti.set_weights_file(weights, name).map_err(|e| e.to_string())?;
         let base = self.label.split(" with residual ").next().unwrap_or_default().to_string();
@@ -269,15 +355,68 @@ impl Controller for GenericController {
     fn last_failed(&self) -> bool {
         false
     }
+    fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
+        if q.len() != 6 || u.len() != self.spec.nu() || q_next.len() != 6 {
+            return false;
+        }
+        q_next.copy_from_slice(&self.solver.step(q, u));
+        true
+    }
+    fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
+        let nu = self.spec.nu();
+        if q.len() != 6 || u.len() != nu || q_next.len() != 6 || a.len() != 36 || b.len() != 6 * nu {
+            return false;
+        }
+        let (next, am, bm) = self.solver.rk4_step_jac(&q.to_vec().into(), &u.to_vec().into());
+        q_next.copy_from_slice(next.as_slice());
+        for i in 0..6 {
+            for j in 0..6 {
+                a[i * 6 + j] = am[(i, j)];
+            }
+            for k in 0..nu {
+                b[i * nu + k] = bm[(i, k)];
+            }
+        }
+        true
+    }
+    fn parameter(&self, name: &str) -> Option<f64> {
+        self.spec.parameters.iter().position(|p| p.name == name).map(|i| self.solver.parameters()[i])
+    }
+    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
+        self.solver.set_history(history).map_err(|e| e.to_string())
+    }
 }
 
 /// The feedforward thrust of the controller's own model for the reference at
 /// `t`: inverse dynamics of eq. 5 through the pseudo-inverse of B. With it the
 /// reference is an equilibrium of the controller model, so tracking errors
 /// measure the model mismatch and the disturbances, not the cost trade-off.
+///
+/// This is the Table I form only (mass, damping, quadratic damping, thrust
+/// matrix): it ignores `[[vehicle.force]]` terms, parameters and the residual.
+/// [`model_feedforward`] ([`Feedforward::Model`]) uses the full model.
 pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
-    let f = path.feedforward(t, &spec.mass, &spec.damping, &spec.damping_quadratic, &spec.thrust_matrix);
+    let f = table_i_feedforward(spec, path, t);
     f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
+}
+
+/// [`feedforward`] before clipping to the input bounds.
+pub(crate) fn table_i_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
+    path.feedforward(t, &spec.mass, &spec.damping, &spec.damping_quadratic, &spec.thrust_matrix)
+}
+
+/// Where [`run`]'s reference inputs come from.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Feedforward {
+    /// [`feedforward`]: inverse dynamics of the Table I form, continuous, at
+    /// each stage's time (what `asv compare`, `asv dataset` and the published
+    /// figures use).
+    #[default]
+    TableI,
+    /// [`model_feedforward`]: the least-cost thrust that keeps the controller's
+    /// full discrete model on the path (force terms, parameters, residual),
+    /// computed once for the whole run before the loop.
+    Model,
 }
 
 /// Called after every control step with the step's index, the measured state, the
@@ -299,6 +438,8 @@ pub struct RunOptions<'a> {
     /// previous one, as on the vessel (a 180 s scenario takes 180 s). Without it
     /// the loop runs as fast as it can.
     pub realtime: bool,
+    /// The reference inputs.
+    pub feedforward: Feedforward,
 }
 
 /// What a closed-loop run produced, one entry per control step of `dt`.
@@ -333,7 +474,8 @@ pub struct Run {
 
 /// Runs `controller` against the simulator of `scenario` for
 /// `scenario.simulation.duration`, following the scenario's sinusoid from its start
-/// offset, with the feedforward of `spec`'s model as the reference inputs.
+/// offset, with the feedforward of `options.feedforward` as the reference inputs
+/// (both from [`Controller::reference_lead`] periods later than the measurement).
 ///
 /// The controller runs once per simulation period, so the spec's `dt` must equal
 /// the scenario's, and it must drive the paper's four thrusters. Errors of the
@@ -356,11 +498,18 @@ pub fn run(
     let (n, dt) = (spec.horizon, spec.dt);
     let duration = scenario.simulation.duration;
     let steps = (duration / dt).round() as usize;
+    // A compensating controller plans from a state `lead` periods ahead, along
+    // the reference from then on.
+    let lead = controller.reference_lead();
     // Long enough for the last step's horizon.
-    let path = Sinusoid::new(scenario.reference.clone(), duration + (n + 2) as f64 * dt);
+    let path = Sinusoid::new(scenario.reference.clone(), duration + (n + lead + 2) as f64 * dt);
     let q0 = Simulator::start(scenario, path.state(0.0));
     let mut world = Simulator::new(scenario, q0);
     controller.initialize(&q0)?;
+    let table = match options.feedforward {
+        Feedforward::TableI => None,
+        Feedforward::Model => Some(model_feedforward(controller, spec, &path, steps + lead + n)?),
+    };
     let bar = if options.progress {
         let b = indicatif::ProgressBar::new(steps as u64);
         b.set_style(
@@ -389,10 +538,14 @@ pub fn run(
             }
         }
         for k in 0..=n {
-            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
+            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + (lead + k) as f64 * dt));
         }
         for k in 0..n {
-            u_ref[k * 4..(k + 1) * 4].copy_from_slice(&feedforward(spec, &path, t + k as f64 * dt));
+            let u = &mut u_ref[k * 4..(k + 1) * 4];
+            match &table {
+                Some(table) => u.copy_from_slice(&table[(step + lead + k) * 4..(step + lead + k + 1) * 4]),
+                None => u.copy_from_slice(&feedforward(spec, &path, t + (lead + k) as f64 * dt)),
+            }
         }
         let measured = world.measure();
         let start = std::time::Instant::now();

@@ -100,6 +100,10 @@ impl Controller for Online {
     fn set_weights(&mut self, weights: &WeightsFile, name: &str) -> Result<(), String> {
         self.inner.set_weights(weights, name)
     }
+    crate::forward_model!(inner);
+    fn reference_lead(&self) -> usize {
+        self.inner.reference_lead()
+    }
     fn finish_learning(&mut self) -> Option<OnlineReport> {
         Some(OnlineReport {
             mode: "step-locked",
@@ -174,6 +178,10 @@ impl Controller for Deployed {
     }
     fn link_counters(&self) -> Option<runtime::LinkCounters> {
         self.inner.link_counters()
+    }
+    crate::forward_model!(inner);
+    fn reference_lead(&self) -> usize {
+        self.inner.reference_lead()
     }
     fn finish_learning(&mut self) -> Option<OnlineReport> {
         let thread = self.stop_learner();

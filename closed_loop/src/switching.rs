@@ -19,6 +19,14 @@ impl Switching {
         Self { first, second, switch_step: (switch_at / dt).round().max(0.0) as usize, step: 0, switch_at }
     }
 
+    fn active_mut(&mut self) -> &mut dyn Controller {
+        if self.step > self.switch_step {
+            &mut *self.second
+        } else {
+            &mut *self.first
+        }
+    }
+
     fn active(&self) -> &dyn Controller {
         if self.step > self.switch_step {
             &*self.second
@@ -72,5 +80,10 @@ impl Controller for Switching {
     }
     fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
         self.second.set_weights(weights, name)
+    }
+    // The model of the controller in charge (the first before the loop starts).
+    crate::forward_model!([active_mut()][active()]);
+    fn reference_lead(&self) -> usize {
+        self.active().reference_lead()
     }
 }

@@ -224,6 +224,11 @@ impl GenericSolver {
         Ok(())
     }
 
+    /// The runtime parameters in use (the spec's defaults unless set).
+    pub fn parameters(&self) -> &[f64] {
+        &self.p
+    }
+
     /// Loads residual weights in the generated crates' flat layout (each layer's
     /// `[out][in]` weight rows, then its biases).
     pub fn set_weights(&mut self, flat: &[f64]) -> Result<(), GenericError> {
