@@ -59,6 +59,7 @@ pub struct ActuatorPredictor {
     nu: usize,
     nx: usize,
     dt: f64,
+    delay: f64,
     lag: f64,
     /// Whole periods of delay, `floor(D / dt)`.
     whole: usize,
@@ -98,6 +99,7 @@ impl ActuatorPredictor {
             nu,
             nx,
             dt,
+            delay,
             lag,
             whole,
             frac,
@@ -126,7 +128,7 @@ impl ActuatorPredictor {
 
     /// The transport delay, s.
     pub fn delay(&self) -> f64 {
-        self.whole as f64 * self.dt + self.frac
+        self.delay
     }
 
     /// The first-order time constant, s.
