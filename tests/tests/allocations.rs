@@ -212,3 +212,46 @@ fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
     assert_eq!(report.samples, counters.samples_sent);
     assert!(report.learner.updates > 0 && report.published >= counters.weights_applied);
 }
+
+/// The delay and lag compensation around a generated controller (through the
+/// `Controller` trait, as `asv track` runs it): predicting five periods ahead
+/// through the model and recording each command allocates nothing per step.
+#[test]
+fn compensated_generated_steps_allocate_nothing() {
+    use closed_loop::{Compensated, Controller, Generated};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let src = std::fs::read_to_string(root.join("specs/nominal.toml")).unwrap();
+    let mut spec = codegen::Spec::parse(&src, "specs/nominal.toml").unwrap();
+    // The generated nominal model has no such parameters, so the wrapper takes the spec's.
+    for (name, default) in [("input_delay", 0.3), ("actuator_lag", 0.2)] {
+        spec.parameters.push(codegen::spec::Parameter { name: name.into(), default, doc: None, unit: None });
+    }
+    let inner = Generated::<Nominal>::new(runtime::Settings::for_model::<Nominal>(), "generated".into()).unwrap();
+    let mut c = Compensated::new(Box::new(inner), &spec).unwrap();
+    assert_eq!(c.reference_lead(), 5);
+    let scenario = sim::scenario::Scenario::paper();
+    let (n, dt) = (spec.horizon, spec.dt);
+    let path = sim::reference::Sinusoid::new(scenario.reference.clone(), 100.0);
+    let q0 = sim::scenario::Simulator::start(&scenario, path.state(0.0));
+    let mut world = sim::scenario::Simulator::new(&scenario, q0);
+    c.initialize(&q0).unwrap();
+    let (mut x_ref, mut u_ref) = (vec![0.0; (n + 1) * 6], vec![0.0; n * 4]);
+    let mut allocations = 0;
+    for step in 0..300 {
+        let t = step as f64 * dt;
+        for k in 0..=n {
+            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + (k + 5) as f64 * dt));
+            if k < n {
+                u_ref[k * 4..(k + 1) * 4].copy_from_slice(&closed_loop::feedforward(&spec, &path, t + k as f64 * dt));
+            }
+        }
+        let x_hat = world.measure();
+        let mut f = [0.0; 4];
+        allocations += count(|| {
+            c.step(&x_ref, &u_ref, &x_hat, &mut f).unwrap();
+            c.applied(&x_hat, &f);
+        });
+        world.step(&f);
+    }
+    assert_eq!(allocations, 0);
+}
