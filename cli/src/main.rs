@@ -297,7 +297,11 @@ enum Command {
         /// Scenario file (default: the paper's).
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// `random` (fresh uniform command each period) or `walk` (random walk through B+).
+        /// `random` (fresh uniform command each period), `walk` (random walk
+        /// through B+), or `campaign` (an identification campaign for `asv
+        /// diagnose`: the random walk with a per-thruster dither for the first
+        /// two thirds of --duration, then tracking the scenario's sinusoid with
+        /// a simple feedback controller, as `sim::campaign`).
         #[arg(long, value_enum, default_value_t = ExciteKind::Walk)]
         kind: ExciteKind,
         /// Simulated seconds.
@@ -359,6 +363,7 @@ enum FeedforwardChoice {
 enum ExciteKind {
     Random,
     Walk,
+    Campaign,
 }
 
 fn main() -> ExitCode {
@@ -399,11 +404,23 @@ fn main() -> ExitCode {
             if !(duration > 0.0 && duration.is_finite() && bound > 0.0) {
                 return fail(2, "--duration and --bound must be positive");
             }
-            let kind = match kind {
-                ExciteKind::Random => sim::excitation::Kind::Random,
-                ExciteKind::Walk => sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 },
+            if kind == ExciteKind::Campaign && duration < 10.0 * sc.simulation.dt {
+                return fail(2, "--kind campaign needs a --duration of at least 10 control periods");
+            }
+            let recording = match kind {
+                ExciteKind::Campaign => {
+                    let excitation = (duration * 2.0 / 3.0 / sc.simulation.dt).round() * sc.simulation.dt;
+                    let campaign =
+                        sim::campaign::Campaign { excitation, tracking: duration - excitation, bound, seed };
+                    Ok(sim::campaign::record(&sc, &campaign))
+                }
+                ExciteKind::Random => sim::excitation::record(&sc, sim::excitation::Kind::Random, bound, duration, seed),
+                ExciteKind::Walk => {
+                    let walk = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
+                    sim::excitation::record(&sc, walk, bound, duration, seed)
+                }
             };
-            let recording = match sim::excitation::record(&sc, kind, bound, duration, seed) {
+            let recording = match recording {
                 Ok(r) => r,
                 Err(e) => return fail(2, &e.to_string()),
             };
