@@ -410,11 +410,12 @@ fn main() -> ExitCode {
             let recording = match kind {
                 ExciteKind::Campaign => {
                     let excitation = (duration * 2.0 / 3.0 / sc.simulation.dt).round() * sc.simulation.dt;
-                    let campaign =
-                        sim::campaign::Campaign { excitation, tracking: duration - excitation, bound, seed };
+                    let campaign = sim::campaign::Campaign { excitation, tracking: duration - excitation, bound, seed };
                     Ok(sim::campaign::record(&sc, &campaign))
                 }
-                ExciteKind::Random => sim::excitation::record(&sc, sim::excitation::Kind::Random, bound, duration, seed),
+                ExciteKind::Random => {
+                    sim::excitation::record(&sc, sim::excitation::Kind::Random, bound, duration, seed)
+                }
                 ExciteKind::Walk => {
                     let walk = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
                     sim::excitation::record(&sc, walk, bound, duration, seed)

@@ -181,3 +181,65 @@ fn an_edited_comment_keeps_the_generated_solver() {
     assert!(out.status.success(), "{text}");
     assert!(text.contains("generated asv (ActiveSet QP)"), "{text}");
 }
+
+/// The three-command workflow on a concealed 0.3 s command delay: `asv excite
+/// --kind campaign`, `asv diagnose`, `asv track --spec <patched>`. The patched
+/// spec carries the delay as `input_delay`, and `asv track` runs with it: the
+/// parameter it reports is the identified one and it plans three periods
+/// ahead; `--no-compensation` plans from the measurement.
+#[test]
+fn diagnosed_delay_reaches_asv_track() {
+    let out = temp("workflow");
+    std::fs::create_dir_all(&out).unwrap();
+    let scenario = out.join("delay.toml");
+    std::fs::write(
+        &scenario,
+        "[vessel.actuators]\ndelay = 0.3\n[waves]\nenabled = false\n[wind]\nenabled = false\n\
+         [current]\nenabled = false\n[noise]\nenabled = true\n",
+    )
+    .unwrap();
+    let train = out.join("train.csv");
+    let run = |c: &mut Command| {
+        let o = c.output().unwrap();
+        let text = format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+        assert!(o.status.success(), "{text}");
+        text
+    };
+    let text = run(asv()
+        .args(["excite", "--kind", "campaign", "--duration", "90", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(&train));
+    assert!(text.contains("900 samples"), "{text}");
+    let diag = out.join("diag");
+    let text = run(asv()
+        .args(["diagnose", "--quiet", "--model", "diagnose/tests/fixtures/sim_hull.toml", "--recording"])
+        .arg(&train)
+        .arg("--out")
+        .arg(&diag));
+    assert!(text.contains("input_delay"), "{text}");
+    let patched = diag.join("sim_hull.diagnosed.toml");
+    let track = |extra: &[&str], name: &str| -> serde_json::Value {
+        let json = out.join(format!("{name}.json"));
+        run(asv()
+            .args(["track", "--solver", "generic", "--duration", "25", "--quiet", "--spec"])
+            .arg(&patched)
+            .arg("--scenario")
+            .arg(&scenario)
+            .arg("--out")
+            .arg(out.join(name))
+            .arg("--json")
+            .arg(&json)
+            .args(extra));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let r = track(&[], "compensated");
+    let delay = r["parameters"]["input_delay"].as_f64().unwrap();
+    assert!((delay - 0.3).abs() < 0.03, "identified delay {delay} s");
+    assert_eq!(r["reference_lead"].as_u64(), Some(3));
+    assert_eq!(r["feedforward"].as_str(), Some("model"));
+    assert!(r["solver"].as_str().unwrap().contains("compensating input_delay"), "{}", r["solver"]);
+    let r = track(&["--no-compensation", "--feedforward", "table-i"], "plain");
+    assert_eq!(r["reference_lead"].as_u64(), Some(0));
+    assert_eq!(r["feedforward"].as_str(), Some("table-i"));
+}
