@@ -728,6 +728,14 @@ fn main() -> ExitCode {
                 },
                 Err(f) => return learning_fail(f),
             };
+            if dump.is_some() && ctl.reference_lead() > 0 {
+                // An instance holds the measured state, but the compensated
+                // controller solved from the state predicted ahead of it.
+                return fail(
+                    2,
+                    "--dump writes instances from the measured state, which a controller compensating input_delay /                      actuator_lag does not solve from; add --no-compensation to dump",
+                );
+            }
             let feedforward = match feedforward {
                 FeedforwardChoice::Model => closed_loop::Feedforward::Model,
                 FeedforwardChoice::TableI => closed_loop::Feedforward::TableI,
