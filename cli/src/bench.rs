@@ -183,7 +183,8 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
                 max_us: *times.last().unwrap_or(&0.0),
                 prepare_us: median_of(splits.iter().map(|s| s.0).collect()),
                 feedback_us: median_of(splits.iter().map(|s| s.1).collect()),
-                allocs_per_step: (solver != SolverChoice::Cached).then(|| allocations as f64 / run.t.len().max(1) as f64),
+                allocs_per_step: (solver != SolverChoice::Cached)
+                    .then(|| allocations as f64 / run.t.len().max(1) as f64),
                 fallbacks,
             });
         }

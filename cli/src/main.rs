@@ -142,6 +142,17 @@ enum Command {
         /// Residual weights (safetensors) for the pretrained controller.
         #[arg(long, default_value = "weights/paper.safetensors")]
         weights: PathBuf,
+        /// The reference inputs: `model`, the least-cost thrust that keeps the
+        /// controller's full model on the path (force terms, parameters such as
+        /// an identified current or wind, the residual); `table-i`, inverse
+        /// dynamics of the mass, damping and thrust matrix only (as `asv compare`).
+        #[arg(long, value_enum, default_value_t = FeedforwardChoice::Model)]
+        feedforward: FeedforwardChoice,
+        /// Do not compensate the spec's `input_delay` and `actuator_lag`
+        /// parameters (by default the controller plans from the state its
+        /// command will act on).
+        #[arg(long)]
+        no_compensation: bool,
         /// Run nominal MPC until this time, then the pretrained one (Fig. 6).
         #[arg(long, value_name = "SECONDS")]
         switch_at: Option<f64>,
@@ -290,7 +301,11 @@ enum Command {
         /// Scenario file (default: the paper's).
         #[arg(long)]
         scenario: Option<PathBuf>,
-        /// `random` (fresh uniform command each period) or `walk` (random walk through B+).
+        /// `random` (fresh uniform command each period), `walk` (random walk
+        /// through B+), or `campaign` (an identification campaign for `asv
+        /// diagnose`: the random walk with a per-thruster dither for the first
+        /// two thirds of --duration, then tracking the scenario's sinusoid with
+        /// a simple feedback controller, as `sim::campaign`).
         #[arg(long, value_enum, default_value_t = ExciteKind::Walk)]
         kind: ExciteKind,
         /// Simulated seconds.
@@ -341,9 +356,18 @@ enum OnlinePreset {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+enum FeedforwardChoice {
+    /// The controller's full model.
+    Model,
+    /// The Table I form (mass, damping, thrust matrix).
+    TableI,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 enum ExciteKind {
     Random,
     Walk,
+    Campaign,
 }
 
 fn main() -> ExitCode {
@@ -384,11 +408,24 @@ fn main() -> ExitCode {
             if !(duration > 0.0 && duration.is_finite() && bound > 0.0) {
                 return fail(2, "--duration and --bound must be positive");
             }
-            let kind = match kind {
-                ExciteKind::Random => sim::excitation::Kind::Random,
-                ExciteKind::Walk => sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 },
+            if kind == ExciteKind::Campaign && duration < 10.0 * sc.simulation.dt {
+                return fail(2, "--kind campaign needs a --duration of at least 10 control periods");
+            }
+            let recording = match kind {
+                ExciteKind::Campaign => {
+                    let excitation = (duration * 2.0 / 3.0 / sc.simulation.dt).round() * sc.simulation.dt;
+                    let campaign = sim::campaign::Campaign { excitation, tracking: duration - excitation, bound, seed };
+                    Ok(sim::campaign::record(&sc, &campaign))
+                }
+                ExciteKind::Random => {
+                    sim::excitation::record(&sc, sim::excitation::Kind::Random, bound, duration, seed)
+                }
+                ExciteKind::Walk => {
+                    let walk = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
+                    sim::excitation::record(&sc, walk, bound, duration, seed)
+                }
             };
-            let recording = match sim::excitation::record(&sc, kind, bound, duration, seed) {
+            let recording = match recording {
                 Ok(r) => r,
                 Err(e) => return fail(2, &e.to_string()),
             };
@@ -606,6 +643,8 @@ fn main() -> ExitCode {
             realtime,
             weights,
             switch_at,
+            feedforward,
+            no_compensation,
         } => {
             let spec_src = match std::fs::read_to_string(&spec) {
                 Ok(s) => s,
@@ -687,8 +726,24 @@ fn main() -> ExitCode {
                 }
             };
             let mut ctl = match built {
-                Ok(c) => c,
+                Ok(c) if no_compensation => c,
+                Ok(c) => match closed_loop::Compensated::new(c, &parsed) {
+                    Ok(c) => Box::new(c),
+                    Err(e) => return fail(2, &e),
+                },
                 Err(f) => return learning_fail(f),
+            };
+            if dump.is_some() && ctl.reference_lead() > 0 {
+                // An instance holds the measured state, but the compensated
+                // controller solved from the state predicted ahead of it.
+                return fail(
+                    2,
+                    "--dump writes instances from the measured state, which a controller compensating input_delay /                      actuator_lag does not solve from; add --no-compensation to dump",
+                );
+            }
+            let feedforward = match feedforward {
+                FeedforwardChoice::Model => closed_loop::Feedforward::Model,
+                FeedforwardChoice::TableI => closed_loop::Feedforward::TableI,
             };
             let progress = !quiet;
             let learned = kind != ControllerKind::Nominal || switch_at.is_some();
@@ -705,6 +760,7 @@ fn main() -> ExitCode {
                 &dump,
                 switch_at,
                 realtime,
+                feedforward,
             ) {
                 Ok(r) => {
                     let m = &r.metrics;
@@ -726,6 +782,13 @@ fn main() -> ExitCode {
                         r.deadline_misses,
                         1.0 / parsed.dt,
                         r.fallbacks
+                    );
+                    let params: Vec<String> = r.parameters.iter().map(|(n, v)| format!("{n} = {v}")).collect();
+                    println!(
+                        "  feedforward: {}; model parameters: {}; planned {} periods ahead of the measurement",
+                        r.feedforward,
+                        if params.is_empty() { "none".to_string() } else { params.join(", ") },
+                        r.reference_lead
                     );
                     if let Some(o) = &r.online {
                         println!(

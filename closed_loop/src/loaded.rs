@@ -108,4 +108,17 @@ impl Controller for Loaded {
     fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
         self.split
     }
+    fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
+        self.solver.model_step(q, u, q_next).is_ok()
+    }
+    fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
+        self.solver.model_step_jac(q, u, q_next, a, b).is_ok()
+    }
+    fn parameter(&self, name: &str) -> Option<f64> {
+        let i = self.spec.parameters.iter().position(|p| p.name == name)?;
+        self.solver.parameters().get(i).copied()
+    }
+    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
+        self.solver.set_history(history)
+    }
 }

@@ -1,7 +1,8 @@
 /* A closed loop in C against the generated `asv` solver (generated/asv_capi).
  *
- * The vessel is the controller's own model, stepped by asv_model_step from a
- * second solver, so the example needs nothing but the library. The reference
+ * The vessel is the controller's own model, stepped by asv_model_step with the
+ * weights and window of the step just taken, so the example needs nothing but
+ * the library. The reference
  * is a straight line at 0.3 m/s along the x axis; the vessel starts 0.5 m to
  * the side, turned 0.3 rad. Each step prints the time and the four thruster
  * commands with 17 digits, so a test can compare them with the Rust path.
@@ -30,15 +31,13 @@ int main(int argc, char **argv) {
         return 1;
     }
     asv_solver *mpc = asv_new(ASV_QP_SPEC);
-    asv_solver *plant = asv_new(ASV_QP_SPEC);
-    if (!mpc || !plant) {
+    if (!mpc) {
         fprintf(stderr, "asv_new failed\n");
         return 1;
     }
     int status;
     if (weights) {
         if ((status = asv_load_weights(mpc, weights)) < 0) fail("asv_load_weights", mpc, status);
-        if ((status = asv_load_weights(plant, weights)) < 0) fail("asv_load_weights", plant, status);
     }
 
     double x[ASV_NX] = {0.0, 0.5, 0.3, 0.0, 0.0, 0.0};
@@ -59,17 +58,15 @@ int main(int argc, char **argv) {
         status = asv_step(mpc, x_ref, u_ref, x, u);
         if (status < 0) fail("asv_step", mpc, status);
         printf("%.3f,%.17g,%.17g,%.17g,%.17g,%d\n", t, u[0], u[1], u[2], u[3], status);
-        /* The vessel moves; its residual sees the past commands, as the controller's does. */
-        if ((status = asv_model_step(plant, x, u, x_next)) < 0) fail("asv_model_step", plant, status);
+        /* The vessel moves: the model's step with the window this step used. */
+        if ((status = asv_model_step(mpc, x, u, x_next)) < 0) fail("asv_model_step", mpc, status);
         if ((status = asv_applied(mpc, x, u)) < 0) fail("asv_applied", mpc, status);
-        if ((status = asv_applied(plant, x, u)) < 0) fail("asv_applied", plant, status);
         for (int i = 0; i < ASV_NX; i++) x[i] = x_next[i];
     }
     uint64_t taken, fallbacks;
     asv_counters(mpc, &taken, &fallbacks);
     fprintf(stderr, "%llu steps, %llu fallbacks, final position (%.3f, %.3f) m\n", (unsigned long long)taken,
             (unsigned long long)fallbacks, x[0], x[1]);
-    asv_free(plant);
     asv_free(mpc);
     return 0;
 }

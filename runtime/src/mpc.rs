@@ -97,52 +97,6 @@ impl<M: Model> Mpc<M> {
         self.rti.set_history(self.window.as_slice())
     }
 
-    /// One RK4 step of the model from `q` under the command `f`, with the
-    /// parameters and weights in use and the window the next step will see (the
-    /// commands applied so far): the prediction of what the vessel does next.
-    pub fn predict(&mut self, q: &[f64], f: &[f64], q_next: &mut [f64]) -> Result<(), InputError> {
-        self.check_step(q, f)?;
-        if q_next.len() != M::NX {
-            return Err(InputError::Length { what: "q_next", expected: M::NX, found: q_next.len() });
-        }
-        self.sync_history(q)?;
-        self.rti.model().rk4_step(q, f, q_next);
-        Ok(())
-    }
-
-    /// [`Mpc::predict`] with the sensitivities `a = d q_next / d q` (`NX * NX`,
-    /// row-major) and `b = d q_next / d f` (`NX * NU`).
-    pub fn predict_jac(
-        &mut self,
-        q: &[f64],
-        f: &[f64],
-        q_next: &mut [f64],
-        a: &mut [f64],
-        b: &mut [f64],
-    ) -> Result<(), InputError> {
-        self.check_step(q, f)?;
-        for (what, out, len) in [("q_next", &*q_next, M::NX), ("a", &*a, M::NX * M::NX), ("b", &*b, M::NX * M::NU)] {
-            if out.len() != len {
-                return Err(InputError::Length { what, expected: len, found: out.len() });
-            }
-        }
-        self.sync_history(q)?;
-        self.rti.model().rk4_step_jac(q, f, q_next, a, b);
-        Ok(())
-    }
-
-    fn check_step(&self, q: &[f64], f: &[f64]) -> Result<(), InputError> {
-        for (what, v, len) in [("q", q, M::NX), ("f", f, M::NU)] {
-            if v.len() != len {
-                return Err(InputError::Length { what, expected: len, found: v.len() });
-            }
-            if let Some(index) = v.iter().position(|x| !x.is_finite()) {
-                return Err(InputError::NonFinite { what, index });
-            }
-        }
-        Ok(())
-    }
-
     /// The command to apply (the plan's first, within the bounds).
     pub fn input(&self) -> &[f64] {
         self.rti.input()
@@ -164,24 +118,6 @@ impl<M: Model> Mpc<M> {
         }
         self.applied += 1;
         Ok(())
-    }
-
-    /// Replaces the residual's window (`HISTORY_LEN` numbers, newest sample
-    /// first), e.g. to solve one recorded instance; later commands push onto it.
-    pub fn set_history(&mut self, history: &[f64]) -> Result<(), InputError> {
-        self.rti.set_history(history)?;
-        self.window.load(history).map_err(|expected| InputError::Length {
-            what: "history",
-            expected,
-            found: history.len(),
-        })
-    }
-
-    /// One full SQP iteration for `x_hat` without shifting the plan
-    /// ([`Rti::iterate`]), with the references and guess as set and the window.
-    pub fn iterate(&mut self, x_hat: &[f64]) -> Result<StepReport, InputError> {
-        self.sync_history(x_hat)?;
-        Ok(self.rti.iterate(x_hat))
     }
 
     /// The residual's window as the next step will see it (flattened, newest

@@ -333,7 +333,8 @@ impl LoadedSolver {
         self.status(unsafe { (self.api.set_guess)(self.h(), x.as_ptr(), u.as_ptr()) }).map(drop)
     }
 
-    /// Replaces the history window (applied commands push onto it).
+    /// Sets the model's history window until the next step (converged mode,
+    /// model steps).
     pub fn set_history(&mut self, h: &[f64]) -> Result<(), String> {
         check("the history window", h.len(), self.sizes.history_len)?;
         if h.is_empty() {
@@ -393,8 +394,9 @@ impl LoadedSolver {
         (std::time::Duration::from_secs_f64(p.max(0.0)), std::time::Duration::from_secs_f64(f.max(0.0)))
     }
 
-    /// One RK4 step of the model with its parameters, weights and window.
-    pub fn model_step(&mut self, q: &[f64], f: &[f64], q_next: &mut [f64]) -> Result<(), String> {
+    /// One RK4 step of the model with its parameters, weights and history
+    /// window (the last step's, or as set).
+    pub fn model_step(&self, q: &[f64], f: &[f64], q_next: &mut [f64]) -> Result<(), String> {
         check("q", q.len(), self.sizes.nx)?;
         check("f", f.len(), self.sizes.nu)?;
         check("q_next", q_next.len(), self.sizes.nx)?;
@@ -403,7 +405,7 @@ impl LoadedSolver {
 
     /// [`LoadedSolver::model_step`] with the sensitivities `a` (`NX * NX`) and `b` (`NX * NU`).
     pub fn model_step_jac(
-        &mut self,
+        &self,
         q: &[f64],
         f: &[f64],
         q_next: &mut [f64],

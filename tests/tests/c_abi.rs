@@ -61,10 +61,8 @@ fn rust_closed_loop(weights: &Path, steps: usize) -> Vec<[f64; 4]> {
     use runtime::Model;
     let (nx, n) = (Paper::NX, Paper::N);
     let settings = runtime::Settings::for_model::<Paper>();
-    let mut mpc = runtime::Mpc::<Paper>::new(settings.clone()).unwrap();
-    let mut plant = runtime::Mpc::<Paper>::new(settings).unwrap();
+    let mut mpc = runtime::Mpc::<Paper>::new(settings).unwrap();
     mpc.rti_mut().load_weights(weights).unwrap();
-    plant.rti_mut().load_weights(weights).unwrap();
     let mut x = [0.0, 0.5, 0.3, 0.0, 0.0, 0.0];
     mpc.initialize(&x).unwrap();
     let (mut x_ref, u_ref) = (vec![0.0; (n + 1) * nx], vec![0.0; n * Paper::NU]);
@@ -79,9 +77,8 @@ fn rust_closed_loop(weights: &Path, steps: usize) -> Vec<[f64; 4]> {
         let u: [f64; 4] = mpc.input().try_into().unwrap();
         commands.push(u);
         let mut next = [0.0; 6];
-        plant.predict(&x, &u, &mut next).unwrap();
+        mpc.rti().model().rk4_step(&x, &u, &mut next);
         mpc.applied(&x, &u).unwrap();
-        plant.applied(&x, &u).unwrap();
         x = next;
     }
     commands
@@ -157,7 +154,7 @@ fn the_c_abi_refuses_bad_calls_with_the_documented_statuses() {
         assert_eq!(asv_counters(s, &mut steps, &mut fallbacks), 0);
         assert_eq!((steps, fallbacks), (2, 1));
 
-        // The model step is the generated RK4 with the weights in use and the window.
+        // The model step is the generated RK4 with the weights in use and the last step's window.
         let mut next = [0.0; 6];
         let f = [1.0, 0.5, -0.3, 0.2];
         assert_eq!(asv_model_step(s, x0.as_ptr(), f.as_ptr(), next.as_mut_ptr()), 0);

@@ -108,7 +108,7 @@ int asv_applied(asv_solver *s, const double *x_hat, const double *u);
 /* Converged mode (what `asv solve` runs): set references, a guess and a history
  * window, then iterate full SQP steps for a fixed x_hat without shifting; the
  * gradient of the cost with respect to the inputs at the guess (N * NU numbers).
- * asv_set_history replaces the window (applied commands push onto it). */
+ * asv_set_history sets the model's window until the next asv_step. */
 int asv_set_reference(asv_solver *s, const double *x_ref, const double *u_ref);
 int asv_set_guess(asv_solver *s, const double *x, const double *u);
 int asv_set_history(asv_solver *s, const double *h);
@@ -126,12 +126,12 @@ int asv_counters(const asv_solver *s, uint64_t *steps, uint64_t *fallbacks);
 /* The last step's preparation and feedback times, seconds. */
 int asv_last_times(const asv_solver *s, double *prepare, double *feedback);
 
-/* One RK4 step of the model with the solver's parameters, residual weights and
- * the window its next step will see: q_next = phi(q, f), the prediction of what
- * the vessel does next; with A = d q_next / d q (NX * NX) and B = d q_next / d f
- * (NX * NU) for the _jac variant. */
-int asv_model_step(asv_solver *s, const double *q, const double *f, double *q_next);
-int asv_model_step_jac(asv_solver *s, const double *q, const double *f, double *q_next, double *a,
+/* One RK4 step of the model with the parameters, residual weights and history
+ * window in use (the last step's, or as asv_set_history set it):
+ * q_next = phi(q, f); with A = d q_next / d q (NX * NX) and B = d q_next / d f
+ * (NX * NU) for the _jac variant. After a step it predicts what its command does. */
+int asv_model_step(const asv_solver *s, const double *q, const double *f, double *q_next);
+int asv_model_step_jac(const asv_solver *s, const double *q, const double *f, double *q_next, double *a,
                               double *b);
 
 #ifdef __cplusplus

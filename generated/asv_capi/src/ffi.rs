@@ -369,15 +369,17 @@ pub unsafe extern "C" fn asv_set_guess(
     })
 }
 
-/// Replaces the residual's history window (`HISTORY_LEN` numbers, newest
-/// sample first), e.g. to solve a recorded instance; applied commands push onto it.
+/// Sets the residual's history window of the model (`HISTORY_LEN` numbers,
+/// newest sample first), e.g. to solve a recorded instance: `asv_iterate`,
+/// `asv_gradient` and `asv_model_step` use it until the next
+/// `asv_step`, which sets the window of applied commands again.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_history(s: *mut CSolver, h: *const f64) -> c_int {
     guarded(|| {
         let (Some(s), Some(h)) = (s.as_mut(), slice(h, Solver::HISTORY_LEN)) else {
             return ERR_NULL
         };
-        match s.mpc.set_history(h) {
+        match s.mpc.rti_mut().set_history(h) {
             Ok(()) => SOLVED,
             Err(e) => s.input_error(e),
         }
@@ -393,13 +395,9 @@ pub unsafe extern "C" fn asv_iterate(s: *mut CSolver, x_hat: *const f64) -> c_in
         let (Some(s), Some(x_hat)) = (s.as_mut(), slice(x_hat, NX)) else {
             return ERR_NULL
         };
-        match s.mpc.iterate(x_hat) {
-            Ok(report) => {
-                s.times = (report.prepare_time, report.feedback_time);
-                status_code(report.status)
-            }
-            Err(e) => s.input_error(e),
-        }
+        let report = s.mpc.rti_mut().iterate(x_hat);
+        s.times = (report.prepare_time, report.feedback_time);
+        status_code(report.status)
     })
 }
 
@@ -510,35 +508,33 @@ pub unsafe extern "C" fn asv_last_times(
     })
 }
 
-/// One RK4 step of the model with the solver's parameters, weights and the
-/// window the next step will see.
+/// One RK4 step of the model with the parameters, weights and history window
+/// in use (the last step's, or as `asv_set_history` set it).
 #[no_mangle]
 pub unsafe extern "C" fn asv_model_step(
-    s: *mut CSolver,
+    s: *const CSolver,
     q: *const f64,
     f: *const f64,
     q_next: *mut f64,
 ) -> c_int {
     guarded(|| {
-        let Some(s) = s.as_mut() else { return ERR_NULL };
-        let (Some(q), Some(f), Some(q_next)) = (
+        let (Some(s), Some(q), Some(f), Some(q_next)) = (
+            s.as_ref(),
             slice(q, NX),
             slice(f, NU),
             slice_mut(q_next, NX),
         ) else {
-            return s.refuse(ERR_NULL, "a state or command pointer is null");
+            return ERR_NULL;
         };
-        match s.mpc.predict(q, f, q_next) {
-            Ok(()) => SOLVED,
-            Err(e) => s.input_error(e),
-        }
+        s.mpc.rti().model().rk4_step(q, f, q_next);
+        SOLVED
     })
 }
 
 /// One RK4 step with its sensitivities `a` (`NX * NX`) and `b` (`NX * NU`).
 #[no_mangle]
 pub unsafe extern "C" fn asv_model_step_jac(
-    s: *mut CSolver,
+    s: *const CSolver,
     q: *const f64,
     f: *const f64,
     q_next: *mut f64,
@@ -546,20 +542,17 @@ pub unsafe extern "C" fn asv_model_step_jac(
     b: *mut f64,
 ) -> c_int {
     guarded(|| {
-        let Some(s) = s.as_mut() else { return ERR_NULL };
-        let (Some(q), Some(f), Some(q_next)) = (
-            slice(q, NX),
-            slice(f, NU),
+        let (Some(s), Some(q), Some(f)) = (s.as_ref(), slice(q, NX), slice(f, NU)) else {
+            return ERR_NULL
+        };
+        let (Some(q_next), Some(a), Some(b)) = (
             slice_mut(q_next, NX),
+            slice_mut(a, NX * NX),
+            slice_mut(b, NX * NU),
         ) else {
-            return s.refuse(ERR_NULL, "a state or command pointer is null");
+            return ERR_NULL;
         };
-        let (Some(a), Some(b)) = (slice_mut(a, NX * NX), slice_mut(b, NX * NU)) else {
-            return s.refuse(ERR_NULL, "a sensitivity pointer is null");
-        };
-        match s.mpc.predict_jac(q, f, q_next, a, b) {
-            Ok(()) => SOLVED,
-            Err(e) => s.input_error(e),
-        }
+        s.mpc.rti().model().rk4_step_jac(q, f, q_next, a, b);
+        SOLVED
     })
 }
