@@ -10,13 +10,16 @@
 //! mismatch; the current and wind families switch on only their own effect.
 //! The model is the Table I "Sim" hull (`diagnose/tests/fixtures/sim_hull.toml`):
 //! the truth vessel without the concealed effect. Both runs use what `asv
-//! track` uses: the generic solver (a patched spec is not compiled into
-//! `asv`), the model feedforward and the delay and lag compensation.
+//! track` uses: the spec's generated solver (a patched spec is not compiled
+//! into `asv`, so it is built into the solver cache and loaded), the model
+//! feedforward and the delay and lag compensation.
 //! Seed 1 for everything, as in `diagnose/tests/concealed.rs`.
 
-use closed_loop::{Compensated, Feedforward, GenericController, RunOptions};
+use closed_loop::{Compensated, Feedforward, Loaded, RunOptions};
 use sim::recording::Recording;
 use sim::scenario::Scenario;
+
+mod cache;
 
 /// Tracking seconds per run (the first 20 s are the convergence time the metrics skip).
 const DURATION: f64 = 80.0;
@@ -36,7 +39,7 @@ fn quiet(s: &mut Scenario) {
 
 /// Mean distance error (m) of `spec` tracking in `truth`, as `asv track` runs it.
 fn track(spec: &codegen::Spec, truth: &Scenario) -> (f64, String) {
-    let inner = Box::new(GenericController::new(spec).unwrap());
+    let inner = Box::new(Loaded::new(&cache::library(spec), spec, 0, format!("generated {}", spec.name)).unwrap());
     let mut c = Compensated::new(inner, spec).unwrap();
     let mut sc = truth.clone();
     sc.simulation.duration = DURATION;

@@ -21,20 +21,11 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("tests/ sits in the workspace").to_path_buf()
 }
 
-/// The cache of these tests, building in the workspace's target folder.
-fn cache() -> solver_cache::Cache {
-    let exe = std::env::current_exe().unwrap();
-    let target = exe.ancestors().nth(3).expect("the test runs from <target>/<profile>/deps").to_path_buf();
-    solver_cache::Cache::at(PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache")).with_target(target)
-}
+mod cache;
+use cache::{library, test_cache as cache};
 
 fn spec_from(src: &str, name: &str) -> codegen::Spec {
     codegen::Spec::parse(src, name).unwrap_or_else(|e| panic!("{name}: {e}"))
-}
-
-fn library(spec: &codegen::Spec) -> solver_cache::Library {
-    let built = cache().build(spec, |_| {}).unwrap_or_else(|e| panic!("{e}"));
-    solver_cache::Library::open(&built).unwrap()
 }
 
 fn scenario(seconds: f64) -> sim::scenario::Scenario {
