@@ -143,3 +143,51 @@ fn a_second_build_reuses_and_failures_say_why() {
     let e = cache().with_runtime("/nonexistent/runtime").build(&fresh, |_| {}).unwrap_err();
     assert!(e.to_string().contains("ASV_RUNTIME_DIR"), "{e}");
 }
+
+/// A learner thread attached to a loaded solver (deployment mode): every sample
+/// reaches it, the weights it publishes are taken into the library at later
+/// steps, and they change what the controller does. The step-locked learner on
+/// the compiled-in solver learns from the same pairs when nothing was dropped.
+#[test]
+fn a_learner_thread_drives_a_loaded_solver() {
+    use closed_loop::online::{Deployed, Online};
+    let src = std::fs::read_to_string(root().join("asv.toml")).unwrap();
+    let spec = spec_from(&src, "asv.toml");
+    let weights = runtime::WeightsFile::load(&root().join("weights/paper.safetensors")).unwrap();
+    let mut sc = sim::scenario::Scenario::load(&root().join("scenarios/current_doubles.toml")).unwrap();
+    sc.simulation.duration = 40.0;
+    sc.simulation.seed = 7;
+    let lib = library(&spec);
+    let loaded = || -> Box<dyn Controller> {
+        let mut c = Loaded::new(&lib, &spec, 0, "cached".into()).unwrap();
+        c.set_weights(&weights, "paper").unwrap();
+        Box::new(c)
+    };
+    let cfg = learn::online::OnlineConfig::default();
+    let off = closed_loop::run(&spec, &sc, loaded().as_mut(), RunOptions::default()).unwrap();
+    let mut deployed = Deployed::new(loaded(), &spec, &weights, cfg.clone(), 200).unwrap();
+    // A short pause per step, as a paced loop has, so the learner runs during the loop.
+    let mut pause = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+        std::thread::sleep(std::time::Duration::from_micros(300));
+        Ok(())
+    };
+    let run =
+        closed_loop::run(&spec, &sc, &mut deployed, RunOptions { on_step: Some(&mut pause), ..Default::default() })
+            .unwrap();
+    let report = deployed.finish_learning().unwrap();
+    let (thread, link) = (report.thread.unwrap(), report.link.unwrap());
+    assert_eq!(link.samples_sent + link.samples_dropped, 400);
+    assert_eq!(thread.samples, link.samples_sent);
+    assert!(thread.published > 0 && link.weights_applied > 0, "{thread:?} {link:?}");
+    assert_eq!(link.weights_rejected, 0);
+    assert_ne!(run.commands, off.commands, "the published weights did not reach the library");
+
+    let mut compiled = Generated::<Paper>::new(runtime::Settings::for_model::<Paper>(), "asv".into()).unwrap();
+    compiled.set_weights(&weights, "paper").unwrap();
+    let mut locked = Online::new(Box::new(compiled), &spec, &weights, cfg).unwrap();
+    closed_loop::run(&spec, &sc, &mut locked, RunOptions::default()).unwrap();
+    let locked = locked.finish_learning().unwrap().learner;
+    if link.samples_dropped == 0 {
+        assert_eq!(thread.learner.pairs, locked.pairs);
+    }
+}

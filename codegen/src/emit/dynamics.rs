@@ -39,7 +39,7 @@ fn bindings(ctx: &Context, vars: &BTreeSet<u32>) -> TokenStream {
             quote!(let #name = f[#k];)
         } else {
             let c = format_ident!("{}", ctx.spec.parameters[v - NX - ctx.nu].name.to_uppercase());
-            quote!(let #name = p[param::#c];)
+            quote!(let #name = p[crate::param::#c];)
         });
     }
     quote!(#(#out)*)
@@ -300,13 +300,12 @@ pub fn emit(
     });
     let residual_consts =
         ctx.spec.residual.as_ref().map(|_| quote!(RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_OUTPUTS,));
-    let param_use = if ctx.spec.parameters.is_empty() { quote!() } else { quote!(param,) };
     let tokens = quote! {
         //! Continuous-time model: the nominal dynamics of the spec as straight-line code with
         //! shared subexpressions bound once, their exact Jacobians, and (with a `[residual]`)
         //! the MLP-augmented dynamics.
         use crate::math::{#(#math_names),*};
-        use crate::{#param_use #residual_consts NP, NU, NX};
+        use crate::{#residual_consts NP, NU, NX};
         #residual_use
 
         #nominal

@@ -6,7 +6,7 @@
 //! the MLP-augmented dynamics.
 
 use crate::math::{abs, atan2, cos, exp, log, powi, sign, sin, sqrt, tanh};
-use crate::{param, RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_OUTPUTS, NP, NU, NX};
+use crate::{RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_OUTPUTS, NP, NU, NX};
 use crate::residual::{self, History, HistoryTerm, ResidualWeights};
 
 /// Continuous-time nominal dynamics `q_dot = f(q, f, p)`: eq. 3-5 of the paper with
@@ -27,10 +27,10 @@ pub fn nominal_dynamics(
     let f1 = f[0];
     let f2 = f[1];
     let f3 = f[2];
-    let current = p[param::CURRENT];
-    let beta = p[param::BETA];
-    let wind = p[param::WIND];
-    let wind_dir = p[param::WIND_DIR];
+    let current = p[crate::param::CURRENT];
+    let beta = p[crate::param::BETA];
+    let wind = p[crate::param::WIND];
+    let wind_dir = p[crate::param::WIND_DIR];
     let t0 = cos(psi);
     let t1 = sin(psi);
     let t2 = 25.0 * u;
@@ -76,10 +76,10 @@ pub fn nominal_dynamics_jac(
     let f1 = f[0];
     let f2 = f[1];
     let f3 = f[2];
-    let current = p[param::CURRENT];
-    let beta = p[param::BETA];
-    let wind = p[param::WIND];
-    let wind_dir = p[param::WIND_DIR];
+    let current = p[crate::param::CURRENT];
+    let beta = p[crate::param::BETA];
+    let wind = p[crate::param::WIND];
+    let wind_dir = p[crate::param::WIND_DIR];
     let t0 = cos(psi);
     let t1 = sin(psi);
     let t2 = t1 * u;
