@@ -252,9 +252,9 @@ impl<M: Model> OcpSolver for GeneratedOcp<M> {
         let m = self.rti.model_mut();
         m.linearize();
         let (dx0, du) = (vec![0.0; M::NX], vec![0.0; M::NV]);
-        m.rollout(&dx0, &du);
         let mut g = vec![0.0; M::NV];
-        m.gradient(&du, &mut g);
+        // Sized from the model's constants.
+        let _ = m.rollout(&dx0, &du).and_then(|()| m.gradient(&du, &mut g));
         g
     }
     fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
@@ -268,7 +268,10 @@ impl<M: Model> OcpSolver for GeneratedOcp<M> {
     }
     fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
         let mut next = vec![0.0; 6];
-        self.rti.model().rk4_step(q, u, &mut next);
+        // A wrong-length state or input leaves NaN, which the solve reports.
+        if self.rti.model().rk4_step(q, u, &mut next).is_err() {
+            next.fill(f64::NAN);
+        }
         next
     }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {

@@ -77,14 +77,17 @@ impl Controller for Compensated {
     }
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
         let inner = &mut self.inner;
-        self.predictor.predict(x_hat, &mut self.x_ahead, |q, u, q_next| {
-            // Checked in `new` (a controller that exposes its model does so every step).
-            inner.model_step(q, u, q_next);
-        });
+        self.predictor
+            .predict(x_hat, &mut self.x_ahead, |q, u, q_next| {
+                // Checked in `new` (a controller that exposes its model does so every step).
+                inner.model_step(q, u, q_next);
+            })
+            .map_err(|e| e.to_string())?;
         self.inner.step(x_ref, u_ref, &self.x_ahead, f)
     }
     fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
-        self.predictor.record(f);
+        // The loop hands over the model's own NU numbers; a wrong length is not recorded.
+        let _ = self.predictor.record(f);
         self.inner.applied(x_hat, f);
     }
     fn fallbacks(&self) -> u64 {

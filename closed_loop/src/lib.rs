@@ -219,21 +219,10 @@ impl<M: Model> Controller for Generated<M> {
         self.mpc.link().map(|l| l.counters())
     }
     fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
-        if q.len() != M::NX || u.len() != M::NU || q_next.len() != M::NX {
-            return false;
-        }
-        self.mpc.rti().model().rk4_step(q, u, q_next);
-        true
+        self.mpc.rti().model().rk4_step(q, u, q_next).is_ok()
     }
     fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
-        if q.len() != M::NX || u.len() != M::NU || q_next.len() != M::NX || a.len() != M::NX * M::NX {
-            return false;
-        }
-        if b.len() != M::NX * M::NU {
-            return false;
-        }
-        self.mpc.rti().model().rk4_step_jac(q, u, q_next, a, b);
-        true
+        self.mpc.rti().model().rk4_step_jac(q, u, q_next, a, b).is_ok()
     }
     fn parameter(&self, name: &str) -> Option<f64> {
         M::param_names().iter().position(|n| *n == name).map(|i| self.mpc.rti().model().params()[i])

@@ -35,7 +35,7 @@
 //! (e.g. thruster efficiency) then act on it, which for a nonlinear thruster
 //! map (dead-zone, saturation) is an approximation.
 
-use crate::Model;
+use crate::{InputError, Model};
 
 /// The parameter a transport delay is read from, s.
 pub const DELAY_PARAMETER: &str = "input_delay";
@@ -191,8 +191,19 @@ impl ActuatorPredictor {
     /// The state [`Self::lead`] periods after the measured `x_hat`: `step(q,
     /// f, q_next)` (one period of the model with thrust `f` held) applied to
     /// the mean thrust of each period. `x_ahead = x_hat` without delay and lag.
-    pub fn predict(&mut self, x_hat: &[f64], x_ahead: &mut [f64], mut step: impl FnMut(&[f64], &[f64], &mut [f64])) {
+    /// Both must hold `NX` numbers (else nothing is written).
+    pub fn predict(
+        &mut self,
+        x_hat: &[f64],
+        x_ahead: &mut [f64],
+        mut step: impl FnMut(&[f64], &[f64], &mut [f64]),
+    ) -> Result<(), InputError> {
         let nx = self.nx;
+        for (what, len) in [("x_hat", x_hat.len()), ("x_ahead", x_ahead.len())] {
+            if len != nx {
+                return Err(InputError::Length { what, expected: nx, found: len });
+            }
+        }
         let mut thrust = std::mem::take(&mut self.scratch_thrust);
         let mut mean = std::mem::take(&mut self.mean);
         let (mut a, mut b) = (std::mem::take(&mut self.xa), std::mem::take(&mut self.xb));
@@ -203,8 +214,9 @@ impl ActuatorPredictor {
             step(&a, &mean, &mut b);
             std::mem::swap(&mut a, &mut b);
         }
-        x_ahead[..nx].copy_from_slice(&a);
+        x_ahead.copy_from_slice(&a);
         (self.scratch_thrust, self.mean, self.xa, self.xb) = (thrust, mean, a, b);
+        Ok(())
     }
 
     /// The mean thrust of the next `out.len() / nu` periods if no other
@@ -219,16 +231,20 @@ impl ActuatorPredictor {
     }
 
     /// Records the command just sent (held over the period that starts now);
-    /// the thrust moves on to the end of that period.
-    pub fn record(&mut self, u: &[f64]) {
+    /// the thrust moves on to the end of that period. `u` must hold `NU` numbers.
+    pub fn record(&mut self, u: &[f64]) -> Result<(), InputError> {
         let nu = self.nu;
+        if u.len() != nu {
+            return Err(InputError::Length { what: "command", expected: nu, found: u.len() });
+        }
         self.sent.copy_within(nu.., 0);
         let end = self.sent.len();
-        self.sent[end - nu..].copy_from_slice(&u[..nu]);
+        self.sent[end - nu..].copy_from_slice(u);
         let mut thrust = std::mem::take(&mut self.thrust);
         let mut mean = std::mem::take(&mut self.mean);
         self.advance(&self.sent, 0, &mut thrust, &mut mean);
         (self.thrust, self.mean) = (thrust, mean);
+        Ok(())
     }
 }
 
@@ -264,20 +280,39 @@ impl DelayCompensator {
 
     /// The state after the commands in flight, from the measured `x_hat`
     /// (`x_ahead = x_hat` without delay).
-    pub fn predict<M: Model>(&mut self, model: &M, x_hat: &[f64], x_ahead: &mut [f64]) {
-        self.inner.predict(x_hat, x_ahead, |q, f, q_next| model.rk4_step(q, f, q_next));
+    pub fn predict<M: Model>(&mut self, model: &M, x_hat: &[f64], x_ahead: &mut [f64]) -> Result<(), InputError> {
+        // The predictor's sizes are the model's, so the step's lengths hold.
+        self.inner.predict(x_hat, x_ahead, |q, f, q_next| {
+            let _ = model.rk4_step(q, f, q_next);
+        })
     }
 
     /// Records the command just sent (it joins the end of the queue; the oldest
-    /// one has now reached the thrusters).
-    pub fn record(&mut self, u: &[f64]) {
-        self.inner.record(u);
+    /// one has now reached the thrusters). `u` must hold `NU` numbers.
+    pub fn record(&mut self, u: &[f64]) -> Result<(), InputError> {
+        self.inner.record(u)
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wrong_lengths_are_errors_and_change_nothing() {
+        let mut a = ActuatorPredictor::new(2, 1, 0.1, 0.2, 0.1).unwrap();
+        a.record(&[1.0]).unwrap();
+        let before = a.thrust().to_vec();
+        assert!(matches!(a.record(&[1.0, 2.0]), Err(InputError::Length { expected: 1, found: 2, .. })));
+        assert_eq!(a.thrust(), &before[..]);
+        let mut out = [0.0; 2];
+        let step = |q: &[f64], _: &[f64], qn: &mut [f64]| qn.copy_from_slice(q);
+        assert!(matches!(a.predict(&[0.0], &mut out, step), Err(InputError::Length { what: "x_hat", .. })));
+        assert!(matches!(a.predict(&[0.0; 2], &mut [0.0; 3], step), Err(InputError::Length { what: "x_ahead", .. })));
+        assert_eq!(out, [0.0; 2]);
+        a.predict(&[1.0, 2.0], &mut out, step).unwrap();
+        assert_eq!(out, [1.0, 2.0]);
+    }
 
     /// The thrust of `commands` (one per period, held) through a delay and a
     /// lag, by explicit Euler on a fine grid: an independent integration of
@@ -333,7 +368,7 @@ mod tests {
                     let e = (ahead[p] - truth_held[k + p]).abs();
                     assert!(e < 1e-6, "delay {delay}, lag {lag}, k {k}, p {p}: {} vs {}", ahead[p], truth_held[k + p]);
                 }
-                a.record(&[c[k]]);
+                a.record(&[c[k]]).unwrap();
             }
             // The mean over the first period after the record is the truth's.
             let mut ahead = vec![0.0; 1];
@@ -351,7 +386,7 @@ mod tests {
         let (dt, tau) = (0.1, 0.3);
         let mut a = ActuatorPredictor::new(1, 2, dt, 0.0, tau).unwrap();
         for k in 1..=20 {
-            a.record(&[2.0, -1.0]);
+            a.record(&[2.0, -1.0]).unwrap();
             let t = k as f64 * dt;
             let want = 1.0 - (-t / tau).exp();
             assert!((a.thrust()[0] - 2.0 * want).abs() < 1e-12);
@@ -367,16 +402,16 @@ mod tests {
         let dt = 0.1;
         let mut a = ActuatorPredictor::new(1, 1, dt, 0.3, 0.0).unwrap();
         for c in [1.0, 2.0, 4.0, 8.0] {
-            a.record(&[c]);
+            a.record(&[c]).unwrap();
         }
         let mut x = [0.0];
-        a.predict(&[10.0], &mut x, |q, f, qn| qn[0] = q[0] + dt * f[0]);
+        a.predict(&[10.0], &mut x, |q, f, qn| qn[0] = q[0] + dt * f[0]).unwrap();
         // In flight: 2, 4, 8 (1 has reached the thrusters).
         assert!((x[0] - (10.0 + dt * 14.0)).abs() < 1e-12, "{}", x[0]);
         // Without delay or lag the state is the measurement.
         let mut b = ActuatorPredictor::new(1, 1, dt, 0.0, 0.0).unwrap();
-        b.record(&[5.0]);
-        b.predict(&[3.0], &mut x, |_, _, qn| qn[0] = f64::NAN);
+        b.record(&[5.0]).unwrap();
+        b.predict(&[3.0], &mut x, |_, _, qn| qn[0] = f64::NAN).unwrap();
         assert_eq!(x[0], 3.0);
         assert!(b.is_identity());
     }

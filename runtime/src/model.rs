@@ -11,6 +11,8 @@
 ///
 /// Slices are row-major and flattened: the state guess is `(N + 1) * NX` long,
 /// the input guess `N * NU`, the condensed Hessian `NV * NV` with `NV = N * NU`.
+/// Methods that take caller slices check their lengths and return
+/// [`InputError::Length`](crate::InputError) instead of panicking (nothing is written then).
 pub trait Model {
     /// Number of states.
     const NX: usize;
@@ -98,22 +100,29 @@ pub trait Model {
     fn riccati_factor(&mut self) -> Result<(), usize>;
     /// Forward pass from `dx0`: writes the corrections `du` and keeps the
     /// predicted state corrections for [`Model::gradient`].
-    fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]);
+    fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]) -> Result<(), crate::InputError>;
     /// Linear prediction of given corrections, kept for [`Model::gradient`] and
     /// [`Model::predicted_states`].
-    fn rollout(&mut self, dx0: &[f64], du: &[f64]);
+    fn rollout(&mut self, dx0: &[f64], du: &[f64]) -> Result<(), crate::InputError>;
     /// Gradient `H du + g + G dx0` of the QP at `du`, with the prediction of the
     /// last [`Model::riccati_forward`] or [`Model::rollout`].
-    fn gradient(&self, du: &[f64], grad: &mut [f64]);
+    fn gradient(&self, du: &[f64], grad: &mut [f64]) -> Result<(), crate::InputError>;
     /// The states of the last prediction: guess plus corrections.
-    fn predicted_states(&self, x: &mut [f64]);
+    fn predicted_states(&self, x: &mut [f64]) -> Result<(), crate::InputError>;
 
     /// Eq. 11 for a trajectory, against the stored references.
-    fn cost(&self, x: &[f64], u: &[f64]) -> f64;
+    fn cost(&self, x: &[f64], u: &[f64]) -> Result<f64, crate::InputError>;
     /// One RK4 step of the model with the stored parameters (and residual).
-    fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]);
+    fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), crate::InputError>;
     /// One RK4 step with its sensitivities `a` (`NX * NX`) and `b` (`NX * NU`).
-    fn rk4_step_jac(&self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]);
+    fn rk4_step_jac(
+        &self,
+        q: &[f64],
+        u: &[f64],
+        q_next: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<(), crate::InputError>;
 }
 
 /// A view of a condensed QP:
@@ -143,6 +152,35 @@ pub struct CondensedQp<'a> {
     pub state_upper: &'a [f64],
     /// The Gauss-Newton cost at `du = 0, dx0 = 0`.
     pub cost0: f64,
+}
+
+/// For the runtime's own calls, whose buffers are sized from the model's
+/// constants: a length error there is a bug in this crate, not caller input.
+pub(crate) trait ExpectSized {
+    fn expect_sized(self);
+}
+
+impl ExpectSized for Result<(), crate::InputError> {
+    #[inline]
+    fn expect_sized(self) {
+        debug_assert!(self.is_ok(), "runtime buffer of the wrong size: {self:?}");
+    }
+}
+
+/// `s` as an array of `L` numbers, or the length error naming `what`.
+#[doc(hidden)]
+pub fn fixed<'a, const L: usize>(what: &'static str, s: &'a [f64]) -> Result<&'a [f64; L], crate::InputError> {
+    s.try_into().map_err(|_| crate::InputError::Length { what, expected: L, found: s.len() })
+}
+
+/// [`fixed`] for an output slice.
+#[doc(hidden)]
+pub fn fixed_mut<'a, const L: usize>(
+    what: &'static str,
+    s: &'a mut [f64],
+) -> Result<&'a mut [f64; L], crate::InputError> {
+    let found = s.len();
+    s.try_into().map_err(|_| crate::InputError::Length { what, expected: L, found })
 }
 
 /// A residual weight vector of the wrong length (or for a model without residual).
@@ -362,14 +400,15 @@ macro_rules! generated_model {
             fn riccati_factor(&mut self) -> Result<(), usize> {
                 $krate::ocp::riccati_factor(&self.lin, &self.x_ref, &self.u_ref, &self.active, &mut self.ric)
             }
-            fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]) {
-                let dx0: &[f64; $krate::NX] = dx0.try_into().expect("dx0 has NX entries");
-                let du: &mut [f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
+            fn riccati_forward(&mut self, dx0: &[f64], du: &mut [f64]) -> Result<(), $crate::InputError> {
+                let dx0 = $crate::model::fixed::<{ $krate::NX }>("dx0", dx0)?;
+                let du = $crate::model::fixed_mut::<{ $krate::ocp::NV }>("du", du)?;
                 $krate::ocp::riccati_forward(&self.lin, &self.ric, dx0, du, &mut self.dx);
+                Ok(())
             }
-            fn rollout(&mut self, dx0: &[f64], du: &[f64]) {
-                let dx0: &[f64; $krate::NX] = dx0.try_into().expect("dx0 has NX entries");
-                let du: &[f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
+            fn rollout(&mut self, dx0: &[f64], du: &[f64]) -> Result<(), $crate::InputError> {
+                let dx0 = $crate::model::fixed::<{ $krate::NX }>("dx0", dx0)?;
+                let du = $crate::model::fixed::<{ $krate::ocp::NV }>("du", du)?;
                 let mut x = [[0.0; $krate::NX]; $krate::N + 1];
                 $krate::ocp::rollout(&self.lin, dx0, du, &mut x);
                 for k in 0..=$krate::N {
@@ -377,44 +416,61 @@ macro_rules! generated_model {
                         self.dx[k][i] = x[k][i] - self.lin.x[k][i];
                     }
                 }
+                Ok(())
             }
-            fn gradient(&self, du: &[f64], grad: &mut [f64]) {
-                let du: &[f64; $krate::ocp::NV] = du.try_into().expect("du has NV entries");
-                let grad: &mut [f64; $krate::ocp::NV] = grad.try_into().expect("grad has NV entries");
+            fn gradient(&self, du: &[f64], grad: &mut [f64]) -> Result<(), $crate::InputError> {
+                let du = $crate::model::fixed::<{ $krate::ocp::NV }>("du", du)?;
+                let grad = $crate::model::fixed_mut::<{ $krate::ocp::NV }>("grad", grad)?;
                 $krate::ocp::qp_gradient(&self.lin, &self.x_ref, &self.u_ref, du, &self.dx, grad);
+                Ok(())
             }
-            fn predicted_states(&self, x: &mut [f64]) {
-                for (k, row) in x.chunks_exact_mut($krate::NX).enumerate().take($krate::N + 1) {
+            fn predicted_states(&self, x: &mut [f64]) -> Result<(), $crate::InputError> {
+                $crate::model::fixed_mut::<{ ($krate::N + 1) * $krate::NX }>("predicted states", x)?;
+                for (k, row) in x.chunks_exact_mut($krate::NX).enumerate() {
                     for i in 0..$krate::NX {
                         row[i] = self.lin.x[k][i] + self.dx[k][i];
                     }
                 }
+                Ok(())
             }
-            fn cost(&self, x: &[f64], u: &[f64]) -> f64 {
+            fn cost(&self, x: &[f64], u: &[f64]) -> Result<f64, $crate::InputError> {
+                let x = $crate::model::fixed::<{ ($krate::N + 1) * $krate::NX }>("states", x)?;
+                let u = $crate::model::fixed::<{ $krate::N * $krate::NU }>("inputs", u)?;
                 let mut total = 0.0;
                 for k in 0..$krate::N {
-                    let q: &[f64; $krate::NX] = x[k * $krate::NX..(k + 1) * $krate::NX].try_into().expect("x has (N + 1) * NX entries");
-                    let f: &[f64; $krate::NU] = u[k * $krate::NU..(k + 1) * $krate::NU].try_into().expect("u has N * NU entries");
+                    let q = $crate::model::fixed::<{ $krate::NX }>("states", &x[k * $krate::NX..(k + 1) * $krate::NX])?;
+                    let f = $crate::model::fixed::<{ $krate::NU }>("inputs", &u[k * $krate::NU..(k + 1) * $krate::NU])?;
                     total += $krate::ocp::cost_stage(q, f, &self.x_ref[k], &self.u_ref[k]);
                 }
-                let qn: &[f64; $krate::NX] = x[$krate::N * $krate::NX..($krate::N + 1) * $krate::NX].try_into().expect("x has (N + 1) * NX entries");
-                total + $krate::ocp::cost_terminal(qn, &self.x_ref[$krate::N])
+                let qn = $crate::model::fixed::<{ $krate::NX }>("states", &x[$krate::N * $krate::NX..])?;
+                Ok(total + $krate::ocp::cost_terminal(qn, &self.x_ref[$krate::N]))
             }
-            fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) {
-                let q: &[f64; $krate::NX] = q.try_into().expect("q has NX entries");
-                let u: &[f64; $krate::NU] = u.try_into().expect("u has NU entries");
-                let q_next: &mut [f64; $krate::NX] = q_next.try_into().expect("q_next has NX entries");
+            fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), $crate::InputError> {
+                let q = $crate::model::fixed::<{ $krate::NX }>("q", q)?;
+                let u = $crate::model::fixed::<{ $krate::NU }>("u", u)?;
+                let q_next = $crate::model::fixed_mut::<{ $krate::NX }>("q_next", q_next)?;
                 $krate::rk4_step(q, u, &self.p, $(&self.$w,)? $(&self.$h,)? q_next);
+                Ok(())
             }
-            fn rk4_step_jac(&self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) {
-                let q: &[f64; $krate::NX] = q.try_into().expect("q has NX entries");
-                let u: &[f64; $krate::NU] = u.try_into().expect("u has NU entries");
-                let q_next: &mut [f64; $krate::NX] = q_next.try_into().expect("q_next has NX entries");
+            fn rk4_step_jac(
+                &self,
+                q: &[f64],
+                u: &[f64],
+                q_next: &mut [f64],
+                a: &mut [f64],
+                b: &mut [f64],
+            ) -> Result<(), $crate::InputError> {
+                let q = $crate::model::fixed::<{ $krate::NX }>("q", q)?;
+                let u = $crate::model::fixed::<{ $krate::NU }>("u", u)?;
+                let q_next = $crate::model::fixed_mut::<{ $krate::NX }>("q_next", q_next)?;
+                $crate::model::fixed_mut::<{ $krate::NX * $krate::NX }>("a", a)?;
+                $crate::model::fixed_mut::<{ $krate::NX * $krate::NU }>("b", b)?;
                 let mut am = [[0.0; $krate::NX]; $krate::NX];
                 let mut bm = [[0.0; $krate::NU]; $krate::NX];
                 $krate::rk4_step_jac(q, u, &self.p, $(&self.$w,)? $(&self.$h,)? q_next, &mut am, &mut bm);
                 a.copy_from_slice(am.as_flattened());
                 b.copy_from_slice(bm.as_flattened());
+                Ok(())
             }
         }
     };

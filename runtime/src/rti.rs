@@ -14,6 +14,7 @@
 //! to the bounds, reports the failure, counts it, and starts the next step from
 //! that plan.
 
+use crate::model::ExpectSized;
 use crate::qp::active_set::{ActiveSet, ActiveSetSettings};
 use crate::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
 use crate::qp::QpStatus;
@@ -384,7 +385,7 @@ impl<M: Model> Rti<M> {
                     let (s, it) = solver.solve(&self.model.qp(), &self.dx0, &mut self.du);
                     report.qp_iterations = it;
                     if s == QpStatus::Solved {
-                        self.model.rollout(&self.dx0, &self.du);
+                        self.model.rollout(&self.dx0, &self.du).expect_sized();
                     }
                     s.into()
                 }
@@ -394,7 +395,7 @@ impl<M: Model> Rti<M> {
         let (lo, hi) = (M::input_lower(), M::input_upper());
         if status == Status::Solved {
             // The plan becomes the guess: inputs, and the QP's linear state prediction.
-            self.model.predicted_states(&mut self.x_plan);
+            self.model.predicted_states(&mut self.x_plan).expect_sized();
             for (u, d) in self.model.guess_u_mut().iter_mut().zip(&self.du) {
                 *u += d;
             }

@@ -58,7 +58,7 @@ impl<M: Model> Loop<M> {
         self.mpc.set_reference(w, &self.u_ref).unwrap();
         self.mpc.prepare();
         let report = self.mpc.feedback(&self.q);
-        self.mpc.model().rk4_step(&self.q, self.mpc.input(), &mut self.next);
+        self.mpc.model().rk4_step(&self.q, self.mpc.input(), &mut self.next).unwrap();
         self.q.copy_from_slice(&self.next);
         self.step += 1;
         if self.step % self.windows.len() == 0 {

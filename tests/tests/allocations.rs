@@ -118,7 +118,7 @@ fn closed_loop_allocations<M: runtime::Model>(backend: runtime::QpBackend, steps
             mpc.prepare();
             let report = mpc.feedback(&q);
             fallbacks += report.fallback as usize;
-            mpc.model().rk4_step(&q, mpc.input(), &mut next);
+            mpc.model().rk4_step(&q, mpc.input(), &mut next).unwrap();
             q.copy_from_slice(&next);
         }
     });

@@ -77,7 +77,7 @@ fn rust_closed_loop(weights: &Path, steps: usize) -> Vec<[f64; 4]> {
         let u: [f64; 4] = mpc.input().try_into().unwrap();
         commands.push(u);
         let mut next = [0.0; 6];
-        mpc.rti().model().rk4_step(&x, &u, &mut next);
+        mpc.rti().model().rk4_step(&x, &u, &mut next).unwrap();
         mpc.applied(&x, &u).unwrap();
         x = next;
     }

@@ -69,7 +69,7 @@ fn thousands_of_swaps_never_give_a_step_a_half_written_set() {
         mpc.set_reference(&x_ref, &u_ref).unwrap();
         mpc.step(&q);
         assert!(mpc.input().iter().all(|f| f.is_finite()));
-        mpc.model().rk4_step(&q, mpc.input(), &mut next);
+        mpc.model().rk4_step(&q, mpc.input(), &mut next).unwrap();
         q.copy_from_slice(&next);
     }
     stop.store(true, Ordering::Relaxed);

@@ -143,7 +143,7 @@ fn a_bad_weights_file_leaves_the_controllers_weights_in_use() {
     let f = [1.0, -0.5, 0.3, 0.7];
     let step = |rti: &Rti<Paper>| {
         let mut next = [0.0; 6];
-        rti.model().rk4_step(&q, &f, &mut next);
+        rti.model().rk4_step(&q, &f, &mut next).unwrap();
         next
     };
     let before = step(&rti);

@@ -224,7 +224,7 @@ fn converged_sqp_satisfies_the_nonlinear_kkt_conditions() {
         x[..nx].copy_from_slice(&x0);
         for k in 0..n {
             let (head, tail) = x.split_at_mut((k + 1) * nx);
-            model.rk4_step(&head[k * nx..], &u[k * nu..(k + 1) * nu], &mut tail[..nx]);
+            model.rk4_step(&head[k * nx..], &u[k * nu..(k + 1) * nu], &mut tail[..nx]).unwrap();
         }
         x
     };
@@ -232,7 +232,7 @@ fn converged_sqp_satisfies_the_nonlinear_kkt_conditions() {
     let defect = max_diff(&x, mpc.planned_states());
     assert!(defect < 1e-9, "plan is not an RK4 trajectory: defect {defect:e}");
     let (lo, hi) = (asv_nominal::INPUT_LOWER, asv_nominal::INPUT_UPPER);
-    let cost = |u: &[f64]| model.cost(&simulate(u), u);
+    let cost = |u: &[f64]| model.cost(&simulate(u), u).unwrap();
     let scale = cost(&u).abs().max(1.0);
     let mut worst: f64 = 0.0;
     let mut at_bounds = 0;
@@ -315,7 +315,7 @@ fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>, delay
         }
         mpc.set_reference(&x_ref, &u_ref).unwrap();
         mpc.prepare();
-        compensator.predict(mpc.model(), &q, &mut ahead);
+        compensator.predict(mpc.model(), &q, &mut ahead).unwrap();
         let report = mpc.feedback(&ahead);
         assert!(report.status == Status::Solved || report.fallback, "{report:?}");
         if report.fallback {
@@ -328,11 +328,11 @@ fn track<M: Model>(backend: QpBackend, seconds: f64, jump_at: Option<f64>, delay
             max_abs = max_abs.max(v.abs());
         }
         saturated += u.iter().any(|v| v.abs() >= 6.0 - 1e-9) as usize;
-        compensator.record(&u);
+        compensator.record(&u).unwrap();
         plant_queue.push_back(u);
         let acting = plant_queue.pop_front().expect("the queue holds the delay");
         let mut next = vec![0.0; nx];
-        mpc.model().rk4_step(&q, &acting, &mut next);
+        mpc.model().rk4_step(&q, &acting, &mut next).unwrap();
         q = next;
         let r = reference(t + dt);
         if t > 30.0 && jump_at.is_none() {
@@ -430,4 +430,44 @@ fn bad_measurements_fall_back_to_the_previous_plan() {
     assert_eq!(Settings::for_model::<Coupled>().qp, QpBackend::Clarabel);
     assert_eq!(Settings::for_model::<Nominal>().qp, QpBackend::ActiveSet);
     assert!(Rti::<Coupled>::new(Settings::for_model::<Coupled>()).is_ok());
+}
+
+/// Every `Model` method that takes caller slices (reachable through
+/// `Rti::model_mut`) returns a length error for each wrong length, for both
+/// kinds of generated model, and writes nothing: no panic through the public API.
+#[test]
+fn model_methods_refuse_wrong_lengths_instead_of_panicking() {
+    fn check<M: Model>() {
+        let mut mpc = Rti::<M>::new(Settings::for_model::<M>()).unwrap();
+        let (nx, nu, nv, n) = (M::NX, M::NU, M::NV, M::N);
+        let m = mpc.model_mut();
+        let short = |len: usize| vec![0.0; len.saturating_sub(1)];
+        let long = |len: usize| vec![0.0; len + 1];
+        for bad in [short as fn(usize) -> Vec<f64>, long] {
+            let mut out = vec![7.0; nx];
+            assert!(m.rk4_step(&bad(nx), &vec![0.0; nu], &mut out).is_err());
+            assert!(m.rk4_step(&vec![0.0; nx], &bad(nu), &mut out).is_err());
+            assert!(m.rk4_step(&vec![0.0; nx], &vec![0.0; nu], &mut bad(nx)).is_err());
+            assert_eq!(out, vec![7.0; nx], "a refused call wrote");
+            let (mut a, mut b) = (vec![0.0; nx * nx], vec![0.0; nx * nu]);
+            assert!(m.rk4_step_jac(&vec![0.0; nx], &vec![0.0; nu], &mut out, &mut bad(nx * nx), &mut b).is_err());
+            assert!(m.rk4_step_jac(&vec![0.0; nx], &vec![0.0; nu], &mut out, &mut a, &mut bad(nx * nu)).is_err());
+            assert!(m.riccati_forward(&bad(nx), &mut vec![0.0; nv]).is_err());
+            assert!(m.riccati_forward(&vec![0.0; nx], &mut bad(nv)).is_err());
+            assert!(m.rollout(&bad(nx), &vec![0.0; nv]).is_err());
+            assert!(m.rollout(&vec![0.0; nx], &bad(nv)).is_err());
+            assert!(m.gradient(&bad(nv), &mut vec![0.0; nv]).is_err());
+            assert!(m.gradient(&vec![0.0; nv], &mut bad(nv)).is_err());
+            assert!(m.predicted_states(&mut bad((n + 1) * nx)).is_err());
+            assert!(m.cost(&bad((n + 1) * nx), &vec![0.0; nv]).is_err());
+            assert!(m.cost(&vec![0.0; (n + 1) * nx], &bad(nv)).is_err());
+        }
+        // The right lengths work.
+        let mut out = vec![0.0; nx];
+        m.rk4_step(&vec![0.0; nx], &vec![0.0; nu], &mut out).unwrap();
+        assert!(m.cost(&vec![0.0; (n + 1) * nx], &vec![0.0; nv]).unwrap().is_finite());
+    }
+    check::<Nominal>();
+    check::<Paper>();
+    check::<Coupled>();
 }

@@ -412,9 +412,10 @@ pub unsafe extern "C" fn asv_gradient(s: *mut CSolver, g: *mut f64) -> c_int {
         let model = s.mpc.rti_mut().model_mut();
         model.linearize();
         let (dx0, du) = ([0.0; NX], [0.0; N * NU]);
-        model.rollout(&dx0, &du);
-        model.gradient(&du, g);
-        SOLVED
+        match model.rollout(&dx0, &du).and_then(|()| model.gradient(&du, g)) {
+            Ok(()) => SOLVED,
+            Err(_) => ERR_INTERNAL,
+        }
     })
 }
 
@@ -526,8 +527,10 @@ pub unsafe extern "C" fn asv_model_step(
         ) else {
             return ERR_NULL;
         };
-        s.mpc.rti().model().rk4_step(q, f, q_next);
-        SOLVED
+        match s.mpc.rti().model().rk4_step(q, f, q_next) {
+            Ok(()) => SOLVED,
+            Err(_) => ERR_INTERNAL,
+        }
     })
 }
 
@@ -552,7 +555,9 @@ pub unsafe extern "C" fn asv_model_step_jac(
         ) else {
             return ERR_NULL;
         };
-        s.mpc.rti().model().rk4_step_jac(q, f, q_next, a, b);
-        SOLVED
+        match s.mpc.rti().model().rk4_step_jac(q, f, q_next, a, b) {
+            Ok(()) => SOLVED,
+            Err(_) => ERR_INTERNAL,
+        }
     })
 }

@@ -15,6 +15,7 @@
 //! unless the set changes.
 
 use super::QpStatus;
+use crate::model::ExpectSized;
 use crate::Model;
 
 /// Settings of the active-set method.
@@ -114,8 +115,8 @@ impl ActiveSet {
             if self.factored.is_err() {
                 return ActiveSetReport { status: QpStatus::NumericalError, factorizations, active: 0 };
             }
-            model.riccati_forward(dx0, du);
-            model.gradient(du, &mut self.grad);
+            model.riccati_forward(dx0, du).expect_sized();
+            model.gradient(du, &mut self.grad).expect_sized();
             let (lower, upper) = (&self.lower, &self.upper);
             let mut changed = false;
             let mut active = 0;
@@ -184,7 +185,7 @@ impl ActiveSet {
                 break;
             }
             factorizations += 1;
-            model.riccati_forward(dx0, du);
+            model.riccati_forward(dx0, du).expect_sized();
             // Step from x towards the equality-constrained minimiser du, stopping at the first bound.
             let (mut alpha, mut blocking) = (1.0, None);
             for i in 0..M::NV {
@@ -214,7 +215,7 @@ impl ActiveSet {
             }
             // Full step: du is the working set's minimiser; check the bounds' multipliers.
             x.copy_from_slice(du);
-            model.gradient(du, &mut self.grad);
+            model.gradient(du, &mut self.grad).expect_sized();
             let mut worst = (tol, None);
             for i in 0..M::NV {
                 // Held at the upper bound the gradient must be <= 0, at the lower >= 0.
