@@ -260,3 +260,21 @@ fn qp_solver_choice_is_checked() {
     let src = BASE.replacen("qp = \"active_set\"", "", 1).replacen("[residual]", bounds, 1);
     assert_eq!(Spec::parse(&src, "asv.toml").unwrap().qp, codegen::spec::QpSolver::Clarabel);
 }
+
+/// Zero input weights on thrusters whose columns of the thrust matrix are
+/// dependent make the QP's Hessian singular: rejected at generation. The same
+/// zeros on inputs that each move the vessel their own way are fine.
+#[test]
+fn input_weights_that_make_the_qp_singular_are_rejected() {
+    assert_error(
+        "input = [1.0, 1.0, 1.0, 1.0]",
+        "input = [0.0, 0.0, 0.0, 0.0]",
+        "[0.0",
+        &["f1, f2, f3, f4 have no weight", "QP's Hessian is singular", "positive weight"],
+    );
+    // Three of the paper's four thrusters are independent (surge pair and one sway).
+    for ok in ["[0.0, 0.0, 0.0, 1.0]", "[0.0, 0.0, 1.0, 1.0]", "[0.0, 1.0, 1.0, 1.0]"] {
+        let src = BASE.replacen("input = [1.0, 1.0, 1.0, 1.0]", &format!("input = {ok}"), 1);
+        Spec::parse(&src, "asv.toml").unwrap_or_else(|e| panic!("{ok}: {}", e.render()));
+    }
+}

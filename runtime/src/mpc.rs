@@ -29,6 +29,8 @@ pub struct Mpc<M: Model> {
     link: Option<LearnerLink>,
     /// Commands applied (the sample numbers the learner checks for gaps).
     applied: u64,
+    /// References refused for NaN or infinity.
+    refused_references: u64,
     /// A zero command of `NU` numbers, for the window's first sample.
     idle: Vec<f64>,
 }
@@ -41,6 +43,7 @@ impl<M: Model> Mpc<M> {
             window: HistoryWindow::for_model::<M>(),
             link: None,
             applied: 0,
+            refused_references: 0,
             idle: vec![0.0; M::NU],
         })
     }
@@ -60,8 +63,10 @@ impl<M: Model> Mpc<M> {
     /// One control step; `prepared` sees the iteration after its preparation
     /// and before the feedback (e.g. to record the guess the QP is built around).
     ///
-    /// The references are checked first (an error leaves the plan as it was).
-    /// Then the newest weights a learner published are taken (a refused set is
+    /// References of the wrong length are an error (nothing is done). A
+    /// reference with a NaN or infinity is a data fault: it is refused and
+    /// counted ([`Mpc::refused_references`]), and the step runs on the previous
+    /// references, so the vessel keeps getting commands. Then the newest weights a learner published are taken (a refused set is
     /// counted by the link, and the weights in use stay); the window goes to
     /// the residual, padded with `(x_hat, 0)` before any command was applied
     /// (the vessel as first seen, thrusters idle); then prepare and feedback.
@@ -72,7 +77,11 @@ impl<M: Model> Mpc<M> {
         x_hat: &[f64],
         prepared: impl FnOnce(&Rti<M>),
     ) -> Result<StepReport, InputError> {
-        self.rti.set_reference(x_ref, u_ref)?;
+        match self.rti.set_reference(x_ref, u_ref) {
+            Ok(()) => {}
+            Err(InputError::NonFinite { .. }) => self.refused_references += 1,
+            Err(e) => return Err(e),
+        }
         if let Some(link) = &mut self.link {
             let _ = link.weights.apply(&mut self.rti);
         }
@@ -91,6 +100,11 @@ impl<M: Model> Mpc<M> {
         if self.window.filled() == 0 {
             if x_hat.len() != M::NX {
                 return Err(InputError::Length { what: "x_hat", expected: M::NX, found: x_hat.len() });
+            }
+            if x_hat.iter().any(|v| !v.is_finite()) {
+                // A bad first measurement: nothing to pad with yet; the
+                // feedback reports it and falls back.
+                return Ok(());
             }
             self.window.push(x_hat, &self.idle);
         }
@@ -112,12 +126,26 @@ impl<M: Model> Mpc<M> {
         if f.len() != M::NU {
             return Err(InputError::Length { what: "applied command", expected: M::NU, found: f.len() });
         }
+        // A NaN in the window would poison every later step's residual: such a
+        // sample (a measurement fault) is not recorded.
+        // Its number is used up, so a learner sees the gap.
+        let bad =
+            |what, v: &[f64]| v.iter().position(|x| !x.is_finite()).map(|index| InputError::NonFinite { what, index });
+        if let Some(e) = bad("x_hat", x_hat).or_else(|| bad("applied command", f)) {
+            self.applied += 1;
+            return Err(e);
+        }
         self.window.push(x_hat, f);
         if let Some(link) = &mut self.link {
             link.samples.send(self.applied, x_hat, f);
         }
         self.applied += 1;
         Ok(())
+    }
+
+    /// Steps whose references had a NaN or infinity (they ran on the previous ones).
+    pub fn refused_references(&self) -> u64 {
+        self.refused_references
     }
 
     /// The residual's window as the next step will see it (flattened, newest

@@ -40,6 +40,12 @@ pub struct Settings {
     pub active_set: ActiveSetSettings,
     /// Clarabel settings.
     pub clarabel: ClarabelSettings,
+    /// After this many consecutive fallbacks the plan is re-initialised from
+    /// the measured state (every stage at it, inputs zero, no active bounds)
+    /// instead of shifting the last good plan for ever; 0 never does. Default
+    /// 5 (half a second at the paper's 10 Hz: a plan that old is about to run
+    /// out, as the horizon holds its last input from then on).
+    pub reinitialize_after: u32,
 }
 
 impl Settings {
@@ -55,6 +61,7 @@ impl Default for Settings {
             qp: QpBackend::ActiveSet,
             active_set: ActiveSetSettings::default(),
             clarabel: ClarabelSettings::default(),
+            reinitialize_after: 5,
         }
     }
 }
@@ -102,6 +109,9 @@ pub struct StepReport {
     pub prepare_time: Duration,
     /// Time of the feedback phase.
     pub feedback_time: Duration,
+    /// Whether this step ended a run of [`Settings::reinitialize_after`]
+    /// fallbacks by re-initialising the plan from the measured state.
+    pub reinitialized: bool,
 }
 
 /// Invalid data handed to the controller.
@@ -162,6 +172,11 @@ pub struct Rti<M: Model> {
     prepared: bool,
     shift_pending: bool,
     prepare_time: Duration,
+    /// Why the last preparation failed (Clarabel's update), reported by the next feedback.
+    prepare_failed: Option<QpStatus>,
+    reinitialize_after: u32,
+    consecutive_fallbacks: u32,
+    reinitializations: u64,
     steps: u64,
     failures: u64,
 }
@@ -219,6 +234,10 @@ impl<M: Model> Rti<M> {
             prepared: false,
             shift_pending: false,
             prepare_time: Duration::ZERO,
+            prepare_failed: None,
+            reinitialize_after: settings.reinitialize_after,
+            consecutive_fallbacks: 0,
+            reinitializations: 0,
             steps: 0,
             failures: 0,
         })
@@ -334,14 +353,17 @@ impl<M: Model> Rti<M> {
             self.shift_pending = false;
         }
         self.model.linearize();
-        match &mut self.backend {
-            Backend::ActiveSet(solver) => solver.prepare(&mut self.model),
+        self.prepare_failed = match &mut self.backend {
+            Backend::ActiveSet(solver) => {
+                solver.prepare(&mut self.model);
+                None
+            }
             Backend::Clarabel(solver) => {
                 self.model.condense();
-                // A failed update shows up as a failed solve in the feedback phase.
-                let _ = solver.prepare(&self.model.qp());
+                // A failed update is the next feedback's status: it does not solve a stale QP.
+                solver.prepare(&self.model.qp()).err()
             }
-        }
+        };
         self.prepared = true;
         self.prepare_time = start.elapsed();
     }
@@ -362,6 +384,7 @@ impl<M: Model> Rti<M> {
             active_bounds: 0,
             prepare_time: self.prepare_time,
             feedback_time: Duration::ZERO,
+            reinitialized: false,
         };
         let status = if x_hat.len() != M::NX {
             Status::WrongLengthInput
@@ -380,6 +403,9 @@ impl<M: Model> Rti<M> {
                     report.qp_iterations = r.factorizations;
                     report.active_bounds = r.active;
                     r.status.into()
+                }
+                Backend::Clarabel(_) if self.prepare_failed.is_some() => {
+                    self.prepare_failed.take().map_or(Status::NumericalError, Status::from)
                 }
                 Backend::Clarabel(solver) => {
                     let (s, it) = solver.solve(&self.model.qp(), &self.dx0, &mut self.du);
@@ -413,8 +439,41 @@ impl<M: Model> Rti<M> {
         }
         self.shift_pending = true;
         self.prepared = false;
+        if report.fallback {
+            self.consecutive_fallbacks += 1;
+            // Only a measurement that can be planned from restarts the plan.
+            let usable = x_hat.len() == M::NX && x_hat.iter().all(|v| v.is_finite());
+            if self.reinitialize_after > 0 && self.consecutive_fallbacks >= self.reinitialize_after && usable {
+                self.reinitialize(x_hat);
+                report.reinitialized = true;
+            }
+        } else {
+            self.consecutive_fallbacks = 0;
+        }
         report.feedback_time = start.elapsed();
         report
+    }
+
+    /// Restarts the plan from `x_hat` after a run of fallbacks (the command of
+    /// this step stays the fallback's).
+    fn reinitialize(&mut self, x_hat: &[f64]) {
+        for row in self.model.guess_x_mut().chunks_exact_mut(M::NX) {
+            row.copy_from_slice(x_hat);
+        }
+        let (lo, hi) = (M::input_lower(), M::input_upper());
+        for (i, u) in self.model.guess_u_mut().iter_mut().enumerate() {
+            *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
+        }
+        self.model.active_mut().fill(0);
+        self.shift_pending = false;
+        self.consecutive_fallbacks = 0;
+        self.reinitializations += 1;
+    }
+
+    /// Times the plan was re-initialised after [`Settings::reinitialize_after`]
+    /// consecutive fallbacks.
+    pub fn reinitializations(&self) -> u64 {
+        self.reinitializations
     }
 
     /// [`Rti::prepare`] then [`Rti::feedback`].

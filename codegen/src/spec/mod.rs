@@ -440,6 +440,49 @@ impl Validator<'_> {
         [x[0], x[1], x[2], x[3], x[4], x[5]]
     }
 
+    /// Inputs without weight must each move the vessel in their own way: if
+    /// the thrust matrix's columns of the zero-weight inputs are dependent
+    /// (e.g. all four at zero with four thrusters on three degrees of freedom),
+    /// a combination of them changes neither the states nor the cost, and the
+    /// QP's Hessian `2 (Gamma' Q Gamma + R)` is singular at every step.
+    fn check_zero_input_weights(&mut self, v: &Vector, weights: &[f64], thrust: &[Vec<f64>]) {
+        let zero: Vec<usize> = (0..weights.len()).filter(|&i| weights[i] == 0.0).collect();
+        if zero.is_empty() || thrust.iter().any(|row| row.len() != weights.len()) {
+            return;
+        }
+        // Gram-Schmidt on the columns, relative tolerance.
+        let mut basis: Vec<Vec<f64>> = Vec::new();
+        let mut dependent = false;
+        for &i in &zero {
+            let mut c: Vec<f64> = thrust.iter().map(|row| row[i]).collect();
+            let norm0 = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+            for b in &basis {
+                let d: f64 = c.iter().zip(b).map(|(x, y)| x * y).sum();
+                c.iter_mut().zip(b).for_each(|(x, y)| *x -= d * y);
+            }
+            let norm = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if !(norm > 1e-9 * norm0.max(f64::MIN_POSITIVE)) {
+                dependent = true;
+                break;
+            }
+            basis.push(c.iter().map(|x| x / norm).collect());
+        }
+        if dependent {
+            let names: Vec<String> = zero.iter().map(|i| format!("f{}", i + 1)).collect();
+            self.err_help(
+                v.span(),
+                format!(
+                    "cost.input: {} {} no weight, and {} of the thrust matrix are dependent: a combination of \
+                     them moves nothing and costs nothing, so the QP's Hessian is singular",
+                    names.join(", "),
+                    if names.len() == 1 { "has" } else { "have" },
+                    if names.len() == 1 { "its column" } else { "their columns" },
+                ),
+                "give every input a positive weight (even 1e-3 makes the Hessian positive definite)",
+            );
+        }
+    }
+
     fn nonnegative(&mut self, v: &Vector, values: &[f64], what: &str) {
         for (i, x) in v.get_ref().iter().enumerate().take(values.len()) {
             if *x.get_ref() < 0.0 {
@@ -709,6 +752,7 @@ impl Validator<'_> {
         self.nonnegative(&cost.input, &weight_input, "cost.input");
         let weight_terminal = self.six(&cost.terminal, "cost.terminal");
         self.nonnegative(&cost.terminal, &weight_terminal, "cost.terminal");
+        self.check_zero_input_weights(&cost.input, &weight_input, &thrust_matrix);
         // [bounds]
         let bounds = raw.bounds.get_ref();
         let ib = bounds.input.get_ref();

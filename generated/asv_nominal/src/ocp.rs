@@ -482,15 +482,20 @@ impl Riccati {
 
 /// In-place Cholesky of a small SPD matrix and solve of `m x = rhs` for several
 /// right-hand sides stored as rows of `rhs` (length `NU` each). `None` when a pivot
-/// is not positive.
+/// is not positive relative to the matrix: below `1e-12` times its largest
+/// diagonal entry (so the test means the same for weights in N or in kN).
 #[inline(always)]
 fn small_cholesky(m: &mut [[f64; NU]; NU]) -> Option<()> {
+    let mut scale = 0.0f64;
+    for j in 0..NU {
+        scale = scale.max(libm::fabs(m[j][j]));
+    }
     for j in 0..NU {
         let mut d = m[j][j];
         for k in 0..j {
             d -= m[j][k] * m[j][k];
         }
-        if !(d > 1e-12) {
+        if !(d > 1e-12 * scale) {
             return None;
         }
         let d = libm::sqrt(d);

@@ -113,7 +113,15 @@ impl ActiveSet {
         let (c, tol) = (self.settings.scale, self.settings.tolerance);
         for _ in 0..self.settings.pdas_iterations {
             if self.factored.is_err() {
-                return ActiveSetReport { status: QpStatus::NumericalError, factorizations, active: 0 };
+                // This active set's reduced Hessian is not positive definite:
+                // the primal method, from the last iterate clipped into the box
+                // (zero where it is not finite), has other working sets to try.
+                for v in du.iter_mut() {
+                    if !v.is_finite() {
+                        *v = 0.0;
+                    }
+                }
+                return self.primal(model, dx0, du, factorizations);
             }
             model.riccati_forward(dx0, du).expect_sized();
             model.gradient(du, &mut self.grad).expect_sized();

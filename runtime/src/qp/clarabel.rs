@@ -163,9 +163,17 @@ impl ClarabelQp {
 
     /// The preparation phase: new Hessian and state rows (they depend on the
     /// linearisation, not on the measurement).
+    ///
+    /// Non-finite data (a linearisation gone wrong) is refused before it
+    /// reaches Clarabel: taken in, it stays in the solver's scaled data and
+    /// every later solve fails, even after the data is good again (found by
+    /// `tests/tests/faults.rs`).
     pub fn prepare(&mut self, qp: &CondensedQp<'_>) -> Result<(), QpStatus> {
         self.layout.fill_p(qp, &mut self.p_values);
         self.layout.fill_a(qp, &mut self.a_values);
+        if self.p_values.iter().chain(&self.a_values).any(|v| !v.is_finite()) {
+            return Err(QpStatus::NumericalError);
+        }
         self.solver.update_P(&self.p_values).map_err(|_| QpStatus::NumericalError)?;
         self.solver.update_A(&self.a_values).map_err(|_| QpStatus::NumericalError)
     }
@@ -175,6 +183,9 @@ impl ClarabelQp {
     pub fn solve(&mut self, qp: &CondensedQp<'_>, dx0: &[f64], du: &mut [f64]) -> (QpStatus, u32) {
         self.layout.fill_q(qp, dx0, &mut self.q);
         self.layout.fill_b(qp, dx0, &mut self.b);
+        if self.q.iter().chain(&self.b).any(|v| !v.is_finite()) {
+            return (QpStatus::NumericalError, 0);
+        }
         if self.solver.update_q(&self.q).is_err() || self.solver.update_b(&self.b).is_err() {
             return (QpStatus::NumericalError, 0);
         }
