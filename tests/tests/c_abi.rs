@@ -148,11 +148,13 @@ fn the_c_abi_refuses_bad_calls_with_the_documented_statuses() {
         assert_eq!(asv_step(s, x_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), std::ptr::null_mut()), -1);
         let mut bad_ref = x_ref.clone();
         bad_ref[100] = f64::NAN;
-        assert_eq!(asv_step(s, bad_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), u.as_mut_ptr()), -2);
+        // A reference with a NaN is a data fault: refused, and the step runs on the previous one.
+        assert_eq!(asv_step(s, bad_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), u.as_mut_ptr()), 0);
+        assert!(u.iter().all(|v| v.is_finite() && v.abs() <= 6.0), "{u:?}");
         assert_eq!(asv_applied(s, nan.as_ptr(), u.as_ptr()), -2);
         let (mut steps, mut fallbacks) = (0u64, 0u64);
         assert_eq!(asv_counters(s, &mut steps, &mut fallbacks), 0);
-        assert_eq!((steps, fallbacks), (2, 1));
+        assert_eq!((steps, fallbacks), (3, 1));
 
         // The model step is the generated RK4 with the weights in use and the last step's window.
         let mut next = [0.0; 6];
