@@ -100,7 +100,9 @@ int asv_set_weights(asv_solver *s, const double *flat, size_t len);
 int asv_load_weights(asv_solver *s, const char *path);
 
 /* One control step: the references of the horizon and the measured state;
- * writes the command into u (ASV_NU numbers). Returns a step status. */
+ * writes the command into u (ASV_NU numbers). Returns a step status. A
+ * reference with a NaN or infinity is refused and the step runs on the previous
+ * references; a non-finite state gives ASV_NONFINITE_STATE and the fallback. */
 int asv_step(asv_solver *s, const double *x_ref, const double *u_ref, const double *x_hat, double *u);
 /* Records the command applied after the step at x_hat (the residual's window). */
 int asv_applied(asv_solver *s, const double *x_hat, const double *u);
