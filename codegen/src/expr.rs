@@ -48,6 +48,11 @@ pub enum Expr {
 pub const FUNCTIONS: &[(&str, usize)] =
     &[("abs", 1), ("sqrt", 1), ("exp", 1), ("log", 1), ("sin", 1), ("cos", 1), ("tanh", 1), ("sign", 1), ("atan2", 2)];
 
+/// How deeply an expression may nest (parentheses, calls, signs, powers and
+/// operator chains each count): deeper input is an error rather than a stack
+/// overflow in the recursive parser, lowering or drop.
+pub const MAX_DEPTH: usize = 200;
+
 /// Named constants.
 pub const CONSTANTS: &[(&str, f64)] = &[("pi", std::f64::consts::PI)];
 
@@ -65,11 +70,13 @@ struct Parser<'a> {
     tok: Tok,
     tok_start: usize,
     tok_end: usize,
+    /// Recursion depth of the parse functions now.
+    nesting: usize,
 }
 
 impl<'a> Parser<'a> {
     fn new(src: &'a str) -> Result<Self, ExprError> {
-        let mut p = Parser { src, pos: 0, tok: Tok::End, tok_start: 0, tok_end: 0 };
+        let mut p = Parser { src, pos: 0, tok: Tok::End, tok_start: 0, tok_end: 0, nesting: 0 };
         p.advance()?;
         Ok(p)
     }
@@ -81,6 +88,25 @@ impl<'a> Parser<'a> {
             message: message.into(),
             help: None,
         }
+    }
+
+    /// `depth` one level deeper, or an error past [`MAX_DEPTH`].
+    fn deeper(&self, depth: usize) -> Result<usize, ExprError> {
+        if depth >= MAX_DEPTH {
+            Err(self.error(format!(
+                "the expression nests more than {MAX_DEPTH} levels deep; split it into several [[vehicle.force]] terms"
+            )))
+        } else {
+            Ok(depth + 1)
+        }
+    }
+
+    /// Runs `f` one recursion level deeper, refused past [`MAX_DEPTH`].
+    fn nested<T>(&mut self, f: impl FnOnce(&mut Self) -> Result<T, ExprError>) -> Result<T, ExprError> {
+        self.nesting = self.deeper(self.nesting)?;
+        let r = f(self);
+        self.nesting -= 1;
+        r
     }
 
     fn describe(&self) -> String {
@@ -154,64 +180,69 @@ impl<'a> Parser<'a> {
         }
     }
 
-    fn expr(&mut self) -> Result<Expr, ExprError> {
-        let mut lhs = self.term()?;
+    // Each parse function returns its tree with the tree's depth, so operator
+    // chains (built by loops, not recursion) are bounded too.
+    fn expr(&mut self) -> Result<(Expr, usize), ExprError> {
+        let (mut lhs, mut depth) = self.term()?;
         loop {
             let op = match self.tok {
                 Tok::Op('+') => Binary::Add,
                 Tok::Op('-') => Binary::Sub,
-                _ => return Ok(lhs),
+                _ => return Ok((lhs, depth)),
             };
             self.advance()?;
-            let rhs = self.term()?;
+            let (rhs, d) = self.term()?;
+            depth = self.deeper(depth.max(d))?;
             lhs = Expr::Binary(op, Box::new(lhs), Box::new(rhs));
         }
     }
 
-    fn term(&mut self) -> Result<Expr, ExprError> {
-        let mut lhs = self.unary()?;
+    fn term(&mut self) -> Result<(Expr, usize), ExprError> {
+        let (mut lhs, mut depth) = self.unary()?;
         loop {
             let op = match self.tok {
                 Tok::Op('*') => Binary::Mul,
                 Tok::Op('/') => Binary::Div,
-                _ => return Ok(lhs),
+                _ => return Ok((lhs, depth)),
             };
             self.advance()?;
-            let rhs = self.unary()?;
+            let (rhs, d) = self.unary()?;
+            depth = self.deeper(depth.max(d))?;
             lhs = Expr::Binary(op, Box::new(lhs), Box::new(rhs));
         }
     }
 
-    fn unary(&mut self) -> Result<Expr, ExprError> {
+    fn unary(&mut self) -> Result<(Expr, usize), ExprError> {
         match self.tok {
             Tok::Op('-') => {
                 self.advance()?;
-                Ok(Expr::Neg(Box::new(self.unary()?)))
+                let (e, d) = self.nested(Self::unary)?;
+                Ok((Expr::Neg(Box::new(e)), self.deeper(d)?))
             }
             Tok::Op('+') => {
                 self.advance()?;
-                self.unary()
+                self.nested(Self::unary)
             }
             _ => self.power(),
         }
     }
 
-    fn power(&mut self) -> Result<Expr, ExprError> {
-        let base = self.atom()?;
+    fn power(&mut self) -> Result<(Expr, usize), ExprError> {
+        let (base, db) = self.atom()?;
         if self.tok == Tok::Op('^') {
             self.advance()?;
-            let exp = self.unary()?;
-            Ok(Expr::Binary(Binary::Pow, Box::new(base), Box::new(exp)))
+            let (exp, de) = self.nested(Self::unary)?;
+            Ok((Expr::Binary(Binary::Pow, Box::new(base), Box::new(exp)), self.deeper(db.max(de))?))
         } else {
-            Ok(base)
+            Ok((base, db))
         }
     }
 
-    fn atom(&mut self) -> Result<Expr, ExprError> {
+    fn atom(&mut self) -> Result<(Expr, usize), ExprError> {
         match self.tok {
             Tok::Num(v) => {
                 self.advance()?;
-                Ok(Expr::Number(v))
+                Ok((Expr::Number(v), 1))
             }
             Tok::Ident => {
                 let name = self.src[self.tok_start..self.tok_end].to_string();
@@ -219,20 +250,23 @@ impl<'a> Parser<'a> {
                 self.advance()?;
                 if self.tok == Tok::Op('(') {
                     self.advance()?;
-                    let mut args = vec![self.expr()?];
+                    let (first, mut depth) = self.nested(Self::expr)?;
+                    let mut args = vec![first];
                     while self.tok == Tok::Op(',') {
                         self.advance()?;
-                        args.push(self.expr()?);
+                        let (a, d) = self.nested(Self::expr)?;
+                        depth = depth.max(d);
+                        args.push(a);
                     }
                     self.expect(')', &format!("to close the call of `{name}`"))?;
-                    Ok(Expr::Call(name, at, args))
+                    Ok((Expr::Call(name, at, args), self.deeper(depth)?))
                 } else {
-                    Ok(Expr::Name(name, at))
+                    Ok((Expr::Name(name, at), 1))
                 }
             }
             Tok::Op('(') => {
                 self.advance()?;
-                let e = self.expr()?;
+                let e = self.nested(Self::expr)?;
                 self.expect(')', "to close the parenthesis")?;
                 Ok(e)
             }
@@ -247,7 +281,7 @@ pub fn parse(src: &str) -> Result<Expr, ExprError> {
     if p.tok == Tok::End {
         return Err(p.error("the expression is empty"));
     }
-    let e = p.expr()?;
+    let (e, _) = p.expr()?;
     if p.tok != Tok::End {
         return Err(p.error(format!("expected an operator or the end of the expression, found {}", p.describe())));
     }
