@@ -174,12 +174,15 @@ impl Scenario {
         let s: Scenario =
             toml::from_str(src).map_err(|e| at(e.span().map_or(0, |r| r.start), e.message().to_string()))?;
         let sim = &s.simulation;
-        let checks: [(bool, &str); 6] = [
+        let checks: [(bool, &str); 8] = [
             (sim.dt > 0.0 && sim.dt.is_finite(), "simulation.dt must be a positive number of seconds"),
             (sim.duration > 0.0 && sim.duration.is_finite(), "simulation.duration must be positive"),
             ((1..=1000).contains(&sim.substeps), "simulation.substeps must be between 1 and 1000"),
             (crate::vessel::inverse3(&s.vessel.mass).is_some(), "vessel.mass must be symmetric positive definite"),
             (s.vessel.actuators.lag >= 0.0 && s.vessel.actuators.delay >= 0.0, "actuator lag and delay must be >= 0"),
+            // The simulator clamps by these; a reversed or NaN range would panic there.
+            (s.vessel.actuators.saturation >= 0.0, "vessel.actuators.saturation must be >= 0 (inf for none)"),
+            (s.current.limits[0] <= s.current.limits[1], "current.limits must be [low, high] with low <= high"),
             (
                 s.reference.speed > 0.0 && s.reference.wavelength > 0.0,
                 "reference speed and wavelength must be positive",
