@@ -251,7 +251,10 @@ impl WeightsFile {
 
         // The linear layers: 0, 2, 4, ... until the index is missing.
         let mut layers = Vec::new();
-        let mut n_in = features.len() * (history + 1);
+        let ni = history.checked_add(1).and_then(|h| h.checked_mul(features.len())).ok_or_else(|| {
+            content(file, format!("metadata `history` ({history}) is too large for a network's input"))
+        })?;
+        let mut n_in = ni;
         loop {
             let idx = 2 * layers.len();
             let wname = format!("{idx}.weight");
@@ -263,6 +266,15 @@ impl WeightsFile {
                 return Err(content(
                     file,
                     format!("tensor `{wname}` has shape {}; [out, {n_in}] expected", shape_text(&wshape)),
+                ));
+            }
+            // A layer without outputs would free every later size from the data: a
+            // tiny file could then claim an input of any size (and its scaling be
+            // allocated at that size).
+            if wshape[0] == 0 {
+                return Err(content(
+                    file,
+                    format!("tensor `{wname}` has shape {}; a layer needs at least one output", shape_text(&wshape)),
                 ));
             }
             if bshape != [wshape[0]] {
@@ -286,7 +298,6 @@ impl WeightsFile {
                 format!("the last layer has {n_in} outputs, but metadata `outputs` names {}", outputs.len()),
             ));
         }
-        let ni = features.len() * (history + 1);
         let mean = tensor_values(&st, file, "input_mean")?;
         let std = tensor_values(&st, file, "input_std")?;
         let scale = tensor_values(&st, file, "output_scale")?;
