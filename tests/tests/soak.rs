@@ -31,14 +31,17 @@
 //!   2-3 %, `asv compare`); a learner that drifts or degrades shows far more.
 //!
 //! **Pace.** On the vessel a step comes every 100 ms; an hour cannot take an hour
-//! here. The learner-thread soak paces the loop at [`PACE`] per step (33 times
-//! faster than the vessel, 108 s for the hour), and its ring holds as many
+//! here. The learner-thread soak paces the loop at [`PACE`] per step (20 times
+//! faster than the vessel, 180 s for the hour), and its ring holds as many
 //! samples as the deployed ring (`learn::deploy::DEFAULT_CAPACITY`, 10 s at
 //! 10 Hz) holds seconds of wall time at that pace, so a stall of the test
 //! machine is absorbed as it would be on the vessel, and a learner slower than
-//! the paced loop (not just one that stalls) drops samples. (Back to back, the
-//! loop ran a step per 1.7 ms and the learner, about 2.3 ms per sample, dropped
-//! 23 % of them; that is why the pace is set, not the criterion changed.)
+//! the paced loop (not just one that stalls) drops samples. On this project's
+//! 2-core machine, shared (load average about 7 while measured), the learner took
+//! 2.3-3.5 ms per sample: back to back (1.7 ms per step) it dropped 23 % of the
+//! samples, and at a first pace of 3 ms it kept up in one run and fell behind in
+//! the next (1312 dropped); the pace was raised for that, the criterion kept.
+
 use closed_loop::online::{Deployed, Online};
 use closed_loop::{Controller, Generated, Run, RunOptions};
 use learn::online::OnlineConfig;
@@ -68,7 +71,7 @@ const SMALL_HEAP_SLACK: i64 = 64 << 10;
 const TRACKING_MARGIN: f64 = 0.15;
 
 /// Wall time per step of the learner-thread soak.
-const PACE: std::time::Duration = std::time::Duration::from_millis(3);
+const PACE: std::time::Duration = std::time::Duration::from_millis(5);
 
 const STEPS: usize = 36_000;
 /// Ten minutes of 0.1 s steps.
