@@ -6,12 +6,12 @@
 //!
 //! - `rti`: exactly one real-time iteration from the guess (the controller's step);
 //! - `converged`: Gauss-Newton SQP on the simulated trajectory with an Armijo
-//!   line search on the cost (the merit function: the states are eliminated, so
-//!   the only constraints are the bounds, which every trial point keeps), until
-//!   the KKT residuals are below the tolerance.
+//!   line search on the cost until the KKT residuals are below the tolerance
+//!   ([`runtime::converged`], the library this command parses and prints around).
 
 use crate::controller::{QpChoice, SolverChoice, WithModel};
-use runtime::{Model, QpBackend, QpStatus, Rti, Settings, Status};
+use runtime::converged::{self, Kkt, OcpSolver};
+use runtime::{Model, QpBackend, QpStatus, Rti, Settings};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -49,26 +49,6 @@ pub struct Trajectory {
     pub states: Vec<Vec<f64>>,
     /// `N` rows of `NU`.
     pub inputs: Vec<Vec<f64>>,
-}
-
-/// The KKT residuals of the nonlinear problem at a point.
-#[derive(Clone, Copy, Debug, Default, Serialize)]
-pub struct Kkt {
-    /// Largest gradient component of eq. 11 on free inputs (or pointing into the box on
-    /// bounded ones), divided by `max(1, cost)` so the test is independent of the cost's scale.
-    pub stationarity: f64,
-    /// Largest dynamics defect `|x_{k+1} - Phi(x_k, u_k)|` of the returned states (and `|x_0 - q0|`).
-    pub equality: f64,
-    /// Largest bound violation.
-    pub inequality: f64,
-    /// Largest `|multiplier * distance to its bound|`.
-    pub complementarity: f64,
-}
-
-impl Kkt {
-    fn max(&self) -> f64 {
-        self.stationarity.max(self.equality).max(self.inequality).max(self.complementarity)
-    }
 }
 
 /// The solution file.
@@ -202,23 +182,16 @@ impl Instance {
     }
 }
 
-/// What `asv solve` needs of a solver.
-trait OcpSolver {
+/// What `asv solve` needs of a solver beyond the converged mode's
+/// [`OcpSolver`]: a name, the references and the residual.
+trait SolveSolver {
     fn name(&self) -> String;
-    /// One real-time iteration from the guess for the state `q0`: status, new inputs, new (predicted) states.
-    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>);
-    /// Sets the guess.
-    fn set_guess(&mut self, x: &[f64], u: &[f64]);
     /// Sets the references.
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String>;
-    /// Gradient of eq. 11 with respect to the inputs at the guess (exact for a consistent guess).
-    fn gradient(&mut self) -> Vec<f64>;
-    /// Simulates from `q0` with `u`.
-    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64>;
-    /// One RK4 step.
-    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64>;
     /// Loads residual weights (folded, flat layout) and the history window.
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String>;
+    /// The solver as the converged mode drives it.
+    fn as_ocp(&mut self) -> &mut dyn OcpSolver;
 }
 
 struct GeneratedOcp<M: Model> {
@@ -226,89 +199,35 @@ struct GeneratedOcp<M: Model> {
     label: String,
 }
 
-impl<M: Model> OcpSolver for GeneratedOcp<M> {
+impl<M: Model> SolveSolver for GeneratedOcp<M> {
     fn name(&self) -> String {
         self.label.clone()
     }
-    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
-        let r = self.rti.iterate(q0);
-        let status = match r.status {
-            Status::Solved => QpStatus::Solved,
-            Status::MaxIterations => QpStatus::MaxIterations,
-            Status::Infeasible => QpStatus::Infeasible,
-            _ => QpStatus::NumericalError,
-        };
-        (status, self.rti.planned_inputs().to_vec(), self.rti.planned_states().to_vec())
-    }
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
         self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())
-    }
-    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
-        let m = self.rti.model_mut();
-        m.guess_x_mut().copy_from_slice(x);
-        m.guess_u_mut().copy_from_slice(u);
-    }
-    fn gradient(&mut self) -> Vec<f64> {
-        let m = self.rti.model_mut();
-        m.linearize();
-        let (dx0, du) = (vec![0.0; M::NX], vec![0.0; M::NV]);
-        m.rollout(&dx0, &du);
-        let mut g = vec![0.0; M::NV];
-        m.gradient(&du, &mut g);
-        g
-    }
-    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
-        let mut x = q0.to_vec();
-        for k in 0..M::N {
-            let q = x[k * 6..(k + 1) * 6].to_vec();
-            let next = self.step(&q, &u[k * M::NU..(k + 1) * M::NU]);
-            x.extend(next);
-        }
-        x
-    }
-    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
-        let mut next = vec![0.0; 6];
-        self.rti.model().rk4_step(q, u, &mut next);
-        next
     }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
         self.rti.set_weights(flat).map_err(|e| e.to_string())?;
         self.rti.set_history(history).map_err(|e| e.to_string())
     }
+    fn as_ocp(&mut self) -> &mut dyn OcpSolver {
+        &mut self.rti
+    }
 }
 
-struct GenericOcp {
-    solver: generic::GenericSolver,
-}
-
-impl OcpSolver for GenericOcp {
+impl SolveSolver for generic::GenericSolver {
     fn name(&self) -> String {
         "generic solver (Clarabel)".into()
     }
-    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
-        match self.solver.rti(q0) {
-            Ok((s, _)) => (s, self.solver.planned_inputs(), self.solver.planned_states()),
-            Err(_) => (QpStatus::NumericalError, self.solver.planned_inputs(), self.solver.planned_states()),
-        }
-    }
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
-        self.solver.set_reference(x_ref, u_ref).map_err(|e| e.to_string())
-    }
-    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
-        let _ = self.solver.set_guess(x, u);
-    }
-    fn gradient(&mut self) -> Vec<f64> {
-        self.solver.gradient()
-    }
-    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
-        self.solver.simulate(q0, u)
-    }
-    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
-        self.solver.step(q, u)
+        generic::GenericSolver::set_reference(self, x_ref, u_ref).map_err(|e| e.to_string())
     }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
-        self.solver.set_weights(flat).map_err(|e| e.to_string())?;
-        self.solver.set_history(history).map_err(|e| e.to_string())
+        self.set_weights(flat).map_err(|e| e.to_string())?;
+        self.set_history(history).map_err(|e| e.to_string())
+    }
+    fn as_ocp(&mut self) -> &mut dyn OcpSolver {
+        self
     }
 }
 
@@ -319,9 +238,6 @@ struct LoadedOcp {
 }
 
 impl OcpSolver for LoadedOcp {
-    fn name(&self) -> String {
-        self.label.clone()
-    }
     fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
         let status = match self.solver.iterate(q0) {
             Ok(0) => QpStatus::Solved,
@@ -332,33 +248,32 @@ impl OcpSolver for LoadedOcp {
         let (x, u) = self.solver.plan();
         (status, u, x)
     }
-    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
-        self.solver.set_reference(x_ref, u_ref)
-    }
     fn set_guess(&mut self, x: &[f64], u: &[f64]) {
         let _ = self.solver.set_guess(x, u);
     }
     fn gradient(&mut self) -> Vec<f64> {
         self.solver.gradient()
     }
-    fn simulate(&mut self, q0: &[f64], u: &[f64]) -> Vec<f64> {
-        let nu = self.solver.sizes().nu;
-        let mut x = q0.to_vec();
-        for k in 0..self.solver.sizes().n {
-            let q = x[k * 6..(k + 1) * 6].to_vec();
-            let next = self.step(&q, &u[k * nu..(k + 1) * nu]);
-            x.extend(next);
-        }
-        x
-    }
     fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
         let mut next = vec![0.0; 6];
         let _ = self.solver.model_step(q, u, &mut next);
         next
     }
+}
+
+impl SolveSolver for LoadedOcp {
+    fn name(&self) -> String {
+        self.label.clone()
+    }
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
+        self.solver.set_reference(x_ref, u_ref)
+    }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
         self.solver.set_weights(flat)?;
         self.solver.set_history(history)
+    }
+    fn as_ocp(&mut self) -> &mut dyn OcpSolver {
+        self
     }
 }
 
@@ -378,7 +293,7 @@ pub struct SolveOptions {
     pub weights: Option<std::path::PathBuf>,
 }
 
-fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn OcpSolver>, String> {
+fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn SolveSolver>, String> {
     let mut settings = Settings::for_model::<M>();
     settings.clarabel.tolerance = 1e-11;
     settings.clarabel.max_iterations = 200;
@@ -392,18 +307,18 @@ fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<
     Ok(Box::new(GeneratedOcp { rti, label: format!("generated {name} ({:?} QP)", settings.qp) }))
 }
 
-fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn OcpSolver>, String> {
-    let mut s: Box<dyn OcpSolver> = match o.solver {
+fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn SolveSolver>, String> {
+    let mut s: Box<dyn SolveSolver> = match o.solver {
         SolverChoice::Generic => {
             let settings = runtime::ClarabelSettings { tolerance: 1e-11, max_iterations: 200 };
             let mut solver = generic::GenericSolver::new(spec, settings).map_err(|e| e.to_string())?;
             solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
-            Box::new(GenericOcp { solver })
+            Box::new(solver)
         }
         SolverChoice::Generated if crate::controller::is_compiled_in(spec) => {
             struct Build<'a>(QpChoice, &'a [f64]);
             impl WithModel for Build<'_> {
-                type Output = Result<Box<dyn OcpSolver>, String>;
+                type Output = Result<Box<dyn SolveSolver>, String>;
                 fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output {
                     generated::<M>(self.0, name, self.1)
                 }
@@ -419,7 +334,7 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
         }
     };
     s.set_reference(&pr.x_ref, &pr.u_ref)?;
-    s.set_guess(&pr.x_guess, &pr.u_guess);
+    s.as_ocp().set_guess(&pr.x_guess, &pr.u_guess);
     if let Some(r) = &spec.residual {
         let mut flat = vec![0.0; learn::layout_of(spec).map(|l| l.flat_len()).unwrap_or(0)];
         if let Some(path) = o.weights.as_ref().or(pr.weights.as_ref()) {
@@ -434,68 +349,19 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
     Ok(s)
 }
 
-fn cost(spec: &codegen::Spec, x: &[f64], u: &[f64], x_ref: &[f64], u_ref: &[f64]) -> f64 {
-    let (n, nu) = (spec.horizon, spec.nu());
-    let wrap = sim::metrics::wrap;
-    let mut c = 0.0;
-    for k in 0..=n {
-        let w = if k == n { &spec.weight_terminal } else { &spec.weight_state };
-        for i in 0..6 {
-            let mut d = x[k * 6 + i] - x_ref[k * 6 + i];
-            if i == 2 {
-                d = wrap(d);
-            }
-            c += w[i] * d * d;
-        }
+/// The converged mode's view of the instance.
+fn problem<'a>(spec: &'a codegen::Spec, pr: &'a Problem) -> converged::Problem<'a> {
+    converged::Problem {
+        q0: &pr.q0,
+        x_ref: &pr.x_ref,
+        u_ref: &pr.u_ref,
+        weight_state: &spec.weight_state,
+        weight_terminal: &spec.weight_terminal,
+        weight_input: &spec.weight_input,
+        input_lower: &spec.input_lower,
+        input_upper: &spec.input_upper,
+        horizon: spec.horizon,
     }
-    for v in 0..n * nu {
-        let d = u[v] - u_ref[v];
-        c += spec.weight_input[v % nu] * d * d;
-    }
-    c
-}
-
-fn kkt(spec: &codegen::Spec, s: &mut dyn OcpSolver, pr: &Problem, x: &[f64], u: &[f64]) -> (Kkt, usize) {
-    let q0 = &pr.q0;
-    let cost_of = |spec: &codegen::Spec, x: &[f64], u: &[f64]| cost(spec, x, u, &pr.x_ref, &pr.u_ref);
-    let (n, nu) = (spec.horizon, spec.nu());
-    let mut k = Kkt::default();
-    // Equality: the returned states against the model.
-    for i in 0..6 {
-        k.equality = k.equality.max((x[i] - q0[i]).abs());
-    }
-    for st in 0..n {
-        let next = s.step(&x[st * 6..(st + 1) * 6], &u[st * nu..(st + 1) * nu]);
-        for i in 0..6 {
-            k.equality = k.equality.max((x[(st + 1) * 6 + i] - next[i]).abs());
-        }
-    }
-    // Stationarity and complementarity from the exact gradient at the simulated trajectory.
-    let xs = s.simulate(q0, u);
-    s.set_guess(&xs, u);
-    let g = s.gradient();
-    let mut active = 0;
-    for v in 0..n * nu {
-        let (lo, hi) = (spec.input_lower[v % nu], spec.input_upper[v % nu]);
-        k.inequality = k.inequality.max((lo - u[v]).max(u[v] - hi).max(0.0));
-        let at_hi = u[v] >= hi - 1e-9;
-        let at_lo = u[v] <= lo + 1e-9;
-        active += usize::from(at_hi || at_lo);
-        // Multipliers: mu_hi = max(-g, 0) at the upper bound, mu_lo = max(g, 0) at the lower.
-        let (residual, mu, gap) = if at_hi {
-            (g[v].max(0.0), (-g[v]).max(0.0), hi - u[v])
-        } else if at_lo {
-            ((-g[v]).max(0.0), g[v].max(0.0), u[v] - lo)
-        } else {
-            (g[v].abs(), 0.0, 0.0)
-        };
-        k.stationarity = k.stationarity.max(residual);
-        k.complementarity = k.complementarity.max((mu * gap).abs());
-    }
-    let scale = cost_of(spec, &xs, u).max(1.0);
-    k.stationarity /= scale;
-    k.complementarity /= scale;
-    (k, active)
 }
 
 /// Solves an instance.
@@ -508,70 +374,21 @@ pub fn solve(spec: &codegen::Spec, pr: &Problem, o: &SolveOptions) -> Result<Sol
     let start = Instant::now();
     let mut s = solver_for(spec, o, pr)?;
     let (n, nu) = (spec.horizon, spec.nu());
+    let ocp = problem(spec, pr);
     let (status, iterations, x, u) = if !o.converged {
-        let (st, u, x) = s.rti(&pr.q0);
-        let status = if st == QpStatus::Solved { "solved".to_string() } else { format!("{st:?}").to_lowercase() };
-        (status, 1, x, u)
+        let (st, u, x) = s.as_ocp().rti(&pr.q0);
+        (converged::qp_status_name(st), 1, x, u)
     } else {
-        let clip = |u: &[f64]| -> Vec<f64> {
-            u.iter().enumerate().map(|(v, f)| f.clamp(spec.input_lower[v % nu], spec.input_upper[v % nu])).collect()
-        };
-        let mut u = clip(&pr.u_guess);
-        let mut x = s.simulate(&pr.q0, &u);
-        let mut status = "max_iterations".to_string();
-        let mut iterations = 0;
-        for _ in 0..o.max_iterations {
-            let (k, _) = kkt(spec, s.as_mut(), pr, &x, &u);
-            if k.max() <= o.tolerance {
-                status = "solved".into();
-                break;
-            }
-            s.set_guess(&x, &u);
-            let g = s.gradient();
-            s.set_guess(&x, &u);
-            let (st, u_plan, _) = s.rti(&pr.q0);
-            iterations += 1;
-            if st != QpStatus::Solved {
-                status = format!("{st:?}").to_lowercase();
-                break;
-            }
-            let du: Vec<f64> = u_plan.iter().zip(&u).map(|(a, b)| a - b).collect();
-            let slope: f64 = g.iter().zip(&du).map(|(a, b)| a * b).sum();
-            let j0 = cost(spec, &x, &u, &pr.x_ref, &pr.u_ref);
-            let mut alpha = 1.0;
-            let accepted = loop {
-                let trial = clip(&u.iter().zip(&du).map(|(a, d)| a + alpha * d).collect::<Vec<f64>>());
-                let xt = s.simulate(&pr.q0, &trial);
-                let jt = cost(spec, &xt, &trial, &pr.x_ref, &pr.u_ref);
-                // Armijo on the cost; a non-descent step (slope >= 0) only passes if the cost drops.
-                if jt <= j0 + 1e-4 * alpha * slope.min(0.0) {
-                    break Some((trial, xt));
-                }
-                alpha *= 0.5;
-                if alpha < 1e-12 {
-                    break None;
-                }
-            };
-            match accepted {
-                Some((ut, xt)) => {
-                    u = ut;
-                    x = xt;
-                }
-                None => {
-                    status = "line_search_failed".into();
-                    break;
-                }
-            }
-        }
-        (status, iterations, x, u)
+        let c = converged::solve(s.as_ocp(), &ocp, &pr.u_guess, o.tolerance, o.max_iterations);
+        (c.outcome.name(), c.iterations, c.x, c.u)
     };
-    let (k, active_bounds) = kkt(spec, s.as_mut(), pr, &x, &u);
+    let (k, active_bounds) = converged::kkt(s.as_ocp(), &ocp, &x, &u);
     Ok(Solution {
         status,
         iterations,
         inputs: u.chunks(nu).map(|c| c.to_vec()).collect(),
         states: x.chunks(6).map(|c| c.to_vec()).collect(),
-        cost: cost(spec, &x, &u, &pr.x_ref, &pr.u_ref),
+        cost: converged::cost(&ocp, &x, &u),
         kkt: k,
         active_bounds,
         time_s: start.elapsed().as_secs_f64(),

@@ -573,3 +573,24 @@ impl GenericSolver {
         self.x.iter().flat_map(|x| x.iter().copied()).collect()
     }
 }
+
+/// The converged mode over the generic solver: its real-time iteration, RK4
+/// step and condensed gradient.
+impl runtime::converged::OcpSolver for GenericSolver {
+    fn rti(&mut self, q0: &[f64]) -> (QpStatus, Vec<f64>, Vec<f64>) {
+        let status = match GenericSolver::rti(self, q0) {
+            Ok((s, _)) => s,
+            Err(_) => QpStatus::NumericalError,
+        };
+        (status, self.planned_inputs(), self.planned_states())
+    }
+    fn set_guess(&mut self, x: &[f64], u: &[f64]) {
+        let _ = GenericSolver::set_guess(self, x, u);
+    }
+    fn gradient(&mut self) -> Vec<f64> {
+        GenericSolver::gradient(self)
+    }
+    fn step(&mut self, q: &[f64], u: &[f64]) -> Vec<f64> {
+        GenericSolver::step(self, q, u)
+    }
+}

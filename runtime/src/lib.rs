@@ -30,6 +30,7 @@
 //! ```
 #![deny(missing_docs)]
 
+pub mod converged;
 pub mod delay;
 pub mod hot_swap;
 pub mod model;
