@@ -22,7 +22,9 @@ pub mod emit;
 pub mod expr;
 pub mod graph;
 pub mod model;
+pub mod numerics;
 pub mod output;
+pub mod physics;
 pub mod spec;
 
 pub use emit::{GenerateError, GeneratedFile};

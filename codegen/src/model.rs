@@ -9,14 +9,18 @@
 //! with `C(nu)` built from `M` in its skew-symmetric form: for the body
 //! momentum `p = M nu`, `C(nu) nu = [-p_v r, p_u r, p_v u - p_u v]`, which
 //! reduces to the paper's diagonal case and carries added-mass coupling when
-//! `M` has off-diagonal terms. `D(nu) nu = D_l nu + D_q |nu| nu`.
+//! `M` has off-diagonal terms. `D(nu) nu = D_l nu + D_q |nu| nu`. The equations
+//! themselves are written once in [`crate::physics`], which builds this graph and
+//! also evaluates them in plain `f64`.
 //!
 //! Variables are numbered states 0..6, inputs 6..6+K, parameters after. The
 //! MLP residual is not part of this graph: it is a structured block whose
 //! weights are runtime data, emitted as loops (see `emit::residual`).
 
 use crate::expr;
-use crate::graph::{Graph, NodeId, Unary, VarId};
+use crate::graph::{Graph, NodeId, VarId};
+pub use crate::numerics::inverse3;
+use crate::physics;
 use crate::spec::Spec;
 use std::collections::HashMap;
 
@@ -53,58 +57,20 @@ impl Model {
         let vel = [var(&mut g, 3), var(&mut g, 4), var(&mut g, 5)];
         let inputs: Vec<NodeId> = (0..nu).map(|k| var(&mut g, 6 + k)).collect();
 
-        // Kinematics, eq. 3-4.
-        let c = g.unary(Unary::Cos, psi);
-        let s = g.unary(Unary::Sin, psi);
-        let (u, v, r) = (vel[0], vel[1], vel[2]);
-        let cu = g.mul(c, u);
-        let sv = g.mul(s, v);
-        let su = g.mul(s, u);
-        let cv = g.mul(c, v);
-        let xdot = g.sub(cu, sv);
-        let ydot = g.add(su, cv);
-
-        // Body momentum p = M nu and the Coriolis-centripetal force C(nu) nu.
-        let m = spec.mass;
-        let momentum: Vec<NodeId> = (0..3)
-            .map(|i| {
-                let terms: Vec<NodeId> = (0..3).map(|j| g.scale(m[i][j], vel[j])).collect();
-                g.sum(terms)
-            })
-            .collect();
-        let (pu, pv) = (momentum[0], momentum[1]);
-        let pv_r = g.mul(pv, r);
-        let pu_r = g.mul(pu, r);
-        let pv_u = g.mul(pv, u);
-        let pu_v = g.mul(pu, v);
-        let coriolis = [g.neg(pv_r), pu_r, g.sub(pv_u, pu_v)];
-
-        // Net body force: thrust + extra terms - Coriolis - damping.
-        let mut net = [NodeId(0); 3];
-        for i in 0..3 {
-            let mut terms: Vec<NodeId> = (0..nu).map(|k| g.scale(spec.thrust_matrix[i][k], inputs[k])).collect();
-            for f in spec.forces.iter().filter(|f| f.axis.index() == i) {
+        // Eq. 3-5, written once in `physics` for the graph and the numeric form.
+        let hull = physics::Hull::of(spec);
+        let [xdot, ydot] = physics::kinematics(&mut g, psi, vel);
+        let net = physics::body_force(&mut g, &hull, vel, &inputs, |g, i| {
+            spec.forces
+                .iter()
+                .filter(|f| f.axis.index() == i)
                 // Names were checked when the spec was validated.
-                let node =
-                    expr::lower(&f.expr, &mut g, &names).expect("force expressions are validated with the same names");
-                terms.push(node);
-            }
-            let thrust = g.sum(terms);
-            let lin = g.scale(spec.damping[i], vel[i]);
-            let abs = g.unary(Unary::Abs, vel[i]);
-            let absv = g.mul(abs, vel[i]);
-            let quad = g.scale(spec.damping_quadratic[i], absv);
-            let t = g.sub(thrust, coriolis[i]);
-            let t = g.sub(t, lin);
-            net[i] = g.sub(t, quad);
-        }
-
-        let mass_inverse = inverse3(&m);
-        let mut acc = [NodeId(0); 3];
-        for i in 0..3 {
-            let terms: Vec<NodeId> = (0..3).map(|j| g.scale(mass_inverse[i][j], net[j])).collect();
-            acc[i] = g.sum(terms);
-        }
+                .map(|f| expr::lower(&f.expr, g, &names).expect("force expressions are validated with the same names"))
+                .collect()
+        });
+        let mass_inverse = inverse3(&spec.mass);
+        let acc = physics::accelerations(&mut g, &mass_inverse, net);
+        let r = vel[2];
         let qdot = [xdot, ydot, r, acc[0], acc[1], acc[2]];
 
         let mut jac_q = [[NodeId(0); NX]; NX];
@@ -135,33 +101,6 @@ impl Model {
         self.graph.eval_into(&vars, &self.qdot, &mut Vec::new(), &mut out);
         out
     }
-}
-
-/// Inverse of a symmetric positive-definite 3x3 matrix by cofactors; the
-/// validator has already rejected singular ones.
-pub fn inverse3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
-    let diagonal = (0..3).all(|i| (0..3).all(|j| i == j || m[i][j] == 0.0));
-    if diagonal {
-        // Exact reciprocals keep the common case free of rounding in the off-diagonal zeros.
-        let mut inv = [[0.0; 3]; 3];
-        for i in 0..3 {
-            inv[i][i] = 1.0 / m[i][i];
-        }
-        return inv;
-    }
-    let c = |i: usize, j: usize| {
-        let (r0, r1) = ((i + 1) % 3, (i + 2) % 3);
-        let (c0, c1) = ((j + 1) % 3, (j + 2) % 3);
-        m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]
-    };
-    let det = m[0][0] * c(0, 0) + m[0][1] * c(0, 1) + m[0][2] * c(0, 2);
-    let mut inv = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..3 {
-            inv[i][j] = c(j, i) / det;
-        }
-    }
-    inv
 }
 
 #[cfg(test)]

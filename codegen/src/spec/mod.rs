@@ -952,24 +952,8 @@ fn well_conditioned(m: &[[f64; 3]; 3]) -> bool {
 
 /// Cholesky factor of a 3x3 symmetric matrix, or `None` if it is not positive definite.
 pub fn cholesky3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let mut l = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..=i {
-            let mut s = m[i][j];
-            for k in 0..j {
-                s -= l[i][k] * l[j][k];
-            }
-            if i == j {
-                if !(s > 0.0) || !s.is_finite() {
-                    return None;
-                }
-                l[i][i] = s.sqrt();
-            } else {
-                l[i][j] = s / l[j][j];
-            }
-        }
-    }
-    Some(l)
+    let l = crate::numerics::cholesky(&m.map(|row| row.to_vec()))?;
+    Some(std::array::from_fn(|i| std::array::from_fn(|j| l[i][j])))
 }
 
 fn is_ident(s: &str) -> bool {
