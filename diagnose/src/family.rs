@@ -291,7 +291,7 @@ impl<'a> Context<'a> {
                 }
             }
             // M (M + dM)^-1, applied to the changed force.
-            let inv = sim::vessel::inverse3(&mt).unwrap_or(codegen::model::inverse3(&m));
+            let inv = codegen::numerics::try_inverse3(&mt).unwrap_or(codegen::model::inverse3(&m));
             let mut p = [[0.0; 3]; 3];
             for i in 0..3 {
                 for j in 0..3 {

@@ -184,43 +184,27 @@ impl VesselModel {
         if !self.spec.forces.is_empty() {
             return self.graph.eval_qdot(q, f, &self.params);
         }
-        let tau = self.body_force(q, f);
-        let (s, c) = q[2].sin_cos();
-        let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.mass_inverse[i][j] * tau[j]).sum());
-        [c * q[3] - s * q[4], s * q[3] + c * q[4], q[5], acc[0], acc[1], acc[2]]
+        codegen::physics::qdot_at(&codegen::physics::Hull::of(&self.spec), &self.mass_inverse, q, f)
     }
 
     /// The net body force `M nu_dot` the model predicts at `q` with thrust `f`.
     ///
-    /// Without `[[vehicle.force]]` terms this is eq. 5's right-hand side written
-    /// out (fifty times faster than interpreting the graph, and the fits call it
-    /// millions of times); with them, the graph is interpreted. A test checks
-    /// the two agree.
+    /// Without `[[vehicle.force]]` terms this is eq. 5's right-hand side in
+    /// `f64` (`codegen::physics`, the same code that builds the graph; fifty times
+    /// faster than interpreting the graph, and the fits call it millions of
+    /// times); with them, the graph is interpreted. A test checks the two agree.
     pub fn body_force(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 3] {
         let m = &self.spec.mass;
         if !self.spec.forces.is_empty() {
             let qd = self.graph.eval_qdot(q, f, &self.params);
             return std::array::from_fn(|i| (0..3).map(|j| m[i][j] * qd[3 + j]).sum());
         }
-        let spec = &self.spec;
-        let nu = [q[3], q[4], q[5]];
-        let pu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
-        let pv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];
-        let coriolis = [-pv * nu[2], pu * nu[2], pv * nu[0] - pu * nu[1]];
-        std::array::from_fn(|i| {
-            let thrust: f64 = (0..4).map(|k| spec.thrust_matrix[i][k] * f[k]).sum();
-            thrust - coriolis[i] - spec.damping[i] * nu[i] - spec.damping_quadratic[i] * nu[i].abs() * nu[i]
-        })
+        codegen::physics::body_force_at(&codegen::physics::Hull::of(&self.spec), &[q[3], q[4], q[5]], f)
     }
 
     /// One RK4 step of `h` seconds with thrust `f` held.
     pub fn rk4_step(&self, q: &[f64; 6], f: &[f64; 4], h: f64) -> [f64; 6] {
-        let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
-        let k1 = self.qdot(q, f);
-        let k2 = self.qdot(&add(q, &k1, h / 2.0), f);
-        let k3 = self.qdot(&add(q, &k2, h / 2.0), f);
-        let k4 = self.qdot(&add(q, &k3, h), f);
-        std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+        codegen::physics::rk4(q, h, |x| self.qdot(x, f))
     }
 
     /// Integrates over one sampling interval of `dt` with thrust `f` held, in
