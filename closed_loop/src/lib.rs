@@ -385,8 +385,11 @@ pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
 }
 
 /// [`feedforward`] before clipping to the input bounds.
+/// (`codegen::physics`' inverse dynamics and allocation: the model's own force balance).
 pub(crate) fn table_i_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
-    path.feedforward(t, &spec.mass, &spec.damping, &spec.damping_quadratic, &spec.thrust_matrix)
+    let (nu, nu_dot) = path.body_motion(t);
+    let tau = codegen::physics::inverse_dynamics(&codegen::physics::Hull::of(spec), &nu, &nu_dot);
+    codegen::physics::allocate(&spec.thrust_matrix, &tau).unwrap_or_else(|| vec![0.0; spec.nu()])
 }
 
 /// Where [`run`]'s reference inputs come from.

@@ -16,7 +16,7 @@ use crate::metrics::wrap;
 use crate::recording::{Recording, Sample};
 use crate::reference::Sinusoid;
 use crate::scenario::{Scenario, Simulator};
-use crate::vessel::thrust_matrix;
+use crate::vessel::{thrust_matrix, VesselParams};
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -46,6 +46,8 @@ impl Default for Campaign {
 /// beyond Table I's "Model" rows; its only job is to follow the path roughly.
 struct Tracker {
     path: Sinusoid,
+    /// Table I's "Model" hull.
+    hull: VesselParams,
     b: Vec<Vec<f64>>,
     pinv: [[f64; 3]; 4],
 }
@@ -53,13 +55,8 @@ struct Tracker {
 impl Tracker {
     fn command(&self, t: f64, q: &[f64; 6], bound: f64) -> [f64; 4] {
         let r = self.path.state(t);
-        let ff = self.path.feedforward(
-            t,
-            &[[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]],
-            &[4.0, 5.33, 0.9],
-            &[0.0; 3],
-            &self.b,
-        );
+        let hull = &self.hull;
+        let ff = self.path.feedforward(t, &hull.mass, &hull.damping, &hull.damping_quadratic, &self.b);
         let (s, c) = q[2].sin_cos();
         let (ex, ey) = (r[0] - q[0], r[1] - q[1]);
         let e_body = [c * ex + s * ey, -s * ex + c * ey, wrap(r[2] - q[2])];
@@ -77,7 +74,8 @@ impl Tracker {
 /// command log recorded, one sample per control period.
 pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
     let dt = scenario.simulation.dt;
-    let b = thrust_matrix(0.45, 0.90);
+    let hull = VesselParams::table_i_model();
+    let b = thrust_matrix(hull.a, hull.b);
     let mut excitation =
         Excitation::new(Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 }, &b, campaign.bound, campaign.seed);
     // Per-thruster Ornstein-Uhlenbeck dither, standard deviation 1 N, correlation time 2 s.
@@ -86,8 +84,12 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
     let steps_excite = (campaign.excitation / dt).round() as usize;
     let steps_track = (campaign.tracking / dt).round() as usize;
     let path = Sinusoid::new(scenario.reference.clone(), campaign.tracking + 1.0);
-    let tracker =
-        Tracker { path, b: b.iter().map(|row| row.to_vec()).collect(), pinv: crate::excitation::pseudo_inverse(&b) };
+    let tracker = Tracker {
+        path,
+        hull,
+        b: b.iter().map(|row| row.to_vec()).collect(),
+        pinv: crate::excitation::pseudo_inverse(&b),
+    };
     let mut world = Simulator::new(scenario, [0.0; 6]);
     let mut samples = Vec::with_capacity(steps_excite + steps_track);
     // The path is laid out from wherever the excitation left the vessel.

@@ -12,6 +12,14 @@
 //!   [`scenario::Simulator`] that steps it;
 //! - [`recording`]: the CSV format of recordings, written and read strictly;
 //! - [`reference`](mod@reference) and [`metrics`]: the paper's sinusoid and its tracking metrics.
+//!
+//! **Independent on purpose.** This crate depends on no other crate of the
+//! workspace and writes its own force balance, RK4, 3x3 inverse, angle wrap and
+//! feedforward, although `codegen::physics` and `codegen::numerics` (the model
+//! side's single copies) and `runtime::wrap_angle` compute the same things: the
+//! truth must not share code with the models it checks, or a bug in that code
+//! would be in both and invisible. Tests in `tests/tests/front_end.rs` check the
+//! copies agree where they should.
 
 pub mod campaign;
 pub mod disturbance;

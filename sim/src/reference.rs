@@ -76,10 +76,26 @@ impl Sinusoid {
 }
 
 impl Sinusoid {
+    /// The body velocities `nu = [u, v, r]` of the reference at `t` and their rates
+    /// `nu_dot` (central differences of 1 ms; forward at `t = 0`).
+    pub fn body_motion(&self, t: f64) -> ([f64; 3], [f64; 3]) {
+        let h = 1e-3;
+        let (s, sp) = (self.state(t), self.state(t + h));
+        let sm = self.state((t - h).max(0.0));
+        let span = if t >= h { 2.0 * h } else { h };
+        ([s[3], s[4], s[5]], [(sp[3] - sm[3]) / span, (sp[4] - sm[4]) / span, (sp[5] - sm[5]) / span])
+    }
+
     /// The thrust that makes the reference at `t` an exact motion of a vessel with
     /// mass matrix `mass`, damping `damping` / `damping_quadratic` and allocation `b`
     /// (3 rows of K): inverse dynamics of eq. 5, `tau = M nu_dot + C(nu) nu + D(nu) nu`,
     /// through the pseudo-inverse `f = B' (B B')^-1 tau`. Not clipped to any bound.
+    ///
+    /// This is the simulated crew's feedforward ([`crate::campaign`]), the truth
+    /// side's own copy of the force balance, kept independent of the model code on
+    /// purpose like the rest of this crate. The controller's feedforward is
+    /// `closed_loop::feedforward`, over the model's `codegen::physics`; a test in
+    /// `tests/` checks that the two agree.
     pub fn feedforward(
         &self,
         t: f64,
@@ -88,12 +104,7 @@ impl Sinusoid {
         damping_quadratic: &[f64; 3],
         b: &[Vec<f64>],
     ) -> Vec<f64> {
-        let h = 1e-3;
-        let (s, sp) = (self.state(t), self.state(t + h));
-        let sm = self.state((t - h).max(0.0));
-        let span = if t >= h { 2.0 * h } else { h };
-        let nu = [s[3], s[4], s[5]];
-        let nudot = [(sp[3] - sm[3]) / span, (sp[4] - sm[4]) / span, (sp[5] - sm[5]) / span];
+        let (nu, nudot) = self.body_motion(t);
         let m = mass;
         let mu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
         let mv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];

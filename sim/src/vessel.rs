@@ -11,6 +11,10 @@
 //! and `f_act` the thrust the propellers actually deliver: the command, delayed,
 //! saturated, through a dead-zone, scaled by each thruster's efficiency, and
 //! lagged by a first-order motor response. Each effect is off by default.
+//!
+//! This is the truth simulator's own copy of eq. 1-5, deliberately separate from
+//! the model code every controller and the diagnosis evaluate (`codegen::physics`):
+//! see the crate documentation.
 
 use serde::Deserialize;
 
@@ -64,6 +68,20 @@ impl Default for VesselParams {
             a: 0.45,
             b: 0.90,
             actuators: Actuators::default(),
+        }
+    }
+}
+
+impl VesselParams {
+    /// Table I's "Model" rows, the hull the controller is designed for (`asv.toml`
+    /// holds the controller's copy; a test in `tests/` checks the two agree): what
+    /// the simulated crew's tracker ([`crate::campaign`]) assumes. The truth hull is
+    /// [`VesselParams::default`].
+    pub fn table_i_model() -> VesselParams {
+        VesselParams {
+            mass: [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]],
+            damping: [4.0, 5.33, 0.90],
+            ..VesselParams::default()
         }
     }
 }
