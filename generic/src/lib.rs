@@ -16,6 +16,8 @@ use nalgebra::{DMatrix, DVector};
 use runtime::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
 use runtime::{wrap_angle as wrap, CondensedQp, QpStatus};
 
+pub mod polish;
+
 const NX: usize = 6;
 
 /// Setup failures.
@@ -405,74 +407,6 @@ impl GenericSolver {
         }
     }
 
-    /// Polishes an interior-point solution of the box QP on its active set (as
-    /// OSQP does): bounds the solution comes within 1e-6 of are held, the free part
-    /// is solved from the reduced KKT system by a dense Cholesky factorisation. The
-    /// polished point replaces the original only if it is feasible and has the
-    /// right multiplier signs, i.e. satisfies the KKT conditions.
-    fn polish(&self, dx0: &[f64], du: &mut [f64]) {
-        let nv = self.nv;
-        let mut grad0 = DVector::from_row_slice(&self.g);
-        for v in 0..nv {
-            for c in 0..NX {
-                grad0[v] += self.g_x0[v * NX + c] * dx0[c];
-            }
-        }
-        let h = DMatrix::from_row_slice(nv, nv, &self.h);
-        let held: Vec<i8> = (0..nv)
-            .map(|i| {
-                if (du[i] - self.upper[i]).abs() < 1e-6 {
-                    1
-                } else if (du[i] - self.lower[i]).abs() < 1e-6 {
-                    -1
-                } else {
-                    0
-                }
-            })
-            .collect();
-        let free: Vec<usize> = (0..nv).filter(|&i| held[i] == 0).collect();
-        let mut x = DVector::from_row_slice(du);
-        for i in 0..nv {
-            match held[i] {
-                1 => x[i] = self.upper[i],
-                -1 => x[i] = self.lower[i],
-                _ => {}
-            }
-        }
-        if !free.is_empty() {
-            let m = free.len();
-            let mut a = DMatrix::<f64>::zeros(m, m);
-            let mut rhs = DVector::<f64>::zeros(m);
-            for (r, &i) in free.iter().enumerate() {
-                let mut b = -grad0[i];
-                for j in 0..nv {
-                    if held[j] != 0 {
-                        b -= h[(i, j)] * x[j];
-                    }
-                }
-                rhs[r] = b;
-                for (c, &j) in free.iter().enumerate() {
-                    a[(r, c)] = h[(i, j)];
-                }
-            }
-            let Some(chol) = a.cholesky() else { return };
-            let sol = chol.solve(&rhs);
-            for (r, &i) in free.iter().enumerate() {
-                x[i] = sol[r];
-            }
-        }
-        // Accept only a KKT point: inside the box, gradient pointing outward on held bounds.
-        let grad = &h * &x + &grad0;
-        let ok = (0..nv).all(|i| match held[i] {
-            0 => x[i] >= self.lower[i] - 1e-12 && x[i] <= self.upper[i] + 1e-12,
-            1 => grad[i] <= 1e-9,
-            _ => grad[i] >= -1e-9,
-        });
-        if ok {
-            du.copy_from_slice(x.as_slice());
-        }
-    }
-
     fn view(&self) -> CondensedQp<'_> {
         CondensedQp {
             h: &self.h,
@@ -506,7 +440,9 @@ impl GenericSolver {
         };
         self.qp = Some(qp);
         if status == QpStatus::Solved && self.nsb_rows.is_empty() {
-            self.polish(&dx0, &mut du);
+            if let Some(p) = polish::polish(&self.view(), &dx0, &du).filter(|p| p.kkt) {
+                du = p.du;
+            }
         }
         if status == QpStatus::Solved {
             // The plan: inputs corrected, states by the linear prediction.

@@ -62,59 +62,6 @@ fn qp_kkt(qp: &runtime::CondensedQp<'_>, dx0: &[f64], du: &[f64]) -> f64 {
     worst
 }
 
-/// Clarabel's solution polished on its own active set: bounds it comes within
-/// 1e-5 of are held, and the free part comes from the reduced KKT system solved
-/// densely by Gaussian elimination. Interior-point solutions of degenerate QPs
-/// (a bound weakly active) are only accurate to about the square root of the gap;
-/// this is the standard repair, independent of the Riccati solver.
-fn polish(qp: &runtime::CondensedQp<'_>, dx0: &[f64], du: &[f64]) -> Vec<f64> {
-    let (nv, nx) = (du.len(), dx0.len());
-    let mut x = du.to_vec();
-    let held: Vec<bool> =
-        (0..nv).map(|i| (du[i] - qp.lower[i]).abs() < 1e-5 || (du[i] - qp.upper[i]).abs() < 1e-5).collect();
-    for i in 0..nv {
-        if held[i] {
-            x[i] = if (du[i] - qp.lower[i]).abs() < 1e-5 { qp.lower[i] } else { qp.upper[i] };
-        }
-    }
-    let free: Vec<usize> = (0..nv).filter(|&i| !held[i]).collect();
-    let n = free.len();
-    let mut a = vec![vec![0.0; n + 1]; n];
-    for (r, &i) in free.iter().enumerate() {
-        let mut rhs = -qp.g[i];
-        for c in 0..nx {
-            rhs -= qp.g_x0[i * nx + c] * dx0[c];
-        }
-        for j in 0..nv {
-            if held[j] {
-                rhs -= qp.h[i * nv + j] * x[j];
-            }
-        }
-        for (c, &j) in free.iter().enumerate() {
-            a[r][c] = qp.h[i * nv + j];
-        }
-        a[r][n] = rhs;
-    }
-    for k in 0..n {
-        let p = (k..n).max_by(|&i, &j| a[i][k].abs().total_cmp(&a[j][k].abs())).unwrap();
-        a.swap(k, p);
-        for i in k + 1..n {
-            let l = a[i][k] / a[k][k];
-            for j in k..=n {
-                a[i][j] -= l * a[k][j];
-            }
-        }
-    }
-    for k in (0..n).rev() {
-        let mut v = a[k][n];
-        for j in k + 1..n {
-            v -= a[k][j] * x[free[j]];
-        }
-        x[free[k]] = v / a[k][k];
-    }
-    x
-}
-
 /// The active-set method and Clarabel (tightened, polished) find the same QP solution,
 /// and it satisfies the QP's KKT conditions, with and without active bounds.
 fn active_set_matches_clarabel<M: Model>(seed: u64, setup: impl Fn(&mut M)) {
@@ -143,7 +90,8 @@ fn active_set_matches_clarabel<M: Model>(seed: u64, setup: impl Fn(&mut M)) {
         let (status, _) = oracle.solve(&m.qp(), &dx0, &mut du_ref);
         assert_eq!(status, QpStatus::Solved);
         let raw = max_diff(&du_fast, &du_ref);
-        let du_ref = polish(&m.qp(), &dx0, &du_ref);
+        // Polished on its own active set (`generic::polish`, independent of the Riccati solver).
+        let du_ref = generic::polish::polish(&m.qp(), &dx0, &du_ref).map_or(du_ref, |p| p.du);
         let diff = max_diff(&du_fast, &du_ref);
         let kkt = qp_kkt(&m.qp(), &dx0, &du_fast);
         let kkt_ref = qp_kkt(&m.qp(), &dx0, &du_ref);
