@@ -5,8 +5,20 @@
 //! Jacobians), runs the MLP residual with dynamically sized nalgebra matrices,
 //! propagates RK4 sensitivities, condenses the horizon by forming the whole
 //! block-lower-triangular map `Gamma` and multiplying it out, and solves the
-//! QP with Clarabel. It shares no kernel with the generated code, which makes
-//! it the oracle for it, and the baseline that shows what generation buys.
+//! QP with Clarabel. It is the baseline that shows what generation buys, and
+//! the oracle for the generated code, within limits worth stating:
+//!
+//! - **Independent of the generated code**: the emitter and everything it emits
+//!   (the RK4 step and its sensitivity recursion, the MLP kernels, condensing, the
+//!   Riccati recursion) and the runtime's active-set QP solver. A bug in any of
+//!   them shows as generic and generated disagreeing.
+//! - **Shared with it**: the spec front end and the model graph (`codegen::model`,
+//!   built by `codegen::physics`), the runtime's Clarabel wrapper with the same
+//!   condensed-QP layout ([`CondensedQp`]), `runtime::wrap_angle` and the converged
+//!   mode (`runtime::converged`, which this solver implements). A bug in the front
+//!   end is in both, so generic-vs-generated tests cannot catch it; the checks of
+//!   the front end against the hand-written model of eq. 1-5
+//!   (`tests/tests/front_end.rs`, `tests/tests/sensitivities.rs`) do.
 
 #![deny(missing_docs)]
 

@@ -14,7 +14,8 @@
 //!   `codegen::physics`) against the simulator's own (`sim::reference`);
 //! - the simulator's copy of Table I "Model" (`sim::vessel::VesselParams::table_i_model`,
 //!   the campaign tracker's hull) against `asv.toml`;
-//! - `runtime::wrap_angle` against the simulator's `sim::metrics::wrap` and a naive wrap.
+//! - `runtime::wrap_angle` against the simulator's `sim::metrics::wrap` and a naive wrap;
+//! - the converged mode's eq. 11 (`runtime::converged::cost`) against the generated `ocp::cost`.
 
 mod common;
 
@@ -168,5 +169,41 @@ fn angle_wrapping_agrees_with_the_simulator_s_and_a_naive_one() {
         assert_eq!(w.to_bits(), sim::metrics::wrap(a).to_bits(), "{a}");
         assert!(w > -pi && w <= pi, "{a} -> {w}");
         assert!((w - naive(a)).abs() < 1e-12, "{a}: {w} vs {}", naive(a));
+    }
+}
+
+runtime::generated_model!(Coupled = asv_coupled, residual);
+
+/// The converged mode's eq. 11 (`runtime::converged::cost`, over any solver)
+/// is the generated crate's (`ocp::cost`, emitted from the template), on the
+/// coupled spec (non-uniform weights, three thrusters) at random trajectories
+/// with headings far apart (the wrap).
+#[test]
+fn the_converged_cost_is_the_generated_cost() {
+    use runtime::Model;
+    let s = spec("specs/coupled.toml");
+    let (n, nu) = (s.horizon, s.nu());
+    let mut rti = runtime::Rti::<Coupled>::new(runtime::Settings::for_model::<Coupled>()).unwrap();
+    let mut r = rng(5);
+    for _ in 0..50 {
+        let mut draw =
+            |len: usize, scale: f64| -> Vec<f64> { (0..len).map(|_| r.random_range(-scale..scale)).collect() };
+        let (x, x_ref) = (draw((n + 1) * 6, 7.0), draw((n + 1) * 6, 7.0));
+        let (u, u_ref) = (draw(n * nu, 6.0), draw(n * nu, 6.0));
+        rti.set_reference(&x_ref, &u_ref).unwrap();
+        let generated = rti.model().cost(&x, &u);
+        let problem = runtime::converged::Problem {
+            q0: &x[..6],
+            x_ref: &x_ref,
+            u_ref: &u_ref,
+            weight_state: &s.weight_state,
+            weight_terminal: &s.weight_terminal,
+            weight_input: &s.weight_input,
+            input_lower: &s.input_lower,
+            input_upper: &s.input_upper,
+            horizon: n,
+        };
+        let ours = runtime::converged::cost(&problem, &x, &u);
+        assert!(rel(ours, generated) < 1e-13, "{ours} vs {generated}");
     }
 }

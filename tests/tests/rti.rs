@@ -179,6 +179,27 @@ fn converged_sqp_satisfies_the_nonlinear_kkt_conditions() {
     let x = simulate(&u);
     let defect = max_diff(&x, mpc.planned_states());
     assert!(defect < 1e-9, "plan is not an RK4 trajectory: defect {defect:e}");
+    let (worst, at_bounds) = fd_stationarity(model, &x0, &u);
+    eprintln!("converged SQP: {at_bounds} inputs at bounds, relative stationarity {worst:.2e}, defect {defect:.2e}");
+    assert!(at_bounds > 0, "the test should exercise active bounds");
+    assert!(worst < 1e-6, "stationarity residual {worst:e}");
+}
+
+/// The stationarity residual of eq. 11 at the inputs `u` from `x0` by central
+/// differences of simulated costs (zero on free inputs, pointing outward on
+/// bounded ones), relative to `max(1, cost)`, and how many inputs are at a bound.
+fn fd_stationarity(model: &Nominal, x0: &[f64], u: &[f64]) -> (f64, usize) {
+    let (n, nx, nu) = (asv_nominal::N, asv_nominal::NX, asv_nominal::NU);
+    let simulate = |u: &[f64]| {
+        let mut x = vec![0.0; (n + 1) * nx];
+        x[..nx].copy_from_slice(x0);
+        for k in 0..n {
+            let (head, tail) = x.split_at_mut((k + 1) * nx);
+            model.rk4_step(&head[k * nx..], &u[k * nu..(k + 1) * nu], &mut tail[..nx]);
+        }
+        x
+    };
+    let u = u.to_vec();
     let (lo, hi) = (asv_nominal::INPUT_LOWER, asv_nominal::INPUT_UPPER);
     let cost = |u: &[f64]| model.cost(&simulate(u), u);
     let scale = cost(&u).abs().max(1.0);
@@ -203,8 +224,46 @@ fn converged_sqp_satisfies_the_nonlinear_kkt_conditions() {
         worst = worst.max(residual / scale);
         assert!(u[i] >= l - 1e-12 && u[i] <= r + 1e-12, "input {i} = {} outside the bounds", u[i]);
     }
-    eprintln!("converged SQP: {at_bounds} inputs at bounds, relative stationarity {worst:.2e}, defect {defect:.2e}");
-    assert!(at_bounds > 0, "the test should exercise active bounds");
+    (worst, at_bounds)
+}
+
+/// The converged mode of `runtime::converged` (what `asv solve --mode converged`
+/// runs) on the generated solver: solved, its KKT report small, and stationary by
+/// central differences of simulated costs, with active bounds.
+#[test]
+fn the_converged_mode_solves_to_the_nonlinear_kkt_conditions() {
+    let mut settings = Settings::default();
+    settings.clarabel.tolerance = 1e-11;
+    let mut mpc = Rti::<Nominal>::new(settings).unwrap();
+    let x0 = [0.0, 0.5, 0.1, 0.0, 0.0, 0.0];
+    let path = Sinusoid::new(1.0, 10.0, 0.2, 20.0);
+    let (n, nx, nu) = (asv_nominal::N, asv_nominal::NX, asv_nominal::NU);
+    let mut x_ref = vec![0.0; (n + 1) * nx];
+    for k in 0..=n {
+        x_ref[k * nx..(k + 1) * nx].copy_from_slice(&path.state(k as f64 * asv_nominal::DT));
+        x_ref[k * nx] += 2.0;
+    }
+    let u_ref = vec![0.3; n * nu];
+    mpc.set_reference(&x_ref, &u_ref).unwrap();
+    let (lo, hi) = (asv_nominal::INPUT_LOWER, asv_nominal::INPUT_UPPER);
+    let problem = runtime::converged::Problem {
+        q0: &x0,
+        x_ref: &x_ref,
+        u_ref: &u_ref,
+        weight_state: &asv_nominal::WEIGHT_STATE,
+        weight_terminal: &asv_nominal::WEIGHT_TERMINAL,
+        weight_input: &asv_nominal::WEIGHT_INPUT,
+        input_lower: &lo,
+        input_upper: &hi,
+        horizon: n,
+    };
+    let c = runtime::converged::solve(&mut mpc, &problem, &vec![0.0; n * nu], 1e-9, 100);
+    assert_eq!(c.outcome, runtime::converged::Outcome::Solved, "after {} iterations", c.iterations);
+    let (kkt, active) = runtime::converged::kkt(&mut mpc, &problem, &c.x, &c.u);
+    assert!(kkt.max() <= 1e-9 && active > 0, "{kkt:?}, {active} active");
+    let (worst, at_bounds) = fd_stationarity(mpc.model(), &x0, &c.u);
+    eprintln!("converged mode: {} iterations, {at_bounds} inputs at bounds, stationarity {worst:.2e} by differences, KKT {kkt:?}", c.iterations);
+    assert_eq!(at_bounds, active);
     assert!(worst < 1e-6, "stationarity residual {worst:e}");
 }
 
