@@ -14,7 +14,8 @@
 //!   `codegen::physics`) against the simulator's own (`sim::reference`);
 //! - the simulator's copy of Table I "Model" (`sim::vessel::VesselParams::table_i_model`,
 //!   the campaign tracker's hull) against `asv.toml`;
-//! - `runtime::wrap_angle` against the simulator's `sim::metrics::wrap` and a naive wrap;
+//! - `runtime::wrap_angle` against the simulator's `sim::metrics::wrap`, the emitted
+//!   `ocp::wrap_angle` and a naive wrap;
 //! - the converged mode's eq. 11 (`runtime::converged::cost`) against the generated `ocp::cost`.
 
 mod common;
@@ -167,6 +168,7 @@ fn angle_wrapping_agrees_with_the_simulator_s_and_a_naive_one() {
         };
         let w = runtime::wrap_angle(a);
         assert_eq!(w.to_bits(), sim::metrics::wrap(a).to_bits(), "{a}");
+        assert_eq!(w.to_bits(), asv_coupled::ocp::wrap_angle(a).to_bits(), "{a}");
         assert!(w > -pi && w <= pi, "{a} -> {w}");
         assert!((w - naive(a)).abs() < 1e-12, "{a}: {w} vs {}", naive(a));
     }
