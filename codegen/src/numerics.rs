@@ -30,8 +30,9 @@ pub fn inverse3(m: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
     inv
 }
 
-/// [`inverse3`], or `None` when the determinant is not positive and finite
-/// (the matrix is not positive definite, or nearly singular to overflow).
+/// [`inverse3`], or `None` when the determinant is not positive and finite (a
+/// singular matrix, or one no positive-definite matrix can be) or the inverse
+/// overflows.
 pub fn try_inverse3(m: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
     let det = det3(m);
     if !(det.is_finite() && det > 0.0) {
