@@ -880,16 +880,17 @@ fn mpc_random_loops() {
                 let r = mpc.step(x_ref, u_ref, x_hat);
                 match &r {
                     Ok(report) => prop_assert_eq!(report.fallback, report.status != runtime::Status::Solved),
-                    Err(e) => prop_assert!(
-                        matches!(e, runtime::InputError::Length { .. } | runtime::InputError::NonFinite { .. }),
-                        "{:?}",
-                        e
-                    ),
+                    // Non-finite references and measurements degrade (refused or
+                    // fallen back on); only a wrong length is an error.
+                    Err(e) => prop_assert!(matches!(e, runtime::InputError::Length { .. }), "{:?}", e),
                 }
                 in_bounds::<M>(mpc.input())?;
                 let cmd = if *apply_own { mpc.input().to_vec() } else { f.clone() };
                 let got = mpc.applied(x_applied, &cmd);
-                prop_assert_eq!(got.is_err(), x_applied.len() != nx || cmd.len() != nu, "{:?}", got);
+                // A non-finite sample is refused too: it would poison the window.
+                let finite = x_applied.iter().chain(&cmd).all(|v| v.is_finite());
+                prop_assert_eq!(got.is_err(), x_applied.len() != nx || cmd.len() != nu || !finite, "{:?}", got);
+                prop_assert!(mpc.history().iter().all(|v| v.is_finite()), "a non-finite value entered the window");
                 prop_assert_eq!(mpc.history().len(), M::HISTORY_LEN);
             }
             Ok(())
