@@ -38,8 +38,8 @@
 //! machine is absorbed as it would be on the vessel, and a learner slower than
 //! the paced loop (not just one that stalls) drops samples. On this project's
 //! 2-core machine, shared (load average about 7 while measured), the learner took
-//! 2.3-3.5 ms per sample: back to back (1.7 ms per step) it dropped 23 % of the
-//! samples, and at a first pace of 3 ms it kept up in one run and fell behind in
+//! 2.3-3.1 ms per sample: with a 0.3 ms pause per step (1.7 ms a step) it dropped
+//! 23 % of the samples, and at a first pace of 3 ms it kept up in one run and fell behind in
 //! the next (1312 dropped); the pace was raised for that, the criterion kept.
 
 use closed_loop::online::{Deployed, Online};
