@@ -152,6 +152,24 @@ fn unparseable_expression_points_into_the_expression() {
     assert_error("[cost]", force, "$", &["unexpected character `$`"]);
 }
 
+/// Nesting past `codegen::expr::MAX_DEPTH` is a located error, not a stack overflow.
+#[test]
+fn deeply_nested_expression_is_an_error() {
+    let deep = format!("{}u{}", "(".repeat(10_000), ")".repeat(10_000));
+    let force = format!("[[vehicle.force]]\naxis = \"surge\"\nexpr = \"{deep}\"\n\n[cost]");
+    let (src, line, _) = edit("[cost]", &force, "(");
+    let out = errors(&src);
+    assert!(out.contains(&format!("asv.toml:{line}:")), "{out}");
+    assert!(out.contains("nests more than 200 levels deep"), "{out}");
+    let chain = vec!["u"; 10_000].join("+");
+    let force = format!("[[vehicle.force]]\naxis = \"surge\"\nexpr = \"{chain}\"\n\n[cost]");
+    assert!(errors(&BASE.replacen("[cost]", &force, 1)).contains("nests more than 200 levels deep"));
+    // 200 levels are fine.
+    let ok = format!("{}u{}", "(".repeat(199), ")".repeat(199));
+    let force = format!("[[vehicle.force]]\naxis = \"surge\"\nexpr = \"{ok}\"\n\n[cost]");
+    Spec::parse(&BASE.replacen("[cost]", &force, 1), "asv.toml").unwrap();
+}
+
 #[test]
 fn unknown_variable_in_expression() {
     let force = "[[vehicle.force]]\naxis = \"surge\"\nexpr = \"-7.5*abs(uu)*u\"\n\n[cost]";

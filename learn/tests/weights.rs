@@ -129,6 +129,26 @@ fn wrong_shapes_are_named() {
     assert!(e.contains("`2.bias` is missing"), "{e}");
 }
 
+/// A layer with no outputs would free the input size from the data: a tiny file
+/// claiming a history of 10^12 samples made the loader allocate its scaling (56 TB).
+#[test]
+fn a_layer_without_outputs_is_rejected() {
+    let mut meta = META.to_vec();
+    let history = ("history", "1000000000000");
+    meta.retain(|(k, _)| *k != "history");
+    meta.push(history);
+    let n_in = 2 * (1_000_000_000_000 + 1);
+    let t = vec![
+        ("0.weight", vec![0, n_in], vec![]),
+        ("0.bias", vec![0], vec![]),
+        ("2.weight", vec![2, 0], vec![]),
+        ("2.bias", vec![2], vec![0.0; 2]),
+        ("output_scale", vec![2], vec![1.0; 2]),
+    ];
+    let e = error_of(&file_with(&t, &meta));
+    assert!(e.contains("`0.weight` has shape [0, 2000000000002]; a layer needs at least one output"), "{e}");
+}
+
 #[test]
 fn non_finite_values_are_rejected() {
     let e = error_of(&file_with(&small(4, f64::NAN), &META));

@@ -361,6 +361,16 @@ mod tests {
         assert!(e.starts_with("s.toml:2:1:") && e.contains("speeed"), "{e}");
         let e = Scenario::parse("[simulation]\ndt = -1.0\n", "s.toml").unwrap_err().to_string();
         assert!(e.contains("dt must be"), "{e}");
+        // Ranges the simulator clamps by (a panic there before they were checked).
+        for (src, what) in [
+            ("[vessel.actuators]\nsaturation = -1.0\n", "saturation must be"),
+            ("[vessel.actuators]\nsaturation = nan\n", "saturation must be"),
+            ("[current]\nlimits = [0.3, 0.1]\n", "current.limits must be"),
+            ("[current]\nlimits = [nan, 0.1]\n", "current.limits must be"),
+        ] {
+            let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
+            assert!(e.starts_with("s.toml:1:1:") && e.contains(what), "{e}");
+        }
     }
 
     /// Without disturbances the simulator is the plain vessel: same result as
