@@ -32,20 +32,78 @@ pub struct Truth {
     pub tolerance: f64,
 }
 
+/// A concealed truth: one family in one form, its parameters drawn at random
+/// from documented ranges (see [`draw`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Concealed {
+    /// The family.
+    pub effect: Effect,
+    /// Its form in the simulator (an index into [`Effect::forms`]; 0 for a family with one form).
+    pub form: usize,
+}
+
+impl Concealed {
+    /// The family in its default form.
+    pub fn of(effect: Effect) -> Concealed {
+        Concealed { effect, form: 0 }
+    }
+
+    /// The family in form `form` (by name; panics on an unknown form).
+    pub fn form(effect: Effect, form: &str) -> Concealed {
+        let form = effect.forms().iter().position(|f| *f == form).expect("a form of the family");
+        Concealed { effect, form }
+    }
+
+    /// `family` or `family/form`.
+    pub fn name(&self) -> String {
+        match self.effect.form_name(self.form) {
+            Some(f) => format!("{}/{f}", self.effect.id()),
+            None => self.effect.id().to_string(),
+        }
+    }
+
+    /// Every family in every form: what the sweep runs.
+    pub fn all() -> Vec<Concealed> {
+        let mut out = Vec::new();
+        for e in Effect::ALL {
+            for form in 0..e.forms().len().max(1) {
+                out.push(Concealed { effect: e, form });
+            }
+        }
+        out
+    }
+}
+
+/// How a case is scored.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Score {
+    /// The held-out 5 s open-loop position error at least halves.
+    OpenLoop,
+    /// The held-out one-step residual falls on every axis (waves at full
+    /// intensity: their random oscillation is most of any open-loop error, and
+    /// no model can predict it).
+    OneStep,
+}
+
 /// One concealed-data case.
 #[derive(Clone, Debug)]
 pub struct Case {
     /// Name.
-    pub name: &'static str,
+    pub name: String,
+    /// The truths concealed in the recording.
+    pub concealed: Vec<Concealed>,
     /// The families that must be named, and no others.
     pub effects: Vec<Effect>,
     /// Families that may also be named (disturbances that overlap).
     pub allowed_extra: Vec<Effect>,
-    /// Values to recover.
-    pub truths: Vec<Truth>,
+    /// Fixed truths (the paper's case); drawn truths come from [`draw`].
+    pub fixed_truths: Vec<Truth>,
     /// Whether the model is the Table I "Model" spec rather than the "Sim" hull.
     pub table_i_model: bool,
-    setup: fn(&mut Scenario),
+    /// How the fit must improve.
+    pub score: Score,
+    /// Waves at Table I's full intensity rather than half.
+    pub full_waves: bool,
 }
 
 fn t(effect: Effect, parameter: &'static str, value: f64, tolerance: f64) -> Truth {
@@ -59,138 +117,267 @@ fn quiet(s: &mut Scenario) {
     s.noise.enabled = true;
 }
 
-/// The effect of one family as a scenario change, with the values to recover.
-fn single(effect: Effect) -> (fn(&mut Scenario), Vec<Truth>) {
+/// A small deterministic generator (SplitMix64) for the truths, seeded apart
+/// from the simulator's seeds.
+#[derive(Clone, Debug)]
+pub struct Draws(u64);
+
+impl Draws {
+    /// The draws of `seed` for the case named `name`.
+    pub fn new(seed: u64, name: &str) -> Draws {
+        let h = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| (h ^ b as u64).wrapping_mul(0x100_0000_01b3));
+        Draws(h ^ seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) ^ 0x5eed_7a07)
+    }
+
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    pub fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * (self.next() >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Uniform over `0..n`.
+    pub fn index(&mut self, n: usize) -> usize {
+        (self.next() % n as u64) as usize
+    }
+}
+
+/// Puts the truth `c` into the scenario with parameters drawn from its
+/// documented range, and returns the values the diagnosis must recover.
+///
+/// The ranges (the README's sweep table repeats them):
+///
+/// | truth | drawn from |
+/// |---|---|
+/// | `quadratic_damping` | `X_|u|u` 3-7, `Y_|v|v` 5-10 N s^2/m^2, `N_|r|r` 0.3-0.7 N m s^2 |
+/// | `linear_damping_error` | `X_u` 7.5-9.5 kg/s (model 6), `N_r` 1.7-2.1 kg m^2/s (model 1.35) |
+/// | `inertia_error` | `m11` 14.5-17.5 kg (model 12) |
+/// | `added_mass_coupling` | `m23` 0.6-1.0 kg m |
+/// | `current/constant` | 0.06-0.12 m/s towards a uniform direction, fast Gauss-Markov noise 0.01 |
+/// | `current/varying` | mean 0.06-0.12 m/s, `mu` 0.02 1/s, speed s.d. 25 % of the mean, direction s.d. 0.3 rad (`mu` 0.02 1/s) |
+/// | `wind` | 3-5.5 m/s towards a uniform direction |
+/// | `waves` | frequency 1.6-2.4 rad/s, drift 0.7-1.3 N towards a uniform direction, moment 0.07-0.13 N m; half Table I's oscillation (full in `waves_full`) |
+/// | `thruster_efficiency` | one thruster at 0.5-0.8 |
+/// | `thruster_deadzone/cut`, `/band` | 0.6-1.6 N |
+/// | `thruster_saturation/hard`, `/smooth` | 3.0-4.5 N (bound 6 N) |
+/// | `actuator_lag/first_order` | 0.12-0.5 s |
+/// | `actuator_lag/second_order` | `1 / w_n` 0.08-0.25 s, damping ratio 0.5-1.0 |
+/// | `input_delay` | 0.12-0.45 s |
+/// | `thruster_geometry` | `b` 0.55-0.75 m (model 0.9) |
+/// | `thruster_asymmetry/common` | every thruster's reverse ratio 0.6-0.8 |
+/// | `thruster_asymmetry/per_thruster` | each thruster's own ratio 0.55-0.85 |
+pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
+    use sim::vessel::{DeadzoneForm, Response, SaturationForm};
     use Effect::*;
-    match effect {
-        QuadraticDamping => (
-            |s| s.vessel.damping_quadratic = [5.0, 8.0, 0.5],
-            vec![t(effect, "X_|u|u", 5.0, 0.75), t(effect, "Y_|v|v", 8.0, 1.2), t(effect, "N_|r|r", 0.5, 0.075)],
-        ),
-        LinearDampingError => (
-            |s| {
-                s.vessel.damping[0] = 8.0;
-                s.vessel.damping[2] = 1.8;
-            },
-            vec![t(effect, "X_u", 8.0, 0.8), t(effect, "N_r", 1.8, 0.18)],
-        ),
-        InertiaError => (|s| s.vessel.mass[0][0] = 15.0, vec![t(effect, "m11", 15.0, 1.0)]),
-        AddedMassCoupling => (
-            |s| {
-                s.vessel.mass[1][2] = 0.8;
-                s.vessel.mass[2][1] = 0.8;
-            },
-            vec![t(effect, "m23", 0.8, 0.1)],
-        ),
-        Current => (
-            |s| {
-                s.current.enabled = true;
-                s.current.noise = 0.01;
-                s.current.mean = 0.1;
-            },
-            vec![t(effect, "speed", 0.1, 0.015), t(effect, "direction", 0.5, 0.1)],
-        ),
-        Wind => (
-            |s| s.wind.enabled = true,
+    let e = c.effect;
+    let a = &mut s.vessel.actuators;
+    match e {
+        QuadraticDamping => {
+            let d = [r.uniform(3.0, 7.0), r.uniform(5.0, 10.0), r.uniform(0.3, 0.7)];
+            s.vessel.damping_quadratic = d;
             vec![
-                t(effect, "direction", -std::f64::consts::FRAC_PI_2, 0.15),
-                t(effect, "X_wind", 0.324, 0.1),
-                t(effect, "Y_wind", 0.908, 0.15),
-                t(effect, "N_wind", 0.0934, 0.02),
-            ],
-        ),
-        // Table I's drift with half its oscillation intensity: at the full
-        // intensity the random 2 s oscillation, which no model can predict,
-        // is most of the 5 s open-loop error (the paper case keeps it).
-        Waves => (
-            |s| {
-                s.waves.enabled = true;
-                s.waves.force_noise = 1.0;
-                s.waves.moment_noise = 0.1;
-            },
-            vec![
-                t(effect, "frequency", 2.0, 0.25),
-                t(effect, "drift_force", 1.0, 0.2),
-                t(effect, "drift_direction", std::f64::consts::FRAC_PI_4, 0.2),
-                t(effect, "drift_moment", 0.1, 0.02),
-            ],
-        ),
-        ThrusterEfficiency => {
-            (|s| s.vessel.actuators.efficiency = [0.6, 1.0, 1.0, 1.0], vec![t(effect, "f1", 0.6, 0.03)])
+                t(e, "X_|u|u", d[0], 0.15 * d[0]),
+                t(e, "Y_|v|v", d[1], 0.15 * d[1]),
+                t(e, "N_|r|r", d[2], 0.15 * d[2]),
+            ]
         }
-        ThrusterDeadzone => (|s| s.vessel.actuators.deadzone = 1.0, vec![t(effect, "deadzone", 1.0, 0.1)]),
-        ThrusterSaturation => (|s| s.vessel.actuators.saturation = 3.5, vec![t(effect, "saturation", 3.5, 0.2)]),
-        ActuatorLag => (|s| s.vessel.actuators.lag = 0.3, vec![t(effect, "time_constant", 0.3, 0.03)]),
-        InputDelay => (|s| s.vessel.actuators.delay = 0.3, vec![t(effect, "delay", 0.3, 0.03)]),
-        ThrusterGeometry => (|s| s.vessel.b = 0.6, vec![t(effect, "b", 0.6, 0.03)]),
+        LinearDampingError => {
+            let (x, n) = (r.uniform(7.5, 9.5), r.uniform(1.7, 2.1));
+            s.vessel.damping[0] = x;
+            s.vessel.damping[2] = n;
+            vec![t(e, "X_u", x, 0.1 * x), t(e, "N_r", n, 0.1 * n)]
+        }
+        InertiaError => {
+            let m = r.uniform(14.5, 17.5);
+            s.vessel.mass[0][0] = m;
+            vec![t(e, "m11", m, 1.0)]
+        }
+        AddedMassCoupling => {
+            let m = r.uniform(0.6, 1.0);
+            s.vessel.mass[1][2] = m;
+            s.vessel.mass[2][1] = m;
+            vec![t(e, "m23", m, 0.1)]
+        }
+        Current => {
+            let (speed, dir) = (r.uniform(0.06, 0.12), r.uniform(-std::f64::consts::PI, std::f64::consts::PI));
+            s.current.enabled = true;
+            s.current.mean = speed;
+            s.current.direction = dir;
+            if c.form == 1 {
+                // Slow: a 50 s correlation time in speed and direction.
+                s.current.mu = 0.02;
+                s.current.noise = 0.25 * speed * (2.0 * s.current.mu).sqrt();
+                s.current.limits = [0.0, 3.0 * speed];
+                s.current.direction_mu = 0.02;
+                s.current.direction_noise = 0.3 * (2.0f64 * 0.02).sqrt();
+                // The realised mean over three minutes wanders from the process mean.
+                vec![t(e, "speed", speed, 0.4 * speed), t(e, "direction", dir, 0.45)]
+            } else {
+                s.current.noise = 0.01;
+                s.current.limits = [0.0, 0.15f64.max(2.0 * speed)];
+                vec![t(e, "speed", speed, 0.015), t(e, "direction", dir, 0.15)]
+            }
+        }
+        Wind => {
+            let (speed, dir) = (r.uniform(3.0, 5.5), r.uniform(-std::f64::consts::PI, std::f64::consts::PI));
+            s.wind.enabled = true;
+            s.wind.speed = speed;
+            s.wind.direction = dir;
+            let w = &s.wind;
+            let q = 0.5 * w.air_density * speed * speed;
+            let (x, y, n) =
+                (q * w.cx * w.frontal_area, q * w.cy * w.lateral_area, q * w.cn * w.lateral_area * w.length);
+            vec![
+                t(e, "direction", dir, 0.15),
+                t(e, "X_wind", x, 0.3 * x),
+                t(e, "Y_wind", y, 0.17 * y),
+                t(e, "N_wind", n, 0.22 * n),
+            ]
+        }
+        Waves => {
+            let (w, f, d, m) = (
+                r.uniform(1.6, 2.4),
+                r.uniform(0.7, 1.3),
+                r.uniform(-std::f64::consts::PI, std::f64::consts::PI),
+                r.uniform(0.07, 0.13),
+            );
+            s.waves.enabled = true;
+            s.waves.frequency = w;
+            s.waves.force_drift = f;
+            s.waves.direction = d;
+            s.waves.moment_drift = m;
+            s.waves.force_noise = 1.0;
+            s.waves.moment_noise = 0.1;
+            vec![
+                t(e, "frequency", w, 0.25),
+                t(e, "drift_force", f, 0.2),
+                t(e, "drift_direction", d, 0.2),
+                t(e, "drift_moment", m, 0.02),
+            ]
+        }
+        ThrusterEfficiency => {
+            let (k, f) = (r.index(4), r.uniform(0.5, 0.8));
+            a.efficiency[k] = f;
+            vec![t(e, ["f1", "f2", "f3", "f4"][k], f, 0.03)]
+        }
+        ThrusterDeadzone => {
+            let z = r.uniform(0.6, 1.6);
+            a.deadzone = z;
+            a.deadzone_form = if c.form == 1 { DeadzoneForm::Band } else { DeadzoneForm::Cut };
+            vec![t(e, "deadzone", z, 0.12)]
+        }
+        ThrusterSaturation => {
+            let z = r.uniform(3.0, 4.5);
+            a.saturation = z;
+            a.saturation_form = if c.form == 1 { SaturationForm::Smooth } else { SaturationForm::Hard };
+            vec![t(e, "saturation", z, if c.form == 1 { 0.3 } else { 0.2 })]
+        }
+        ActuatorLag if c.form == 1 => {
+            let (tau, zeta) = (r.uniform(0.08, 0.25), r.uniform(0.5, 1.0));
+            a.lag = tau;
+            a.response = Response::SecondOrder;
+            a.damping_ratio = zeta;
+            vec![t(e, "time_constant", tau, 0.2 * tau), t(e, "damping_ratio", zeta, 0.25)]
+        }
+        ActuatorLag => {
+            let tau = r.uniform(0.12, 0.5);
+            a.lag = tau;
+            vec![t(e, "time_constant", tau, 0.1 * tau)]
+        }
+        InputDelay => {
+            let d = r.uniform(0.12, 0.45);
+            a.delay = d;
+            vec![t(e, "delay", d, 0.03)]
+        }
+        ThrusterGeometry => {
+            let b = r.uniform(0.55, 0.75);
+            s.vessel.b = b;
+            vec![t(e, "b", b, 0.03)]
+        }
+        ThrusterAsymmetry if c.form == 1 => {
+            let ratios: [f64; 4] = std::array::from_fn(|_| r.uniform(0.55, 0.85));
+            a.reverse_ratio = ratios;
+            (0..4).map(|k| t(e, ["r1", "r2", "r3", "r4"][k], ratios[k], 0.05)).collect()
+        }
+        ThrusterAsymmetry => {
+            let ratio = r.uniform(0.6, 0.8);
+            a.reverse_ratio = [ratio; 4];
+            vec![t(e, "reverse_ratio", ratio, 0.05)]
+        }
     }
 }
 
 /// Pairs the tests and the sweep run: different mechanisms that could mask
 /// each other (hull and actuator, environment and actuator, two actuators).
-pub const PAIRS: [(Effect, Effect); 6] = [
+pub const PAIRS: [(Effect, Effect); 7] = [
     (Effect::QuadraticDamping, Effect::ThrusterEfficiency),
     (Effect::Current, Effect::ActuatorLag),
     (Effect::InertiaError, Effect::ThrusterDeadzone),
     (Effect::Wind, Effect::ThrusterSaturation),
     (Effect::ThrusterGeometry, Effect::InputDelay),
     (Effect::AddedMassCoupling, Effect::LinearDampingError),
+    (Effect::LinearDampingError, Effect::ThrusterAsymmetry),
 ];
 
 impl Case {
-    /// One family alone.
-    pub fn single(effect: Effect) -> Case {
-        let (setup, truths) = single(effect);
+    fn of(name: String, concealed: Vec<Concealed>) -> Case {
+        let effects = concealed.iter().map(|c| c.effect).collect();
         Case {
-            name: effect.id(),
-            effects: vec![effect],
+            name,
+            concealed,
+            effects,
             allowed_extra: Vec::new(),
-            truths,
+            fixed_truths: Vec::new(),
             table_i_model: false,
-            setup,
+            score: Score::OpenLoop,
+            full_waves: false,
         }
     }
 
-    /// Two families together; both setups apply (each touches its own keys).
-    pub fn pair(a: Effect, b: Effect) -> (Case, fn(&mut Scenario), fn(&mut Scenario)) {
-        let (sa, ta) = single(a);
-        let (sb, tb) = single(b);
-        let mut truths = ta;
-        truths.extend(tb);
-        (
-            Case {
-                name: "pair",
-                effects: vec![a, b],
-                allowed_extra: Vec::new(),
-                truths,
-                table_i_model: false,
-                setup: |_| {},
-            },
-            sa,
-            sb,
-        )
+    /// One family alone, in its default form.
+    pub fn single(effect: Effect) -> Case {
+        Case::concealed(Concealed::of(effect))
+    }
+
+    /// One family in one form.
+    pub fn concealed(c: Concealed) -> Case {
+        Case::of(c.name(), vec![c])
+    }
+
+    /// Two truths together (each touches its own keys).
+    pub fn pair(a: Concealed, b: Concealed) -> Case {
+        Case::of(format!("{}+{}", a.name(), b.name()), vec![a, b])
+    }
+
+    /// Waves at Table I's full intensity, scored on what is predictable: the
+    /// named frequency and drift, and the one-step fit.
+    pub fn waves_full() -> Case {
+        let mut c = Case::of("waves_full".into(), vec![Concealed::of(Effect::Waves)]);
+        c.score = Score::OneStep;
+        c.full_waves = true;
+        c
     }
 
     /// No effect: the recording is the model plus noise.
     pub fn clean() -> Case {
-        Case {
-            name: "clean",
-            effects: Vec::new(),
-            allowed_extra: Vec::new(),
-            truths: Vec::new(),
-            table_i_model: false,
-            setup: |_| {},
-        }
+        Case::of("clean".into(), Vec::new())
     }
 
     /// The paper's: Table I "Model" spec, "Sim" vessel, waves, wind and current.
     pub fn paper() -> Case {
         use Effect::*;
         Case {
-            name: "paper",
+            name: "paper".into(),
+            concealed: Vec::new(),
             effects: vec![InertiaError, LinearDampingError, Waves],
             allowed_extra: vec![Current, Wind],
-            truths: vec![
+            fixed_truths: vec![
                 t(InertiaError, "m11", 12.0, 1.2),
                 t(InertiaError, "m22", 24.0, 2.4),
                 t(InertiaError, "m33", 1.5, 0.15),
@@ -201,23 +388,37 @@ impl Case {
                 t(Waves, "drift_moment", 0.1, 0.03),
             ],
             table_i_model: true,
-            setup: |s| s.noise.enabled = true,
+            score: Score::OpenLoop,
+            full_waves: false,
         }
+    }
+
+    /// The forms the diagnosis must name: `(family id, form)` for every
+    /// concealed family with more than one form.
+    pub fn forms(&self) -> Vec<(&'static str, &'static str)> {
+        self.concealed.iter().filter_map(|c| c.effect.form_name(c.form).map(|f| (c.effect.id(), f))).collect()
     }
 }
 
-/// The scenario of a case (`extra` setups applied after the case's own).
-pub fn scenario(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Scenario {
+/// The scenario of a case with seed `seed`, and the truths drawn into it.
+pub fn scenario(case: &Case, seed: u64) -> (Scenario, Vec<Truth>) {
     let mut s = Scenario::paper();
     s.simulation.seed = seed;
-    if !case.table_i_model {
+    let mut truths = case.fixed_truths.clone();
+    if case.table_i_model {
+        s.noise.enabled = true;
+    } else {
         quiet(&mut s);
     }
-    (case.setup)(&mut s);
-    for f in extra {
-        f(&mut s);
+    let mut draws = Draws::new(seed, &case.name);
+    for c in &case.concealed {
+        truths.extend(draw(*c, &mut s, &mut draws));
     }
-    s
+    if case.full_waves {
+        s.waves.force_noise = 2.0;
+        s.waves.moment_noise = 0.2;
+    }
+    (s, truths)
 }
 
 /// The training recording (120 s excitation, 60 s tracking) and the held-out
@@ -238,6 +439,12 @@ pub fn recordings(scenario: &Scenario, seed: u64) -> (Recording, Recording) {
 pub struct Outcome {
     /// The families named.
     pub named: Vec<&'static str>,
+    /// The form named for each family with forms: `(family, form)`.
+    pub forms: Vec<(&'static str, &'static str)>,
+    /// Whether every concealed form was named as its own form.
+    pub forms_correct: bool,
+    /// Hull findings dropped as compensation for another family's form.
+    pub dropped: Vec<&'static str>,
     /// Whether they are the true set (plus allowed extras).
     pub set_correct: bool,
     /// Each truth: (family, parameter, true, fitted or NaN, within tolerance).
@@ -247,6 +454,8 @@ pub struct Outcome {
     pub extra_parameters: Vec<String>,
     /// Held-out 5 s open-loop position error before and after.
     pub open_loop: (f64, f64),
+    /// Held-out one-step residual RMS per axis before and after.
+    pub one_step: ([f64; 3], [f64; 3]),
     /// The mismatch flag.
     pub mismatch: bool,
     /// Wall time of the diagnosis, s.
@@ -254,19 +463,35 @@ pub struct Outcome {
 }
 
 impl Outcome {
-    /// Everything the proof demands: the set, the values, and (with findings)
-    /// the held-out 5 s open-loop error at most half of what it was.
+    /// Whether the fit improves as the case demands: the held-out 5 s
+    /// open-loop error at most half of what it was, or the one-step residual
+    /// lower on every axis (always true without findings to make).
+    pub fn improves(&self, case: &Case) -> bool {
+        case.effects.is_empty()
+            || match case.score {
+                Score::OpenLoop => self.open_loop.1 <= 0.5 * self.open_loop.0,
+                Score::OneStep => (0..3).all(|i| self.one_step.1[i] < self.one_step.0[i]),
+            }
+    }
+
+    /// Everything the proof demands: the set and the forms, the values, and
+    /// (with findings) the fit improving.
     pub fn passed(&self, case: &Case) -> bool {
-        let improves = case.effects.is_empty() || self.open_loop.1 <= 0.5 * self.open_loop.0;
         let flag = self.mismatch == !case.effects.is_empty();
-        self.set_correct && self.parameters.iter().all(|p| p.4) && self.extra_parameters.is_empty() && improves && flag
+        self.set_correct
+            && self.forms_correct
+            && self.parameters.iter().all(|p| p.4)
+            && self.extra_parameters.is_empty()
+            && self.improves(case)
+            && flag
     }
 }
 
-/// Runs a case with `seed`: records, writes and reads the CSV, diagnoses with
-/// only the model and the recordings, and compares with the truth.
-pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
-    let s = scenario(case, extra, seed);
+/// Runs a case with `seed`: draws the truths, records, writes and reads the
+/// CSV, diagnoses with only the model and the recordings, and compares with
+/// the truth.
+pub fn run(case: &Case, seed: u64) -> Outcome {
+    let (s, truths) = scenario(case, seed);
     let (train, heldout) = recordings(&s, seed);
     // Only the CSV crosses over: write each recording and read it back as a user's file would be.
     let through_csv = |r: &Recording, name: &str| {
@@ -294,8 +519,7 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
     let may: Vec<&str> = case.allowed_extra.iter().map(|e| e.id()).collect();
     let set_correct =
         must.iter().all(|m| named.contains(m)) && named.iter().all(|n| must.contains(n) || may.contains(n));
-    let parameters = case
-        .truths
+    let parameters = truths
         .iter()
         .map(|tr| {
             let fitted = d
@@ -315,7 +539,7 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
             continue;
         }
         for name in f.parameters.keys() {
-            if !case.truths.iter().any(|t| t.effect == effect && t.parameter == name) {
+            if !truths.iter().any(|t| t.effect == effect && t.parameter == name) {
                 extra_parameters.push(format!("{}.{name}", f.effect));
             }
         }
@@ -323,8 +547,16 @@ pub fn run(case: &Case, extra: &[fn(&mut Scenario)], seed: u64) -> Outcome {
     let five = |f: &crate::replay::FitStats| {
         f.open_loop.iter().find(|o| o.horizon == 5.0).map_or(f64::NAN, |o| o.position_rmse)
     };
+    let forms: Vec<(&'static str, &'static str)> =
+        d.findings.iter().filter_map(|f| f.form.map(|form| (f.effect, form))).collect();
+    let forms_correct = case.forms().iter().all(|f| forms.contains(f));
+    let one = |f: &crate::replay::FitStats| f.one_step_rmse.to_array();
     Outcome {
         named,
+        forms,
+        forms_correct,
+        dropped: d.compensation.iter().map(|c| c.effect).collect(),
+        one_step: (one(&d.fit.before), one(&d.fit.after)),
         set_correct,
         parameters,
         extra_parameters,

@@ -51,11 +51,32 @@ pub enum Effect {
     InputDelay,
     /// Wrong thruster moment arms (`a`, `b`).
     ThrusterGeometry,
+    /// Reverse thrust weaker (or stronger) than forward thrust for the same command.
+    ThrusterAsymmetry,
 }
+
+/// Knots of the slowly varying current: its velocity is piecewise linear in
+/// time between this many equally spaced knots over the recording.
+pub const CURRENT_KNOTS: usize = 6;
+
+const CURRENT_VARYING_NAMES: [&str; 2 * CURRENT_KNOTS] = [
+    "velocity_x_0",
+    "velocity_x_1",
+    "velocity_x_2",
+    "velocity_x_3",
+    "velocity_x_4",
+    "velocity_x_5",
+    "velocity_y_0",
+    "velocity_y_1",
+    "velocity_y_2",
+    "velocity_y_3",
+    "velocity_y_4",
+    "velocity_y_5",
+];
 
 impl Effect {
     /// Every family, in the order they are reported.
-    pub const ALL: [Effect; 13] = [
+    pub const ALL: [Effect; 14] = [
         Effect::QuadraticDamping,
         Effect::LinearDampingError,
         Effect::InertiaError,
@@ -69,6 +90,7 @@ impl Effect {
         Effect::ActuatorLag,
         Effect::InputDelay,
         Effect::ThrusterGeometry,
+        Effect::ThrusterAsymmetry,
     ];
 
     /// The id used in reports and JSON.
@@ -87,6 +109,35 @@ impl Effect {
             Effect::ActuatorLag => "actuator_lag",
             Effect::InputDelay => "input_delay",
             Effect::ThrusterGeometry => "thruster_geometry",
+            Effect::ThrusterAsymmetry => "thruster_asymmetry",
+        }
+    }
+
+    /// The forms the family takes, by name; the first is the default. Empty
+    /// for families with one form. The selection fits each and keeps the best.
+    pub fn forms(self) -> &'static [&'static str] {
+        match self {
+            Effect::ThrusterDeadzone => &["cut", "band"],
+            Effect::ThrusterSaturation => &["hard", "smooth"],
+            Effect::ThrusterAsymmetry => &["common", "per_thruster"],
+            Effect::Current => &["constant", "varying"],
+            Effect::ActuatorLag => &["first_order", "second_order"],
+            _ => &[],
+        }
+    }
+
+    /// The name of form `form`, `None` for a family with one form.
+    pub fn form_name(self, form: usize) -> Option<&'static str> {
+        self.forms().get(form).copied()
+    }
+
+    /// Names of the internal parameters of form `form`, as reported.
+    pub fn parameter_names_of(self, form: usize) -> &'static [&'static str] {
+        match (self, form) {
+            (Effect::Current, 1) => &CURRENT_VARYING_NAMES,
+            (Effect::ActuatorLag, 1) => &["time_constant", "damping_ratio"],
+            (Effect::ThrusterAsymmetry, 1) => &["r1", "r2", "r3", "r4"],
+            _ => self.parameter_names(),
         }
     }
 
@@ -111,7 +162,17 @@ impl Effect {
             Effect::ActuatorLag => &["time_constant"],
             Effect::InputDelay => &["delay"],
             Effect::ThrusterGeometry => &["a", "b"],
+            Effect::ThrusterAsymmetry => &["reverse_ratio"],
         }
+    }
+
+    /// Whether the family is a hull change (mass, damping), which a wrong
+    /// actuator or environment form can fake.
+    pub fn is_hull(self) -> bool {
+        matches!(
+            self,
+            Effect::InertiaError | Effect::LinearDampingError | Effect::QuadraticDamping | Effect::AddedMassCoupling
+        )
     }
 
     /// Whether the family changes the thrust the model sees.
@@ -123,6 +184,7 @@ impl Effect {
                 | Effect::ThrusterSaturation
                 | Effect::ActuatorLag
                 | Effect::InputDelay
+                | Effect::ThrusterAsymmetry
         )
     }
 
@@ -144,6 +206,7 @@ impl Effect {
                 | Effect::InertiaError
                 | Effect::ThrusterEfficiency
                 | Effect::ThrusterGeometry
+                | Effect::ThrusterAsymmetry
         )
     }
 }
@@ -153,16 +216,24 @@ impl Effect {
 pub struct Term {
     /// Which family.
     pub effect: Effect,
-    /// Parameter values, see [`Effect::parameter_names`]. Damping and inertia
+    /// Parameter values, see [`Effect::parameter_names_of`]. Damping and inertia
     /// parameters are absolute values (model plus correction).
     pub theta: Vec<f64>,
     /// Which parameters are fitted; the others stay at their neutral value.
     pub active: Vec<bool>,
+    /// Which of [`Effect::forms`] (0 for a family with one form).
+    pub form: usize,
 }
 
 impl Term {
-    /// The family at its neutral values (the unchanged model), every parameter active.
+    /// The family's default form at its neutral values (the unchanged model),
+    /// every parameter active.
     pub fn neutral(effect: Effect, model: &VesselModel) -> Term {
+        Term::neutral_form(effect, 0, model)
+    }
+
+    /// Form `form` of the family at its neutral values, every parameter active.
+    pub fn neutral_form(effect: Effect, form: usize, model: &VesselModel) -> Term {
         let m = model.mass();
         let d = model.spec.damping;
         let dq = model.spec.damping_quadratic;
@@ -183,14 +254,31 @@ impl Term {
                 ThrusterLayout::Paper { a, b } => vec![a, b],
                 _ => vec![0.0, 0.0],
             },
+            Effect::ThrusterAsymmetry => vec![1.0],
+        };
+        let theta = match (effect, form) {
+            (Effect::Current, 1) => vec![0.0; 2 * CURRENT_KNOTS],
+            (Effect::ActuatorLag, 1) => vec![theta[0], model.actuators.damping_ratio.unwrap_or(1.0)],
+            (Effect::ThrusterAsymmetry, 1) => vec![1.0; 4],
+            _ => theta,
         };
         let active = vec![true; theta.len()];
-        Term { effect, theta, active }
+        Term { effect, theta, active, form }
     }
 
-    /// The value parameter `i` takes when it is not fitted.
-    pub fn neutral_value(effect: Effect, model: &VesselModel, i: usize) -> f64 {
-        Term::neutral(effect, model).theta[i]
+    /// The value parameter `i` of form `form` takes when it is not fitted.
+    pub fn neutral_value(effect: Effect, form: usize, model: &VesselModel, i: usize) -> f64 {
+        Term::neutral_form(effect, form, model).theta[i]
+    }
+
+    /// The name of the term's form, `None` for a family with one form.
+    pub fn form_name(&self) -> Option<&'static str> {
+        self.effect.form_name(self.form)
+    }
+
+    /// Names of the term's parameters.
+    pub fn parameter_names(&self) -> &'static [&'static str] {
+        self.effect.parameter_names_of(self.form)
     }
 
     /// Number of fitted parameters.
@@ -227,7 +315,32 @@ pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
         Effect::ActuatorLag => (0.0, 3.0),
         Effect::InputDelay => (0.0, 3.0),
         Effect::ThrusterGeometry => (0.0, 10.0),
+        Effect::ThrusterAsymmetry => (0.1, 3.0),
     }
+}
+
+/// Bounds of parameter `i` of `term` (form-aware).
+pub fn term_bounds(term: &Term, i: usize, model: &VesselModel) -> (f64, f64) {
+    match (term.effect, term.form, i) {
+        (Effect::ActuatorLag, 1, 1) => (0.2, 3.0),
+        (Effect::Current, _, _) | (Effect::ThrusterAsymmetry, _, _) | (Effect::ActuatorLag, _, _) => {
+            bounds(term.effect, 0, model)
+        }
+        (e, _, i) => bounds(e, i, model),
+    }
+}
+
+/// The current velocity (inertial `[x, y]`) a current term implies at
+/// interval `k` of `n`: constant, or piecewise linear between its knots.
+pub fn current_at(term: &Term, k: usize, n: usize) -> [f64; 2] {
+    if term.form != 1 {
+        return [term.theta[0], term.theta[1]];
+    }
+    let x = k as f64 / (n.max(2) - 1) as f64 * (CURRENT_KNOTS - 1) as f64;
+    let j = (x.floor() as usize).min(CURRENT_KNOTS - 2);
+    let a = x - j as f64;
+    let knot = |c: usize, j: usize| term.theta[c * CURRENT_KNOTS + j];
+    [(1.0 - a) * knot(0, j) + a * knot(0, j + 1), (1.0 - a) * knot(1, j) + a * knot(1, j + 1)]
 }
 
 /// Everything a prediction needs that does not depend on the candidate.
@@ -310,7 +423,7 @@ impl<'a> Context<'a> {
             let d = model.spec.damping_quadratic;
             [t.theta[0] - d[0], t.theta[1] - d[1], t.theta[2] - d[2]]
         });
-        let current = find(Effect::Current).map(|t| [t.theta[0], t.theta[1]]);
+        let current = find(Effect::Current);
         let wind = find(Effect::Wind).map(|t| t.theta.clone());
         let drift = find(Effect::Waves).map(|t| [t.theta[0], t.theta[1], t.theta[2]]);
         let geometry = find(Effect::ThrusterGeometry).and_then(|t| match model.spec.thruster_layout {
@@ -324,7 +437,8 @@ impl<'a> Context<'a> {
             let q = &self.data.mid[k];
             let (s, c) = q[2].sin_cos();
             let mut nr = [q[3], q[4], q[5]];
-            if let Some([cx, cy]) = current {
+            if let Some(t) = current {
+                let [cx, cy] = current_at(t, k, n);
                 nr[0] -= c * cx + s * cy;
                 nr[1] -= -s * cx + c * cy;
             }
@@ -395,9 +509,21 @@ pub fn chain_of(terms: &[Term], model: &VesselModel) -> ActuatorChain {
     for t in terms {
         match t.effect {
             Effect::ThrusterEfficiency => chain.efficiency = [t.theta[0], t.theta[1], t.theta[2], t.theta[3]],
-            Effect::ThrusterDeadzone => chain.deadzone = t.theta[0],
-            Effect::ThrusterSaturation => chain.saturation = t.theta[0],
-            Effect::ActuatorLag => chain.lag = t.theta[0],
+            Effect::ThrusterDeadzone => {
+                chain.deadzone = t.theta[0];
+                chain.deadzone_band = t.form == 1;
+            }
+            Effect::ThrusterSaturation => {
+                chain.saturation = t.theta[0];
+                chain.saturation_smooth = t.form == 1;
+            }
+            Effect::ActuatorLag => {
+                chain.lag = t.theta[0];
+                chain.damping_ratio = (t.form == 1).then(|| t.theta[1]);
+            }
+            Effect::ThrusterAsymmetry => {
+                chain.reverse = std::array::from_fn(|k| t.theta[if t.form == 1 { k } else { 0 }]);
+            }
             Effect::InputDelay => chain.delay = t.theta[0],
             _ => {}
         }

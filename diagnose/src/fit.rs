@@ -15,7 +15,7 @@
 //! heteroscedasticity-and-autocorrelation-consistent (Newey-West) covariance,
 //! because the smoothed residuals are correlated over a window.
 
-use crate::family::{bounds, Context, Effect, Term};
+use crate::family::{term_bounds, Context, Effect, Term};
 
 /// Folds of the cross-validation.
 pub const FOLDS: usize = 5;
@@ -23,6 +23,10 @@ pub const FOLDS: usize = 5;
 /// evidence on the usual BIC scale (Kass and Raftery: a difference above 6),
 /// so that a small systematic misfit of one family is not patched by another.
 pub const STRONG_EVIDENCE: f64 = 6.0;
+/// A hull parameter whose fits on two parts of a recording differ by more
+/// than this many standard errors (and by more than half its change) is
+/// compensating for another family, not a hull error.
+pub const COMPENSATION_Z: f64 = 4.0;
 /// Parameters of per-axis or per-thruster families are kept only above this |z|.
 pub const KEEP_Z: f64 = 3.0;
 /// ... and only when they change the model's value by more than this fraction:
@@ -109,6 +113,7 @@ fn free(terms: &[Term]) -> Vec<(usize, usize)> {
 
 fn fd_step(effect: Effect, i: usize, value: f64) -> f64 {
     match (effect, i) {
+        (Effect::ActuatorLag, 1) => 0.02,
         (Effect::ThrusterDeadzone, _) | (Effect::ThrusterSaturation, _) => 0.05,
         (Effect::ActuatorLag, _) | (Effect::InputDelay, _) => 0.01,
         (Effect::Wind, 1) => 1e-3,
@@ -199,7 +204,7 @@ impl<'a> Problem<'a> {
             .map(|(t, i)| {
                 let mut moved = terms.to_vec();
                 let x = moved[t].theta[i];
-                let (lo, hi) = bounds(moved[t].effect, i, model);
+                let (lo, hi) = term_bounds(&moved[t], i, model);
                 let mut h = fd_step(moved[t].effect, i, x);
                 if x + h > hi {
                     h = -h;
@@ -249,7 +254,7 @@ impl<'a> Problem<'a> {
                 };
                 let mut trial = terms.to_vec();
                 for (k, &(t, i)) in idx.iter().enumerate() {
-                    let (lo, hi) = bounds(trial[t].effect, i, model);
+                    let (lo, hi) = term_bounds(&trial[t], i, model);
                     trial[t].theta[i] = (trial[t].theta[i] + step[k]).clamp(lo, hi);
                 }
                 let rt = self.objective(&trial, subset);
@@ -280,14 +285,19 @@ impl<'a> Problem<'a> {
 
     /// Newey-West covariance of the active parameters at the fitted `terms`, over all points.
     pub fn covariance(&self, terms: &[Term]) -> Vec<Vec<f64>> {
+        self.covariance_on(terms, &self.points)
+    }
+
+    /// Newey-West covariance of the active parameters of `terms` fitted on `subset`.
+    pub fn covariance_on(&self, terms: &[Term], subset: &[usize]) -> Vec<Vec<f64>> {
         let idx = free(terms);
         if idx.is_empty() {
             return Vec::new();
         }
-        let r = self.residuals(terms, &self.points);
-        let jac = self.jacobian(terms, &self.points, &r, false);
+        let r = self.residuals(terms, subset);
+        let jac = self.jacobian(terms, subset, &r, false);
         let p = idx.len();
-        let npts = self.points.len();
+        let npts = subset.len();
         let mut a = vec![vec![0.0; p]; p];
         for i in 0..p {
             for j in 0..p {
@@ -354,16 +364,51 @@ impl<'a> Problem<'a> {
         (self.n_eff * cv.max(1e-300).ln() + p as f64 * self.n_eff.ln(), cv)
     }
 
-    /// Starts family `effect` on top of the fitted `base`: grid search of its
-    /// threshold-like parameter, then a joint fit of everything.
+    /// In-sample information criterion of fitted `terms`, the quick stand-in
+    /// for [`Problem::criterion`] when choosing between the forms of a family:
+    /// `n ln(sse / points) + p ln(n)`.
+    pub fn quick_criterion(&self, terms: &[Term]) -> f64 {
+        let p: usize = terms.iter().map(|t| t.dof()).sum();
+        let sse = self.sse(terms, &self.points) / (3 * self.points.len()) as f64;
+        self.n_eff * sse.max(1e-300).ln() + p as f64 * self.n_eff.ln()
+    }
+
+    /// Starts family `effect` on top of the fitted `base` in each of its forms
+    /// and keeps the form with the lowest [`Problem::quick_criterion`].
     pub fn add(&self, base: &[Term], effect: Effect) -> Vec<Term> {
+        let forms = effect.forms().len().max(1);
+        let mut best: Option<(f64, Vec<Term>)> = None;
+        for form in 0..forms {
+            let terms = self.add_form(base, effect, form);
+            let c = self.quick_criterion(&terms);
+            if std::env::var_os("DIAGNOSE_TRACE").is_some() && forms > 1 {
+                eprintln!("    form {:?} {:?}: quick criterion {c:.1}", effect, effect.form_name(form));
+            }
+            if best.as_ref().is_none_or(|b| c < b.0) {
+                best = Some((c, terms));
+            }
+        }
+        best.expect("every family has a form").1
+    }
+
+    /// Starts form `form` of family `effect` on top of the fitted `base`: grid
+    /// search of its threshold-like parameter, then a joint fit of everything.
+    pub fn add_form(&self, base: &[Term], effect: Effect, form: usize) -> Vec<Term> {
         let model = self.ctx.model;
         let mut terms = base.to_vec();
-        let mut term = Term::neutral(effect, model);
+        let mut term = Term::neutral_form(effect, form, model);
+        if effect == Effect::Current && form == 1 {
+            // The varying current starts from the constant one at every knot.
+            let constant = self.add_form(base, effect, 0);
+            let c = &constant[constant.len() - 1].theta;
+            let k = crate::family::CURRENT_KNOTS;
+            term.theta = (0..2 * k).map(|i| c[i / k]).collect();
+        }
         let grid: Vec<f64> = match effect {
             Effect::ActuatorLag => vec![0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.7, 1.0],
             Effect::InputDelay => (1..=20).map(|k| 0.05 * k as f64).collect(),
             Effect::ThrusterDeadzone => (1..=30).map(|k| 0.1 * k as f64).collect(),
+            Effect::ThrusterAsymmetry => (1..=12).map(|k| 0.2 * k as f64).collect(),
             Effect::ThrusterSaturation => {
                 let fmax = self.ctx.data.f.iter().flatten().fold(0.0f64, |m, f| m.max(f.abs()));
                 (1..).map(|k| 0.25 * k as f64).take_while(|s| *s < fmax).collect()
@@ -371,17 +416,30 @@ impl<'a> Problem<'a> {
             _ => Vec::new(),
         };
         if !grid.is_empty() {
-            let mut best = (f64::INFINITY, term.theta[0]);
+            // A common value for every parameter of the form (per-thruster
+            // ratios start equal); a second-order lag also tries two damping ratios.
+            let zetas: &[f64] = if effect == Effect::ActuatorLag && form == 1 { &[0.6, 1.0] } else { &[f64::NAN] };
+            let mut best = (f64::INFINITY, term.theta.clone());
             for g in grid {
-                term.theta[0] = g;
-                let mut trial = terms.clone();
-                trial.push(term.clone());
-                let s = self.sse(&trial, &self.points);
-                if s < best.0 {
-                    best = (s, g);
+                for &zeta in zetas {
+                    let mut trial_term = term.clone();
+                    if effect == Effect::ActuatorLag {
+                        trial_term.theta[0] = g;
+                        if form == 1 {
+                            trial_term.theta[1] = zeta;
+                        }
+                    } else {
+                        trial_term.theta.iter_mut().for_each(|x| *x = g);
+                    }
+                    let mut trial = terms.clone();
+                    trial.push(trial_term.clone());
+                    let s = self.sse(&trial, &self.points);
+                    if s < best.0 {
+                        best = (s, trial_term.theta);
+                    }
                 }
             }
-            term.theta[0] = best.1;
+            term.theta = best.1;
         }
         if effect == Effect::Wind {
             // Direction and speed from a grid, the three coefficients fitted at each.
@@ -422,7 +480,7 @@ impl<'a> Problem<'a> {
                 .enumerate()
                 .filter(|(_, (t, _))| which.contains(t) && terms[*t].effect.prunes_parameters())
                 .map(|(k, (t, i))| {
-                    let neutral = Term::neutral_value(terms[t].effect, model, i);
+                    let neutral = Term::neutral_value(terms[t].effect, terms[t].form, model, i);
                     let change = terms[t].theta[i] - neutral;
                     let z = (change / se[k]).abs();
                     let z = if z.is_nan() { 0.0 } else { z };
@@ -434,7 +492,7 @@ impl<'a> Problem<'a> {
             match weakest {
                 Some((z, t, i)) if z < KEEP_Z => {
                     terms[t].active[i] = false;
-                    terms[t].theta[i] = Term::neutral_value(terms[t].effect, model, i);
+                    terms[t].theta[i] = Term::neutral_value(terms[t].effect, terms[t].form, model, i);
                     if terms[t].dof() == 0 {
                         return None;
                     }
@@ -522,7 +580,7 @@ impl<'a> Problem<'a> {
         let mut dropped = false;
         for t in current.terms.iter_mut().filter(|t| t.effect.prunes_parameters()) {
             for i in 0..t.theta.len() {
-                let neutral = Term::neutral_value(t.effect, model, i);
+                let neutral = Term::neutral_value(t.effect, t.form, model, i);
                 if t.active[i] && neutral != 0.0 && (t.theta[i] - neutral).abs() < MIN_RELATIVE_CHANGE * neutral.abs() {
                     t.active[i] = false;
                     t.theta[i] = neutral;
@@ -559,6 +617,164 @@ impl<'a> Problem<'a> {
             }
         }
         (current, c0)
+    }
+
+    /// Tests whether the hull changes of `fitted` (inertia, damping) survive
+    /// when an actuator or environment family was found with them: a wrong
+    /// form of that family is fitted best with compensating hull "errors"
+    /// that do not exist. Two tests, each refitting everything else:
+    ///
+    /// 1. **the other forms**: the found family in each of its other forms,
+    ///    without the hull changes; if that explains the recording nearly as
+    ///    well (criterion within [`STRONG_EVIDENCE`]), the hull changes go and
+    ///    the family takes that form;
+    /// 2. **separate segments and regimes**: the whole explanation refitted on
+    ///    the first and the second half of the recording, and on its low and
+    ///    high halves of thrust level and of speed; a real hull error is the
+    ///    same on both, a compensating one moves with what it compensates. A
+    ///    hull parameter whose two fits differ by more than [`COMPENSATION_Z`]
+    ///    standard errors and by more than half its change from the model goes.
+    ///
+    /// Returns the explanation kept and the hull terms dropped, each with the reason.
+    pub fn check_compensation(&self, fitted: Fitted) -> (Fitted, Vec<(Term, String)>) {
+        let model = self.ctx.model;
+        let is_hull = |t: &Term| t.effect.is_hull();
+        let external =
+            |t: &Term| t.effect.is_actuator() || matches!(t.effect, Effect::Current | Effect::Wind | Effect::Waves);
+        if !fitted.terms.iter().any(is_hull) || !fitted.terms.iter().any(external) {
+            return (fitted, Vec::new());
+        }
+        let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
+        let mut dropped: Vec<(Term, String)> = Vec::new();
+        let mut current = fitted;
+        let refit = |terms: Vec<Term>| -> Fitted {
+            let mut terms = terms;
+            self.fit(&mut terms, &self.points, 30);
+            let (criterion, cv_mse) = self.criterion(&terms);
+            Fitted { sse: self.sse(&terms, &self.points), terms, cv_mse, criterion }
+        };
+        // 1. The other forms of each found actuator or environment family, without the hull.
+        let mut best: Option<(Fitted, String)> = None;
+        for (k, term) in current.terms.iter().enumerate().filter(|(_, t)| external(t)) {
+            for form in (0..term.effect.forms().len()).filter(|f| *f != term.form) {
+                let base: Vec<Term> = current
+                    .terms
+                    .iter()
+                    .enumerate()
+                    .filter(|(j, t)| *j != k && !is_hull(t))
+                    .map(|(_, t)| t.clone())
+                    .collect();
+                let candidate = refit(self.add_form(&base, term.effect, form));
+                if trace {
+                    eprintln!(
+                        "  compensation: {} as {:?} without the hull: criterion {:.1} (now {:.1})",
+                        term.effect.id(),
+                        term.effect.form_name(form),
+                        candidate.criterion,
+                        current.criterion
+                    );
+                }
+                if candidate.criterion < current.criterion + STRONG_EVIDENCE
+                    && best.as_ref().is_none_or(|b| candidate.criterion < b.0.criterion)
+                {
+                    let why = format!(
+                        "with {} in the form `{}` instead of `{}` the recording is explained without it",
+                        term.effect.id(),
+                        term.effect.form_name(form).unwrap_or(""),
+                        term.form_name().unwrap_or("")
+                    );
+                    best = Some((candidate, why));
+                }
+            }
+        }
+        if let Some((kept, why)) = best {
+            for t in current.terms.iter().filter(|t| is_hull(t)) {
+                dropped.push((t.clone(), why.clone()));
+            }
+            return (kept, dropped);
+        }
+        // 2. Stability over segments and regimes.
+        let n = self.points.len();
+        let level = |j: usize, f: &dyn Fn(usize) -> f64| -> f64 {
+            let w = self.ctx.data.window;
+            (j..(j + w).min(self.ctx.data.intervals())).map(f).sum::<f64>() / w as f64
+        };
+        let thrust = |k: usize| self.ctx.data.f[k].iter().map(|x| x.abs()).sum::<f64>();
+        let speed = |k: usize| self.ctx.data.mid[k][3].abs() + self.ctx.data.mid[k][4].abs();
+        let by = |f: &dyn Fn(usize) -> f64, name: &str| -> (String, Vec<usize>, Vec<usize>) {
+            let values: Vec<f64> = self.points.iter().map(|&j| level(j, f)).collect();
+            let mut sorted = values.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[n / 2];
+            let (lo, hi): (Vec<(usize, f64)>, Vec<(usize, f64)>) =
+                self.points.iter().copied().zip(values).partition(|(_, v)| *v < median);
+            (name.to_string(), lo.into_iter().map(|x| x.0).collect(), hi.into_iter().map(|x| x.0).collect())
+        };
+        let splits = [
+            ("first and second half".to_string(), self.points[..n / 2].to_vec(), self.points[n / 2..].to_vec()),
+            by(&thrust, "low and high thrust"),
+            by(&speed, "low and high speed"),
+        ];
+        let mut unstable: Vec<(usize, String)> = Vec::new();
+        for (name, a, b) in &splits {
+            let fit_on = |subset: &[usize]| {
+                let mut terms = current.terms.clone();
+                self.fit(&mut terms, subset, 30);
+                let se: Vec<f64> = {
+                    let c = self.covariance_on(&terms, subset);
+                    (0..c.len()).map(|i| c[i][i].max(0.0).sqrt()).collect()
+                };
+                (terms, se)
+            };
+            let ((ta, sa), (tb, sb)) = (fit_on(a), fit_on(b));
+            let mut k = 0;
+            for (ti, term) in current.terms.iter().enumerate() {
+                for i in 0..term.theta.len() {
+                    if !term.active[i] {
+                        continue;
+                    }
+                    if is_hull(term) && !unstable.iter().any(|u| u.0 == ti) {
+                        let neutral = Term::neutral_value(term.effect, term.form, model, i);
+                        let change = (term.theta[i] - neutral).abs();
+                        let diff = (ta[ti].theta[i] - tb[ti].theta[i]).abs();
+                        let z = diff / (sa[k].powi(2) + sb[k].powi(2)).sqrt().max(1e-300);
+                        if trace {
+                            eprintln!(
+                                "  compensation: {} {} on the {name}: {:.4} vs {:.4} (z {z:.1}, change {change:.4})",
+                                term.effect.id(),
+                                term.parameter_names()[i],
+                                ta[ti].theta[i],
+                                tb[ti].theta[i]
+                            );
+                        }
+                        if z > COMPENSATION_Z && diff > 0.5 * change {
+                            unstable.push((
+                                ti,
+                                format!(
+                                    "it does not hold on separate parts of the recording: {} = {} on the {name} part and {} on the other",
+                                    term.parameter_names()[i],
+                                    crate::report::short(ta[ti].theta[i]),
+                                    crate::report::short(tb[ti].theta[i])
+                                ),
+                            ));
+                        }
+                    }
+                    k += 1;
+                }
+            }
+        }
+        if unstable.is_empty() {
+            return (current, dropped);
+        }
+        let mut kept = Vec::new();
+        for (ti, t) in current.terms.iter().enumerate() {
+            match unstable.iter().find(|u| u.0 == ti) {
+                Some((_, why)) => dropped.push((t.clone(), why.clone())),
+                None => kept.push(t.clone()),
+            }
+        }
+        current = refit(kept);
+        (current, dropped)
     }
 
     /// For each term of `fitted`, how much the criterion rises without it

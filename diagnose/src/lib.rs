@@ -47,6 +47,8 @@ pub const CONFOUNDED_CORRELATION: f64 = 0.9;
 pub struct Finding {
     /// Family id (see [`Effect::id`]).
     pub effect: &'static str,
+    /// The family's form (see [`Effect::forms`]), `None` for a family with one form.
+    pub form: Option<&'static str>,
     /// Axes it acts on.
     pub axes: Vec<&'static str>,
     /// Fitted values, SI units and radians.
@@ -62,6 +64,18 @@ pub struct Finding {
     /// (a parameter correlation above 0.9): their sum is well determined, the
     /// split between them is not.
     pub confounded_with: Vec<&'static str>,
+}
+
+/// A hull change the selection found but the compensation check dropped
+/// (see [`fit::Problem::check_compensation`]).
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Dropped {
+    /// Family id.
+    pub effect: &'static str,
+    /// Its fitted values before it was dropped.
+    pub parameters: BTreeMap<String, f64>,
+    /// Why it was dropped, in words.
+    pub reason: String,
 }
 
 /// Fit before and after.
@@ -95,6 +109,9 @@ pub struct Diagnosis {
     pub mismatch: bool,
     /// The missing physics, strongest evidence first.
     pub findings: Vec<Finding>,
+    /// Hull changes found together with an actuator or environment family
+    /// and dropped because they compensated for its form.
+    pub compensation: Vec<Dropped>,
     /// One-step and open-loop fit before and after the patch.
     pub fit: Fit,
     /// Path of the patched model, when one was written.
@@ -228,6 +245,19 @@ pub fn diagnose(
             problem.select(&allowed, progress).0
         }
     };
+    progress("checking that hull changes are not compensating another family's form");
+    let (fitted, dropped) = problem.check_compensation(fitted);
+    let compensation: Vec<Dropped> = dropped
+        .iter()
+        .map(|(t, why)| {
+            let values = t.parameter_names().iter().zip(&t.theta).zip(&t.active).filter(|(_, a)| **a);
+            Dropped {
+                effect: t.effect.id(),
+                parameters: values.map(|((n, v), _)| (n.to_string(), *v)).collect(),
+                reason: why.clone(),
+            }
+        })
+        .collect();
     progress("weighing the evidence for each finding");
     let evidence = problem.evidence(&fitted);
     let cov = problem.covariance(&fitted.terms);
@@ -264,6 +294,14 @@ pub fn diagnose(
                 " On this recording it overlaps with {}: their combined effect is well determined, the split between them less so.",
                 f.confounded_with.join(" and ")
             ));
+        }
+        if term.effect.is_actuator() || matches!(term.effect, Effect::Current | Effect::Wind | Effect::Waves) {
+            for d in &compensation {
+                f.explanation.push_str(&format!(
+                    " A {} change found with it was dropped as compensation: {}.",
+                    d.effect, d.reason
+                ));
+            }
         }
         findings.push((evidence[i], f));
     }
@@ -308,6 +346,7 @@ pub fn diagnose(
     let diagnosis = Diagnosis {
         mismatch,
         findings,
+        compensation,
         fit: Fit { evaluated_on, before, after },
         patched_model: None,
         patch: patch_changes,
@@ -334,7 +373,7 @@ fn axes_of(ctx: &Context, problem: &Problem, term: &Term) -> Vec<&'static str> {
 
 /// Reported parameters of a fitted term with their standard deviations.
 fn parameters(term: &Term, se: &[f64], peak: Option<&Peak>) -> (BTreeMap<String, f64>, BTreeMap<String, f64>) {
-    let names = term.effect.parameter_names();
+    let names = term.parameter_names();
     let mut values = BTreeMap::new();
     let mut errors = BTreeMap::new();
     let mut k = 0;
@@ -352,6 +391,25 @@ fn parameters(term: &Term, se: &[f64], peak: Option<&Peak>) -> (BTreeMap<String,
         (r, y.atan2(x), sr, sa)
     };
     match term.effect {
+        Effect::Current if term.form == 1 => {
+            // The mean velocity over the knots, and how far speed and direction range.
+            let k = family::CURRENT_KNOTS;
+            let mean = |c: usize| term.theta[c * k..(c + 1) * k].iter().sum::<f64>() / k as f64;
+            let mean_se = |c: usize| (raw[c * k..(c + 1) * k].iter().map(|r| r.2 * r.2).sum::<f64>()).sqrt() / k as f64;
+            let (r, a, sr, sa) = polar(mean(0), mean(1), mean_se(0), mean_se(1));
+            values.insert("speed".into(), r);
+            errors.insert("speed".into(), sr);
+            values.insert("direction".into(), a);
+            errors.insert("direction".into(), sa);
+            let speeds: Vec<f64> = (0..k).map(|j| term.theta[j].hypot(term.theta[k + j])).collect();
+            let angles: Vec<f64> =
+                (0..k).map(|j| sim::metrics::wrap(term.theta[k + j].atan2(term.theta[j]) - a)).collect();
+            let range = |x: &[f64]| {
+                x.iter().copied().fold(f64::NEG_INFINITY, f64::max) - x.iter().copied().fold(f64::INFINITY, f64::min)
+            };
+            values.insert("speed_range".into(), range(&speeds));
+            values.insert("direction_range".into(), range(&angles));
+        }
         Effect::Current => {
             let (r, a, sr, sa) = polar(term.theta[0], term.theta[1], raw[0].2, raw[1].2);
             values.insert("speed".into(), r);
@@ -404,6 +462,7 @@ fn finding(
     let explanation = report::explain(term, &parameters, &uncertainty, model);
     Finding {
         effect: term.effect.id(),
+        form: term.form_name(),
         axes,
         parameters,
         uncertainty,

@@ -14,10 +14,13 @@ use codegen::Spec;
 pub const LAG_PARAMETER: &str = "actuator_lag";
 /// Parameter name read as the command transport delay, s.
 pub const DELAY_PARAMETER: &str = "input_delay";
+/// Parameter name read as the damping ratio of a second-order thrust response;
+/// with it, [`LAG_PARAMETER`] is the response's time constant `1 / w_n`.
+pub const DAMPING_RATIO_PARAMETER: &str = "actuator_damping_ratio";
 
 /// Thrust delivery from commands: transport delay, then a static map per
-/// thruster (saturation, dead-zone, efficiency), then a first-order lag.
-/// The default is the identity: thrust equals the command.
+/// thruster (saturation, dead-zone, efficiency, reverse ratio), then a first-
+/// or second-order lag. The default is the identity: thrust equals the command.
 #[derive(Clone, Debug, PartialEq)]
 pub struct ActuatorChain {
     /// Transport delay, s.
@@ -30,20 +33,76 @@ pub struct ActuatorChain {
     pub deadzone: f64,
     /// Largest thrust a thruster delivers, N.
     pub saturation: f64,
+    /// The dead-zone is a continuous band (`f - z sign f` outside it) rather than a cut.
+    pub deadzone_band: bool,
+    /// The saturation is smooth (`s tanh(f / s)`) rather than a clip.
+    pub saturation_smooth: bool,
+    /// Reverse over forward thrust per thruster (1: symmetric).
+    pub reverse: [f64; 4],
+    /// Damping ratio of a second-order response (`None`: first order);
+    /// `lag` is then `1 / w_n`.
+    pub damping_ratio: Option<f64>,
 }
 
 impl Default for ActuatorChain {
     fn default() -> Self {
-        ActuatorChain { delay: 0.0, lag: 0.0, efficiency: [1.0; 4], deadzone: 0.0, saturation: f64::INFINITY }
+        ActuatorChain {
+            delay: 0.0,
+            lag: 0.0,
+            efficiency: [1.0; 4],
+            deadzone: 0.0,
+            saturation: f64::INFINITY,
+            deadzone_band: false,
+            saturation_smooth: false,
+            reverse: [1.0; 4],
+            damping_ratio: None,
+        }
     }
 }
 
 impl ActuatorChain {
     /// The static map of thruster `k` (no dynamics).
     pub fn static_map(&self, k: usize, f: f64) -> f64 {
-        let f = f.clamp(-self.saturation, self.saturation);
-        let f = if f.abs() < self.deadzone { 0.0 } else { f };
-        self.efficiency[k] * f
+        let s = self.saturation;
+        let f = if !self.saturation_smooth {
+            f.clamp(-s, s)
+        } else if s.is_finite() {
+            s * (f / s).tanh()
+        } else {
+            f
+        };
+        let f = match (f.abs() < self.deadzone, self.deadzone_band) {
+            (true, _) => 0.0,
+            (false, true) => f - self.deadzone * f.signum(),
+            (false, false) => f,
+        };
+        let f = self.efficiency[k] * f;
+        if f < 0.0 {
+            self.reverse[k] * f
+        } else {
+            f
+        }
+    }
+
+    /// Mean over `h` seconds of a second-order response `x` (rate `v`)
+    /// driven towards `target`, advancing the state; RK4 on `(x, v, int x)`
+    /// in substeps of at most a twentieth of the time constant.
+    fn second_order_piece(&self, zeta: f64, x: &mut f64, v: &mut f64, target: f64, h: f64) -> f64 {
+        let w = 1.0 / self.lag;
+        let n = ((20.0 * h / self.lag).ceil() as usize).max(2);
+        let s = h / n as f64;
+        let f = |x: f64, v: f64| (v, w * w * (target - x) - 2.0 * zeta * w * v);
+        let mut integral = 0.0;
+        for _ in 0..n {
+            let (a1, b1) = f(*x, *v);
+            let (a2, b2) = f(*x + 0.5 * s * a1, *v + 0.5 * s * b1);
+            let (a3, b3) = f(*x + 0.5 * s * a2, *v + 0.5 * s * b2);
+            let (a4, b4) = f(*x + s * a3, *v + s * b3);
+            integral += s / 6.0 * (*x + 2.0 * (*x + 0.5 * s * a1) + 2.0 * (*x + 0.5 * s * a2) + (*x + s * a3));
+            *x += s / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4);
+            *v += s / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4);
+        }
+        integral / h
     }
 
     /// Whether the chain changes nothing.
@@ -64,6 +123,7 @@ impl ActuatorChain {
             std::array::from_fn(|k| self.static_map(k, f[k]))
         };
         let mut state = at(0);
+        let mut rate = [0.0; 4];
         let mut out = Vec::with_capacity(commands.len());
         for i in 0..commands.len() as isize {
             let newer = at(i - n as isize);
@@ -75,7 +135,9 @@ impl ActuatorChain {
                     continue;
                 }
                 for k in 0..4 {
-                    let piece_mean = if self.lag > 0.0 {
+                    let piece_mean = if let (Some(zeta), true) = (self.damping_ratio, self.lag > 0.0) {
+                        self.second_order_piece(zeta, &mut state[k], &mut rate[k], target[k], h)
+                    } else if self.lag > 0.0 {
                         let e = (-h / self.lag).exp();
                         let m = target[k] + (state[k] - target[k]) * self.lag / h * (1.0 - e);
                         state[k] = target[k] + (state[k] - target[k]) * e;
@@ -152,6 +214,7 @@ impl VesselModel {
         let actuators = ActuatorChain {
             lag: find(LAG_PARAMETER).unwrap_or(0.0).max(0.0),
             delay: find(DELAY_PARAMETER).unwrap_or(0.0).max(0.0),
+            damping_ratio: find(DAMPING_RATIO_PARAMETER).map(|z| z.max(0.0)),
             ..Default::default()
         };
         let mass_inverse = graph.mass_inverse;

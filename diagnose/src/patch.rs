@@ -4,9 +4,11 @@
 //! `damping`, `damping_quadratic`, thruster arms `a`, `b`); the environment
 //! becomes `[[vehicle.force]]` expressions over runtime `[parameters]` (so a
 //! controller can update the current or the wind while it runs); the static
-//! thruster map (efficiency, dead-zone, saturation) becomes force expressions
-//! in the commands; lag and delay, which the spec cannot express as dynamics,
-//! become the reserved parameters of [`crate::model`]. Everything else in the
+//! thruster map (efficiency, dead-zone as a cut or a band, saturation hard or
+//! smooth through `tanh`, reverse-thrust ratio through `sign`) becomes force
+//! expressions in the commands; lag (first or second order) and delay, which
+//! the spec cannot express as dynamics, become the reserved parameters of
+//! [`crate::model`]. A slowly varying current is written as its mean. Everything else in the
 //! user's file, comments included, is kept (`toml_edit`).
 //!
 //! Values are written to four significant digits. The patched file is read
@@ -14,7 +16,7 @@
 
 use crate::family::{Effect, Term};
 use crate::locate::Peak;
-use crate::model::{VesselModel, DELAY_PARAMETER, LAG_PARAMETER};
+use crate::model::{VesselModel, DAMPING_RATIO_PARAMETER, DELAY_PARAMETER, LAG_PARAMETER};
 use codegen::spec::ThrusterLayout;
 use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table, Value};
 
@@ -167,20 +169,32 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
     let eff = find(Effect::ThrusterEfficiency).map(|t| t.theta.clone());
     let dz = find(Effect::ThrusterDeadzone).map(|t| sig4(t.theta[0]));
     let sat = find(Effect::ThrusterSaturation).map(|t| sig4(t.theta[0]));
-    if eff.is_some() || dz.is_some() || sat.is_some() {
+    let dz_band = find(Effect::ThrusterDeadzone).is_some_and(|t| t.form == 1);
+    let sat_smooth = find(Effect::ThrusterSaturation).is_some_and(|t| t.form == 1);
+    let reverse: Option<[f64; 4]> = find(Effect::ThrusterAsymmetry)
+        .map(|t| std::array::from_fn(|k| sig4(t.theta[if t.form == 1 { k } else { 0 }])));
+    if eff.is_some() || dz.is_some() || sat.is_some() || reverse.is_some() {
         let delivered: Vec<String> = (0..4)
             .map(|k| {
                 let f = &inputs[k];
                 let mut x = f.clone();
-                if let Some(s) = sat {
-                    x = format!("0.5 * (abs({x} + {s}) - abs({x} - {s}))");
+                match sat {
+                    Some(s) if sat_smooth => x = format!("{s} * tanh(({x}) / {s})"),
+                    Some(s) => x = format!("0.5 * (abs({x} + {s}) - abs({x} - {s}))"),
+                    None => {}
                 }
-                if let Some(d) = dz {
-                    x = format!("({x}) * 0.5 * (1 + sign(abs({x}) - {d}))");
+                match dz {
+                    Some(d) if dz_band => x = format!("(({x}) - {d} * sign({x})) * 0.5 * (1 + sign(abs({x}) - {d}))"),
+                    Some(d) => x = format!("({x}) * 0.5 * (1 + sign(abs({x}) - {d}))"),
+                    None => {}
                 }
                 let e = eff.as_ref().map_or(1.0, |e| sig4(e[k]));
                 if e != 1.0 {
                     x = format!("{} * ({x})", lit(e));
+                }
+                // Reverse thrust: the factor is r where the thrust is negative, 1 elsewhere.
+                if let Some(r) = reverse.map(|r| r[k]).filter(|r| *r != 1.0) {
+                    x = format!("({x}) * (1 + {} * 0.5 * (1 - sign({x})))", lit(r - 1.0));
                 }
                 if x == *f {
                     String::new()
@@ -196,7 +210,7 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
                 &mut forces,
                 axis,
                 sum_of(&parts),
-                "asv diagnose: thrust delivered minus commanded (efficiency, dead-zone, saturation)",
+                "asv diagnose: thrust delivered minus commanded (efficiency, dead-zone, saturation, reverse ratio)",
             );
         }
         let mut what = Vec::new();
@@ -204,17 +218,28 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
             what.push(format!("efficiency {:?}", e.iter().map(|x| sig4(*x)).collect::<Vec<_>>()));
         }
         if let Some(d) = dz {
-            what.push(format!("dead-zone {d} N"));
+            what.push(format!("dead-zone {d} N ({})", if dz_band { "band" } else { "cut" }));
         }
         if let Some(s) = sat {
-            what.push(format!("saturation {s} N"));
+            what.push(format!("saturation {s} N ({})", if sat_smooth { "smooth" } else { "hard" }));
+        }
+        if let Some(r) = reverse {
+            what.push(format!("reverse thrust ratio {r:?}"));
         }
         changes.push(format!("[[vehicle.force]] thruster map: {}", what.join(", ")));
     }
 
     // Current: the hull's forces at the relative velocity minus at the velocity.
+    let mut current_note = String::new();
     if let Some(t) = find(Effect::Current) {
-        let (cx, cy) = (t.theta[0], t.theta[1]);
+        let k = crate::family::CURRENT_KNOTS;
+        let (cx, cy) = if t.form == 1 {
+            let mean = |c: usize| t.theta[c * k..(c + 1) * k].iter().sum::<f64>() / k as f64;
+            current_note = "# Current: it varied slowly during the recording; the parameters hold its mean,\n# which a controller should keep updating (they are runtime parameters).\n".into();
+            (mean(0), mean(1))
+        } else {
+            (t.theta[0], t.theta[1])
+        };
         let speed_name = fresh(model, &doc, "current_speed");
         add_parameter(&mut doc, &speed_name, cx.hypot(cy), "m/s", "Current speed identified by asv diagnose");
         let dir_name = fresh(model, &doc, "current_direction");
@@ -340,6 +365,24 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
             dynamics_note = "# Actuator dynamics: the spec has no typed term for them, so the identified\n# lag / delay are the reserved parameters actuator_lag / input_delay, which\n# asv diagnose replays; a generated solver sees them as runtime parameters only.\n".into();
         }
     }
+    if let Some(t) = find(Effect::ActuatorLag).filter(|t| t.form == 1) {
+        let pname = DAMPING_RATIO_PARAMETER;
+        if model.spec.parameters.iter().any(|p| p.name == pname) {
+            let mut inline = doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
+            inline.insert("default", sig4(t.theta[1]).into());
+            doc["parameters"][pname] = value(inline);
+        } else {
+            add_parameter(
+                &mut doc,
+                pname,
+                t.theta[1],
+                "",
+                "Damping ratio of the second-order thrust response identified by asv diagnose (actuator_lag is 1 / w_n)",
+            );
+        }
+        changes.push(format!("parameters.{pname} = {} (second-order response)", sig4(t.theta[1])));
+        dynamics_note.push_str("# The response is second order: actuator_damping_ratio is its damping ratio and\n# actuator_lag its time constant 1 / w_n; closed_loop::Compensated compensates a\n# first-order lag of actuator_lag only.\n");
+    }
 
     if !forces.is_empty() {
         if doc["vehicle"].get("force").is_none() {
@@ -356,11 +399,12 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
     }
 
     let header = format!(
-        "# Patched by `asv diagnose` from {} with the recording {}.\n# Changes:\n{}{}{}\n",
+        "# Patched by `asv diagnose` from {} with the recording {}.\n# Changes:\n{}{}{}{}\n",
         model.file,
         recording,
         changes.iter().map(|c| format!("#   - {c}\n")).collect::<String>(),
         wave_note,
+        current_note,
         dynamics_note
     );
     let source = format!("{header}{doc}");

@@ -64,6 +64,10 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
             "Sway and yaw are coupled through added mass: m23 = m32 = {}. A sway acceleration produces a yaw moment and a yaw acceleration a side force; the model's mass matrix has {} there.",
             pm(v, e, "m23", "kg m"), short(spec.mass[1][2])
         ),
+        Effect::Current if term.form == 1 => format!(
+            "A slowly varying water current, {} on average flowing towards {:.0} deg (inertial frame), its speed ranging over {} and its direction over {:.0} deg during the recording (form `varying`: the current velocity piecewise linear between {} knots). The hull's forces act on the velocity through the water; the patch writes the mean current as runtime parameters, which a controller should keep updating.",
+            pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), pm(v, e, "speed_range", "m/s"), v["direction_range"].to_degrees(), crate::family::CURRENT_KNOTS
+        ),
         Effect::Current => format!(
             "A water current of {} flowing towards {:.0} deg (inertial frame, ± {:.0} deg): the hull's damping and Coriolis forces act on the velocity through the water, not over ground, so the vessel drifts with the current and its heading decides how.",
             pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), e.get("direction").copied().unwrap_or(0.0).to_degrees()
@@ -95,19 +99,38 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
                 .collect();
             format!("{}: a fouled or damaged propeller, or a motor controller limiting current.", capitalise(&parts.join("; ")))
         }
+        Effect::ThrusterDeadzone if term.form == 1 => format!(
+            "The thrusters give no thrust for commands below {} and the threshold is lost above it too (a continuous dead band, form `band`: thrust = f - z sign f outside it); small corrections never reach the water.",
+            pm(v, e, "deadzone", "N")
+        ),
         Effect::ThrusterDeadzone => format!(
-            "The thrusters give no thrust for commands below {} (a dead-zone: propeller friction or the speed controller's dead band); small corrections never reach the water.",
+            "The thrusters give no thrust for commands below {} (a dead-zone, form `cut`: propeller friction or the speed controller's dead band); small corrections never reach the water.",
             pm(v, e, "deadzone", "N")
         ),
         Effect::ThrusterSaturation => format!(
-            "The thrusters deliver at most {} although the controller commands up to {} N (a hidden saturation: battery voltage or a motor limit).",
+            "The thrusters deliver at most {} although the controller commands up to {} N ({}: battery voltage or a motor limit).",
             pm(v, e, "saturation", "N"),
-            short(spec.input_upper.iter().copied().fold(0.0, f64::max))
+            short(spec.input_upper.iter().copied().fold(0.0, f64::max)),
+            if term.form == 1 { "a smooth saturation, form `smooth`: s tanh(f / s), already below the command well before the limit" } else { "a hidden saturation, form `hard`" }
+        ),
+        Effect::ActuatorLag if term.form == 1 => format!(
+            "Thrust follows the command with a second-order response (form `second_order`): time constant 1 / w_n = {}, damping ratio {} (motor, speed controller and propeller together); the model assumes it is instantaneous.",
+            pm(v, e, "time_constant", "s"), pm(v, e, "damping_ratio", "")
         ),
         Effect::ActuatorLag => format!(
-            "Thrust follows the command with a first-order lag of {} (motor and propeller spin-up); the model assumes it is instantaneous.",
+            "Thrust follows the command with a first-order lag of {} (form `first_order`: motor and propeller spin-up); the model assumes it is instantaneous.",
             pm(v, e, "time_constant", "s")
         ),
+        Effect::ThrusterAsymmetry => {
+            let parts: Vec<String> = term.parameter_names().iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(i, n)| {
+                    let who = if term.form == 1 { format!("thruster {}", i + 1) } else { "every thruster".to_string() };
+                    format!("{who} pushes {:.1} % ± {:.1} % as hard in reverse as forward", 100.0 * v[*n], 100.0 * e.get(*n).copied().unwrap_or(0.0))
+                })
+                .collect();
+            format!("{} (form `{}`): fixed-pitch propellers are less efficient turning backwards.", capitalise(&parts.join("; ")), term.form_name().unwrap_or(""))
+        }
         Effect::InputDelay => format!(
             "Commands take effect {} late (a transport delay: communication, or the speed controller's update).",
             pm(v, e, "delay", "s")

@@ -103,8 +103,14 @@ impl Default for WindParams {
     }
 }
 
-/// Current: a first-order Gauss-Markov speed (eq. 30) along a fixed direction
+/// Current: a first-order Gauss-Markov speed (eq. 30) along a direction
 /// (eq. 31), entering the dynamics through the relative velocity.
+///
+/// Table I's current varies fast around its mean (`mu = 1.8` 1/s). A slowly
+/// varying current is the same process with a small `mu` (e.g. 0.02 1/s, a
+/// 50 s correlation time), and optionally a direction that wanders too: a
+/// first-order Gauss-Markov offset from `direction` with rate
+/// `direction_mu` and intensity `direction_noise` (both 0 by default, a fixed direction).
 #[derive(Clone, Debug, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CurrentParams {
@@ -119,13 +125,27 @@ pub struct CurrentParams {
     pub mean: f64,
     /// Speed limits, m/s (Fossen's implementation bounds the process).
     pub limits: [f64; 2],
-    /// Direction the current flows towards, `beta_c`, rad.
+    /// Direction the current flows towards, `beta_c`, rad (the mean direction when it wanders).
     pub direction: f64,
+    /// Rate of the direction's Gauss-Markov offset, 1/s.
+    pub direction_mu: f64,
+    /// White-noise intensity of the direction's offset, rad/sqrt(s); its
+    /// stationary standard deviation is `direction_noise / sqrt(2 direction_mu)`.
+    pub direction_noise: f64,
 }
 
 impl Default for CurrentParams {
     fn default() -> Self {
-        Self { enabled: true, mu: 1.8, noise: 1.0, mean: 0.05, limits: [0.0, 0.15], direction: 0.5 }
+        Self {
+            enabled: true,
+            mu: 1.8,
+            noise: 1.0,
+            mean: 0.05,
+            limits: [0.0, 0.15],
+            direction: 0.5,
+            direction_mu: 0.0,
+            direction_noise: 0.0,
+        }
     }
 }
 
@@ -141,6 +161,7 @@ pub struct Disturbances {
     wave_force: [f64; 3],
     wave_moment: [f64; 3],
     current_speed: f64,
+    current_direction_offset: f64,
     rng: StdRng,
 }
 
@@ -167,6 +188,7 @@ impl Disturbances {
             wave_force: [0.0, 0.0, df],
             wave_moment: [0.0, 0.0, dn],
             current_speed: vc,
+            current_direction_offset: 0.0,
             rng: StdRng::seed_from_u64(seed),
         }
     }
@@ -174,6 +196,11 @@ impl Disturbances {
     /// The current speed `V_c` now.
     pub fn current_speed(&self) -> f64 {
         self.current_speed
+    }
+
+    /// The direction the current flows towards now, rad.
+    pub fn current_direction(&self) -> f64 {
+        self.current.direction + self.current_direction_offset
     }
 
     /// The forces and current acting on a vessel at `q` now (eq. 25, 26-29, 31).
@@ -200,7 +227,7 @@ impl Disturbances {
             env.tau[2] += qd * w.cn * (2.0 * gamma).sin() * w.lateral_area * w.length;
         }
         if self.current.enabled {
-            let a = self.current.direction - psi;
+            let a = self.current_direction() - psi;
             env.current = [self.current_speed * a.cos(), self.current_speed * a.sin()];
         }
         env
@@ -218,6 +245,13 @@ impl Disturbances {
             let w: f64 = StandardNormal.sample(&mut self.rng);
             let v = self.current_speed + h * (-c.mu * (self.current_speed - c.mean)) + c.noise * h.sqrt() * w;
             self.current_speed = v.clamp(c.limits[0], c.limits[1]);
+            // Drawn only when the direction wanders, so that a fixed direction
+            // leaves every other random sequence as it was.
+            if c.direction_noise > 0.0 {
+                let w: f64 = StandardNormal.sample(&mut self.rng);
+                let d = self.current_direction_offset;
+                self.current_direction_offset = d - h * c.direction_mu * d + c.direction_noise * h.sqrt() * w;
+            }
         }
     }
 }

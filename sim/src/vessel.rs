@@ -9,10 +9,55 @@
 //! with `nu_r = nu - nu_c` the velocity relative to the current (eq. 31), `C`
 //! built from `M` in its skew-symmetric form, `D(nu) nu = D_l nu + D_q |nu| nu`,
 //! and `f_act` the thrust the propellers actually deliver: the command, delayed,
-//! saturated, through a dead-zone, scaled by each thruster's efficiency, and
-//! lagged by a first-order motor response. Each effect is off by default.
+//! saturated, through a dead-zone, scaled by each thruster's efficiency (and
+//! by its reverse ratio when pushing backwards), and lagged by a first- or
+//! second-order motor response. Each effect is off by default.
+//!
+//! Each effect comes in the forms real thrusters show, so that a diagnosis can
+//! be tested against forms other than the one it assumes:
+//!
+//! - dead-zone: a hard cut (`|f| < z -> 0, else f`) or a continuous dead band
+//!   (`|f| < z -> 0, else f - z sign f`), [`DeadzoneForm`];
+//! - saturation: hard (`clamp(f, -s, s)`) or smooth (`s tanh(f / s)`), [`SaturationForm`];
+//! - reverse thrust: a fraction `reverse_ratio` of the forward thrust for the
+//!   same command magnitude (fixed-pitch propellers: 0.6-0.8);
+//! - response: first order (`T f_dot = f_target - f`) or second order
+//!   (`f_ddot = w^2 (f_target - f) - 2 zeta w f_dot`, `w = 1 / lag`), [`Response`].
 
 use serde::Deserialize;
+
+/// Shape of the dead-zone.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DeadzoneForm {
+    /// `|f| < z -> 0, else f`: thrust jumps in at the threshold.
+    #[default]
+    Cut,
+    /// `|f| < z -> 0, else f - z sign f`: continuous, the threshold is subtracted.
+    Band,
+}
+
+/// Shape of the saturation.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SaturationForm {
+    /// `clamp(f, -s, s)`.
+    #[default]
+    Hard,
+    /// `s tanh(f / s)`: thrust falls off gradually towards the limit.
+    Smooth,
+}
+
+/// Order of the thrust response.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Response {
+    /// `lag f_dot = f_target - f`.
+    #[default]
+    FirstOrder,
+    /// `f_ddot = w^2 (f_target - f) - 2 zeta w f_dot` with `w = 1 / lag`, `zeta = damping_ratio`.
+    SecondOrder,
+}
 
 /// Actuator imperfections, each off by default.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -29,11 +74,61 @@ pub struct Actuators {
     pub lag: f64,
     /// Transport delay of the commands, s (0 = none; rounded to substeps).
     pub delay: f64,
+    /// Shape of the dead-zone (`cut` or `band`).
+    pub deadzone_form: DeadzoneForm,
+    /// Shape of the saturation (`hard` or `smooth`).
+    pub saturation_form: SaturationForm,
+    /// Reverse over forward thrust for the same command magnitude, per thruster (1 = symmetric).
+    pub reverse_ratio: [f64; 4],
+    /// Order of the thrust response (`first_order` or `second_order`); `lag` is its time constant.
+    pub response: Response,
+    /// Damping ratio of the second-order response.
+    pub damping_ratio: f64,
 }
 
 impl Default for Actuators {
     fn default() -> Self {
-        Self { efficiency: [1.0; 4], deadzone: 0.0, saturation: f64::INFINITY, lag: 0.0, delay: 0.0 }
+        Self {
+            efficiency: [1.0; 4],
+            deadzone: 0.0,
+            saturation: f64::INFINITY,
+            lag: 0.0,
+            delay: 0.0,
+            deadzone_form: DeadzoneForm::Cut,
+            saturation_form: SaturationForm::Hard,
+            reverse_ratio: [1.0; 4],
+            response: Response::FirstOrder,
+            damping_ratio: 1.0,
+        }
+    }
+}
+
+impl Actuators {
+    /// The thrust thruster `k` is driven towards for command `f` (the static map).
+    pub fn static_map(&self, k: usize, f: f64) -> f64 {
+        let f = match self.saturation_form {
+            SaturationForm::Hard => f.clamp(-self.saturation, self.saturation),
+            SaturationForm::Smooth if self.saturation.is_finite() => self.saturation * (f / self.saturation).tanh(),
+            SaturationForm::Smooth => f,
+        };
+        let f = if f.abs() < self.deadzone {
+            0.0
+        } else {
+            match self.deadzone_form {
+                DeadzoneForm::Cut => f,
+                DeadzoneForm::Band => f - self.deadzone * f.signum(),
+            }
+        };
+        let f = self.efficiency[k] * f;
+        if f < 0.0 {
+            self.reverse_ratio[k] * f
+        } else {
+            f
+        }
+    }
+
+    fn second_order(&self) -> bool {
+        self.lag > 0.0 && self.response == Response::SecondOrder
     }
 }
 
@@ -86,6 +181,8 @@ pub struct Vessel {
     pub q: [f64; 6],
     /// Thrust the propellers deliver now (the lag's state).
     pub thrust: [f64; 4],
+    /// Its rate of change (the second-order response's second state).
+    thrust_rate: [f64; 4],
     /// Commands waiting out the delay, oldest first, one per substep.
     delay_line: std::collections::VecDeque<[f64; 4]>,
     minv: [[f64; 3]; 3],
@@ -122,27 +219,32 @@ impl Vessel {
     pub fn new(params: VesselParams, q0: [f64; 6]) -> Option<Vessel> {
         let minv = inverse3(&params.mass)?;
         let b_true = thrust_matrix(params.a, params.b);
-        Some(Vessel { params, q: q0, thrust: [0.0; 4], delay_line: Default::default(), minv, b_true })
+        Some(Vessel {
+            params,
+            q: q0,
+            thrust: [0.0; 4],
+            thrust_rate: [0.0; 4],
+            delay_line: Default::default(),
+            minv,
+            b_true,
+        })
     }
 
     /// The thrust each propeller is driven towards for a (delayed) command.
     fn target_thrust(&self, command: &[f64; 4]) -> [f64; 4] {
-        let act = &self.params.actuators;
-        std::array::from_fn(|i| {
-            let f = command[i].clamp(-act.saturation, act.saturation);
-            let f = if f.abs() < act.deadzone { 0.0 } else { f };
-            act.efficiency[i] * f
-        })
+        std::array::from_fn(|i| self.params.actuators.static_map(i, command[i]))
     }
 
-    /// `[q_dot, thrust_dot]` for the state `(q, thrust)`.
+    /// `[q_dot, actuator_dot]` for the state `(q, actuator)`, with the
+    /// actuator state `[thrust, thrust_rate]`.
     fn derivative(
         &self,
         q: &[f64; 6],
-        thrust: &[f64; 4],
+        actuator: &[f64; 8],
         target: &[f64; 4],
         env: &Environment,
-    ) -> ([f64; 6], [f64; 4]) {
+    ) -> ([f64; 6], [f64; 8]) {
+        let thrust: [f64; 4] = std::array::from_fn(|k| actuator[k]);
         let p = &self.params;
         let (psi, nu) = (q[2], [q[3], q[4], q[5]]);
         let (s, c) = psi.sin_cos();
@@ -151,7 +253,7 @@ impl Vessel {
         let mu = m[0][0] * nr[0] + m[0][1] * nr[1] + m[0][2] * nr[2];
         let mv = m[1][0] * nr[0] + m[1][1] * nr[1] + m[1][2] * nr[2];
         let coriolis = [-mv * nr[2], mu * nr[2], mv * nr[0] - mu * nr[1]];
-        let f_act = if p.actuators.lag > 0.0 { *thrust } else { *target };
+        let f_act = if p.actuators.lag > 0.0 { thrust } else { *target };
         let mut rhs = [0.0; 3];
         for i in 0..3 {
             let tau: f64 = (0..4).map(|k| self.b_true[i][k] * f_act[k]).sum();
@@ -160,12 +262,20 @@ impl Vessel {
         }
         let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.minv[i][j] * rhs[j]).sum());
         let qdot = [c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], acc[0], acc[1], acc[2]];
-        let tdot = if p.actuators.lag > 0.0 {
-            std::array::from_fn(|k| (target[k] - thrust[k]) / p.actuators.lag)
-        } else {
-            [0.0; 4]
-        };
-        (qdot, tdot)
+        let lag = p.actuators.lag;
+        let mut adot = [0.0; 8];
+        if p.actuators.second_order() {
+            let (w, zeta) = (1.0 / lag, p.actuators.damping_ratio);
+            for k in 0..4 {
+                adot[k] = actuator[4 + k];
+                adot[4 + k] = w * w * (target[k] - thrust[k]) - 2.0 * zeta * w * actuator[4 + k];
+            }
+        } else if lag > 0.0 {
+            for k in 0..4 {
+                adot[k] = (target[k] - thrust[k]) / lag;
+            }
+        }
+        (qdot, adot)
     }
 
     /// Advances one substep of `h` seconds by RK4 with the command held and the
@@ -181,18 +291,21 @@ impl Vessel {
         };
         let target = self.target_thrust(&delayed);
         let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
-        let add4 = |a: &[f64; 4], k: &[f64; 4], s: f64| -> [f64; 4] { std::array::from_fn(|i| a[i] + s * k[i]) };
-        let (q, t) = (self.q, self.thrust);
+        let add8 = |a: &[f64; 8], k: &[f64; 8], s: f64| -> [f64; 8] { std::array::from_fn(|i| a[i] + s * k[i]) };
+        let q = self.q;
+        let t: [f64; 8] = std::array::from_fn(|i| if i < 4 { self.thrust[i] } else { self.thrust_rate[i - 4] });
         let (k1, l1) = self.derivative(&q, &t, &target, env);
-        let (k2, l2) = self.derivative(&add(&q, &k1, h / 2.0), &add4(&t, &l1, h / 2.0), &target, env);
-        let (k3, l3) = self.derivative(&add(&q, &k2, h / 2.0), &add4(&t, &l2, h / 2.0), &target, env);
-        let (k4, l4) = self.derivative(&add(&q, &k3, h), &add4(&t, &l3, h), &target, env);
+        let (k2, l2) = self.derivative(&add(&q, &k1, h / 2.0), &add8(&t, &l1, h / 2.0), &target, env);
+        let (k3, l3) = self.derivative(&add(&q, &k2, h / 2.0), &add8(&t, &l2, h / 2.0), &target, env);
+        let (k4, l4) = self.derivative(&add(&q, &k3, h), &add8(&t, &l3, h), &target, env);
         self.q = std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-        self.thrust = if self.params.actuators.lag > 0.0 {
-            std::array::from_fn(|i| t[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]))
+        if self.params.actuators.lag > 0.0 {
+            let next: [f64; 8] = std::array::from_fn(|i| t[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]));
+            self.thrust = std::array::from_fn(|i| next[i]);
+            self.thrust_rate = std::array::from_fn(|i| next[4 + i]);
         } else {
-            target
-        };
+            self.thrust = target;
+        }
     }
 }
 
@@ -245,9 +358,45 @@ mod tests {
     #[test]
     fn saturation_deadzone_and_efficiency() {
         let mut p = VesselParams::default();
-        p.actuators =
-            Actuators { efficiency: [0.5, 1.0, 1.0, 1.0], deadzone: 0.3, saturation: 4.0, lag: 0.0, delay: 0.0 };
-        let v = Vessel::new(p, [0.0; 6]).unwrap();
+        p.actuators = Actuators {
+            efficiency: [0.5, 1.0, 1.0, 1.0],
+            deadzone: 0.3,
+            saturation: 4.0,
+            lag: 0.0,
+            delay: 0.0,
+            ..Default::default()
+        };
+        let v = Vessel::new(p.clone(), [0.0; 6]).unwrap();
         assert_eq!(v.target_thrust(&[6.0, 0.2, -5.0, 1.0]), [2.0, 0.0, -4.0, 1.0]);
+        // The other forms: a dead band subtracts the threshold, a smooth
+        // saturation is s tanh(f / s), reverse thrust is a fraction of forward.
+        p.actuators.deadzone_form = DeadzoneForm::Band;
+        p.actuators.saturation_form = SaturationForm::Smooth;
+        p.actuators.reverse_ratio = [1.0, 1.0, 0.7, 1.0];
+        let v = Vessel::new(p, [0.0; 6]).unwrap();
+        let t = v.target_thrust(&[6.0, 0.2, -5.0, 1.0]);
+        let smooth = |f: f64| 4.0 * (f / 4.0f64).tanh();
+        let band = |f: f64| f - 0.3 * f.signum();
+        let expected = [0.5 * band(smooth(6.0)), 0.0, 0.7 * band(smooth(-5.0)), band(smooth(1.0))];
+        for k in 0..4 {
+            assert!((t[k] - expected[k]).abs() < 1e-12, "{k}: {} vs {}", t[k], expected[k]);
+        }
+    }
+
+    /// A critically damped second-order response to a step of 2 reaches
+    /// `2 (1 - (1 + t/T) e^(-t/T))`.
+    #[test]
+    fn second_order_response_is_the_analytic_one() {
+        let mut p = VesselParams::default();
+        p.actuators.lag = 0.2;
+        p.actuators.response = Response::SecondOrder;
+        p.actuators.damping_ratio = 1.0;
+        let mut v = Vessel::new(p, [0.0; 6]).unwrap();
+        for _ in 0..30 {
+            v.substep(&[2.0; 4], &Environment::default(), 0.01);
+        }
+        let x: f64 = 0.3 / 0.2;
+        let expected = 2.0 * (1.0 - (1.0 + x) * (-x).exp());
+        assert!((v.thrust[0] - expected).abs() < 1e-5, "{} vs {expected}", v.thrust[0]);
     }
 }

@@ -1,72 +1,107 @@
 //! `diagnose-sweep`: the concealed-data proof of `asv diagnose` over many seeds.
 //!
 //! ```text
-//! cargo run --release -p diagnose --bin diagnose-sweep -- [--seeds N] [--first S] [--only NAME]
+//! cargo run --release -p diagnose --bin diagnose-sweep -- [--seeds N] [--first S] [--only NAME] [--threads T]
 //! ```
 //!
-//! Runs every single family, the pairs of [`diagnose::cases::PAIRS`], a clean
+//! Runs every family in every form (truths drawn from the ranges of
+//! [`diagnose::cases::draw`], fresh for each seed), the pairs of
+//! [`diagnose::cases::PAIRS`], waves at Table I's full intensity, a clean
 //! recording and the paper's case, each with seeds `S..S+N` (default 1..=5),
-//! and prints one line per run and a pass count per case. A run passes when
-//! the named set is the true one, every parameter is within its tolerance, and
-//! the held-out 5 s open-loop position error at least halves.
+//! and prints one line per run and a Markdown table of the pass rate per
+//! family and form. A run passes when the named set is the true one (no extra
+//! findings), the named form is the true one, every parameter is within its
+//! tolerance, and the held-out 5 s open-loop position error at least halves
+//! (waves at full intensity: the one-step residual falls on every axis).
+//! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
+//! family id (all its forms).
 
-use diagnose::cases::{run, Case, PAIRS};
-use diagnose::family::Effect;
-use sim::scenario::Scenario;
+use diagnose::cases::{run, Case, Concealed, Outcome, PAIRS};
+
+fn line(name: &str, seed: u64, o: &Outcome, ok: bool) -> String {
+    let params: Vec<String> = o
+        .parameters
+        .iter()
+        .map(|(_, p, truth, fit, within)| format!("{p} {fit:.4}/{truth:.4}{}", if *within { "" } else { "!" }))
+        .collect();
+    let forms: Vec<String> = o.forms.iter().map(|(e, f)| format!("{e}/{f}")).collect();
+    format!(
+        "{} {name} seed {seed}: named [{}]{}{}{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %); one-step {:.4?} -> {:.4?}; {}; {:.1} s",
+        if ok { "PASS" } else { "FAIL" },
+        o.named.join(", "),
+        if forms.is_empty() { String::new() } else { format!(" forms [{}]", forms.join(", ")) },
+        if o.set_correct && o.forms_correct { "" } else { " (wrong set or form)" },
+        if o.extra_parameters.is_empty() {
+            String::new()
+        } else {
+            format!(" (extra: {})", o.extra_parameters.join(", "))
+        },
+        if o.dropped.is_empty() { String::new() } else { format!(" (dropped as compensation: {})", o.dropped.join(", ")) },
+        o.open_loop.0,
+        o.open_loop.1,
+        100.0 * (1.0 - o.open_loop.1 / o.open_loop.0),
+        o.one_step.0,
+        o.one_step.1,
+        params.join(", "),
+        o.seconds
+    )
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
     let seeds: u64 = value("--seeds").and_then(|v| v.parse().ok()).unwrap_or(5);
     let first: u64 = value("--first").and_then(|v| v.parse().ok()).unwrap_or(1);
+    let threads: usize = value("--threads").and_then(|v| v.parse().ok()).unwrap_or(2).max(1);
     let only = value("--only");
-    let mut cases: Vec<(String, Case, Vec<fn(&mut Scenario)>)> = Vec::new();
-    for e in Effect::ALL {
-        cases.push((e.id().to_string(), Case::single(e), Vec::new()));
-    }
+    let mut cases: Vec<Case> = Concealed::all().into_iter().map(Case::concealed).collect();
+    cases.push(Case::waves_full());
     for (a, b) in PAIRS {
-        let (case, sa, sb) = Case::pair(a, b);
-        cases.push((format!("{}+{}", a.id(), b.id()), case, vec![sa, sb]));
+        cases.push(Case::pair(Concealed::of(a), Concealed::of(b)));
     }
-    cases.push(("clean".into(), Case::clean(), Vec::new()));
-    cases.push(("paper".into(), Case::paper(), Vec::new()));
+    cases.push(Case::clean());
+    cases.push(Case::paper());
+    let selected = |c: &Case| {
+        only.as_deref().is_none_or(|o| c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+'))
+    };
+    let cases: Vec<Case> = cases.into_iter().filter(selected).collect();
+    let jobs: Vec<(usize, u64)> = (0..cases.len()).flat_map(|c| (first..first + seeds).map(move |s| (c, s))).collect();
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results = std::sync::Mutex::new(Vec::new());
+    std::thread::scope(|scope| {
+        for _ in 0..threads {
+            scope.spawn(|| loop {
+                let j = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+                let Some(&(c, seed)) = jobs.get(j) else { break };
+                let o = run(&cases[c], seed);
+                let ok = o.passed(&cases[c]);
+                println!("{}", line(&cases[c].name, seed, &o, ok));
+                results.lock().expect("no thread panicked holding it").push((c, seed, o, ok));
+            });
+        }
+    });
+    let results = results.into_inner().expect("no thread panicked holding it");
+    println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | median 5 s open-loop change |");
+    println!("|---|---|---|---|---|---|---|");
     let mut total = (0, 0);
-    let mut summary = Vec::new();
-    for (name, case, extra) in &cases {
-        if only.as_deref().is_some_and(|o| o != name) {
-            continue;
-        }
-        let mut passed = 0;
-        for seed in first..first + seeds {
-            let o = run(case, extra, seed);
-            let ok = o.passed(case);
-            passed += ok as usize;
-            let params: Vec<String> = o
-                .parameters
-                .iter()
-                .map(|(_, p, truth, fit, within)| format!("{p} {fit:.4}/{truth}{}", if *within { "" } else { "!" }))
-                .collect();
-            println!(
-                "{} {name} seed {seed}: named [{}]{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %); {}; {:.1} s",
-                if ok { "PASS" } else { "FAIL" },
-                o.named.join(", "),
-                if o.set_correct { "" } else { " (wrong set)" },
-                if o.extra_parameters.is_empty() {
-                    String::new()
-                } else {
-                    format!(" (extra: {})", o.extra_parameters.join(", "))
-                },
-                o.open_loop.0,
-                o.open_loop.1,
-                100.0 * (1.0 - o.open_loop.1 / o.open_loop.0),
-                params.join(", "),
-                o.seconds
-            );
-        }
+    for (c, case) in cases.iter().enumerate() {
+        let mine: Vec<&(usize, u64, Outcome, bool)> = results.iter().filter(|r| r.0 == c).collect();
+        let n = mine.len();
+        let count = |f: &dyn Fn(&Outcome) -> bool| mine.iter().filter(|r| f(&r.2)).count();
+        let passed = mine.iter().filter(|r| r.3).count();
+        let mut changes: Vec<f64> = mine.iter().map(|r| 100.0 * (r.2.open_loop.1 / r.2.open_loop.0 - 1.0)).collect();
+        changes.sort_by(f64::total_cmp);
+        let median = changes.get(n / 2).map_or("-".to_string(), |m| format!("{m:+.0} %"));
+        println!(
+            "| `{}` | **{passed}/{n}** | {}/{n} | {} | {}/{n} | {}/{n} | {median} |",
+            case.name,
+            count(&|o| o.set_correct && o.extra_parameters.is_empty()),
+            if case.forms().is_empty() { "-".to_string() } else { format!("{}/{n}", count(&|o| o.forms_correct)) },
+            count(&|o| o.parameters.iter().all(|p| p.4)),
+            count(&|o| o.improves(case)),
+        );
         total.0 += passed;
-        total.1 += seeds as usize;
-        summary.push(format!("{name}: {passed}/{seeds}"));
+        total.1 += n;
     }
-    println!("\n{}", summary.join("\n"));
-    println!("total: {}/{} runs passed", total.0, total.1);
+    println!("\ntotal: {}/{} runs passed", total.0, total.1);
 }
