@@ -104,6 +104,9 @@ pub struct Case {
     pub score: Score,
     /// Waves at Table I's full intensity rather than half.
     pub full_waves: bool,
+    /// Forms left out of the candidate library (the truth's own, for a truth
+    /// outside the library).
+    pub excluded_forms: Vec<(Effect, usize)>,
 }
 
 fn t(effect: Effect, parameter: &'static str, value: f64, tolerance: f64) -> Truth {
@@ -337,8 +340,28 @@ impl Case {
             table_i_model: false,
             score: Score::OpenLoop,
             full_waves: false,
+            excluded_forms: Vec::new(),
         }
     }
+
+    /// A truth in a form the library does not have: `c`'s form is left out of
+    /// the candidate library. The family must still be named (in a form the
+    /// library has), and no hull change with it: the forms the library had
+    /// before issue 14 against the truths it lacked ([`Case::OUTSIDE`]).
+    pub fn outside(c: Concealed) -> Case {
+        let mut case = Case::of(format!("{} outside the library", c.name()), vec![c]);
+        case.excluded_forms = vec![(c.effect, c.form)];
+        case
+    }
+
+    /// The truths [`Case::outside`] is run with: each a form the library
+    /// before issue 14 did not have, left out again.
+    pub const OUTSIDE: [(Effect, &'static str); 4] = [
+        (Effect::ThrusterDeadzone, "band"),
+        (Effect::ThrusterSaturation, "smooth"),
+        (Effect::ActuatorLag, "second_order"),
+        (Effect::Current, "varying"),
+    ];
 
     /// One family alone, in its default form.
     pub fn single(effect: Effect) -> Case {
@@ -390,13 +413,19 @@ impl Case {
             table_i_model: true,
             score: Score::OpenLoop,
             full_waves: false,
+            excluded_forms: Vec::new(),
         }
     }
 
     /// The forms the diagnosis must name: `(family id, form)` for every
     /// concealed family with more than one form.
     pub fn forms(&self) -> Vec<(&'static str, &'static str)> {
-        self.concealed.iter().filter_map(|c| c.effect.form_name(c.form).map(|f| (c.effect.id(), f))).collect()
+        let known = |c: &&Concealed| !self.excluded_forms.contains(&(c.effect, c.form));
+        self.concealed
+            .iter()
+            .filter(known)
+            .filter_map(|c| c.effect.form_name(c.form).map(|f| (c.effect.id(), f)))
+            .collect()
     }
 }
 
@@ -474,9 +503,21 @@ impl Outcome {
             }
     }
 
+    /// Whether a hull family (inertia, damping) was named that the truth does not have.
+    pub fn hull_extra(&self, case: &Case) -> bool {
+        self.named.iter().any(|n| {
+            Effect::from_id(n)
+                .is_some_and(|e| e.is_hull() && !case.effects.contains(&e) && !case.allowed_extra.contains(&e))
+        })
+    }
+
     /// Everything the proof demands: the set and the forms, the values, and
-    /// (with findings) the fit improving.
+    /// (with findings) the fit improving. For a truth outside the library:
+    /// its family named and no hull change with it.
     pub fn passed(&self, case: &Case) -> bool {
+        if !case.excluded_forms.is_empty() {
+            return case.effects.iter().all(|e| self.named.contains(&e.id())) && !self.hull_extra(case);
+        }
         let flag = self.mismatch == !case.effects.is_empty();
         self.set_correct
             && self.forms_correct
@@ -505,7 +546,8 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
     let train = crate::data::Data::new(&train, "train.csv", "training").expect("a campaign is long enough");
     let heldout = crate::data::Data::new(&heldout, "heldout.csv", "held-out").expect("a campaign is long enough");
     let t0 = std::time::Instant::now();
-    let a = crate::diagnose(&model, &train, "train.csv", Some((&heldout, "heldout.csv")), &|_| {})
+    let heldout = Some((&heldout, "heldout.csv"));
+    let a = crate::diagnose_with(&model, &train, "train.csv", heldout, &case.excluded_forms, &|_| {})
         .expect("the diagnosis runs");
     let seconds = t0.elapsed().as_secs_f64();
     let d = &a.diagnosis;

@@ -48,6 +48,9 @@ pub struct Problem<'a> {
     pub n_eff: f64,
     /// Newey-West lag in points.
     pub hac_lag: usize,
+    /// Forms left out of the library `(family, form)`: to test what the
+    /// diagnosis does when the truth takes a form it does not know.
+    pub excluded_forms: Vec<(Effect, usize)>,
 }
 
 /// A fitted candidate.
@@ -68,6 +71,12 @@ pub const PRIOR_FORCE: f64 = 3.0;
 /// Prior scale of an environmental yaw moment, N m.
 pub const PRIOR_MOMENT: f64 = 0.5;
 
+/// Prior scale of the change of a slowly varying current from one knot to the
+/// next, m/s: a random walk between knots, so that a knot the data of a
+/// cross-validation fold leave undetermined follows its neighbours instead of
+/// running off.
+pub const PRIOR_CURRENT_STEP: f64 = 0.03;
+
 /// A weak zero-mean Gaussian prior on the environmental forces, as residual
 /// terms (`theta / scale`). Wind at high speed and wave drift both push with a
 /// heading-dependent force; with both in the model, two large opposite forces
@@ -80,6 +89,14 @@ fn prior(terms: &[Term]) -> Vec<f64> {
             Effect::Wind => out.extend([t.theta[2] / PRIOR_FORCE, t.theta[3] / PRIOR_FORCE, t.theta[4] / PRIOR_MOMENT]),
             Effect::Waves => {
                 out.extend([t.theta[0] / PRIOR_FORCE, t.theta[1] / PRIOR_FORCE, t.theta[2] / PRIOR_MOMENT])
+            }
+            Effect::Current if t.form == 1 => {
+                let k = crate::family::CURRENT_KNOTS;
+                for c in 0..2 {
+                    for j in 0..k - 1 {
+                        out.push((t.theta[c * k + j + 1] - t.theta[c * k + j]) / PRIOR_CURRENT_STEP);
+                    }
+                }
             }
             _ => {}
         }
@@ -170,7 +187,7 @@ impl<'a> Problem<'a> {
         let points: Vec<usize> = (0..target.len()).step_by(stride).collect();
         let n_eff = (ctx.data.intervals() as f64 / w as f64).max(2.0);
         let hac_lag = (2 * w).div_ceil(stride);
-        Problem { ctx, target, weights, points, n_eff, hac_lag }
+        Problem { ctx, target, weights, points, n_eff, hac_lag, excluded_forms: Vec::new() }
     }
 
     /// Weighted residuals `w (target - prediction)` at `subset`, three per point.
@@ -375,11 +392,20 @@ impl<'a> Problem<'a> {
 
     /// Starts family `effect` on top of the fitted `base` in each of its forms
     /// and keeps the form with the lowest [`Problem::quick_criterion`].
+    /// The other forms are tried only when the first form the library has
+    /// improves on `base` at all: a family that explains nothing in one form
+    /// does not in another, and the varying current and the second-order lag
+    /// are the costliest fits of the library.
     pub fn add(&self, base: &[Term], effect: Effect) -> Vec<Term> {
         let forms = effect.forms().len().max(1);
+        let base_criterion = self.quick_criterion(base);
         let mut best: Option<(f64, Vec<Term>)> = None;
-        for form in 0..forms {
-            let terms = self.add_form(base, effect, form);
+        for form in (0..forms).filter(|f| !self.excluded_forms.contains(&(effect, *f))) {
+            if best.as_ref().is_some_and(|b| b.0 >= base_criterion) {
+                break;
+            }
+            let first = best.as_ref().map(|b| &b.1[b.1.len() - 1]);
+            let terms = self.add_form_from(base, effect, form, first);
             let c = self.quick_criterion(&terms);
             if std::env::var_os("DIAGNOSE_TRACE").is_some() && forms > 1 {
                 eprintln!("    form {:?} {:?}: quick criterion {c:.1}", effect, effect.form_name(form));
@@ -388,19 +414,32 @@ impl<'a> Problem<'a> {
                 best = Some((c, terms));
             }
         }
-        best.expect("every family has a form").1
+        best.expect("a library keeps at least one form of every family").1
     }
 
     /// Starts form `form` of family `effect` on top of the fitted `base`: grid
     /// search of its threshold-like parameter, then a joint fit of everything.
     pub fn add_form(&self, base: &[Term], effect: Effect, form: usize) -> Vec<Term> {
+        self.add_form_from(base, effect, form, None)
+    }
+
+    /// [`Problem::add_form`], the varying current started from `constant`
+    /// (a fitted constant current) when given.
+    fn add_form_from(&self, base: &[Term], effect: Effect, form: usize, constant: Option<&Term>) -> Vec<Term> {
         let model = self.ctx.model;
         let mut terms = base.to_vec();
         let mut term = Term::neutral_form(effect, form, model);
         if effect == Effect::Current && form == 1 {
             // The varying current starts from the constant one at every knot.
-            let constant = self.add_form(base, effect, 0);
-            let c = &constant[constant.len() - 1].theta;
+            let fitted;
+            let constant = match constant.filter(|t| t.form == 0) {
+                Some(t) => t,
+                None => {
+                    fitted = self.add_form(base, effect, 0);
+                    &fitted[fitted.len() - 1]
+                }
+            };
+            let c = &constant.theta;
             let k = crate::family::CURRENT_KNOTS;
             term.theta = (0..2 * k).map(|i| c[i / k]).collect();
         }
@@ -656,7 +695,8 @@ impl<'a> Problem<'a> {
         // 1. The other forms of each found actuator or environment family, without the hull.
         let mut best: Option<(Fitted, String)> = None;
         for (k, term) in current.terms.iter().enumerate().filter(|(_, t)| external(t)) {
-            for form in (0..term.effect.forms().len()).filter(|f| *f != term.form) {
+            let known = |f: &usize| *f != term.form && !self.excluded_forms.contains(&(term.effect, *f));
+            for form in (0..term.effect.forms().len()).filter(known) {
                 let base: Vec<Term> = current
                     .terms
                     .iter()

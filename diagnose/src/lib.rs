@@ -205,6 +205,21 @@ pub fn diagnose(
     heldout: Option<(&Data, &str)>,
     progress: &dyn Fn(&str),
 ) -> Result<Analysis, Error> {
+    diagnose_with(model, train, train_file, heldout, &[], progress)
+}
+
+/// [`diagnose`] with the forms `excluded_forms` (`(family, form index)`) left
+/// out of the candidate library: how the diagnosis behaves when the truth
+/// takes a form it does not know (the concealed-data proof of the
+/// compensation check).
+pub fn diagnose_with(
+    model: &VesselModel,
+    train: &Data,
+    train_file: &str,
+    heldout: Option<(&Data, &str)>,
+    excluded_forms: &[(Effect, usize)],
+    progress: &dyn Fn(&str),
+) -> Result<Analysis, Error> {
     progress("replaying the recording through the model");
     let (acc0, force0) = acc_residual(model, train);
     let location = locate::locate(model, train, &acc0, &force0);
@@ -220,7 +235,8 @@ pub fn diagnose(
     if peak.is_none() {
         let (d, allowed) = without_waves(train.window);
         let ctx = Context::new(model, &d);
-        let problem = Problem::new(&ctx);
+        let mut problem = Problem::new(&ctx);
+        problem.excluded_forms = excluded_forms.to_vec();
         let (fitted, _) = problem.select(&allowed, progress);
         let pred = ctx.predict(&fitted.terms);
         let remaining: Vec<[f64; 3]> =
@@ -237,7 +253,8 @@ pub fn diagnose(
         data.window = ((p.period / data.dt).round() as usize).max(data.window);
     }
     let ctx = Context::new(model, &data);
-    let problem = Problem::new(&ctx);
+    let mut problem = Problem::new(&ctx);
+    problem.excluded_forms = excluded_forms.to_vec();
     let fitted = match first_pass {
         Some(f) => f,
         None => {
@@ -246,7 +263,12 @@ pub fn diagnose(
         }
     };
     progress("checking that hull changes are not compensating another family's form");
-    let (fitted, dropped) = problem.check_compensation(fitted);
+    // DIAGNOSE_NO_COMPENSATION_CHECK switches the check off, to measure what it does.
+    let (fitted, dropped) = if std::env::var_os("DIAGNOSE_NO_COMPENSATION_CHECK").is_some() {
+        (fitted, Vec::new())
+    } else {
+        problem.check_compensation(fitted)
+    };
     let compensation: Vec<Dropped> = dropped
         .iter()
         .map(|(t, why)| {

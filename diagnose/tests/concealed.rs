@@ -6,41 +6,60 @@
 //! `diagnose::cases`, and at least halve the held-out 5 s open-loop position
 //! error; a clean recording must give no finding.
 //!
-//! One seed per case here; `cargo run --release -p diagnose --bin diagnose-sweep`
-//! runs every case over more seeds.
+//! Truths are drawn from documented ranges (not the fit's starting grids),
+//! every family in every form it takes; two seeds per single case here, one
+//! per pair; `cargo run --release -p diagnose --bin diagnose-sweep` runs every
+//! case over more seeds and prints the pass rate per family and form.
 
-use diagnose::cases::{run, Case, Outcome};
+use diagnose::cases::{run, Case, Concealed, Outcome};
 use diagnose::family::Effect;
-use sim::scenario::Scenario;
 
-fn check(case: &Case, extra: &[fn(&mut Scenario)]) -> Outcome {
-    let o = run(case, extra, 1);
+/// Seeds every case runs with here (the sweep runs more). Each seed draws
+/// other truths from the case's documented ranges (`diagnose::cases::draw`)
+/// and other recordings; held-out recordings use `seed + 1000`.
+const SEEDS: [u64; 2] = [1, 2];
+
+fn check_seed(case: &Case, seed: u64) -> Outcome {
+    let o = run(case, seed);
     let report = format!(
-        "named {:?} (true {:?}), parameters {:?}, open loop 5 s {:.3} -> {:.3} m, mismatch {}",
+        "{} seed {seed}: named {:?} forms {:?} (true {:?} {:?}), dropped {:?}, parameters {:?}, open loop 5 s {:.3} -> {:.3} m, one-step {:?} -> {:?}, mismatch {}",
+        case.name,
         o.named,
+        o.forms,
         case.effects.iter().map(|e| e.id()).collect::<Vec<_>>(),
+        case.forms(),
+        o.dropped,
         o.parameters,
         o.open_loop.0,
         o.open_loop.1,
+        o.one_step.0,
+        o.one_step.1,
         o.mismatch
     );
+    if !case.excluded_forms.is_empty() {
+        assert!(o.passed(case), "a truth outside the library must be named without hull changes: {report}");
+        return o;
+    }
     assert!(o.set_correct, "wrong families: {report}");
+    assert!(o.forms_correct, "wrong form: {report}");
     for (effect, parameter, truth, fitted, within) in &o.parameters {
         assert!(within, "{effect}.{parameter} = {fitted} but the truth is {truth}: {report}");
     }
     assert!(o.extra_parameters.is_empty(), "parameters the truth does not change: {:?}: {report}", o.extra_parameters);
-    if !case.effects.is_empty() {
-        assert!(o.open_loop.1 <= 0.5 * o.open_loop.0, "held-out open-loop error does not halve: {report}");
-    }
+    assert!(o.improves(case), "the held-out fit does not improve enough: {report}");
     assert!(o.passed(case), "{report}");
     o
+}
+
+fn check(case: &Case) -> Vec<Outcome> {
+    SEEDS.iter().map(|&seed| check_seed(case, seed)).collect()
 }
 
 macro_rules! single {
     ($($name:ident: $effect:expr,)*) => {$(
         #[test]
         fn $name() {
-            check(&Case::single($effect), &[]);
+            check(&Case::single($effect));
         }
     )*};
 }
@@ -50,23 +69,40 @@ single! {
     linear_damping_error_is_found: Effect::LinearDampingError,
     inertia_error_is_found: Effect::InertiaError,
     added_mass_coupling_is_found: Effect::AddedMassCoupling,
-    current_is_found: Effect::Current,
     wind_is_found: Effect::Wind,
     waves_are_found: Effect::Waves,
     thruster_efficiency_is_found: Effect::ThrusterEfficiency,
-    thruster_deadzone_is_found: Effect::ThrusterDeadzone,
-    thruster_saturation_is_found: Effect::ThrusterSaturation,
-    actuator_lag_is_found: Effect::ActuatorLag,
     input_delay_is_found: Effect::InputDelay,
     thruster_geometry_is_found: Effect::ThrusterGeometry,
+}
+
+macro_rules! form {
+    ($($name:ident: $effect:expr, $form:expr;)*) => {$(
+        #[test]
+        fn $name() {
+            check(&Case::concealed(Concealed::form($effect, $form)));
+        }
+    )*};
+}
+
+form! {
+    current_constant_is_found: Effect::Current, "constant";
+    current_varying_is_found: Effect::Current, "varying";
+    thruster_deadzone_cut_is_found: Effect::ThrusterDeadzone, "cut";
+    thruster_deadzone_band_is_found: Effect::ThrusterDeadzone, "band";
+    thruster_saturation_hard_is_found: Effect::ThrusterSaturation, "hard";
+    thruster_saturation_smooth_is_found: Effect::ThrusterSaturation, "smooth";
+    actuator_lag_first_order_is_found: Effect::ActuatorLag, "first_order";
+    actuator_lag_second_order_is_found: Effect::ActuatorLag, "second_order";
+    thruster_asymmetry_common_is_found: Effect::ThrusterAsymmetry, "common";
+    thruster_asymmetry_per_thruster_is_found: Effect::ThrusterAsymmetry, "per_thruster";
 }
 
 macro_rules! pair {
     ($($name:ident: $a:expr, $b:expr;)*) => {$(
         #[test]
         fn $name() {
-            let (case, sa, sb) = Case::pair($a, $b);
-            check(&case, &[sa, sb]);
+            check_seed(&Case::pair(Concealed::of($a), Concealed::of($b)), 1);
         }
     )*};
 }
@@ -78,22 +114,45 @@ pair! {
     wind_and_hidden_saturation: Effect::Wind, Effect::ThrusterSaturation;
     thruster_geometry_and_input_delay: Effect::ThrusterGeometry, Effect::InputDelay;
     added_mass_coupling_and_linear_damping_error: Effect::AddedMassCoupling, Effect::LinearDampingError;
+    linear_damping_error_and_asymmetric_thrust: Effect::LinearDampingError, Effect::ThrusterAsymmetry;
 }
 
 /// Only measurement noise: no finding, no mismatch, no patch.
 #[test]
 fn a_clean_recording_gives_no_finding() {
-    let o = check(&Case::clean(), &[]);
-    assert!(o.named.is_empty() && !o.mismatch);
+    for o in check(&Case::clean()) {
+        assert!(o.named.is_empty() && !o.mismatch);
+    }
 }
 
 /// The paper's own case: Table I "Model" parameters against the "Sim" vessel
 /// in waves, wind and current. The hull errors and the waves must be named
 /// with their values; the current and the wind may be (they overlap with the
-/// wave drift on a recording this long); no actuator family may be.
+/// wave drift on a recording this long); no actuator family may be. The hull
+/// errors are real here, so the compensation check must keep them.
 #[test]
 fn the_papers_model_against_the_sim_vessel_in_disturbances() {
-    check(&Case::paper(), &[]);
+    let o = check_seed(&Case::paper(), 1);
+    assert!(o.dropped.is_empty(), "real hull errors dropped as compensation: {:?}", o.dropped);
+}
+
+/// Truths in forms the library before issue 14 did not have (a dead band, a
+/// smooth saturation, a slowly varying current), with those forms left out of
+/// the library again: the family is still named, and no compensating hull
+/// change is reported with it.
+macro_rules! outside {
+    ($($name:ident: $effect:expr, $form:expr;)*) => {$(
+        #[test]
+        fn $name() {
+            check_seed(&Case::outside(Concealed::form($effect, $form)), 1);
+        }
+    )*};
+}
+
+outside! {
+    a_dead_band_outside_the_library_brings_no_hull_change: Effect::ThrusterDeadzone, "band";
+    a_smooth_saturation_outside_the_library_brings_no_hull_change: Effect::ThrusterSaturation, "smooth";
+    a_varying_current_outside_the_library_brings_no_hull_change: Effect::Current, "varying";
 }
 
 /// Diagnosing again with the patched model finds nothing left: the patch
@@ -106,7 +165,7 @@ fn the_patched_model_leaves_nothing_to_find() {
     use diagnose::data::Data;
     use diagnose::model::VesselModel;
     let case = Case::single(Effect::Current);
-    let (train, _) = recordings(&scenario(&case, &[], 1), 1);
+    let (train, _) = recordings(&scenario(&case, 1).0, 1);
     let train = Data::new(&train, "train.csv", "training").unwrap();
     let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
     let first = diagnose::diagnose(&model, &train, "train.csv", None, &|_| {}).unwrap();

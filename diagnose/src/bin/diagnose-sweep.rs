@@ -56,13 +56,19 @@ fn main() {
     let only = value("--only");
     let mut cases: Vec<Case> = Concealed::all().into_iter().map(Case::concealed).collect();
     cases.push(Case::waves_full());
+    // Truths in forms the library before issue 14 lacked, left out of it again.
+    for (e, form) in Case::OUTSIDE {
+        cases.push(Case::outside(Concealed::form(e, form)));
+    }
     for (a, b) in PAIRS {
         cases.push(Case::pair(Concealed::of(a), Concealed::of(b)));
     }
     cases.push(Case::clean());
     cases.push(Case::paper());
     let selected = |c: &Case| {
-        only.as_deref().is_none_or(|o| c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+'))
+        only.as_deref().is_none_or(|o| {
+            c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+') && !c.name.contains(' ')
+        })
     };
     let cases: Vec<Case> = cases.into_iter().filter(selected).collect();
     let jobs: Vec<(usize, u64)> = (0..cases.len()).flat_map(|c| (first..first + seeds).map(move |s| (c, s))).collect();
@@ -81,8 +87,8 @@ fn main() {
         }
     });
     let results = results.into_inner().expect("no thread panicked holding it");
-    println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | median 5 s open-loop change |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | no hull change | median 5 s open-loop change |");
+    println!("|---|---|---|---|---|---|---|---|");
     let mut total = (0, 0);
     for (c, case) in cases.iter().enumerate() {
         let mine: Vec<&(usize, u64, Outcome, bool)> = results.iter().filter(|r| r.0 == c).collect();
@@ -93,12 +99,13 @@ fn main() {
         changes.sort_by(f64::total_cmp);
         let median = changes.get(n / 2).map_or("-".to_string(), |m| format!("{m:+.0} %"));
         println!(
-            "| `{}` | **{passed}/{n}** | {}/{n} | {} | {}/{n} | {}/{n} | {median} |",
+            "| `{}` | **{passed}/{n}** | {}/{n} | {} | {}/{n} | {}/{n} | {}/{n} | {median} |",
             case.name,
             count(&|o| o.set_correct && o.extra_parameters.is_empty()),
             if case.forms().is_empty() { "-".to_string() } else { format!("{}/{n}", count(&|o| o.forms_correct)) },
             count(&|o| o.parameters.iter().all(|p| p.4)),
             count(&|o| o.improves(case)),
+            count(&|o| !o.hull_extra(case)),
         );
         total.0 += passed;
         total.1 += n;
