@@ -218,12 +218,16 @@ pub fn summary(a: &Analysis, written: &[PathBuf]) -> String {
     }
     for f in &d.findings {
         s.push_str(&format!(
-            "  {} [{}], confidence {:.2}\n    {}\n",
+            "  {}{} [{}], confidence {:.2}\n    {}\n",
             f.effect,
+            f.form.map_or(String::new(), |form| format!(" ({form})")),
             f.axes.join(", "),
             f.confidence,
             f.explanation
         ));
+    }
+    for c in &d.compensation {
+        s.push_str(&format!("  dropped as compensation: {} ({})\n", c.effect, c.reason));
     }
     let (b, af) = (&d.fit.before, &d.fit.after);
     s.push_str(&format!("  fit on the {} recording, before -> after:\n", d.fit.evaluated_on));

@@ -20,7 +20,7 @@ fn bench(c: &mut Criterion) {
         ("paper", Case::paper()),
     ];
     for (name, case) in cases {
-        let (train, heldout) = recordings(&scenario(&case, &[], 1), 1);
+        let (train, heldout) = recordings(&scenario(&case, 1).0, 1);
         let src = if case.table_i_model { diagnose::cases::TABLE_I_MODEL } else { diagnose::cases::SIM_HULL };
         let model = VesselModel::parse(src, "model.toml").unwrap();
         let train = Data::new(&train, "train.csv", "training").unwrap();

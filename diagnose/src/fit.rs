@@ -23,10 +23,15 @@ pub const FOLDS: usize = 5;
 /// evidence on the usual BIC scale (Kass and Raftery: a difference above 6),
 /// so that a small systematic misfit of one family is not patched by another.
 pub const STRONG_EVIDENCE: f64 = 6.0;
-/// A hull parameter whose fits on two parts of a recording differ by more
-/// than this many standard errors (and by more than half its change) is
-/// compensating for another family, not a hull error.
-pub const COMPENSATION_Z: f64 = 4.0;
+/// A hull parameter moves on a split of the recording when its fits on the
+/// two parts differ by more than this many standard errors and by more than
+/// half its change from the model.
+pub const COMPENSATION_Z: f64 = 3.0;
+/// Hull changes are compensation when some hull parameter moves on at least
+/// this many of the three splits (halves in time, thrust level, speed): a
+/// real hull error is the same everywhere, and one split alone can move with
+/// a disturbance that changes over the recording.
+pub const COMPENSATION_SPLITS: usize = 2;
 /// Parameters of per-axis or per-thruster families are kept only above this |z|.
 pub const KEEP_Z: f64 = 3.0;
 /// ... and only when they change the model's value by more than this fraction:
@@ -670,9 +675,10 @@ impl<'a> Problem<'a> {
     /// 2. **separate segments and regimes**: the whole explanation refitted on
     ///    the first and the second half of the recording, and on its low and
     ///    high halves of thrust level and of speed; a real hull error is the
-    ///    same on both, a compensating one moves with what it compensates. A
-    ///    hull parameter whose two fits differ by more than [`COMPENSATION_Z`]
-    ///    standard errors and by more than half its change from the model goes.
+    ///    same on both, a compensating one moves with what it compensates.
+    ///    When hull parameters move (two fits differing by more than
+    ///    [`COMPENSATION_Z`] standard errors and by more than half the change)
+    ///    on at least [`COMPENSATION_SPLITS`] splits, the hull changes go.
     ///
     /// Returns the explanation kept and the hull terms dropped, each with the reason.
     pub fn check_compensation(&self, fitted: Fitted) -> (Fitted, Vec<(Term, String)>) {
@@ -755,8 +761,9 @@ impl<'a> Problem<'a> {
             by(&thrust, "low and high thrust"),
             by(&speed, "low and high speed"),
         ];
-        let mut unstable: Vec<(usize, String)> = Vec::new();
-        for (name, a, b) in &splits {
+        // (split, move) for every hull parameter that moves on a split.
+        let mut moves: Vec<(usize, String)> = Vec::new();
+        for (split, (name, a, b)) in splits.iter().enumerate() {
             let fit_on = |subset: &[usize]| {
                 let mut terms = current.terms.clone();
                 self.fit(&mut terms, subset, 30);
@@ -773,7 +780,7 @@ impl<'a> Problem<'a> {
                     if !term.active[i] {
                         continue;
                     }
-                    if is_hull(term) && !unstable.iter().any(|u| u.0 == ti) {
+                    if is_hull(term) {
                         let neutral = Term::neutral_value(term.effect, term.form, model, i);
                         let change = (term.theta[i] - neutral).abs();
                         let diff = (ta[ti].theta[i] - tb[ti].theta[i]).abs();
@@ -788,13 +795,15 @@ impl<'a> Problem<'a> {
                             );
                         }
                         if z > COMPENSATION_Z && diff > 0.5 * change {
-                            unstable.push((
-                                ti,
+                            moves.push((
+                                split,
                                 format!(
-                                    "it does not hold on separate parts of the recording: {} = {} on the {name} part and {} on the other",
+                                    "{} = {} on the {} and {} on the {} part",
                                     term.parameter_names()[i],
                                     crate::report::short(ta[ti].theta[i]),
-                                    crate::report::short(tb[ti].theta[i])
+                                    name.split(" and ").next().unwrap_or(""),
+                                    crate::report::short(tb[ti].theta[i]),
+                                    name.split(" and ").nth(1).unwrap_or("")
                                 ),
                             ));
                         }
@@ -803,14 +812,22 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        if unstable.is_empty() {
+        let mut splits_moved: Vec<usize> = moves.iter().map(|m| m.0).collect();
+        splits_moved.dedup();
+        if splits_moved.len() < COMPENSATION_SPLITS {
             return (current, dropped);
         }
+        // The hull changes move together with what they compensate: all go.
+        let why = format!(
+            "the hull changes do not hold on separate parts of the recording ({})",
+            moves.iter().map(|m| m.1.as_str()).collect::<Vec<_>>().join("; ")
+        );
         let mut kept = Vec::new();
-        for (ti, t) in current.terms.iter().enumerate() {
-            match unstable.iter().find(|u| u.0 == ti) {
-                Some((_, why)) => dropped.push((t.clone(), why.clone())),
-                None => kept.push(t.clone()),
+        for t in &current.terms {
+            if is_hull(t) {
+                dropped.push((t.clone(), why.clone()));
+            } else {
+                kept.push(t.clone());
             }
         }
         current = refit(kept);

@@ -356,5 +356,36 @@ mod tests {
         assert_eq!(chain.static_map(0, 2.0), 0.75);
         assert_eq!(chain.static_map(1, 0.4), 0.0);
         assert_eq!(chain.static_map(1, -3.0), -1.5);
+        // The other forms: a dead band, a smooth saturation, weaker reverse thrust.
+        let chain = ActuatorChain {
+            saturation: 4.0,
+            saturation_smooth: true,
+            deadzone: 0.5,
+            deadzone_band: true,
+            reverse: [1.0, 0.7, 1.0, 1.0],
+            ..Default::default()
+        };
+        let smooth = 4.0 * (2.0f64 / 4.0).tanh();
+        assert!((chain.static_map(0, 2.0) - (smooth - 0.5)).abs() < 1e-15);
+        assert!((chain.static_map(1, -2.0) + 0.7 * (smooth - 0.5)).abs() < 1e-15);
+        assert_eq!(chain.static_map(1, 0.3), 0.0);
+    }
+
+    /// A critically damped second-order response of time constant T to a step
+    /// of 2 is `2 (1 - (1 + t/T) e^(-t/T))`; its interval means integrate it.
+    #[test]
+    fn second_order_interval_means_are_the_analytic_ones() {
+        let mut commands = vec![[0.0; 4]; 3];
+        commands.extend(vec![[2.0; 4]; 10]);
+        let chain = ActuatorChain { lag: 0.2, damping_ratio: Some(1.0), ..Default::default() };
+        let out = chain.delivered(&commands, 0.1);
+        // Integral of 2 (1 - (1 + x) e^-x) over x in [a, b], times T.
+        let primitive = |x: f64| 2.0 * (x + (2.0 + x) * (-x).exp());
+        for j in 0..5 {
+            let (a, b) = (j as f64 * 0.5, (j + 1) as f64 * 0.5);
+            let expected = (primitive(b) - primitive(a)) / 0.5;
+            // RK4 at a twentieth of T: about (1/20)^4 relative.
+            assert!((out[3 + j][0] - expected).abs() < 1e-6, "{j}: {} vs {expected}", out[3 + j][0]);
+        }
     }
 }

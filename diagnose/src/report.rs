@@ -185,7 +185,9 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
     if !d.findings.is_empty() {
         let _ = writeln!(s, "## Findings\n");
         for f in &d.findings {
-            let _ = writeln!(s, "### `{}` (axes: {}; confidence {:.2})\n", f.effect, f.axes.join(", "), f.confidence);
+            let form = f.form.map_or(String::new(), |form| format!(", form `{form}`"));
+            let _ =
+                writeln!(s, "### `{}`{form} (axes: {}; confidence {:.2})\n", f.effect, f.axes.join(", "), f.confidence);
             let _ = writeln!(s, "{}\n", f.explanation);
             let _ = writeln!(s, "| parameter | value | std. dev. |\n|---|---|---|");
             for (k, v) in &f.parameters {
@@ -194,6 +196,14 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
             }
             let _ = writeln!(s);
         }
+    }
+    if !d.compensation.is_empty() {
+        let _ = writeln!(s, "## Hull changes dropped as compensation\n");
+        for c in &d.compensation {
+            let values: Vec<String> = c.parameters.iter().map(|(k, v)| format!("{k} = {}", short(*v))).collect();
+            let _ = writeln!(s, "- `{}` ({}): {}", c.effect, values.join(", "), c.reason);
+        }
+        let _ = writeln!(s);
     }
     let _ = writeln!(s, "## Fit before and after (on the {} recording)\n", d.fit.evaluated_on);
     let _ = writeln!(s, "| measure | before | after | change |\n|---|---|---|---|");

@@ -38,6 +38,19 @@ fn term(effect: Effect, model: &VesselModel) -> Term {
         Effect::ActuatorLag => vec![0.25],
         Effect::InputDelay => vec![0.2],
         Effect::ThrusterGeometry => vec![0.5, 0.8],
+        Effect::ThrusterAsymmetry => vec![0.7],
+    };
+    t
+}
+
+/// Form `form` of a family, with values as [`term`]'s.
+fn term_form(effect: Effect, form: usize, model: &VesselModel) -> Term {
+    let mut t = Term::neutral_form(effect, form, model);
+    t.theta = match (effect, form) {
+        (Effect::ActuatorLag, 1) => vec![0.15, 0.7],
+        (Effect::ThrusterAsymmetry, 1) => vec![0.7, 1.0, 0.8, 0.65],
+        (Effect::Current, 1) => (0..12).map(|i| if i < 6 { 0.06 + 0.01 * i as f64 } else { 0.05 }).collect(),
+        _ => term(effect, model).theta,
     };
     t
 }
@@ -52,6 +65,7 @@ fn disagreement(model: &VesselModel, data: &Data, terms: &[Term]) -> f64 {
     let chain = diagnose::family::chain_of(terms, model);
     // The patched model's own replay: its reserved lag / delay parameters.
     assert_eq!((patched.actuators.lag, patched.actuators.delay), (chain.lag, chain.delay));
+    assert_eq!(patched.actuators.damping_ratio, chain.damping_ratio);
     let thrust = patched.actuators.delivered(&data.f[..data.intervals()], data.dt);
     let mut worst = 0.0f64;
     for k in 0..data.intervals() {
@@ -73,6 +87,31 @@ fn each_family_written_into_the_model_is_the_family_that_was_fitted() {
         // Lag in the patched model acts before the static map; alone it is the same chain.
         let d = disagreement(&model, &data, &[term(effect, &model)]);
         assert!(d < 1e-9, "{}: relative disagreement {d:e}", effect.id());
+    }
+}
+
+/// Every form of every family with more than one (the slowly varying current
+/// is written as its mean, so it is compared with the constant current there).
+#[test]
+fn each_form_written_into_the_model_is_the_form_that_was_fitted() {
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let data = data();
+    for effect in Effect::ALL {
+        for form in 1..effect.forms().len() {
+            let t = term_form(effect, form, &model);
+            let d = if effect == Effect::Current {
+                let patch = diagnose::patch::patch(&model, std::slice::from_ref(&t), None, "x.csv").unwrap();
+                let mut mean = Term::neutral(Effect::Current, &model);
+                mean.theta = vec![t.theta[..6].iter().sum::<f64>() / 6.0, 0.05];
+                let constant = diagnose::patch::patch(&model, &[mean], None, "x.csv").unwrap();
+                let body = |s: &str| s.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n");
+                assert_eq!(body(&patch.source), body(&constant.source), "the varying current is written as its mean");
+                0.0
+            } else {
+                disagreement(&model, &data, &[t])
+            };
+            assert!(d < 1e-9, "{}/{}: relative disagreement {d:e}", effect.id(), effect.forms()[form]);
+        }
     }
 }
 
