@@ -158,7 +158,7 @@ impl Draws {
 ///
 /// | truth | drawn from |
 /// |---|---|
-/// | `quadratic_damping` | `X_|u|u` 3-7, `Y_|v|v` 5-10 N s^2/m^2, `N_|r|r` 0.3-0.7 N m s^2 |
+/// | `quadratic_damping` | `X_\|u\|u` 3-7, `Y_\|v\|v` 5-10 N s^2/m^2, `N_\|r\|r` 0.3-0.7 N m s^2 |
 /// | `linear_damping_error` | `X_u` 7.5-9.5 kg/s (model 6), `N_r` 1.7-2.1 kg m^2/s (model 1.35) |
 /// | `inertia_error` | `m11` 14.5-17.5 kg (model 12) |
 /// | `added_mass_coupling` | `m23` 0.6-1.0 kg m |
