@@ -474,6 +474,8 @@ pub struct Outcome {
     pub forms_correct: bool,
     /// Hull findings dropped as compensation for another family's form.
     pub dropped: Vec<&'static str>,
+    /// The findings' explanations.
+    pub explanations: Vec<String>,
     /// Whether they are the true set (plus allowed extras).
     pub set_correct: bool,
     /// Each truth: (family, parameter, true, fitted or NaN, within tolerance).
@@ -598,6 +600,7 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         forms,
         forms_correct,
         dropped: d.compensation.iter().map(|c| c.effect).collect(),
+        explanations: d.findings.iter().map(|f| f.explanation.clone()).collect(),
         one_step: (one(&d.fit.before), one(&d.fit.after)),
         set_correct,
         parameters,

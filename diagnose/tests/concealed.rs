@@ -38,6 +38,13 @@ fn check_seed(case: &Case, seed: u64) -> Outcome {
     );
     if !case.excluded_forms.is_empty() {
         assert!(o.passed(case), "a truth outside the library must be named without hull changes: {report}");
+        if !o.dropped.is_empty() {
+            assert!(
+                o.explanations.iter().any(|e| e.contains("dropped as compensation")),
+                "the explanation must say a hull change was dropped: {:?}",
+                o.explanations
+            );
+        }
         return o;
     }
     assert!(o.set_correct, "wrong families: {report}");
@@ -139,20 +146,26 @@ fn the_papers_model_against_the_sim_vessel_in_disturbances() {
 /// Truths in forms the library before issue 14 did not have (a dead band, a
 /// smooth saturation, a slowly varying current), with those forms left out of
 /// the library again: the family is still named, and no compensating hull
-/// change is reported with it.
+/// change is reported with it. At seed 2 the selection finds inertia and
+/// damping "errors" with the wrong-form dead-zone and saturation, and the
+/// compensation check must drop them and say so (without the check they are
+/// reported; `diagnose-sweep` with `DIAGNOSE_NO_COMPENSATION_CHECK=1`).
 macro_rules! outside {
-    ($($name:ident: $effect:expr, $form:expr;)*) => {$(
+    ($($name:ident: $effect:expr, $form:expr, seed $seed:expr, drops $drops:expr;)*) => {$(
         #[test]
         fn $name() {
-            check_seed(&Case::outside(Concealed::form($effect, $form)), 1);
+            let o = check_seed(&Case::outside(Concealed::form($effect, $form)), $seed);
+            if $drops {
+                assert!(!o.dropped.is_empty(), "the compensation check should have dropped hull changes: {:?}", o.named);
+            }
         }
     )*};
 }
 
 outside! {
-    a_dead_band_outside_the_library_brings_no_hull_change: Effect::ThrusterDeadzone, "band";
-    a_smooth_saturation_outside_the_library_brings_no_hull_change: Effect::ThrusterSaturation, "smooth";
-    a_varying_current_outside_the_library_brings_no_hull_change: Effect::Current, "varying";
+    a_dead_band_outside_the_library_brings_no_hull_change: Effect::ThrusterDeadzone, "band", seed 2, drops true;
+    a_smooth_saturation_outside_the_library_brings_no_hull_change: Effect::ThrusterSaturation, "smooth", seed 2, drops true;
+    a_varying_current_outside_the_library_brings_no_hull_change: Effect::Current, "varying", seed 1, drops false;
 }
 
 /// Diagnosing again with the patched model finds nothing left: the patch
