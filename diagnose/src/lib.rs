@@ -319,10 +319,8 @@ pub fn diagnose_with(
         }
         if term.effect.is_actuator() || matches!(term.effect, Effect::Current | Effect::Wind | Effect::Waves) {
             for d in &compensation {
-                f.explanation.push_str(&format!(
-                    " A {} change found with it was dropped as compensation: {}.",
-                    d.effect, d.reason
-                ));
+                f.explanation
+                    .push_str(&format!(" The {} found with it was dropped as compensation: {}.", d.effect, d.reason));
             }
         }
         findings.push((evidence[i], f));
