@@ -22,9 +22,11 @@ use crate::dataset::Dataset;
 use crate::net::{self, Adam, Scratch};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
+use rand_distr::{Distribution, StandardNormal};
 use runtime::weights::{Layer, Normalization};
 use runtime::WeightsFile;
 use serde::Serialize;
+use std::collections::BTreeMap;
 use std::time::Instant;
 
 /// Settings of a training run, with the paper's values as defaults.
@@ -49,6 +51,18 @@ pub struct TrainConfig {
     /// features are masked) or `rolling` (the planned samples roll into the window;
     /// the full window is learned).
     pub window: WindowMode,
+    /// Measurement noise added to the window's features while training: the
+    /// standard deviation per feature name, in that feature's units (`u = 0.01`
+    /// is 1 cm/s). Empty by default (the recordings as they are).
+    ///
+    /// Why: a net trained on clean velocities learns to differentiate them (its
+    /// newest-sample gain on `u` was about 4 s^-2 in the shipped weights). The
+    /// controller cancels whatever the net predicts, so that gain turns sensor
+    /// noise and wave jitter into thrust. Noise on the inputs penalises the
+    /// net's input gains (in expectation it adds `sigma^2 |dy/dx|^2` to the
+    /// loss), which a real sensor's noise would do anyway. A fresh draw per
+    /// batch; the targets and the validation stay clean.
+    pub input_noise: BTreeMap<String, f64>,
 }
 
 /// How the residual's window is built inside the horizon.
@@ -81,6 +95,7 @@ impl Default for TrainConfig {
             validation: 0.2,
             seed: 1,
             window: WindowMode::Held,
+            input_noise: BTreeMap::new(),
         }
     }
 }
@@ -109,6 +124,9 @@ impl TrainConfig {
         }
         if !(0.0..1.0).contains(&self.validation) {
             return Err(format!("validation must be a fraction in [0, 1), found {}", self.validation));
+        }
+        if let Some((name, sigma)) = self.input_noise.iter().find(|(_, s)| !(s.is_finite() && **s >= 0.0)) {
+            return Err(format!("input_noise.{name} must be a standard deviation (finite, at least 0), found {sigma}"));
         }
         Ok(())
     }
@@ -244,6 +262,38 @@ fn evaluate(layers: &[Layer], b: &Batcher<'_>, rows: &[usize], sizes: &[usize]) 
     (loss / (n * no as f64), sq.iter().map(|s| (s / n).sqrt()).collect())
 }
 
+/// The input columns `cfg.input_noise` perturbs, each with its standard
+/// deviation in scaled units: every sample of a named feature in the window,
+/// except masked columns (their weights are zero, so noise there changes nothing).
+fn noise_columns(
+    cfg: &TrainConfig,
+    layout: &runtime::weights::ResidualLayout,
+    norm: &Normalization,
+    frozen: &[usize],
+) -> Result<Vec<(usize, f64)>, String> {
+    let nf = layout.features.len();
+    let mut columns = Vec::new();
+    for (name, &sigma) in &cfg.input_noise {
+        let Some(f) = layout.features.iter().position(|n| n == name) else {
+            return Err(format!(
+                "input_noise.{name}: `{name}` is not one of the residual's features ({})",
+                layout.features.join(", ")
+            ));
+        };
+        if sigma == 0.0 {
+            continue;
+        }
+        for sample in 0..=layout.history {
+            let j = sample * nf + f;
+            if !frozen.contains(&j) {
+                columns.push((j, sigma / norm.input_std[j]));
+            }
+        }
+    }
+    columns.sort_by_key(|c| c.0);
+    Ok(columns)
+}
+
 /// Layers of `sizes` initialised as PyTorch's nn.Linear: weights and biases
 /// uniform in `(-1/sqrt(fan_in), 1/sqrt(fan_in))`.
 pub fn init_layers(sizes: &[usize], rng: &mut impl Rng) -> Vec<Layer> {
@@ -304,6 +354,8 @@ pub fn train(
             layers[0].w[o * ni + j] = 0.0;
         }
     }
+    let noise = noise_columns(cfg, &layout, &norm, &frozen)?;
+    let mut noise_rng = rand::rngs::StdRng::seed_from_u64(cfg.seed ^ 0x0153_0153_0153_0153);
     let batcher = Batcher { ds, norm: &norm };
     let zero = net::zero_grads(&layers);
     let nominal_rms = evaluate(&zero, &batcher, &val_rows, &sizes).1;
@@ -325,6 +377,12 @@ pub fn train(
         for rows in order.chunks(cfg.batch) {
             let b = rows.len();
             batcher.fill(rows, &mut x[..ni * b], &mut t[..no * b]);
+            for c in 0..b {
+                for &(j, sigma) in &noise {
+                    let w: f64 = StandardNormal.sample(&mut noise_rng);
+                    x[c * ni + j] += sigma * w;
+                }
+            }
             scratch.input_mut(b).copy_from_slice(&x[..ni * b]);
             sum += net::loss_and_grad(&layers, &mut scratch, b, &t[..no * b], &mut grads, &frozen);
             adam.step(&mut layers, &grads, lr);
@@ -359,6 +417,10 @@ pub fn train(
     file.extra.insert("train_pairs".into(), train_rows.len().to_string());
     // How the controller must build the window inside its horizon.
     file.extra.insert("window".into(), cfg.window.name().into());
+    if !cfg.input_noise.is_empty() {
+        let noise = serde_json::to_string(&cfg.input_noise).expect("numbers serialise");
+        file.extra.insert("train_input_noise".into(), noise);
+    }
     let masked: Vec<&String> = frozen.iter().map(|&j| &file.layout.features[j]).collect();
     file.extra.insert("masked_own_features".into(), serde_json::to_string(&masked).expect("strings serialise"));
     let report = TrainReport {
