@@ -175,6 +175,27 @@ pub struct TrainSummary {
     pub files: Vec<PathBuf>,
 }
 
+/// The 1-based line of the `input_noise` key an error from
+/// `TrainConfig::validate` names (`input_noise.<key>: ...`), if the file has it.
+fn noise_key_line(text: &str, error: &str) -> Option<usize> {
+    let rest = error.strip_prefix("input_noise.")?;
+    let key = &rest[..rest.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(rest.len())];
+    let mut in_table = false;
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim();
+        if t.starts_with('[') {
+            in_table = t.trim_start_matches('[').trim_end_matches(']').trim() == "train.input_noise";
+            continue;
+        }
+        let name = t.split('=').next().unwrap_or("").trim().trim_matches('"');
+        let inline = t.starts_with("input_noise") && t.contains(key);
+        if (in_table && name == key && t.contains('=')) || inline {
+            return Some(i + 1);
+        }
+    }
+    None
+}
+
 /// `asv train`: pretrains the spec's residual on recordings.
 pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     let spec = load_spec(req.spec)?;
@@ -182,8 +203,9 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
         bad(format!("{}: the spec has no [residual] section, so there is no network to train", req.spec.display()))
     })?;
     let mut cfg = if req.quick { learn::TrainConfig::quick() } else { learn::TrainConfig::default() };
+    let mut text = String::new();
     if let Some(p) = req.config {
-        let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+        text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
         cfg = toml::from_str::<TrainFile>(&text).map_err(|e| bad(format!("{}: {e}", p.display())))?.train;
     }
     if let Some(e) = req.epochs {
@@ -192,6 +214,13 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     if let Some(s) = req.seed {
         cfg.seed = s;
     }
+    cfg.validate(&layout).map_err(|e| {
+        let Some(p) = req.config else { return bad(format!("the training settings: {e}")) };
+        match noise_key_line(&text, &e) {
+            Some(line) => bad(format!("{}:{line}: [train] {e}", p.display())),
+            None => bad(format!("{}: [train] {e}", p.display())),
+        }
+    })?;
     if req.data.is_empty() {
         return Err(bad("give at least one --data folder"));
     }
@@ -276,6 +305,8 @@ pub struct ControllerResult {
     pub heading_std: f64,
     /// F_RMS spread.
     pub f_rms_std: f64,
+    /// Mean over seeds of F_RMS by frequency band (`sim::metrics::TrackingMetrics::f_rms_bands`), N.
+    pub f_rms_bands: [f64; 3],
     /// Median controller step, us (median over seeds).
     pub step_median_us: f64,
     /// Fallbacks over all seeds.
@@ -310,6 +341,8 @@ pub struct SeedResult {
     pub heading: f64,
     /// F_RMS, N.
     pub f_rms: f64,
+    /// F_RMS by frequency band, N.
+    pub f_rms_bands: [f64; 3],
     /// Fallbacks.
     pub fallbacks: u64,
 }
@@ -434,6 +467,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
                 distance: r.metrics.mean_distance_error,
                 heading: r.metrics.mean_heading_error,
                 f_rms: r.metrics.f_rms,
+                f_rms_bands: r.metrics.f_rms_bands,
                 fallbacks: r.fallbacks,
             })
             .collect();
@@ -458,6 +492,9 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
                 distance_std: ds,
                 heading_std: hs,
                 f_rms_std: fs,
+                f_rms_bands: std::array::from_fn(|b| {
+                    per_seed.iter().map(|s| s.f_rms_bands[b]).sum::<f64>() / per_seed.len().max(1) as f64
+                }),
                 step_median_us: steps[steps.len() / 2],
                 fallbacks: per_seed.iter().map(|s| s.fallbacks).sum(),
                 learner,
@@ -598,6 +635,9 @@ pub fn table(c: &Comparison) -> String {
         ));
     }
     s.push_str("  (mean over seeds ± spread across seeds; % against nominal)\n");
+    for (name, r) in &c.controllers {
+        s.push_str(&format!("  {name:<11} {}\n", crate::thrust_split(&r.f_rms_bands)));
+    }
     if let Some(a) = &c.after_change {
         s.push_str(&format!("  distance error (m) around the change at {} s, mean over seeds:\n", a.at));
         s.push_str(&format!("  {:<11}", "controller"));

@@ -370,6 +370,15 @@ enum ExciteKind {
     Campaign,
 }
 
+/// F_RMS by frequency band, as `asv track` and `asv compare` print it.
+pub(crate) fn thrust_split(bands: &[f64; 3]) -> String {
+    let [lo, hi] = sim::metrics::THRUST_BAND_EDGES_HZ;
+    format!(
+        "F_RMS by frequency: {:.3} N below {lo} Hz (holding the path), {:.3} N at {lo}-{hi} Hz (the wave band), {:.3} N above",
+        bands[0], bands[1], bands[2]
+    )
+}
+
 fn main() -> ExitCode {
     match Cli::parse().command {
         Command::Diagnose { model, recording, heldout, out, json, quiet } => {
@@ -783,6 +792,7 @@ fn main() -> ExitCode {
                         1.0 / parsed.dt,
                         r.fallbacks
                     );
+                    println!("  {}", thrust_split(&m.f_rms_bands));
                     let params: Vec<String> = r.parameters.iter().map(|(n, v)| format!("{n} = {v}")).collect();
                     println!(
                         "  feedforward: {}; model parameters: {}; planned {} periods ahead of the measurement",

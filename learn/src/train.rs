@@ -115,6 +115,19 @@ impl TrainConfig {
         self.lr_start * (self.lr_end / self.lr_start).powf(s)
     }
 
+    /// Checks the settings against the network they will train (`asv train`
+    /// calls this before it reads any recording).
+    pub fn validate(&self, layout: &runtime::weights::ResidualLayout) -> Result<(), String> {
+        self.check()?;
+        if let Some(name) = self.input_noise.keys().find(|n| !layout.features.contains(n)) {
+            return Err(format!(
+                "input_noise.{name}: `{name}` is not one of the residual's features ({})",
+                layout.features.join(", ")
+            ));
+        }
+        Ok(())
+    }
+
     fn check(&self) -> Result<(), String> {
         if self.epochs == 0 || self.batch == 0 {
             return Err("epochs and batch must be at least 1".into());
@@ -270,16 +283,11 @@ fn noise_columns(
     layout: &runtime::weights::ResidualLayout,
     norm: &Normalization,
     frozen: &[usize],
-) -> Result<Vec<(usize, f64)>, String> {
+) -> Vec<(usize, f64)> {
     let nf = layout.features.len();
     let mut columns = Vec::new();
     for (name, &sigma) in &cfg.input_noise {
-        let Some(f) = layout.features.iter().position(|n| n == name) else {
-            return Err(format!(
-                "input_noise.{name}: `{name}` is not one of the residual's features ({})",
-                layout.features.join(", ")
-            ));
-        };
+        let f = layout.features.iter().position(|n| n == name).expect("validated");
         if sigma == 0.0 {
             continue;
         }
@@ -291,7 +299,7 @@ fn noise_columns(
         }
     }
     columns.sort_by_key(|c| c.0);
-    Ok(columns)
+    columns
 }
 
 /// Layers of `sizes` initialised as PyTorch's nn.Linear: weights and biases
@@ -319,7 +327,7 @@ pub fn train(
     extra: &std::collections::BTreeMap<String, String>,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<(WeightsFile, TrainReport), String> {
-    cfg.check()?;
+    cfg.validate(&ds.layout)?;
     let start = Instant::now();
     let layout = ds.layout.clone();
     let (ni, no) = (layout.inputs(), layout.outputs.len());
@@ -354,7 +362,7 @@ pub fn train(
             layers[0].w[o * ni + j] = 0.0;
         }
     }
-    let noise = noise_columns(cfg, &layout, &norm, &frozen)?;
+    let noise = noise_columns(cfg, &layout, &norm, &frozen);
     let mut noise_rng = rand::rngs::StdRng::seed_from_u64(cfg.seed ^ 0x0153_0153_0153_0153);
     let batcher = Batcher { ds, norm: &norm };
     let zero = net::zero_grads(&layers);

@@ -15,10 +15,52 @@ pub struct TrackingMetrics {
     pub mean_heading_error: f64,
     /// `F_RMS = sqrt(1/T sum_i (f1^2 + f2^2 + f3^2 + f4^2))` over the whole run (eq. 35), N.
     pub f_rms: f64,
+    /// F_RMS split by frequency over the whole run, N: below, between and above
+    /// [`THRUST_BAND_EDGES_HZ`]. The squares add up to `f_rms^2` (Parseval), so the
+    /// split says where the thrust goes: holding the path (slow), answering
+    /// the waves (the paper's wave spectrum peaks at 2 rad/s, 0.32 Hz), or faster.
+    pub f_rms_bands: [f64; 3],
     /// Seconds excluded at the start.
     pub convergence_time: f64,
     /// Samples the errors were averaged over.
     pub samples: usize,
+}
+
+/// The frequencies, Hz, that split F_RMS into [`TrackingMetrics::f_rms_bands`].
+pub const THRUST_BAND_EDGES_HZ: [f64; 2] = [0.2, 0.5];
+
+/// RMS of the summed thrust power per frequency band: `f` sampled every `dt`
+/// seconds, split at [`THRUST_BAND_EDGES_HZ`]. A discrete Fourier transform of
+/// the whole record (each bin `k` at `min(k, n - k) / (n dt)` Hz), so the bands'
+/// squares add up to the mean square exactly.
+pub fn thrust_bands(f: &[[f64; 4]], dt: f64) -> [f64; 3] {
+    let n = f.len();
+    let mut power = [0.0; 3];
+    if n == 0 || !(dt > 0.0) {
+        return [f64::NAN; 3];
+    }
+    // Twiddles once: bin k at sample j uses angle 2 pi (k j mod n) / n.
+    let (cos, sin): (Vec<f64>, Vec<f64>) =
+        (0..n).map(|m| (2.0 * std::f64::consts::PI * m as f64 / n as f64).sin_cos()).map(|(s, c)| (c, s)).unzip();
+    for k in 0..n {
+        let hz = k.min(n - k) as f64 / (n as f64 * dt);
+        let band = THRUST_BAND_EDGES_HZ.iter().filter(|&&e| hz >= e).count();
+        let mut bin = 0.0;
+        for i in 0..4 {
+            let (mut re, mut im, mut m) = (0.0, 0.0, 0usize);
+            for sample in f {
+                re += sample[i] * cos[m];
+                im -= sample[i] * sin[m];
+                m += k;
+                if m >= n {
+                    m -= n;
+                }
+            }
+            bin += re * re + im * im;
+        }
+        power[band] += bin;
+    }
+    power.map(|p| (p / (n * n) as f64).sqrt())
 }
 
 /// `a` wrapped to (-pi, pi].
@@ -59,6 +101,7 @@ pub fn tracking(
         rms_distance_error: (d2 / m).sqrt(),
         mean_heading_error: h / m,
         f_rms: (effort / f.len().max(1) as f64).sqrt(),
+        f_rms_bands: thrust_bands(f, if t.len() >= 2 { t[1] - t[0] } else { f64::NAN }),
         convergence_time,
         samples: n,
     }
@@ -67,6 +110,55 @@ pub fn tracking(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+
+    /// Sinusoids on whole bins of random amplitude and phase, one per band and
+    /// thruster, against the analytic RMS `sqrt(sum a^2 / 2)` per band, plus a
+    /// constant (the slow band's DC); the bands add up to F_RMS.
+    #[test]
+    fn thrust_bands_of_random_sinusoids_match_the_analytic_rms() {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(35);
+        for _ in 0..5 {
+            let n = rng.random_range(600..1800);
+            let dt = 0.1;
+            let hz_of = |k: usize| k as f64 / (n as f64 * dt);
+            let bins_in = |lo: f64, hi: f64| (1..n / 2).filter(move |&k| hz_of(k) >= lo && hz_of(k) < hi);
+            let ranges = [(0.0, 0.2), (0.2, 0.5), (0.5, 1.0 / (2.0 * dt))];
+            let mut f = vec![[0.0; 4]; n];
+            let mut expected = [0.0; 3];
+            let dc: [f64; 4] = std::array::from_fn(|_| rng.random_range(-1.0..1.0));
+            expected[0] += dc.iter().map(|d| d * d).sum::<f64>();
+            for (b, &(lo, hi)) in ranges.iter().enumerate() {
+                let bins: Vec<usize> = bins_in(lo, hi).collect();
+                for i in 0..4 {
+                    let k = bins[rng.random_range(0..bins.len())];
+                    let (a, phase) = (rng.random_range(0.1..2.0), rng.random_range(0.0..6.28));
+                    expected[b] += a * a / 2.0;
+                    for (j, s) in f.iter_mut().enumerate() {
+                        s[i] += a * (2.0 * std::f64::consts::PI * k as f64 * j as f64 / n as f64 + phase).cos();
+                    }
+                }
+            }
+            for s in f.iter_mut() {
+                for i in 0..4 {
+                    s[i] += dc[i];
+                }
+            }
+            let bands = thrust_bands(&f, dt);
+            for b in 0..3 {
+                assert!(
+                    (bands[b] - expected[b].sqrt()).abs() < 1e-9,
+                    "band {b}: {} vs {}",
+                    bands[b],
+                    expected[b].sqrt()
+                );
+            }
+            let t: Vec<f64> = (0..n).map(|j| j as f64 * dt).collect();
+            let m = tracking(&t, &vec![[0.0; 6]; n], &vec![[0.0; 6]; n], &f, 0.0);
+            assert!((bands.iter().map(|b| b * b).sum::<f64>() - m.f_rms * m.f_rms).abs() < 1e-9);
+            assert_eq!(m.f_rms_bands, bands);
+        }
+    }
 
     #[test]
     fn metrics_of_a_constant_offset() {
