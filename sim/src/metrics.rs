@@ -31,20 +31,27 @@ pub const THRUST_BAND_EDGES_HZ: [f64; 2] = [0.2, 0.5];
 
 /// RMS of the summed thrust power per frequency band: `f` sampled every `dt`
 /// seconds, split at [`THRUST_BAND_EDGES_HZ`]. A discrete Fourier transform of
-/// the whole record (each bin `k` at `min(k, n - k) / (n dt)` Hz), so the bands'
-/// squares add up to the mean square exactly.
+/// the whole record (bin `k` at `k / (n dt)` Hz, its mirror `n - k` at the same
+/// frequency), so the bands' squares add up to the mean square exactly. Only the
+/// bins below the top edge are transformed (a tenth of them at 10 Hz); the top
+/// band is the rest of the mean square.
 pub fn thrust_bands(f: &[[f64; 4]], dt: f64) -> [f64; 3] {
     let n = f.len();
-    let mut power = [0.0; 3];
     if n == 0 || !(dt > 0.0) {
         return [f64::NAN; 3];
     }
+    let total: f64 = f.iter().map(|c| c.iter().map(|x| x * x).sum::<f64>()).sum::<f64>() * n as f64;
     // Twiddles once: bin k at sample j uses angle 2 pi (k j mod n) / n.
     let (cos, sin): (Vec<f64>, Vec<f64>) =
         (0..n).map(|m| (2.0 * std::f64::consts::PI * m as f64 / n as f64).sin_cos()).map(|(s, c)| (c, s)).unzip();
-    for k in 0..n {
-        let hz = k.min(n - k) as f64 / (n as f64 * dt);
+    let mut power = [0.0; 3];
+    for k in 0..=n / 2 {
+        let hz = k as f64 / (n as f64 * dt);
         let band = THRUST_BAND_EDGES_HZ.iter().filter(|&&e| hz >= e).count();
+        if band == 2 {
+            break;
+        }
+        let mirrored = if k == 0 || 2 * k == n { 1.0 } else { 2.0 };
         let mut bin = 0.0;
         for i in 0..4 {
             let (mut re, mut im, mut m) = (0.0, 0.0, 0usize);
@@ -58,8 +65,9 @@ pub fn thrust_bands(f: &[[f64; 4]], dt: f64) -> [f64; 3] {
             }
             bin += re * re + im * im;
         }
-        power[band] += bin;
+        power[band] += mirrored * bin;
     }
+    power[2] = (total - power[0] - power[1]).max(0.0);
     power.map(|p| (p / (n * n) as f64).sqrt())
 }
 
