@@ -414,8 +414,8 @@ fn main() -> ExitCode {
                     Err(e) => return fail(2, &e.to_string()),
                 },
             };
-            if !(duration > 0.0 && duration.is_finite() && bound > 0.0) {
-                return fail(2, "--duration and --bound must be positive");
+            if !(duration > 0.0 && duration <= sim::scenario::MAX_DURATION && bound > 0.0 && bound.is_finite()) {
+                return fail(2, "--duration (at most 86400 s, one day) and --bound must be positive");
             }
             if kind == ExciteKind::Campaign && duration < 10.0 * sc.simulation.dt {
                 return fail(2, "--kind campaign needs a --duration of at least 10 control periods");
@@ -675,8 +675,8 @@ fn main() -> ExitCode {
                 },
             };
             if let Some(d) = duration {
-                if !(d > 0.0 && d.is_finite()) {
-                    return fail(2, "--duration must be a positive number of seconds");
+                if !(d > 0.0 && d <= sim::scenario::MAX_DURATION) {
+                    return fail(2, "--duration must be a positive number of seconds, at most 86400 (one day)");
                 }
                 sc.simulation.duration = d;
             }

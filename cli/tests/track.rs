@@ -82,8 +82,15 @@ fn calm_water_exact_model_is_tracked_closely() {
 fn bad_inputs_exit_2() {
     let out = asv().args(["track", "--spec", "/no/such.toml"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
-    let out = asv().args(["track", "--spec", "specs/nominal.toml", "--duration", "-1"]).output().unwrap();
-    assert_eq!(out.status.code(), Some(2));
+    for d in ["-1", "1e9"] {
+        let out = asv().args(["track", "--spec", "specs/nominal.toml", "--duration", d]).output().unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        assert!(
+            String::from_utf8_lossy(&out.stderr).contains("at most 86400"),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
     let bad = temp("bad").with_extension("toml");
     std::fs::write(&bad, "[wind]\nspeeed = 1.0\n").unwrap();
     let out = asv().args(["track", "--spec", "specs/nominal.toml", "--scenario"]).arg(&bad).output().unwrap();

@@ -465,6 +465,13 @@ pub fn run(
     if spec.nu() != 4 {
         return Err(format!("the closed loop drives the paper's four thrusters; this spec has {}", spec.nu()));
     }
+    let duration = scenario.simulation.duration;
+    if !(duration > 0.0 && duration <= sim::scenario::MAX_DURATION) {
+        return Err(format!(
+            "the simulation's duration must be positive and at most {} s (one day), found {duration} s",
+            sim::scenario::MAX_DURATION
+        ));
+    }
     if (spec.dt - scenario.simulation.dt).abs() > 1e-12 {
         return Err(format!(
             "the spec's dt ({} s) and the scenario's simulation.dt ({} s) differ; the controller runs once per simulation period",
@@ -472,7 +479,6 @@ pub fn run(
         ));
     }
     let (n, dt) = (spec.horizon, spec.dt);
-    let duration = scenario.simulation.duration;
     let steps = (duration / dt).round() as usize;
     // A compensating controller plans from a state `lead` periods ahead, along
     // the reference from then on.

@@ -157,6 +157,32 @@ pub enum ScenarioError {
     },
 }
 
+/// The longest simulation a scenario may ask for, s: the closed loop keeps
+/// every sample and a reference table, so a mistyped duration must not become
+/// gigabytes of memory.
+pub const MAX_DURATION: f64 = 86_400.0;
+
+/// Where `key` of `[table]` sits in `src`: the start of its line, else the
+/// table's header, else the file's start (a value taken from the defaults).
+fn key_offset(src: &str, table: &str, key: &str) -> usize {
+    let mut current = String::new();
+    let mut header = None;
+    let mut offset = 0;
+    for line in src.split_inclusive('\n') {
+        let t = line.trim();
+        if t.starts_with('[') {
+            current = t.trim_start_matches('[').split(']').next().unwrap_or("").trim().to_string();
+            if current == table && header.is_none() {
+                header = Some(offset);
+            }
+        } else if current == table && t.split('=').next().is_some_and(|k| k.trim().trim_matches('"') == key) {
+            return offset;
+        }
+        offset += line.len();
+    }
+    header.unwrap_or(0)
+}
+
 impl Scenario {
     /// The paper's experiment.
     pub fn paper() -> Scenario {
@@ -174,23 +200,54 @@ impl Scenario {
         let s: Scenario =
             toml::from_str(src).map_err(|e| at(e.span().map_or(0, |r| r.start), e.message().to_string()))?;
         let sim = &s.simulation;
-        let checks: [(bool, &str); 8] = [
-            (sim.dt > 0.0 && sim.dt.is_finite(), "simulation.dt must be a positive number of seconds"),
-            (sim.duration > 0.0 && sim.duration.is_finite(), "simulation.duration must be positive"),
-            ((1..=1000).contains(&sim.substeps), "simulation.substeps must be between 1 and 1000"),
-            (crate::vessel::inverse3(&s.vessel.mass).is_some(), "vessel.mass must be symmetric positive definite"),
-            (s.vessel.actuators.lag >= 0.0 && s.vessel.actuators.delay >= 0.0, "actuator lag and delay must be >= 0"),
-            // The simulator clamps by these; a reversed or NaN range would panic there.
-            (s.vessel.actuators.saturation >= 0.0, "vessel.actuators.saturation must be >= 0 (inf for none)"),
-            (s.current.limits[0] <= s.current.limits[1], "current.limits must be [low, high] with low <= high"),
+        let actuators = &s.vessel.actuators;
+        // (holds, table, key the error points at, what was expected)
+        let checks: [(bool, &str, &str, &str); 10] = [
             (
-                s.reference.speed > 0.0 && s.reference.wavelength > 0.0,
-                "reference speed and wavelength must be positive",
+                sim.dt > 0.0 && sim.dt.is_finite(),
+                "simulation",
+                "dt",
+                "simulation.dt must be a positive number of seconds",
             ),
+            (
+                sim.duration > 0.0 && sim.duration <= MAX_DURATION,
+                "simulation",
+                "duration",
+                "simulation.duration must be positive and at most 86400 s (one day)",
+            ),
+            (
+                (1..=1000).contains(&sim.substeps),
+                "simulation",
+                "substeps",
+                "simulation.substeps must be between 1 and 1000",
+            ),
+            (
+                crate::vessel::inverse3(&s.vessel.mass).is_some(),
+                "vessel",
+                "mass",
+                "vessel.mass must be symmetric positive definite",
+            ),
+            (actuators.lag >= 0.0, "vessel.actuators", "lag", "vessel.actuators.lag must be >= 0"),
+            (actuators.delay >= 0.0, "vessel.actuators", "delay", "vessel.actuators.delay must be >= 0"),
+            // The simulator clamps by these; a reversed or NaN range would panic there.
+            (
+                actuators.saturation >= 0.0,
+                "vessel.actuators",
+                "saturation",
+                "vessel.actuators.saturation must be >= 0 (inf for none)",
+            ),
+            (
+                s.current.limits[0] <= s.current.limits[1],
+                "current",
+                "limits",
+                "current.limits must be [low, high] with low <= high",
+            ),
+            (s.reference.speed > 0.0, "reference", "speed", "reference.speed must be positive"),
+            (s.reference.wavelength > 0.0, "reference", "wavelength", "reference.wavelength must be positive"),
         ];
-        for (ok, message) in checks {
+        for (ok, table, key, message) in checks {
             if !ok {
-                return Err(at(0, message.to_string()));
+                return Err(at(key_offset(src, table, key), message.to_string()));
             }
         }
         let mut previous = 0.0;
@@ -369,8 +426,19 @@ mod tests {
             ("[current]\nlimits = [nan, 0.1]\n", "current.limits must be"),
         ] {
             let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
-            assert!(e.starts_with("s.toml:1:1:") && e.contains(what), "{e}");
+            assert!(e.starts_with("s.toml:2:1:") && e.contains(what), "{e}");
         }
+        // The offending key's own line, in its own table (`speed` is also a wind key).
+        let src = "[wind]\nspeed = 3.0\n\n[reference]\namplitude = 1.0\nspeed = -0.2\n";
+        let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
+        assert!(e.starts_with("s.toml:6:1:") && e.contains("reference.speed must be positive"), "{e}");
+        // A duration that would allocate without bound is refused (the fuzzing found it).
+        for d in ["1e9", "inf", "0.0"] {
+            let e = Scenario::parse(&format!("[simulation]\nseed = 3\nduration = {d}\n"), "s.toml").unwrap_err();
+            let e = e.to_string();
+            assert!(e.starts_with("s.toml:3:1:") && e.contains("at most 86400 s"), "{e}");
+        }
+        assert!(Scenario::parse("[simulation]\nduration = 86400.0\n", "s.toml").is_ok());
     }
 
     /// Without disturbances the simulator is the plain vessel: same result as
