@@ -83,7 +83,7 @@ fn bad_inputs_exit_2() {
     let out = asv().args(["track", "--spec", "/no/such.toml"]).output().unwrap();
     assert_eq!(out.status.code(), Some(2));
     for d in ["-1", "1e9"] {
-        let out = asv().args(["track", "--spec", "specs/nominal.toml", "--duration", d]).output().unwrap();
+        let out = asv().args(["track", "--spec", "specs/nominal.toml", &format!("--duration={d}")]).output().unwrap();
         assert_eq!(out.status.code(), Some(2));
         assert!(
             String::from_utf8_lossy(&out.stderr).contains("at most 86400"),
