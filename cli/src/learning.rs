@@ -175,27 +175,6 @@ pub struct TrainSummary {
     pub files: Vec<PathBuf>,
 }
 
-/// The 1-based line of the `input_noise` key an error from
-/// `TrainConfig::validate` names (`input_noise.<key>: ...`), if the file has it.
-fn noise_key_line(text: &str, error: &str) -> Option<usize> {
-    let rest = error.strip_prefix("input_noise.")?;
-    let key = &rest[..rest.find(|c: char| !(c.is_alphanumeric() || c == '_')).unwrap_or(rest.len())];
-    let mut in_table = false;
-    for (i, line) in text.lines().enumerate() {
-        let t = line.trim();
-        if t.starts_with('[') {
-            in_table = t.trim_start_matches('[').trim_end_matches(']').trim() == "train.input_noise";
-            continue;
-        }
-        let name = t.split('=').next().unwrap_or("").trim().trim_matches('"');
-        let inline = t.starts_with("input_noise") && t.contains(key);
-        if (in_table && name == key && t.contains('=')) || inline {
-            return Some(i + 1);
-        }
-    }
-    None
-}
-
 /// `asv train`: pretrains the spec's residual on recordings.
 pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     let spec = load_spec(req.spec)?;
@@ -216,10 +195,11 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     }
     cfg.validate(&layout).map_err(|e| {
         let Some(p) = req.config else { return bad(format!("the training settings: {e}")) };
-        match noise_key_line(&text, &e) {
-            Some(line) => bad(format!("{}:{line}: [train] {e}", p.display())),
-            None => bad(format!("{}: [train] {e}", p.display())),
-        }
+        let mut path = vec!["train"];
+        path.extend(e.key.iter().map(String::as_str));
+        let offset = sim::scenario::toml_key_offset(&text, &path);
+        let line = text[..offset].matches('\n').count() + 1;
+        bad(format!("{}:{line}: [train] {e}", p.display()))
     })?;
     if req.data.is_empty() {
         return Err(bad("give at least one --data folder"));

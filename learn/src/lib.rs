@@ -21,4 +21,4 @@ pub mod online;
 pub mod train;
 
 pub use dataset::{layout_of, Dataset, DatasetError, NominalModel};
-pub use train::{train, EpochStats, TrainConfig, TrainReport, WindowMode};
+pub use train::{train, EpochStats, InvalidSetting, TrainConfig, TrainReport, WindowMode};

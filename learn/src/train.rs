@@ -117,32 +117,50 @@ impl TrainConfig {
 
     /// Checks the settings against the network they will train (`asv train`
     /// calls this before it reads any recording).
-    pub fn validate(&self, layout: &runtime::weights::ResidualLayout) -> Result<(), String> {
-        self.check()?;
-        if let Some(name) = self.input_noise.keys().find(|n| !layout.features.contains(n)) {
-            return Err(format!(
-                "input_noise.{name}: `{name}` is not one of the residual's features ({})",
-                layout.features.join(", ")
-            ));
+    pub fn validate(&self, layout: &runtime::weights::ResidualLayout) -> Result<(), InvalidSetting> {
+        let bad = |key: &[&str], message: String| {
+            Err(InvalidSetting { key: key.iter().map(|k| k.to_string()).collect(), message })
+        };
+        for (key, n) in [("epochs", self.epochs), ("batch", self.batch)] {
+            if n == 0 {
+                return bad(&[key], format!("{key} must be at least 1"));
+            }
         }
-        Ok(())
-    }
-
-    fn check(&self) -> Result<(), String> {
-        if self.epochs == 0 || self.batch == 0 {
-            return Err("epochs and batch must be at least 1".into());
-        }
-        if !(self.lr_start > 0.0 && self.lr_end > 0.0 && self.lr_start.is_finite() && self.lr_end.is_finite()) {
-            return Err(format!("learning rates must be positive, found {} and {}", self.lr_start, self.lr_end));
+        for (key, lr) in [("lr_start", self.lr_start), ("lr_end", self.lr_end)] {
+            if !(lr > 0.0 && lr.is_finite()) {
+                return bad(&[key], format!("{key} must be a positive learning rate, found {lr}"));
+            }
         }
         if !(0.0..1.0).contains(&self.validation) {
-            return Err(format!("validation must be a fraction in [0, 1), found {}", self.validation));
+            return bad(&["validation"], format!("validation must be a fraction in [0, 1), found {}", self.validation));
         }
-        if let Some((name, sigma)) = self.input_noise.iter().find(|(_, s)| !(s.is_finite() && **s >= 0.0)) {
-            return Err(format!("input_noise.{name} must be a standard deviation (finite, at least 0), found {sigma}"));
+        for (name, &sigma) in &self.input_noise {
+            if !layout.features.contains(name) {
+                let features = layout.features.join(", ");
+                return bad(
+                    &["input_noise", name],
+                    format!("input_noise.{name}: `{name}` is not one of the residual's features ({features})"),
+                );
+            }
+            if !(sigma.is_finite() && sigma >= 0.0) {
+                return bad(
+                    &["input_noise", name],
+                    format!("input_noise.{name} must be a standard deviation (finite, at least 0), found {sigma}"),
+                );
+            }
         }
         Ok(())
     }
+}
+
+/// A training setting that cannot be used.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+#[error("{message}")]
+pub struct InvalidSetting {
+    /// Where it sits under `[train]`, e.g. `["input_noise", "w"]`.
+    pub key: Vec<String>,
+    /// What was expected.
+    pub message: String,
 }
 
 /// One epoch's figures.
@@ -327,7 +345,7 @@ pub fn train(
     extra: &std::collections::BTreeMap<String, String>,
     progress: &mut dyn FnMut(&EpochStats),
 ) -> Result<(WeightsFile, TrainReport), String> {
-    cfg.validate(&ds.layout)?;
+    cfg.validate(&ds.layout).map_err(|e| e.to_string())?;
     let start = Instant::now();
     let layout = ds.layout.clone();
     let (ni, no) = (layout.inputs(), layout.outputs.len());

@@ -162,25 +162,23 @@ pub enum ScenarioError {
 /// gigabytes of memory.
 pub const MAX_DURATION: f64 = 86_400.0;
 
-/// Where `key` of `[table]` sits in `src`: the start of its line, else the
-/// table's header, else the file's start (a value taken from the defaults).
-fn key_offset(src: &str, table: &str, key: &str) -> usize {
-    let mut current = String::new();
-    let mut header = None;
-    let mut offset = 0;
-    for line in src.split_inclusive('\n') {
-        let t = line.trim();
-        if t.starts_with('[') {
-            current = t.trim_start_matches('[').split(']').next().unwrap_or("").trim().to_string();
-            if current == table && header.is_none() {
-                header = Some(offset);
-            }
-        } else if current == table && t.split('=').next().is_some_and(|k| k.trim().trim_matches('"') == key) {
-            return offset;
+/// The byte offset of `path` (e.g. `["reference", "speed"]`) in TOML text,
+/// from the parser's own spans: the key's, else that of the nearest enclosing
+/// table written in the file, else 0 (every value taken from the defaults).
+/// Checks that run after deserialising point their errors at it; `asv train`
+/// uses it for its settings file too.
+pub fn toml_key_offset(src: &str, path: &[&str]) -> usize {
+    let Ok(root) = toml::de::DeTable::parse(src) else { return 0 };
+    let (mut table, mut offset) = (root.get_ref(), 0);
+    for key in path {
+        let Some((k, v)) = table.get_key_value(*key) else { break };
+        offset = k.span().start;
+        match v.get_ref() {
+            toml::de::DeValue::Table(t) => table = t,
+            _ => break,
         }
-        offset += line.len();
     }
-    header.unwrap_or(0)
+    offset
 }
 
 impl Scenario {
@@ -247,7 +245,8 @@ impl Scenario {
         ];
         for (ok, table, key, message) in checks {
             if !ok {
-                return Err(at(key_offset(src, table, key), message.to_string()));
+                let path: Vec<&str> = table.split('.').chain([key]).collect();
+                return Err(at(toml_key_offset(src, &path), message.to_string()));
             }
         }
         let mut previous = 0.0;
