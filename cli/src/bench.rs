@@ -9,7 +9,7 @@
 //! iteration itself.
 
 use crate::controller::{self, QpChoice, SolverChoice};
-use crate::learning::{bad, failed, Failure};
+use crate::failure::{bad, Failure};
 use closed_loop::{Controller, RunOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -92,10 +92,10 @@ impl Controller for Measured<'_> {
     fn name(&self) -> String {
         self.inner.name()
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), closed_loop::Error> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), closed_loop::Error> {
         let before = (self.count)();
         let start = Instant::now();
         let r = self.inner.step(x_ref, u_ref, x_hat, f);
@@ -103,22 +103,16 @@ impl Controller for Measured<'_> {
         *self.allocations += (self.count)() - before;
         // Pushed into storage reserved up front, outside the counted span.
         self.times.push(elapsed);
-        if let Some((p, fb)) = self.inner.last_split() {
+        if let Some((p, fb)) = self.inner.status().last_split {
             self.splits.push((p.as_secs_f64() * 1e6, fb.as_secs_f64() * 1e6));
         }
         r
     }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
         self.inner.applied(x_hat, f);
     }
-    fn fallbacks(&self) -> u64 {
-        self.inner.fallbacks()
-    }
-    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
-        None
-    }
-    fn last_failed(&self) -> bool {
-        self.inner.last_failed()
+    fn status(&self) -> closed_loop::Status {
+        self.inner.status()
     }
 }
 
@@ -148,9 +142,9 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             choices.insert(1, (SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
         }
         for (solver, qp, solver_name, qp_name) in choices {
-            let mut ctl = controller::for_spec(&spec, solver, qp).map_err(bad)?;
+            let mut ctl = controller::for_spec(&spec, solver, qp)?;
             if let Some(w) = &weights {
-                ctl.set_weights(w, &req.weights.display().to_string()).map_err(bad)?;
+                ctl.set_weights(w, &req.weights.display().to_string())?;
             }
             if req.progress {
                 eprintln!("asv bench: {} on {} ({} steps)", ctl.name(), spec_path.display(), req.steps);
@@ -164,8 +158,8 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
                 splits: &mut splits,
                 allocations: &mut allocations,
             };
-            let run = closed_loop::run(&spec, &scenario, &mut measured, RunOptions::default()).map_err(failed)?;
-            let fallbacks = measured.fallbacks();
+            let run = closed_loop::run(&spec, &scenario, &mut measured, RunOptions::default())?;
+            let fallbacks = measured.status().fallbacks;
             times.sort_by(f64::total_cmp);
             let median_of = |mut v: Vec<f64>| {
                 v.sort_by(f64::total_cmp);

@@ -4,7 +4,7 @@
 //! solver. The controllers themselves live in `closed_loop`; this is the choice
 //! among them, which needs the generated crates compiled in here.
 
-use closed_loop::{Controller, Generated, GenericController};
+use closed_loop::{Controller, Error, Generated, GenericController};
 use runtime::{Model, QpBackend, Settings};
 
 runtime::generated_model!(pub Paper = asv, residual);
@@ -35,7 +35,7 @@ pub enum QpChoice {
     Clarabel,
 }
 
-fn generated<M: Model + 'static>(qp: QpChoice, name: &str) -> Result<Box<dyn Controller>, String> {
+fn generated<M: Model + 'static>(qp: QpChoice, name: &str) -> Result<Box<dyn Controller>, Error> {
     let mut settings = Settings::for_model::<M>();
     match qp {
         QpChoice::Spec => {}
@@ -57,16 +57,21 @@ pub trait WithModel {
 
 /// The one table of the generated crates compiled into `asv`, keyed by the
 /// semantic spec hash (comments and formatting do not matter).
-pub fn with_generated<W: WithModel>(spec: &codegen::Spec, what: W) -> Result<W::Output, String> {
+pub fn with_generated<W: WithModel>(spec: &codegen::Spec, what: W) -> Result<W::Output, NotCompiledIn> {
     match spec.semantic_hash {
         h if h == asv::SPEC_HASH => Ok(what.build::<Paper>("asv")),
         h if h == asv_nominal::SPEC_HASH => Ok(what.build::<Nominal>("asv_nominal")),
         h if h == asv_coupled::SPEC_HASH => Ok(what.build::<Coupled>("asv_coupled")),
-        _ => Err(format!(
-            "no generated solver for this spec is compiled into asv (spec hash {:#018x})",
-            spec.semantic_hash
-        )),
+        hash => Err(NotCompiledIn { hash }),
     }
+}
+
+/// No generated solver for a spec is compiled into `asv`.
+#[derive(Debug, thiserror::Error)]
+#[error("no generated solver for this spec is compiled into asv (spec hash {hash:#018x})")]
+pub struct NotCompiledIn {
+    /// The spec's semantic hash.
+    pub hash: u64,
 }
 
 /// Whether a generated crate for `spec` is compiled into `asv`.
@@ -81,37 +86,39 @@ pub fn is_compiled_in(spec: &codegen::Spec) -> bool {
 
 /// The controller for `spec`: the compiled-in generated solver whose spec hash
 /// matches, else the one from the solver cache; or the generic solver.
-pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, String> {
+pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Result<Box<dyn Controller>, Error> {
     struct Build(QpChoice);
     impl WithModel for Build {
-        type Output = Result<Box<dyn Controller>, String>;
+        type Output = Result<Box<dyn Controller>, Error>;
         fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output {
             generated::<M>(self.0, name)
         }
     }
     match solver {
         SolverChoice::Generic => Ok(Box::new(GenericController::new(spec)?)),
-        SolverChoice::Generated if is_compiled_in(spec) => with_generated(spec, Build(qp))?,
+        SolverChoice::Generated if is_compiled_in(spec) => {
+            with_generated(spec, Build(qp)).map_err(|e| Error::Mismatch(e.to_string()))?
+        }
         SolverChoice::Generated | SolverChoice::Cached => {
             let library = cached_library(spec)?;
             let label = format!("generated {} (cached library, {qp:?} QP)", spec.name);
-            Ok(Box::new(closed_loop::Loaded::new(&library, spec, qp_code(qp), label)?))
+            Ok(Box::new(closed_loop::Loaded::new(&library, spec, loaded_qp(qp), label)?))
         }
     }
 }
 
-/// The C ABI's code of a QP choice (`<name>_new`).
-pub fn qp_code(qp: QpChoice) -> i32 {
+/// The loaded solver's QP of a QP choice.
+pub fn loaded_qp(qp: QpChoice) -> solver_cache::Qp {
     match qp {
-        QpChoice::Spec => 0,
-        QpChoice::ActiveSet => 1,
-        QpChoice::Clarabel => 2,
+        QpChoice::Spec => solver_cache::Qp::Spec,
+        QpChoice::ActiveSet => solver_cache::Qp::ActiveSet,
+        QpChoice::Clarabel => solver_cache::Qp::Clarabel,
     }
 }
 
 /// The solver cache's library for `spec`, built on first use and opened once
 /// per process (every controller of a run shares it).
-pub fn cached_library(spec: &codegen::Spec) -> Result<solver_cache::Library, String> {
+pub fn cached_library(spec: &codegen::Spec) -> Result<solver_cache::Library, Error> {
     use std::collections::HashMap;
     use std::sync::{Mutex, OnceLock};
     static OPEN: OnceLock<Mutex<HashMap<u64, solver_cache::Library>>> = OnceLock::new();
@@ -120,17 +127,15 @@ pub fn cached_library(spec: &codegen::Spec) -> Result<solver_cache::Library, Str
         return Ok(lib.clone());
     }
     let cache = solver_cache::Cache::at(solver_cache::Cache::default_root());
-    let built = cache
-        .build(spec, |dir| {
-            eprintln!(
-                "asv: no generated solver for spec `{}` (hash {:#018x}) is compiled in or cached; generating and \
+    let built = cache.build(spec, |dir| {
+        eprintln!(
+            "asv: no generated solver for spec `{}` (hash {:#018x}) is compiled in or cached; generating and \
                  building one into {} (later runs reuse it)",
-                spec.name,
-                spec.semantic_hash,
-                dir.display()
-            )
-        })
-        .map_err(|e| e.to_string())?;
+            spec.name,
+            spec.semantic_hash,
+            dir.display()
+        )
+    })?;
     if let Some(t) = built.build_time {
         eprintln!(
             "asv: generated and built `{}` in {:.1} s ({}; log {})",
@@ -140,7 +145,7 @@ pub fn cached_library(spec: &codegen::Spec) -> Result<solver_cache::Library, Str
             built.log.display()
         );
     }
-    let lib = solver_cache::Library::open(&built).map_err(|e| e.to_string())?;
+    let lib = solver_cache::Library::open(&built)?;
     open.insert(spec.semantic_hash, lib.clone());
     Ok(lib)
 }

@@ -14,20 +14,14 @@ use plots::{write_line_plot, write_log_plot, write_scatter_plot};
 use sim::recording::Recording;
 use std::path::{Path, PathBuf};
 
-/// A failure, with the exit code it maps to.
-pub struct Failure {
-    /// 2 for bad input, 1 for a failed run.
-    pub code: u8,
-    /// What to print.
-    pub message: String,
-}
+use crate::failure::Failure;
 
 fn user(message: String) -> Failure {
-    Failure { code: 2, message }
+    Failure::Usage(message)
 }
 
 fn run_error(message: String) -> Failure {
-    Failure { code: 1, message }
+    Failure::Run(message)
 }
 
 /// What `asv diagnose` was asked to do.
@@ -54,7 +48,7 @@ fn load(path: &Path, role: &'static str) -> Result<Data, Failure> {
 /// Runs the diagnosis and writes its outputs; returns the analysis and the files written.
 pub fn run(req: &Request) -> Result<(Analysis, Vec<PathBuf>), Failure> {
     let model = VesselModel::load(req.model).map_err(|e| match e {
-        diagnose::model::ModelError::Spec(rendered) => Failure { code: 2, message: rendered },
+        diagnose::model::ModelError::Spec(rendered) => Failure::Spec(rendered),
         other => user(other.to_string()),
     })?;
     let train = load(req.recording, "training")?;

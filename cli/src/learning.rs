@@ -3,32 +3,28 @@
 
 use crate::controller::{self, QpChoice, SolverChoice};
 use closed_loop::dataset::{DatasetConfig, Manifest};
-use closed_loop::{Controller, RunOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// A failure with its exit code (2: bad input, 1: the run failed).
-pub struct Failure {
-    /// Exit code.
-    pub code: u8,
-    /// What to print.
-    pub message: String,
-}
-
-pub(crate) fn bad(message: impl Into<String>) -> Failure {
-    Failure { code: 2, message: message.into() }
-}
-
-pub(crate) fn failed(message: impl Into<String>) -> Failure {
-    Failure { code: 1, message: message.into() }
-}
+pub use crate::failure::{bad, failed, Failure};
 
 /// Reads and validates a spec; a bad one gives its rendered diagnostics.
 pub fn load_spec(path: &Path) -> Result<codegen::Spec, Failure> {
     let name = path.display().to_string();
     let src = std::fs::read_to_string(path).map_err(|e| bad(format!("{name}: {e}")))?;
-    codegen::Spec::parse(&src, &name).map_err(|errors| Failure { code: 2, message: errors.render() })
+    codegen::Spec::parse(&src, &name).map_err(|errors| Failure::Spec(errors.render()))
+}
+
+/// A TOML file parsed into `T`, with its text; errors name the file and line.
+fn read_toml<T: serde::de::DeserializeOwned>(p: &Path) -> Result<(T, String), Failure> {
+    let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
+    let parsed = toml::from_str(&text).map_err(|e| {
+        let offset = e.span().map_or(0, |r| r.start).min(text.len());
+        let line = text[..offset].matches('\n').count() + 1;
+        bad(format!("{}:{line}: {}", p.display(), e.message()))
+    })?;
+    Ok((parsed, text))
 }
 
 /// The online learner's settings: the preset (`paper`: the paper's learning
@@ -45,19 +41,34 @@ pub fn online_config(
     }
     let mut cfg = if paper { learn::online::OnlineConfig::paper() } else { learn::online::OnlineConfig::default() };
     if let Some(p) = file {
-        let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-        let parsed: OnlineFile = toml::from_str(&text).map_err(|e| {
-            let offset = e.span().map_or(0, |r| r.start).min(text.len());
-            let line = text[..offset].matches('\n').count() + 1;
-            bad(format!("{}:{line}: {}", p.display(), e.message()))
-        })?;
-        cfg = parsed.online;
+        cfg = read_toml::<OnlineFile>(p)?.0.online;
     }
     if let Some(lr) = lr {
         cfg.lr = lr;
     }
-    learn::online::OnlineLearner::check(&cfg).map_err(bad)?;
+    learn::online::OnlineLearner::check(&cfg).map_err(|e| bad(e.to_string()))?;
     Ok(cfg)
+}
+
+/// The observer's settings: the defaults, or an `[observer]` table from a TOML file.
+pub fn observer_config(file: Option<&Path>) -> Result<closed_loop::observer::ObserverConfig, Failure> {
+    #[derive(serde::Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct ObserverFile {
+        observer: closed_loop::observer::ObserverConfig,
+    }
+    let Some(p) = file else { return Ok(Default::default()) };
+    let (parsed, text) = read_toml::<ObserverFile>(p)?;
+    parsed.observer.check().map_err(|e| {
+        let key = match &e {
+            closed_loop::Error::Setting { key, .. } => key.trim_start_matches("observer."),
+            _ => "",
+        };
+        let offset = sim::scenario::toml_key_offset(&text, &["observer", key]);
+        let line = text[..offset].matches('\n').count() + 1;
+        bad(format!("{}:{line}: {e}", p.display()))
+    })?;
+    Ok(parsed.observer)
 }
 
 /// The scenario file, or the paper's.
@@ -83,19 +94,20 @@ fn bar(len: u64, template: &str, show: bool) -> indicatif::ProgressBar {
     b
 }
 
-/// `asv dataset`: records the runs of a dataset recipe.
+/// `asv dataset`: records the runs of a dataset recipe; returns the manifest and
+/// the period the runs were recorded at (the spec's, checked against the scenario's).
 pub fn dataset(
     config: Option<&Path>,
     spec: &Path,
     scenario: Option<&Path>,
     out: &Path,
     progress: bool,
-) -> Result<Manifest, Failure> {
+) -> Result<(Manifest, f64), Failure> {
     let cfg = match config {
         None => DatasetConfig::default(),
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| bad(format!("{}: {e}", p.display())))?;
-            DatasetConfig::parse(&text, &p.display().to_string()).map_err(bad)?
+            DatasetConfig::parse(&text, &p.display().to_string())?
         }
     };
     let spec = load_spec(spec)?;
@@ -107,19 +119,19 @@ pub fn dataset(
         )));
     }
     // Fail on a spec without a compiled-in solver before starting the threads.
-    controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec).map_err(bad)?;
+    controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
     let pb = bar(cfg.runs as u64, "asv dataset [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", progress);
     let make = || controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec);
     let tick = || pb.inc(1);
-    let m = closed_loop::dataset::generate(&spec, &base, &cfg, out, &make, &tick).map_err(failed)?;
+    let m = closed_loop::dataset::generate(&spec, &base, &cfg, out, &make, &tick)?;
     pb.finish_and_clear();
-    Ok(m)
+    Ok((m, spec.dt))
 }
 
 /// The recordings of a data folder: those its `dataset.json` lists, or every `*.csv` in it.
 fn recordings_of(dir: &Path) -> Result<(Vec<PathBuf>, Vec<u64>), Failure> {
     if dir.join("dataset.json").exists() {
-        let m = Manifest::load(dir).map_err(bad)?;
+        let m = Manifest::load(dir)?;
         return Ok((m.runs.iter().map(|r| dir.join(&r.file)).collect(), m.scenario_seeds));
     }
     let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
@@ -205,7 +217,7 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
         return Err(bad("give at least one --data folder"));
     }
     let t0 = std::time::Instant::now();
-    let mut nominal = learn::NominalModel::new(&spec).map_err(failed)?;
+    let mut nominal = learn::NominalModel::new(&spec).map_err(|e| failed(e.to_string()))?;
     let mut ds = learn::Dataset::new(layout);
     let mut seeds = Vec::new();
     let mut count = 0;
@@ -230,7 +242,7 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
         pb.set_message(format!("loss {:.4e}, validation {:.4e}", s.train_loss, s.validation_loss));
         pb.inc(1);
     };
-    let (weights, report) = learn::train(&ds, &cfg, &extra, &mut on_epoch).map_err(failed)?;
+    let (weights, report) = learn::train(&ds, &cfg, &extra, &mut on_epoch).map_err(|e| failed(e.to_string()))?;
     pb.finish_and_clear();
     weights.save(req.out, runtime::weights::Precision::F32).map_err(|e| failed(e.to_string()))?;
     let mut files = vec![req.out.to_path_buf()];
@@ -270,99 +282,7 @@ pub fn training_seeds(w: &runtime::WeightsFile) -> Vec<u64> {
     w.extra.get("train_scenario_seeds").and_then(|s| serde_json::from_str(s).ok()).unwrap_or_default()
 }
 
-/// One controller's figures in `asv compare`.
-#[derive(Clone, Debug, Serialize)]
-pub struct ControllerResult {
-    /// Mean over seeds of the mean distance error, m.
-    pub distance_mean: f64,
-    /// Mean over seeds of the mean |heading error|, rad.
-    pub heading_mean: f64,
-    /// Mean over seeds of F_RMS, N.
-    pub f_rms: f64,
-    /// Spread across seeds (sample standard deviation) of the three.
-    pub distance_std: f64,
-    /// Heading spread.
-    pub heading_std: f64,
-    /// F_RMS spread.
-    pub f_rms_std: f64,
-    /// Mean over seeds of F_RMS by frequency band (`sim::metrics::TrackingMetrics::f_rms_bands`), N.
-    pub f_rms_bands: [f64; 3],
-    /// Median controller step, us (median over seeds).
-    pub step_median_us: f64,
-    /// Fallbacks over all seeds.
-    pub fallbacks: u64,
-    /// Online learning over all seeds (pairs, kept updates, rollbacks), for the
-    /// controller that learns.
-    pub learner: Option<learn::online::OnlineStats>,
-    /// Each seed's metrics.
-    pub per_seed: Vec<SeedResult>,
-}
-
-/// How the error recovers after the scenario's first `[[change]]`: each
-/// controller's distance error (mean over seeds) in windows after the change.
-#[derive(Clone, Debug, Serialize)]
-pub struct AfterChange {
-    /// The change's time, s.
-    pub at: f64,
-    /// The windows, s after the change, `[start, end)`; the first is the 30 s before it.
-    pub windows: Vec<[f64; 2]>,
-    /// Per controller, the mean distance error in each window, m.
-    pub distance: BTreeMap<String, Vec<f64>>,
-}
-
-/// One seed's metrics.
-#[derive(Clone, Debug, Serialize)]
-pub struct SeedResult {
-    /// The scenario seed.
-    pub seed: u64,
-    /// Mean distance error after the convergence time, m.
-    pub distance: f64,
-    /// Mean |heading error|, rad.
-    pub heading: f64,
-    /// F_RMS, N.
-    pub f_rms: f64,
-    /// F_RMS by frequency band, N.
-    pub f_rms_bands: [f64; 3],
-    /// Fallbacks.
-    pub fallbacks: u64,
-}
-
-/// Reduction against nominal, as fractions (0.7 = 70 % lower; negative = higher).
-#[derive(Clone, Debug, Serialize)]
-pub struct Reduction {
-    /// Distance error.
-    pub distance: f64,
-    /// Heading error.
-    pub heading: f64,
-    /// F_RMS.
-    pub f_rms: f64,
-}
-
-/// The `asv compare` JSON.
-#[derive(Clone, Debug, Serialize)]
-pub struct Comparison {
-    /// Scenario seeds evaluated.
-    pub seeds: Vec<u64>,
-    /// The scenario.
-    pub scenario: String,
-    /// The weights file of the learned controllers.
-    pub weights: String,
-    /// Per controller.
-    pub controllers: BTreeMap<String, ControllerResult>,
-    /// Per learned controller, against nominal.
-    pub reduction_vs_nominal: BTreeMap<String, Reduction>,
-    /// The online learner's settings, when it ran.
-    pub online: Option<learn::online::OnlineConfig>,
-    /// The recovery after a mid-run change, when the scenario has one.
-    pub after_change: Option<AfterChange>,
-}
-
-fn mean_std(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let s = if v.len() > 1 { (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
-    (m, s)
-}
+pub use closed_loop::experiment::{Comparison, Kind};
 
 /// What `asv compare` was asked to do.
 pub struct CompareRequest<'a> {
@@ -372,6 +292,8 @@ pub struct CompareRequest<'a> {
     pub weights: &'a Path,
     /// Scenario (default: the paper's).
     pub scenario: Option<&'a Path>,
+    /// Turn the scenario's sensor noise on.
+    pub noise: bool,
     /// How many seeds.
     pub seeds: u64,
     /// The first seed: the run uses `first_seed .. first_seed + seeds`.
@@ -380,167 +302,266 @@ pub struct CompareRequest<'a> {
     pub out: &'a Path,
     /// Progress bar.
     pub progress: bool,
-    /// Also run the pretrained MPC with online learning (Algorithm 1), with these settings.
-    pub online: Option<learn::online::OnlineConfig>,
+    /// The controllers, in report order.
+    pub kinds: Vec<Kind>,
+    /// The online disturbance estimate's settings (of `online` and `offset-free`).
+    pub online: learn::online::OnlineConfig,
+    /// Whether `--online` was given (the settings are then in the JSON).
+    pub online_given: bool,
+    /// The observer's settings.
+    pub observer: closed_loop::observer::ObserverConfig,
+    /// `--effort-sweep`: factors on W_R, each run for every controller.
+    pub effort_sweep: Vec<f64>,
+    /// F_RMS levels to read the sweep at (empty: a 0.1 N grid).
+    pub levels: Vec<f64>,
 }
 
-/// `asv compare`: nominal and pretrained MPC on the same scenario and seeds.
-pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), Failure> {
-    use rayon::prelude::*;
+/// The spec and the controllers' shared settings of a comparison, checked.
+fn prepare(req: &CompareRequest<'_>) -> Result<(codegen::Spec, closed_loop::experiment::Lineup), Failure> {
     let spec = load_spec(req.spec)?;
     if spec.residual.is_none() {
         return Err(bad(format!("{}: the spec has no [residual]; the learning MPC needs one", req.spec.display())));
     }
-    let (base, sc_name) = load_scenario(req.scenario)?;
     let weights = load_weights(req.weights)?;
     let wname = req.weights.display().to_string();
     if req.seeds == 0 {
         return Err(bad("--seeds must be at least 1"));
     }
-    let seeds: Vec<u64> = (req.first_seed..req.first_seed + req.seeds).collect();
-    let trained_on = training_seeds(&weights);
+    if req.kinds.is_empty() {
+        return Err(bad("--controllers names no controller"));
+    }
+    req.observer.check()?;
+    if let Some(s) = req.effort_sweep.iter().chain(&req.levels).find(|s| !(s.is_finite() && **s > 0.0)) {
+        return Err(bad(format!("--effort-sweep scales and --levels must be positive numbers, found {s}")));
+    }
+    let lineup = closed_loop::experiment::Lineup {
+        weights,
+        weights_name: wname,
+        online: req.online.clone(),
+        observer: req.observer.clone(),
+    };
+    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    // Build each controller once first, so bad weights or a missing solver fail before the runs.
+    for &k in &req.kinds {
+        closed_loop::experiment::build(k, &spec, &lineup, &factory)?;
+    }
+    Ok((spec, lineup))
+}
+
+/// Refuses seeds the weights were trained on.
+fn check_seeds(lineup: &closed_loop::experiment::Lineup, seeds: &[u64]) -> Result<(), Failure> {
+    let trained_on = training_seeds(&lineup.weights);
     if let Some(s) = seeds.iter().find(|s| trained_on.contains(s)) {
         return Err(bad(format!(
-            "{wname} was trained on scenario seed {s}, which this comparison evaluates; evaluate on other seeds or retrain"
+            "{} was trained on scenario seed {s}, which this comparison evaluates; evaluate on other seeds or retrain",
+            lineup.weights_name
         )));
     }
-    // Build one controller first so bad weights or a missing solver fail before the runs.
-    let make = |kind: usize| -> Result<Box<dyn Controller>, String> {
-        let mut c = controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
-        if kind >= 1 {
-            c.set_weights(&weights, &wname)?;
-        }
-        if kind == 2 {
-            let cfg = req.online.clone().unwrap_or_default();
-            return Ok(Box::new(closed_loop::online::Online::new(c, &spec, &weights, cfg)?));
-        }
-        Ok(c)
-    };
-    make(1).map_err(bad)?;
-    let names: &[&str] =
-        if req.online.is_some() { &["nominal", "pretrained", "online"] } else { &["nominal", "pretrained"] };
-    let jobs: Vec<(usize, u64)> =
-        names.iter().enumerate().flat_map(|(c, _)| seeds.iter().map(move |&s| (c, s))).collect();
-    let pb = bar(jobs.len() as u64, "asv compare [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
-    let results: Vec<(usize, u64, closed_loop::Run, Option<learn::online::OnlineStats>)> = jobs
-        .par_iter()
-        .map(|&(c, seed)| {
-            let mut sc = base.clone();
-            sc.simulation.seed = seed;
-            let mut ctl = make(c)?;
-            let r = closed_loop::run(&spec, &sc, ctl.as_mut(), RunOptions::default())?;
-            pb.inc(1);
-            Ok((c, seed, r, ctl.finish_learning().map(|o| o.learner)))
+    Ok(())
+}
+
+/// `asv compare --suite DIR`: the controllers on every scenario of the suite's
+/// `set` (`scoring`, `tuning` or `all`), each on `--seeds` seeds from its own seed.
+pub fn compare_suite(
+    req: &CompareRequest<'_>,
+    dir: &Path,
+    set: &str,
+) -> Result<(closed_loop::experiment::SuiteComparison, Vec<PathBuf>), Failure> {
+    let (spec, lineup) = prepare(req)?;
+    let all = sim::suite::load(dir).map_err(|e| bad(e.to_string()))?;
+    let entries: Vec<(String, Vec<String>, sim::scenario::Scenario)> = all
+        .into_iter()
+        .filter(|e| match set {
+            "tuning" => e.tuning,
+            "scoring" => !e.tuning,
+            _ => true,
         })
-        .collect::<Result<_, String>>()
-        .map_err(failed)?;
-    let learned: Vec<Option<learn::online::OnlineStats>> = results.iter().map(|r| r.3).collect();
-    let runs: Vec<(usize, u64, closed_loop::Run)> = results.into_iter().map(|(c, s, r, _)| (c, s, r)).collect();
+        .map(|e| {
+            let mut sc = e.scenario;
+            if req.noise {
+                sc.noise.enabled = true;
+            }
+            (e.name, e.conditions, sc)
+        })
+        .collect();
+    if entries.is_empty() {
+        return Err(bad(format!("{}: no scenario in the `{set}` set", dir.display())));
+    }
+    for (_, _, sc) in &entries {
+        let seeds: Vec<u64> = (sc.simulation.seed..sc.simulation.seed + req.seeds).collect();
+        check_seeds(&lineup, &seeds)?;
+    }
+    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    let total = entries.len() * req.kinds.len() * req.seeds as usize * (1 + req.effort_sweep.len());
+    let pb = bar(total as u64, "asv compare --suite [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
+    let tick = || pb.inc(1);
+    let result = closed_loop::experiment::suite(
+        &spec,
+        &dir.display().to_string(),
+        set,
+        &entries,
+        &req.kinds,
+        req.seeds,
+        &req.effort_sweep,
+        &req.levels,
+        &lineup,
+        &factory,
+        &tick,
+    )?;
     pb.finish_and_clear();
-    let mut controllers = BTreeMap::new();
-    for (c, name) in names.iter().enumerate() {
-        let mine: Vec<&(usize, u64, closed_loop::Run)> = runs.iter().filter(|r| r.0 == c).collect();
-        let per_seed: Vec<SeedResult> = mine
+    std::fs::create_dir_all(req.out).map_err(|e| failed(format!("{}: {e}", req.out.display())))?;
+    let mut files = Vec::new();
+    if let Some(sweep) = &result.effort_sweep {
+        let title = format!("the {set} suite's mean ({} scenarios)", result.scenarios.len());
+        files.extend(effort_plots(sweep, &title, req.out)?);
+    }
+    Ok((result, files))
+}
+
+/// The suite comparison as tables: one line per scenario, then the mean.
+pub fn suite_table(c: &closed_loop::experiment::SuiteComparison) -> String {
+    let names: Vec<&String> = c.mean.keys().collect();
+    let mut s = format!(
+        "asv compare --suite {}: {} scenarios of the `{}` set; distance error (m), mean over seeds\n",
+        c.suite,
+        c.scenarios.len(),
+        c.set
+    );
+    s.push_str(&format!("  {:<28}", "scenario"));
+    for n in &names {
+        s.push_str(&format!(" {n:>12}"));
+    }
+    s.push('\n');
+    for sc in &c.scenarios {
+        s.push_str(&format!("  {:<28}", sc.name));
+        for n in &names {
+            match sc.comparison.controllers.get(*n) {
+                Some(r) => s.push_str(&format!(" {:>12.4}", r.distance_mean)),
+                None => s.push_str(&format!(" {:>12}", "-")),
+            }
+        }
+        s.push('\n');
+    }
+    for (label, get) in [
+        ("mean distance error (m)", (|m: &closed_loop::experiment::SuiteMean| m.distance_mean) as fn(&_) -> f64),
+        ("mean |heading error| (rad)", |m| m.heading_mean),
+        ("mean F_RMS (N)", |m| m.f_rms),
+    ] {
+        s.push_str(&format!("  {label:<28}"));
+        for n in &names {
+            s.push_str(&format!(" {:>12.4}", get(&c.mean[*n])));
+        }
+        s.push('\n');
+    }
+    if let Some(e) = &c.effort_sweep {
+        s.push_str(&at_equal_table(e));
+    }
+    s
+}
+
+/// `asv compare`: the controllers of the request on the same scenario and seeds.
+pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), Failure> {
+    let (spec, lineup) = prepare(req)?;
+    let (mut base, sc_name) = load_scenario(req.scenario)?;
+    if req.noise {
+        base.noise.enabled = true;
+    }
+    let seeds: Vec<u64> = (req.first_seed..req.first_seed + req.seeds).collect();
+    check_seeds(&lineup, &seeds)?;
+    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    let runs_per_scale = req.kinds.len() * seeds.len();
+    let total = runs_per_scale * (1 + req.effort_sweep.len());
+    let pb = bar(total as u64, "asv compare [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
+    let tick = || pb.inc(1);
+    let (mut comparison, runs) = closed_loop::experiment::compare(
+        &spec,
+        &base,
+        &sc_name,
+        &req.kinds,
+        &seeds,
+        &lineup,
+        req.online_given,
+        &factory,
+        &tick,
+    )?;
+    let mut files = Vec::new();
+    std::fs::create_dir_all(req.out).map_err(|e| failed(format!("{}: {e}", req.out.display())))?;
+    if !req.effort_sweep.is_empty() {
+        let mut prepared = |scale: f64| pb.set_message(format!("W_R x {scale}"));
+        let (sweep, _) = closed_loop::experiment::effort_sweep(
+            &spec,
+            &base,
+            &req.kinds,
+            &seeds,
+            &req.effort_sweep,
+            &req.levels,
+            &lineup,
+            &factory,
+            &mut prepared,
+            &tick,
+        )?;
+        files.extend(effort_plots(&sweep, &sc_name, req.out)?);
+        comparison.effort_sweep = Some(sweep);
+    }
+    pb.finish_and_clear();
+    files.extend(time_plots(&base, &sc_name, &req.kinds, &runs, req.out)?);
+    Ok((comparison, files))
+}
+
+/// Distance and heading error against F_RMS, one curve per controller.
+fn effort_plots(
+    sweep: &closed_loop::experiment::EffortSweep,
+    sc_name: &str,
+    out: &Path,
+) -> Result<Vec<PathBuf>, Failure> {
+    let mut files = Vec::new();
+    for (what, label, unit, stem) in
+        [(0, "distance error", "m", "effort_distance"), (1, "|heading error|", "rad", "effort_heading")]
+    {
+        let curves: Vec<(String, Vec<f64>, Vec<f64>)> = sweep
+            .controllers
             .iter()
-            .map(|(_, seed, r)| SeedResult {
-                seed: *seed,
-                distance: r.metrics.mean_distance_error,
-                heading: r.metrics.mean_heading_error,
-                f_rms: r.metrics.f_rms,
-                f_rms_bands: r.metrics.f_rms_bands,
-                fallbacks: r.fallbacks,
+            .map(|(name, pts)| {
+                let mut p: Vec<(f64, f64)> =
+                    pts.iter().map(|p| (p.f_rms, if what == 0 { p.distance_mean } else { p.heading_mean })).collect();
+                p.sort_by(|a, b| a.0.total_cmp(&b.0));
+                (name.clone(), p.iter().map(|x| x.0).collect(), p.iter().map(|x| x.1).collect())
             })
             .collect();
-        let (dm, ds) = mean_std(&per_seed.iter().map(|s| s.distance).collect::<Vec<_>>());
-        let (hm, hs) = mean_std(&per_seed.iter().map(|s| s.heading).collect::<Vec<_>>());
-        let (fm, fs) = mean_std(&per_seed.iter().map(|s| s.f_rms).collect::<Vec<_>>());
-        let stats: Vec<learn::online::OnlineStats> =
-            runs.iter().zip(&learned).filter(|(r, _)| r.0 == c).filter_map(|(_, l)| *l).collect();
-        let learner = (!stats.is_empty()).then(|| learn::online::OnlineStats {
-            pairs: stats.iter().map(|s| s.pairs).sum(),
-            updates: stats.iter().map(|s| s.updates).sum(),
-            rollbacks: stats.iter().map(|s| s.rollbacks).sum(),
-        });
-        let mut steps: Vec<f64> = mine.iter().map(|r| r.2.step_time_median_us).collect();
-        steps.sort_by(f64::total_cmp);
-        controllers.insert(
-            name.to_string(),
-            ControllerResult {
-                distance_mean: dm,
-                heading_mean: hm,
-                f_rms: fm,
-                distance_std: ds,
-                heading_std: hs,
-                f_rms_std: fs,
-                f_rms_bands: std::array::from_fn(|b| {
-                    per_seed.iter().map(|s| s.f_rms_bands[b]).sum::<f64>() / per_seed.len().max(1) as f64
-                }),
-                step_median_us: steps[steps.len() / 2],
-                fallbacks: per_seed.iter().map(|s| s.fallbacks).sum(),
-                learner,
-                per_seed,
-            },
-        );
+        let series: Vec<(&str, &[f64], &[f64])> =
+            curves.iter().map(|(n, x, y)| (n.as_str(), x.as_slice(), y.as_slice())).collect();
+        let title = format!("asv compare --effort-sweep: {label} against thrust, {sc_name}");
+        let ylabel = format!("{label} ({unit}), mean over seeds");
+        let chart = plots::LineChart {
+            title: &title,
+            x_label: "F_RMS (N), W_R scaled",
+            y_label: &ylabel,
+            series: &series,
+            log_y: true,
+            markers: &[],
+        };
+        files.extend(plots::line_chart(out, stem, &chart).map_err(|e| failed(e.to_string()))?);
     }
-    let nominal = controllers["nominal"].clone();
-    let mut reduction_vs_nominal = BTreeMap::new();
-    for (name, r) in &controllers {
-        if name != "nominal" {
-            reduction_vs_nominal.insert(
-                name.clone(),
-                Reduction {
-                    distance: 1.0 - r.distance_mean / nominal.distance_mean,
-                    heading: 1.0 - r.heading_mean / nominal.heading_mean,
-                    f_rms: 1.0 - r.f_rms / nominal.f_rms,
-                },
-            );
-        }
-    }
-    // The distance error of run `r` at step `k`.
-    let distance = |r: &closed_loop::Run, k: usize| {
-        let (q, p) = (r.states[k], r.reference[k]);
-        ((q[0] - p[0]).powi(2) + (q[1] - p[1]).powi(2)).sqrt()
-    };
-    let after_change = base.changes.first().map(|change| {
-        let end = base.simulation.duration - change.at;
-        let windows: Vec<[f64; 2]> = [[-30.0, 0.0], [0.0, 10.0], [10.0, 20.0], [20.0, 40.0], [40.0, 80.0], [80.0, end]]
-            .into_iter()
-            .filter(|w| w[0] < end && w[0] + change.at >= 0.0)
-            .map(|w| [w[0], w[1].min(end)])
-            .collect();
-        let mut per = BTreeMap::new();
-        for (c, name) in names.iter().enumerate() {
-            let mine: Vec<&closed_loop::Run> = runs.iter().filter(|r| r.0 == c).map(|r| &r.2).collect();
-            let means = windows
-                .iter()
-                .map(|w| {
-                    let (mut sum, mut n) = (0.0, 0);
-                    for r in &mine {
-                        for (k, t) in r.t.iter().enumerate() {
-                            if *t >= change.at + w[0] && *t < change.at + w[1] {
-                                sum += distance(r, k);
-                                n += 1;
-                            }
-                        }
-                    }
-                    sum / n.max(1) as f64
-                })
-                .collect();
-            per.insert(name.to_string(), means);
-        }
-        AfterChange { at: change.at, windows, distance: per }
-    });
-    // Error over time, per controller: the first seed's run, and the mean over seeds.
-    std::fs::create_dir_all(req.out).map_err(|e| failed(format!("{}: {e}", req.out.display())))?;
+    Ok(files)
+}
+
+/// Error over time, per controller: the mean over seeds.
+fn time_plots(
+    base: &sim::scenario::Scenario,
+    sc_name: &str,
+    kinds: &[Kind],
+    runs: &[closed_loop::experiment::Outcome],
+    out: &Path,
+) -> Result<Vec<PathBuf>, Failure> {
     let mut files = Vec::new();
     for (what, label, unit) in [(0, "distance error", "m"), (1, "|heading error|", "rad")] {
         let mut curves: Vec<(String, Vec<f64>, Vec<f64>)> = Vec::new();
-        for (c, name) in names.iter().enumerate() {
-            let mine: Vec<&closed_loop::Run> = runs.iter().filter(|r| r.0 == c).map(|r| &r.2).collect();
+        for kind in kinds {
+            let mine: Vec<&closed_loop::Run> = runs.iter().filter(|o| o.kind == *kind).map(|o| &o.run).collect();
             let t = mine[0].t.clone();
             let err = |r: &closed_loop::Run, k: usize| {
                 if what == 0 {
-                    distance(r, k)
+                    closed_loop::experiment::distance_at(r, k)
                 } else {
                     let (q, p) = (r.states[k], r.reference[k]);
                     sim::metrics::wrap(q[2] - p[2]).abs()
@@ -548,7 +569,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             };
             let mean: Vec<f64> =
                 (0..t.len()).map(|k| mine.iter().map(|r| err(r, k)).sum::<f64>() / mine.len() as f64).collect();
-            curves.push((format!("{name} (mean of {} seeds)", mine.len()), t, mean));
+            curves.push((format!("{} (mean of {} seeds)", kind.name(), mine.len()), t, mean));
         }
         let series: Vec<(&str, &[f64], &[f64])> =
             curves.iter().map(|(n, t, e)| (n.as_str(), t.as_slice(), e.as_slice())).collect();
@@ -566,18 +587,9 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
             markers: &conv,
         };
         let stem = if what == 0 { "compare_distance" } else { "compare_heading" };
-        files.extend(plots::line_chart(req.out, stem, &chart).map_err(|e| failed(e.to_string()))?);
+        files.extend(plots::line_chart(out, stem, &chart).map_err(|e| failed(e.to_string()))?);
     }
-    let comparison = Comparison {
-        seeds,
-        scenario: sc_name,
-        weights: wname,
-        controllers,
-        reduction_vs_nominal,
-        online: req.online.clone(),
-        after_change,
-    };
-    Ok((comparison, files))
+    Ok(files)
 }
 
 /// The comparison as a table.
@@ -633,6 +645,9 @@ pub fn table(c: &Comparison) -> String {
             s.push('\n');
         }
     }
+    if let Some(e) = &c.effort_sweep {
+        s.push_str(&at_equal_table(e));
+    }
     for (name, r) in &c.controllers {
         if let Some(l) = &r.learner {
             s.push_str(&format!(
@@ -640,6 +655,32 @@ pub fn table(c: &Comparison) -> String {
                 l.pairs, l.updates, l.rollbacks
             ));
         }
+    }
+    s
+}
+
+/// The effort sweep's curves at equal F_RMS, as a table.
+fn at_equal_table(e: &closed_loop::experiment::EffortSweep) -> String {
+    let mut s = String::new();
+    let a = &e.at_equal_f_rms;
+    s.push_str(&format!(
+        "  at equal thrust (W_R x {}), distance error (m), mean over seeds; - where a curve does not reach:\n",
+        e.scales.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+    ));
+    s.push_str(&format!("  {:<13}", "F_RMS (N)"));
+    for l in &a.levels {
+        s.push_str(&format!(" {l:>7.2}"));
+    }
+    s.push('\n');
+    for (name, v) in &a.distance {
+        s.push_str(&format!("  {name:<13}"));
+        for d in v {
+            match d {
+                Some(d) => s.push_str(&format!(" {d:>7.4}")),
+                None => s.push_str(&format!(" {:>7}", "-")),
+            }
+        }
+        s.push('\n');
     }
     s
 }

@@ -84,6 +84,63 @@ pub struct InstanceError {
     pub message: String,
 }
 
+/// Why a checked instance could not be solved.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    /// The converged mode was asked for a spec with soft state bounds.
+    #[error(
+        "the converged mode handles input bounds; this spec has soft state bounds ([bounds.state]), use --mode rti"
+    )]
+    ConvergedWithStateBounds,
+    /// A compiled-in generated solver could not be set up.
+    #[error(transparent)]
+    Setup(#[from] runtime::SetupError),
+    /// A compiled-in generated solver refused the parameters, references, weights or history.
+    #[error(transparent)]
+    Input(#[from] runtime::InputError),
+    /// The generic solver could not be set up or refused the data.
+    #[error(transparent)]
+    Generic(#[from] generic::GenericError),
+    /// The spec's generated solver could not be found, built or opened
+    /// (the error of [`crate::controller`]'s lookup or of the solver cache).
+    #[error("{0}")]
+    Solver(Box<dyn std::error::Error + Send + Sync>),
+    /// The solver cache's library could not make a solver.
+    #[error(transparent)]
+    Load(#[from] solver_cache::LoadError),
+    /// The solver cache's library refused the parameters, references, weights or history.
+    #[error(transparent)]
+    Call(#[from] solver_cache::CallError),
+    /// The residual weights file does not load or does not fit the spec.
+    #[error(transparent)]
+    Weights(#[from] runtime::WeightsError),
+}
+
+impl SolveError {
+    /// Whether the user can fix this by changing the spec, the instance, the
+    /// weights or the options, as opposed to a failure of asv or its build.
+    /// (`asv solve` exits 2 on every failure for now; this is the kind to map
+    /// exit codes from, never the message.)
+    #[allow(dead_code)]
+    pub fn is_user_error(&self) -> bool {
+        match self {
+            SolveError::ConvergedWithStateBounds
+            | SolveError::Setup(_)
+            | SolveError::Input(_)
+            | SolveError::Generic(_)
+            | SolveError::Weights(_) => true,
+            SolveError::Load(e) => e.is_user_error(),
+            SolveError::Call(e) => e.is_user_error(),
+            SolveError::Solver(_) => false,
+        }
+    }
+
+    /// [`SolveError::Solver`] from the controller lookup's error.
+    fn solver(e: impl Into<Box<dyn std::error::Error + Send + Sync>>) -> Self {
+        SolveError::Solver(e.into())
+    }
+}
+
 fn shape(file: &str, field: &str, rows: &[Vec<f64>], n: usize, m: usize) -> Result<(), InstanceError> {
     let err = |message: String| InstanceError { file: file.to_string(), message };
     if rows.len() != n {
@@ -187,9 +244,9 @@ impl Instance {
 trait SolveSolver {
     fn name(&self) -> String;
     /// Sets the references.
-    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String>;
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError>;
     /// Loads residual weights (folded, flat layout) and the history window.
-    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String>;
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError>;
     /// The solver as the converged mode drives it.
     fn as_ocp(&mut self) -> &mut dyn OcpSolver;
 }
@@ -203,12 +260,12 @@ impl<M: Model> SolveSolver for GeneratedOcp<M> {
     fn name(&self) -> String {
         self.label.clone()
     }
-    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
-        self.rti.set_reference(x_ref, u_ref).map_err(|e| e.to_string())
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
+        Ok(self.rti.set_reference(x_ref, u_ref)?)
     }
-    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
-        self.rti.set_weights(flat).map_err(|e| e.to_string())?;
-        self.rti.set_history(history).map_err(|e| e.to_string())
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
+        self.rti.set_weights(flat)?;
+        Ok(self.rti.set_history(history)?)
     }
     fn as_ocp(&mut self) -> &mut dyn OcpSolver {
         &mut self.rti
@@ -219,12 +276,12 @@ impl SolveSolver for generic::GenericSolver {
     fn name(&self) -> String {
         "generic solver (Clarabel)".into()
     }
-    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
-        generic::GenericSolver::set_reference(self, x_ref, u_ref).map_err(|e| e.to_string())
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
+        Ok(generic::GenericSolver::set_reference(self, x_ref, u_ref)?)
     }
-    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
-        self.set_weights(flat).map_err(|e| e.to_string())?;
-        self.set_history(history).map_err(|e| e.to_string())
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
+        self.set_weights(flat)?;
+        Ok(self.set_history(history)?)
     }
     fn as_ocp(&mut self) -> &mut dyn OcpSolver {
         self
@@ -265,12 +322,12 @@ impl SolveSolver for LoadedOcp {
     fn name(&self) -> String {
         self.label.clone()
     }
-    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), String> {
-        self.solver.set_reference(x_ref, u_ref)
+    fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
+        Ok(self.solver.set_reference(x_ref, u_ref)?)
     }
-    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), String> {
+    fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
         self.solver.set_weights(flat)?;
-        self.solver.set_history(history)
+        Ok(self.solver.set_history(history)?)
     }
     fn as_ocp(&mut self) -> &mut dyn OcpSolver {
         self
@@ -293,7 +350,7 @@ pub struct SolveOptions {
     pub weights: Option<std::path::PathBuf>,
 }
 
-fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn SolveSolver>, String> {
+fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<Box<dyn SolveSolver>, SolveError> {
     let mut settings = Settings::for_model::<M>();
     settings.clarabel.tolerance = 1e-11;
     settings.clarabel.max_iterations = 200;
@@ -302,33 +359,32 @@ fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<
         QpChoice::ActiveSet => settings.qp = QpBackend::ActiveSet,
         QpChoice::Clarabel => settings.qp = QpBackend::Clarabel,
     }
-    let mut rti = Rti::<M>::new(settings).map_err(|e| e.to_string())?;
-    rti.set_parameters(p).map_err(|e| e.to_string())?;
+    let mut rti = Rti::<M>::new(settings)?;
+    rti.set_parameters(p)?;
     Ok(Box::new(GeneratedOcp { rti, label: format!("generated {name} ({:?} QP)", settings.qp) }))
 }
 
-fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn SolveSolver>, String> {
+fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn SolveSolver>, SolveError> {
     let mut s: Box<dyn SolveSolver> = match o.solver {
         SolverChoice::Generic => {
             let settings = runtime::ClarabelSettings { tolerance: 1e-11, max_iterations: 200 };
-            let mut solver = generic::GenericSolver::new(spec, settings).map_err(|e| e.to_string())?;
-            solver.set_parameters(&pr.p).map_err(|e| e.to_string())?;
+            let mut solver = generic::GenericSolver::new(spec, settings)?;
+            solver.set_parameters(&pr.p)?;
             Box::new(solver)
         }
         SolverChoice::Generated if crate::controller::is_compiled_in(spec) => {
             struct Build<'a>(QpChoice, &'a [f64]);
             impl WithModel for Build<'_> {
-                type Output = Result<Box<dyn SolveSolver>, String>;
+                type Output = Result<Box<dyn SolveSolver>, SolveError>;
                 fn build<M: Model + 'static>(self, name: &'static str) -> Self::Output {
                     generated::<M>(self.0, name, self.1)
                 }
             }
-            crate::controller::with_generated(spec, Build(o.qp, &pr.p))??
+            crate::controller::with_generated(spec, Build(o.qp, &pr.p)).map_err(SolveError::solver)??
         }
         SolverChoice::Generated | SolverChoice::Cached => {
-            let library = crate::controller::cached_library(spec)?;
-            let mut solver =
-                library.solver_with(crate::controller::qp_code(o.qp), 1e-11, 200).map_err(|e| e.to_string())?;
+            let library = crate::controller::cached_library(spec).map_err(SolveError::solver)?;
+            let mut solver = library.solver_with(crate::controller::loaded_qp(o.qp), 1e-11, 200)?;
             solver.set_parameters(&pr.p)?;
             Box::new(LoadedOcp { solver, label: format!("generated {} (cached library, {:?} QP)", spec.name, o.qp) })
         }
@@ -338,9 +394,9 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
     if let Some(r) = &spec.residual {
         let mut flat = vec![0.0; learn::layout_of(spec).map(|l| l.flat_len()).unwrap_or(0)];
         if let Some(path) = o.weights.as_ref().or(pr.weights.as_ref()) {
-            let w = runtime::WeightsFile::load(path).map_err(|e| e.to_string())?;
+            let w = runtime::WeightsFile::load(path)?;
             let layout = learn::layout_of(spec).expect("the spec has a residual");
-            w.check(&layout, &path.display().to_string()).map_err(|e| e.to_string())?;
+            w.check(&layout, &path.display().to_string())?;
             flat = w.flat();
         }
         debug_assert_eq!(pr.history.len(), r.history_samples * r.features.len());
@@ -361,15 +417,14 @@ fn problem<'a>(spec: &'a codegen::Spec, pr: &'a Problem) -> converged::Problem<'
         input_lower: &spec.input_lower,
         input_upper: &spec.input_upper,
         horizon: spec.horizon,
+        angle_states: &codegen::spec::ANGLE_STATES,
     }
 }
 
 /// Solves an instance.
-pub fn solve(spec: &codegen::Spec, pr: &Problem, o: &SolveOptions) -> Result<Solution, String> {
+pub fn solve(spec: &codegen::Spec, pr: &Problem, o: &SolveOptions) -> Result<Solution, SolveError> {
     if o.converged && spec.state_bounds.is_some() {
-        return Err("the converged mode handles input bounds; this spec has soft state bounds ([bounds.state]), \
-                    use --mode rti"
-            .into());
+        return Err(SolveError::ConvergedWithStateBounds);
     }
     let start = Instant::now();
     let mut s = solver_for(spec, o, pr)?;

@@ -25,6 +25,43 @@ fn text(o: &Output) -> String {
     format!("{}{}", String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr))
 }
 
+/// Mean distance error (m), mean |heading error| (rad) after `convergence`
+/// seconds, and F_RMS (N) of a recording `asv track` wrote, read as plain CSV
+/// and scored against the paper's reference (section V-C) integrated here: the
+/// sinusoid `y = A sin(2 pi x / L)` (A = 1 m, L = 10 m) followed at 0.2 m/s
+/// along the path, heading along the path. The scenario's sensors are exact
+/// (no noise by default), so the recorded states are the true ones.
+fn metrics_from_csv(path: &Path, convergence: f64) -> (f64, f64, f64) {
+    let (a, k, speed) = (1.0, 2.0 * std::f64::consts::PI / 10.0, 0.2);
+    let csv = std::fs::read_to_string(path).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(lines.next(), Some("t,x,y,psi,u,v,r,f1,f2,f3,f4"));
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|v| v.parse().unwrap()).collect()).collect();
+    // x(t) along the path: dx/dt = speed / sqrt(1 + (A k cos kx)^2), RK4 of 1 ms.
+    let rate = |x: f64| speed / (1.0 + (a * k * (k * x).cos()).powi(2)).sqrt();
+    let (mut x, mut t, h) = (0.0, 0.0, 1e-3);
+    let (mut dist, mut head, mut effort, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for row in &rows {
+        while t < row[0] - 1e-9 {
+            let k1 = rate(x);
+            let k2 = rate(x + h / 2.0 * k1);
+            let k3 = rate(x + h / 2.0 * k2);
+            let k4 = rate(x + h * k3);
+            x += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+            t += h;
+        }
+        effort += row[7..11].iter().map(|f| f * f).sum::<f64>();
+        if row[0] >= convergence {
+            let (y, psi) = (a * (k * x).sin(), (a * k * (k * x).cos()).atan());
+            dist += ((row[1] - x).powi(2) + (row[2] - y).powi(2)).sqrt();
+            let e = (row[3] - psi).rem_euclid(2.0 * std::f64::consts::PI);
+            head += e.min(2.0 * std::f64::consts::PI - e);
+            n += 1.0;
+        }
+    }
+    (dist / n, head / n, (effort / rows.len() as f64).sqrt())
+}
+
 /// A small dataset, a quick training on it, and the comparison it feeds.
 #[test]
 fn dataset_train_compare_pipeline() {
@@ -106,14 +143,62 @@ fn dataset_train_compare_pipeline() {
     let c: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(c["seeds"], serde_json::json!([1, 2]));
     let nominal = &c["controllers"]["nominal"];
-    let pre = &c["controllers"]["pretrained"];
     assert_eq!(nominal["per_seed"].as_array().unwrap().len(), 2);
     assert_eq!(c["controllers"]["online"]["per_seed"].as_array().unwrap().len(), 2);
     assert!(c["reduction_vs_nominal"]["online"]["distance"].is_f64());
-    // The reduction is what the per-controller means say.
+    // Each seed's figures against `asv track` of that seed and controller (the
+    // same loop through another command), and against what its recording
+    // says: the metrics recomputed here from track.csv and the paper's
+    // reference path, integrated here.
+    let tracks: Vec<(&str, u64, PathBuf)> = ["nominal", "pretrained"]
+        .into_iter()
+        .flat_map(|kind| [1, 2].map(|seed| (kind, seed, dir.join(format!("track_{kind}_{seed}")))))
+        .collect();
+    let children: Vec<_> = tracks
+        .iter()
+        .map(|(kind, seed, out)| {
+            asv()
+                .args(["track", "-q", "--controller", kind, "--weights", w.to_str().unwrap(), "--seed"])
+                .arg(seed.to_string())
+                // What `asv compare` runs: the Table I feedforward for both.
+                .args(["--feedforward", "table-i", "--out", out.to_str().unwrap(), "--json"])
+                .arg(out.join("track.json"))
+                .stdout(std::process::Stdio::piped())
+                .stderr(std::process::Stdio::piped())
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let mut from_csv = std::collections::BTreeMap::new();
+    for ((kind, seed, out), child) in tracks.iter().zip(children) {
+        let o = child.wait_with_output().unwrap();
+        assert!(o.status.success(), "track {kind} seed {seed}: {}", text(&o));
+        let per_seed = c["controllers"][kind]["per_seed"].as_array().unwrap();
+        let entry = per_seed.iter().find(|e| e["seed"] == *seed).unwrap_or_else(|| panic!("{kind}: no seed {seed}"));
+        let track: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("track.json")).unwrap()).unwrap();
+        let m = &track["metrics"];
+        let recomputed = metrics_from_csv(&out.join("track.csv"), 20.0);
+        for (key, in_track, mine) in [
+            ("distance", "mean_distance_error", recomputed.0),
+            ("heading", "mean_heading_error", recomputed.1),
+            ("f_rms", "f_rms", recomputed.2),
+        ] {
+            let figure = entry[key].as_f64().unwrap();
+            let tracked = m[in_track].as_f64().unwrap();
+            assert!(
+                (figure - tracked).abs() <= 1e-12 * tracked.abs(),
+                "{kind} seed {seed} {key}: compare {figure}, track {tracked}"
+            );
+            assert!((figure - mine).abs() < 1e-10, "{kind} seed {seed} {key}: compare {figure}, from track.csv {mine}");
+        }
+        from_csv.insert((*kind, *seed), recomputed.0);
+    }
+    // The reduction is what the recordings say.
+    let mean = |kind| (from_csv[&(kind, 1)] + from_csv[&(kind, 2)]) / 2.0;
     let red = c["reduction_vs_nominal"]["pretrained"]["distance"].as_f64().unwrap();
-    let want = 1.0 - pre["distance_mean"].as_f64().unwrap() / nominal["distance_mean"].as_f64().unwrap();
-    assert!((red - want).abs() < 1e-12);
+    let want = 1.0 - mean("pretrained") / mean("nominal");
+    assert!((red - want).abs() < 1e-8, "reduction {red}, from the recordings {want}");
     for f in ["compare_distance.svg", "compare_distance.png", "compare_heading.png"] {
         assert!(out.join(f).exists(), "{f} missing");
     }
@@ -265,9 +350,21 @@ fn track_switches_from_nominal_to_pretrained() {
     assert!(text(&o).contains("nominal until 15 s, then with residual weights/paper.safetensors"), "{}", text(&o));
     let svg = std::fs::read_to_string(dir.join("track_errors.svg")).unwrap();
     assert!(svg.contains("switch at 15 s"));
-    // Up to the switch the run is the nominal controller's, to the bit.
+    // Up to the switch the run is the nominal controller's, to the bit (with
+    // the reference inputs a run with a network gets by default).
     let nominal = dir.join("nominal");
-    let o = run(&["track", "-q", "--duration", "30", "--out", nominal.to_str().unwrap()]);
+    let o = run(&[
+        "track",
+        "-q",
+        "--controller",
+        "nominal",
+        "--duration",
+        "30",
+        "--feedforward",
+        "table-i",
+        "--out",
+        nominal.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", text(&o));
     let a = sim::recording::Recording::load(&dir.join("track.csv")).unwrap();
     let b = sim::recording::Recording::load(&nominal.join("track.csv")).unwrap();

@@ -22,7 +22,17 @@ fn short_paper_run_lands_in_a_sane_range() {
     let out = temp("paper");
     let json = out.join("metrics.json");
     let status = asv()
-        .args(["track", "--spec", "specs/nominal.toml", "--duration", "60", "--quiet", "--out"])
+        .args([
+            "track",
+            "--controller",
+            "nominal",
+            "--spec",
+            "specs/nominal.toml",
+            "--duration",
+            "60",
+            "--quiet",
+            "--out",
+        ])
         .arg(&out)
         .arg("--json")
         .arg(&json)
@@ -64,7 +74,17 @@ fn calm_water_exact_model_is_tracked_closely() {
     .unwrap();
     let json = out.join("m.json");
     let status = asv()
-        .args(["track", "--spec", "specs/nominal.toml", "--duration", "60", "--quiet", "--scenario"])
+        .args([
+            "track",
+            "--controller",
+            "nominal",
+            "--spec",
+            "specs/nominal.toml",
+            "--duration",
+            "60",
+            "--quiet",
+            "--scenario",
+        ])
         .arg(&scenario)
         .arg("--out")
         .arg(&out)
@@ -210,7 +230,19 @@ fn a_spec_compiled_in_nowhere_runs_on_its_generated_solver_from_the_cache() {
             .current_dir(&root)
             .env("ASV_CACHE_DIR", std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache"))
             .env("ASV_CACHE_TARGET_DIR", &target)
-            .args(["track", "-q", "--duration", "25", "--solver", solver, "--qp", "clarabel", "--spec"])
+            .args([
+                "track",
+                "-q",
+                "--controller",
+                "nominal",
+                "--duration",
+                "25",
+                "--solver",
+                solver,
+                "--qp",
+                "clarabel",
+                "--spec",
+            ])
             .arg(&spec)
             .arg("--out")
             .arg(dir.join(solver))

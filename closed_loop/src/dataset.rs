@@ -16,7 +16,7 @@
 //! default base seed 1000, and [`Manifest::scenario_seeds`] records every seed
 //! used, so an overlap is detected rather than assumed away.
 
-use crate::{run, Controller, RunOptions};
+use crate::{run, Controller, Error, RunOptions, Status};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
@@ -123,24 +123,24 @@ struct File {
 
 impl DatasetConfig {
     /// Parses a TOML file's text (`[dataset]` and `[dataset.ranges]`); errors name the file, line and column.
-    pub fn parse(src: &str, file: &str) -> Result<Self, String> {
-        let f: File = toml::from_str(src).map_err(|e| format!("{file}: {e}"))?;
-        f.dataset.check().map_err(|e| format!("{file}: {e}"))?;
+    pub fn parse(src: &str, file: &str) -> Result<Self, Error> {
+        let f: File = toml::from_str(src).map_err(|e| Error::Parse(format!("{file}: {e}")))?;
+        f.dataset.check().map_err(|e| e.in_file(file))?;
         Ok(f.dataset)
     }
 
-    fn check(&self) -> Result<(), String> {
+    fn check(&self) -> Result<(), Error> {
         if self.runs == 0 {
-            return Err("dataset.runs must be at least 1".into());
+            return Err(Error::setting("dataset.runs", "must be at least 1"));
         }
         if !(self.duration >= 10.0 && self.duration.is_finite()) {
-            return Err(format!("dataset.duration must be at least 10 s, found {}", self.duration));
+            return Err(Error::setting("dataset.duration", format!("must be at least 10 s, found {}", self.duration)));
         }
         if self.kinds.is_empty() {
-            return Err("dataset.kinds must name at least one of \"walk\", \"random\", \"track\"".into());
+            return Err(Error::setting("dataset.kinds", "must name at least one of \"walk\", \"random\", \"track\""));
         }
         if !(self.dither >= 0.0 && self.dither.is_finite()) {
-            return Err(format!("dataset.dither must be >= 0, found {}", self.dither));
+            return Err(Error::setting("dataset.dither", format!("must be >= 0, found {}", self.dither)));
         }
         let r = &self.ranges;
         for (name, [lo, hi]) in [
@@ -157,13 +157,14 @@ impl DatasetConfig {
             ("start_offset", r.start_offset),
         ] {
             if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && lo <= hi) {
-                return Err(format!(
-                    "dataset.ranges.{name} must be [low, high] with 0 <= low <= high, found [{lo}, {hi}]"
+                return Err(Error::setting(
+                    format!("dataset.ranges.{name}"),
+                    format!("must be [low, high] with 0 <= low <= high, found [{lo}, {hi}]"),
                 ));
             }
         }
         if r.reference_wavelength[0] <= 0.0 || r.reference_speed[0] <= 0.0 {
-            return Err("dataset.ranges.reference_wavelength and reference_speed must be positive".into());
+            return Err(Error::setting("dataset.ranges.reference_wavelength and reference_speed", "must be positive"));
         }
         Ok(())
     }
@@ -220,10 +221,10 @@ pub struct Manifest {
 
 impl Manifest {
     /// Reads `DIR/dataset.json`.
-    pub fn load(dir: &Path) -> Result<Self, String> {
+    pub fn load(dir: &Path) -> Result<Self, Error> {
         let path = dir.join("dataset.json");
-        let text = std::fs::read_to_string(&path).map_err(|e| format!("{}: {e}", path.display()))?;
-        serde_json::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Parse(format!("{}: {e}", path.display())))
     }
 }
 
@@ -276,7 +277,8 @@ pub fn run_scenario(base: &Scenario, cfg: &DatasetConfig, i: usize) -> (Scenario
 struct Dithered {
     inner: Box<dyn Controller>,
     sigma: f64,
-    state: [f64; 4],
+    /// Each input's dither (an Ornstein-Uhlenbeck process).
+    state: Vec<f64>,
     rng: rand::rngs::StdRng,
     dt: f64,
     lower: Vec<f64>,
@@ -287,30 +289,27 @@ impl Controller for Dithered {
     fn name(&self) -> String {
         format!("{} with {} N dither", self.inner.name(), self.sigma)
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         self.inner.step(x_ref, u_ref, x_hat, f)?;
         let tau = 2.0;
-        for (k, fk) in f.iter_mut().enumerate().take(4) {
+        for (k, fk) in f.iter_mut().enumerate().take(self.state.len()) {
             let w: f64 = StandardNormal.sample(&mut self.rng);
             self.state[k] += -self.state[k] / tau * self.dt + self.sigma * (2.0 * self.dt / tau).sqrt() * w;
             *fk = (*fk + self.state[k]).clamp(self.lower[k], self.upper[k]);
         }
         Ok(())
     }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
         self.inner.applied(x_hat, f);
     }
-    fn fallbacks(&self) -> u64 {
-        self.inner.fallbacks()
+    fn status(&self) -> Status {
+        self.inner.status()
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         self.inner.last_guess()
-    }
-    fn last_failed(&self) -> bool {
-        self.inner.last_failed()
     }
 }
 
@@ -321,8 +320,8 @@ pub fn record_run(
     base: &Scenario,
     cfg: &DatasetConfig,
     i: usize,
-    controller: &(dyn Fn() -> Result<Box<dyn Controller>, String> + Sync),
-) -> Result<(Recording, RunInfo), String> {
+    controller: &(dyn Fn() -> Result<Box<dyn Controller>, Error> + Sync),
+) -> Result<(Recording, RunInfo), Error> {
     let (scenario, kind, conditions) = run_scenario(base, cfg, i);
     let seed = scenario.simulation.seed;
     let bound = spec.input_upper.iter().chain(spec.input_lower.iter()).fold(f64::INFINITY, |m, v| m.min(v.abs()));
@@ -332,7 +331,7 @@ pub fn record_run(
             let mut c = Dithered {
                 inner,
                 sigma: cfg.dither,
-                state: [0.0; 4],
+                state: vec![0.0; spec.nu()],
                 rng: rand::rngs::StdRng::seed_from_u64(seed ^ 0xd17e),
                 dt: spec.dt,
                 lower: spec.input_lower.clone(),
@@ -341,12 +340,8 @@ pub fn record_run(
             run(spec, &scenario, &mut c, RunOptions::default())?.recording
         }
         RunKind::Walk | RunKind::Random => {
-            let ex_kind = if kind == RunKind::Walk {
-                Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 }
-            } else {
-                Kind::Random
-            };
-            sim::excitation::record(&scenario, ex_kind, bound, cfg.duration, seed).map_err(|e| e.to_string())?
+            let ex_kind = if kind == RunKind::Walk { Kind::WALK } else { Kind::Random };
+            sim::excitation::record(&scenario, ex_kind, bound, cfg.duration, seed)?
         }
     };
     let info = RunInfo { file: format!("run_{i:04}.csv"), seed, kind, conditions };
@@ -360,23 +355,23 @@ pub fn generate(
     base: &Scenario,
     cfg: &DatasetConfig,
     out: &Path,
-    controller: &(dyn Fn() -> Result<Box<dyn Controller>, String> + Sync),
+    controller: &(dyn Fn() -> Result<Box<dyn Controller>, Error> + Sync),
     progress: &(dyn Fn() + Sync),
-) -> Result<Manifest, String> {
+) -> Result<Manifest, Error> {
     use rayon::prelude::*;
-    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let runs: Vec<RunInfo> = (0..cfg.runs)
         .into_par_iter()
         .map(|i| {
             let (rec, info) = record_run(spec, base, cfg, i, controller)?;
-            rec.save(&out.join(&info.file)).map_err(|e| e.to_string())?;
+            rec.save(&out.join(&info.file))?;
             progress();
             Ok(info)
         })
-        .collect::<Result<_, String>>()?;
+        .collect::<Result<_, Error>>()?;
     let manifest = Manifest { config: cfg.clone(), scenario_seeds: runs.iter().map(|r| r.seed).collect(), runs };
     let path = out.join("dataset.json");
-    let text = serde_json::to_string_pretty(&manifest).map_err(|e| e.to_string())?;
-    std::fs::write(&path, text + "\n").map_err(|e| format!("{}: {e}", path.display()))?;
+    let text = serde_json::to_string_pretty(&manifest).map_err(|e| Error::Parse(e.to_string()))?;
+    std::fs::write(&path, text + "\n").map_err(|e| Error::io(&path, e))?;
     Ok(manifest)
 }

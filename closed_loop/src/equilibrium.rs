@@ -21,7 +21,8 @@
 //! the loop, so it does not follow what the measured window shows later
 //! (weights learned online during the run do not change it either).
 
-use crate::Controller;
+use crate::{Controller, Error};
+use codegen::model::NX;
 use sim::reference::Sinusoid;
 
 /// Gauss-Newton iterations per point at most.
@@ -29,21 +30,22 @@ const ITERATIONS: usize = 12;
 
 /// The feedforward of the controller's model for `count` periods from `t = 0`:
 /// `count * NU` numbers, period after period. Needs
-/// [`Controller::model_step_jac`]; the residual's window (if the spec has a
-/// residual) is set with [`Controller::set_model_history`] while it runs.
+/// [`crate::PredictionModel::step_jac`] (an error names a controller that does not expose its model); the residual's window (if the spec has a
+/// residual) is set with [`crate::PredictionModel::set_history`] while it runs.
 pub fn model_feedforward(
     controller: &mut dyn Controller,
     spec: &codegen::Spec,
     path: &Sinusoid,
     count: usize,
-) -> Result<Vec<f64>, String> {
+) -> Result<Vec<f64>, Error> {
     let (nu, dt) = (spec.nu(), spec.dt);
     let mut window = match learn::layout_of(spec) {
-        Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history).map_err(|e| e.to_string())?),
+        Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history)?),
         None => None,
     };
+    let model = controller.require_model()?;
     let r_inv: Vec<f64> = spec.weight_input.iter().map(|w| if *w > 0.0 { 1.0 / w } else { 1.0 }).collect();
-    let (mut next, mut a, mut b) = ([0.0; 6], [0.0; 36], vec![0.0; 6 * nu]);
+    let (mut next, mut a, mut b) = (vec![0.0; NX], vec![0.0; NX * NX], vec![0.0; NX * nu]);
     let mut out = Vec::with_capacity(count * nu);
     // The first guess: the Table I form's inverse dynamics at the period's midpoint.
     let mut u: Vec<f64> = crate::table_i_feedforward(spec, path, 0.5 * dt);
@@ -54,15 +56,10 @@ pub fn model_feedforward(
             if w.filled() == 0 {
                 w.push(&x, &u);
             }
-            controller.set_model_history(w.as_slice())?;
+            model.set_history(w.as_slice())?;
         }
         for _ in 0..ITERATIONS {
-            if !controller.model_step_jac(&x, &u, &mut next, &mut a, &mut b) {
-                return Err(format!(
-                    "{} does not expose its model, so its feedforward cannot be computed (use the Table I form)",
-                    controller.name()
-                ));
-            }
+            model.step_jac(&x, &u, &mut next, &mut a, &mut b)?;
             // Residual of the velocity rows and their sensitivity `S = B[3..6]`.
             let res: [f64; 3] = std::array::from_fn(|i| next[3 + i] - target[3 + i]);
             let s = |i: usize, k: usize| b[(3 + i) * nu + k];
@@ -76,9 +73,9 @@ pub fn model_feedforward(
             }
             let rhs: [f64; 3] = std::array::from_fn(|i| (0..nu).map(|k| s(i, k) * u[k]).sum::<f64>() - res[i]);
             let Some(y) = solve3(m, rhs) else {
-                return Err(format!(
+                return Err(Error::Mismatch(format!(
                     "the model's thrust cannot move its velocities at t = {t} s (singular sensitivity)"
-                ));
+                )));
             };
             let mut change = 0.0f64;
             for k in 0..nu {
@@ -87,7 +84,7 @@ pub fn model_feedforward(
                 u[k] = uk;
             }
             if !u.iter().all(|v| v.is_finite()) {
-                return Err(format!("the feedforward of the model is not finite at t = {t} s"));
+                return Err(Error::Mismatch(format!("the feedforward of the model is not finite at t = {t} s")));
             }
             if change < 1e-12 {
                 break;

@@ -13,12 +13,16 @@
 mod compensation;
 pub mod dataset;
 mod equilibrium;
+mod error;
+pub mod experiment;
 pub mod loaded;
+pub mod observer;
 pub mod online;
 pub mod switching;
 
 pub use compensation::Compensated;
 pub use equilibrium::model_feedforward;
+pub use error::{Error, Missing};
 pub use loaded::Loaded;
 
 use runtime::{Model, Mpc, Rti, Settings};
@@ -27,82 +31,56 @@ use sim::recording::{Recording, Sample};
 use sim::reference::Sinusoid;
 use sim::scenario::{Scenario, Simulator};
 
-/// One controller in a closed loop.
+/// What a controller reports about its steps so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Status {
+    /// Steps that fell back to the previous plan.
+    pub fallbacks: u64,
+    /// Whether the last step failed (and fell back).
+    pub last_failed: bool,
+    /// The last step's preparation (before the measurement) and feedback
+    /// times, for controllers that split their step that way.
+    pub last_split: Option<(std::time::Duration, std::time::Duration)>,
+    /// The learner link's counters, when a learner thread is attached.
+    pub link: Option<runtime::LinkCounters>,
+}
+
+/// One controller in a closed loop: it plans, is told what was applied, and
+/// reports how its steps went. What some controllers can do beyond that is a
+/// capability, reached through [`Controller::model`] and [`Controller::learning`].
 pub trait Controller {
     /// A short description for reports.
     fn name(&self) -> String;
-    /// Resets the plan to the state `q0` (a residual's history window is kept:
-    /// it records what the vessel did, whoever was in control).
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String>;
-    /// One control step: references for the horizon, the measured state; writes the
-    /// input into `f` (the spec's `NU` numbers). Generated controllers do not allocate.
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String>;
-    /// Steps that fell back to the previous plan.
-    fn fallbacks(&self) -> u64;
-    /// The guess the last step's QP was built around `(states, inputs)`, when known.
-    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)>;
-    /// Whether the last step failed (and fell back).
-    fn last_failed(&self) -> bool;
+    /// Resets the plan to the state `q0` (`NX` numbers; a residual's history
+    /// window is kept: it records what the vessel did, whoever was in control).
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error>;
+    /// One control step: references for the horizon, the measured state (`NX`
+    /// numbers); writes the input into `f` (the spec's `NU` numbers).
+    /// Generated controllers do not allocate.
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error>;
     /// The command `f` actually applied after the step at the measured state
     /// `x_hat` (the step's own, or a dithered or switched one): the sample the
     /// residual's history window records.
-    fn applied(&mut self, _x_hat: &[f64; 6], _f: &[f64]) {}
-    /// The residual's history window the last step used (flattened, newest first),
-    /// if the controller has a residual.
-    fn history(&self) -> Option<&[f64]> {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]);
+    /// How the steps so far went.
+    fn status(&self) -> Status;
+    /// The controller's prediction model, when it exposes it (wrappers hand
+    /// out their inner controller's).
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
         None
     }
-    /// Swaps in residual weights (`name` labels errors). Controllers without a
-    /// residual network refuse.
-    fn set_weights(&mut self, _weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        Err(format!("{name}: {} has no residual network to load weights into", self.name()))
-    }
-    /// Connects a learner thread (deployment mode): from now on each step takes
-    /// the newest published weights before it plans, and each applied command
-    /// is sent to the learner. Controllers without a residual refuse.
-    fn attach_learner(&mut self, _link: runtime::LearnerLink) -> Result<(), String> {
-        Err(format!("{} has no residual network to learn", self.name()))
-    }
-    /// The learner link's counters, when a learner is attached.
-    fn link_counters(&self) -> Option<runtime::LinkCounters> {
+    /// The controller's prediction model, read-only.
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
         None
     }
-    /// The last step's preparation (before the measurement) and feedback times,
-    /// for controllers that split their step that way.
-    fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
+    /// Online learning, for controllers that learn or can host a learner thread.
+    fn learning(&mut self) -> Option<&mut dyn Learning> {
         None
     }
-    /// What online learning did, for controllers that learn; a learner thread
-    /// is stopped here (after it has used every sample sent).
-    fn finish_learning(&mut self) -> Option<online::OnlineReport> {
+    /// The guess the last step's QP was built around `(states, inputs)`, when
+    /// known (for instance dumps).
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         None
-    }
-    /// One step of the controller's own model: `q_next` is the RK4 step over
-    /// `dt` from `q` with the thrust `u` held, with the model's parameters,
-    /// residual weights and history window as they are now. `false` (and
-    /// `q_next` untouched) when the controller does not expose its model; then
-    /// [`Compensated`] and [`Feedforward::Model`] are unavailable.
-    fn model_step(&mut self, _q: &[f64], _u: &[f64], _q_next: &mut [f64]) -> bool {
-        false
-    }
-    /// [`Controller::model_step`] with its sensitivities `a = d q_next / d q`
-    /// (`NX x NX`, row-major) and `b = d q_next / d u` (`NX x NU`).
-    fn model_step_jac(&mut self, _q: &[f64], _u: &[f64], _q_next: &mut [f64], _a: &mut [f64], _b: &mut [f64]) -> bool {
-        false
-    }
-    /// The value the model's runtime parameter `name` has now, if the model has it.
-    fn parameter(&self, _name: &str) -> Option<f64> {
-        None
-    }
-    /// Sets the residual's history window (flattened, newest first) that
-    /// [`Controller::model_step`] uses until the next control step, which sets
-    /// the measured window again. Without a residual only an empty window is accepted.
-    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
-        if history.is_empty() {
-            Ok(())
-        } else {
-            Err(format!("{} has no residual whose history window could be set", self.name()))
-        }
     }
     /// Control periods between the measured state and the state the plan
     /// starts from (see [`Compensated`]); [`run`] gives the references from
@@ -112,30 +90,83 @@ pub trait Controller {
     }
 }
 
-/// Implements the model methods of [`Controller`] (`model_step`,
-/// `model_step_jac`, `parameter`, `set_model_history`) by forwarding, for
-/// wrappers: `forward_model!(inner)` to the field `inner`, or
-/// `forward_model!([active_mut()] [active()])` to a mutable and a shared accessor.
-macro_rules! forward_model {
-    ($field:ident) => {
-        $crate::forward_model!([$field] [$field]);
-    };
-    ([$($m:tt)+] [$($r:tt)+]) => {
-        fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
-            self.$($m)+.model_step(q, u, q_next)
-        }
-        fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
-            self.$($m)+.model_step_jac(q, u, q_next, a, b)
-        }
-        fn parameter(&self, name: &str) -> Option<f64> {
-            self.$($r)+.parameter(name)
-        }
-        fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
-            self.$($m)+.set_model_history(history)
-        }
-    };
+/// The model a controller plans with: its one-step prediction and
+/// sensitivities, its runtime parameters, its residual network's weights and
+/// history window, and the per-stage offsets of the plan.
+pub trait PredictionModel {
+    /// One step of the model: `q_next` is the RK4 step over `dt` from `q` with
+    /// the thrust `u` held, with the parameters, residual weights and history
+    /// window as they are now.
+    fn step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), Error>;
+    /// [`PredictionModel::step`] with its sensitivities `a = d q_next / d q`
+    /// (`NX x NX`, row-major) and `b = d q_next / d u` (`NX x NU`).
+    fn step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64])
+        -> Result<(), Error>;
+    /// The value the runtime parameter `name` has now, if the model has it.
+    fn parameter(&self, name: &str) -> Option<f64>;
+    /// Swaps in residual weights (`name` labels errors and the controller's
+    /// name). Models without a residual network refuse.
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), Error>;
+    /// The residual's history window the last step used (flattened, newest
+    /// first), if the model has a residual.
+    fn history(&self) -> Option<&[f64]>;
+    /// Sets the residual's history window that [`PredictionModel::step`] uses
+    /// until the next control step, which sets the measured window again.
+    /// Without a residual only an empty window is accepted.
+    fn set_history(&mut self, history: &[f64]) -> Result<(), Error>;
+    /// Sets known per-interval state increments for the horizon (`N * NX`
+    /// numbers; `runtime::Rti::set_stage_offsets`): a disturbance forecast the
+    /// plan accounts for from the next step on.
+    fn set_stage_offsets(&mut self, offsets: &[f64]) -> Result<(), Error>;
 }
-pub(crate) use forward_model;
+
+/// Online learning of a controller's residual.
+pub trait Learning {
+    /// Connects a learner thread (deployment mode): from now on each step takes
+    /// the newest published weights before it plans, and each applied command
+    /// is sent to the learner. Controllers without a residual refuse.
+    fn attach_learner(&mut self, link: runtime::LearnerLink) -> Result<(), Error>;
+    /// What online learning did, for controllers that learn; a learner thread
+    /// is stopped here (after it has used every sample sent).
+    fn finish_learning(&mut self) -> Option<online::OnlineReport>;
+}
+
+/// Shorthands on any controller for what callers ask most.
+impl dyn Controller + '_ {
+    /// Swaps in residual weights through the controller's model; a controller
+    /// without one refuses.
+    pub fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), Error> {
+        if self.model_ref().is_none() {
+            return Err(Error::unsupported(self.name(), Missing::Residual));
+        }
+        self.require_model()?.set_weights(weights, name)
+    }
+
+    /// The model, or [`Error::Unsupported`] (no allocation when it is there:
+    /// the observer asks for it every step).
+    pub fn require_model(&mut self) -> Result<&mut dyn PredictionModel, Error> {
+        if self.model_ref().is_none() {
+            return Err(Error::unsupported(self.name(), Missing::Model));
+        }
+        self.model()
+            .ok_or_else(|| Error::unsupported("a controller whose model() and model_ref() disagree", Missing::Model))
+    }
+
+    /// The value of the model's runtime parameter `name`, if it has it.
+    pub fn parameter(&self, name: &str) -> Option<f64> {
+        self.model_ref()?.parameter(name)
+    }
+
+    /// The residual's history window the last step used, if any.
+    pub fn history(&self) -> Option<&[f64]> {
+        self.model_ref()?.history()
+    }
+
+    /// What online learning did, for controllers that learn.
+    pub fn finish_learning(&mut self) -> Option<online::OnlineReport> {
+        self.learning()?.finish_learning()
+    }
+}
 
 /// A generated solver through the real-time iteration.
 ///
@@ -144,7 +175,7 @@ pub(crate) use forward_model;
 /// the measured past (see `learn::train` on why the window is held).
 pub struct Generated<M: Model> {
     mpc: Mpc<M>,
-    label: String,
+    label: Label,
     guess: (Vec<f64>, Vec<f64>),
     failed: bool,
     /// The last step's preparation and feedback times.
@@ -153,11 +184,11 @@ pub struct Generated<M: Model> {
 
 impl<M: Model> Generated<M> {
     /// The real-time iteration of `M` with `settings`; `label` is what [`Controller::name`] reports.
-    pub fn new(settings: Settings, label: String) -> Result<Self, String> {
-        let mpc = Mpc::<M>::new(settings).map_err(|e| e.to_string())?;
+    pub fn new(settings: Settings, label: String) -> Result<Self, Error> {
+        let mpc = Mpc::<M>::new(settings)?;
         // Sized once here, so that recording the guess in `step` does not allocate.
         let guess = (Vec::with_capacity((M::N + 1) * M::NX), Vec::with_capacity(M::NV));
-        Ok(Self { mpc, label, guess, failed: false, split: None })
+        Ok(Self { mpc, label: Label::new(label), guess, failed: false, split: None })
     }
 
     /// The real-time iteration, e.g. for its counters or plan.
@@ -168,79 +199,119 @@ impl<M: Model> Generated<M> {
 
 impl<M: Model> Controller for Generated<M> {
     fn name(&self) -> String {
-        self.label.clone()
+        self.label.to_string()
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
-        self.mpc.initialize(q0).map_err(|e| e.to_string())
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
+        Ok(self.mpc.initialize(q0)?)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         if f.len() != M::NU {
-            return Err(format!("the input buffer holds {} numbers; the model has {} inputs", f.len(), M::NU));
+            return Err(Error::Size { what: "input buffer", got: f.len(), expected: M::NU });
         }
         let guess = &mut self.guess;
-        let report = self
-            .mpc
-            .step_with(x_ref, u_ref, x_hat, |rti| {
-                // The shifted guess this step's QP is built around, for instance dumps.
-                guess.0.clear();
-                guess.0.extend_from_slice(rti.model().guess_x());
-                guess.1.clear();
-                guess.1.extend_from_slice(rti.model().guess_u());
-            })
-            .map_err(|e| e.to_string())?;
+        let report = self.mpc.step_with(x_ref, u_ref, x_hat, |rti| {
+            // The shifted guess this step's QP is built around, for instance dumps.
+            guess.0.clear();
+            guess.0.extend_from_slice(rti.model().guess_x());
+            guess.1.clear();
+            guess.1.extend_from_slice(rti.model().guess_u());
+        })?;
         self.failed = report.fallback;
         self.split = Some((report.prepare_time, report.feedback_time));
         f.copy_from_slice(self.mpc.input());
         Ok(())
     }
-    fn last_split(&self) -> Option<(std::time::Duration, std::time::Duration)> {
-        self.split
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
+        // The loop hands over the model's own NU numbers; a wrong length is not recorded.
+        let _ = self.mpc.applied(x_hat, f);
     }
-    fn fallbacks(&self) -> u64 {
-        self.mpc.rti().counters().1
+    fn status(&self) -> Status {
+        Status {
+            fallbacks: self.mpc.rti().counters().1,
+            last_failed: self.failed,
+            last_split: self.split,
+            link: self.mpc.link().map(|l| l.counters()),
+        }
+    }
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
+        Some(self)
+    }
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
+        Some(self)
+    }
+    fn learning(&mut self) -> Option<&mut dyn Learning> {
+        Some(self)
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         Some(self.guess.clone())
     }
-    fn last_failed(&self) -> bool {
-        self.failed
+}
+
+impl<M: Model> PredictionModel for Generated<M> {
+    fn step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), Error> {
+        Ok(self.mpc.rti().model().rk4_step(q, u, q_next)?)
     }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
-        // The loop hands over the model's own NU numbers; a wrong length is not recorded.
-        let _ = self.mpc.applied(x_hat, f);
-    }
-    fn history(&self) -> Option<&[f64]> {
-        (M::HISTORY_LEN > 0).then(|| self.mpc.history())
-    }
-    fn attach_learner(&mut self, link: runtime::LearnerLink) -> Result<(), String> {
-        self.mpc.attach_learner(link).map_err(|_| format!("{} has no residual network to learn", self.label))
-    }
-    fn link_counters(&self) -> Option<runtime::LinkCounters> {
-        self.mpc.link().map(|l| l.counters())
-    }
-    fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
-        self.mpc.rti().model().rk4_step(q, u, q_next).is_ok()
-    }
-    fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
-        self.mpc.rti().model().rk4_step_jac(q, u, q_next, a, b).is_ok()
+    fn step_jac(
+        &mut self,
+        q: &[f64],
+        u: &[f64],
+        q_next: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<(), Error> {
+        Ok(self.mpc.rti().model().rk4_step_jac(q, u, q_next, a, b)?)
     }
     fn parameter(&self, name: &str) -> Option<f64> {
         M::param_names().iter().position(|n| *n == name).map(|i| self.mpc.rti().model().params()[i])
     }
-    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
-        self.mpc.rti_mut().set_history(history).map_err(|e| e.to_string())
-    }
-    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        self.mpc.rti_mut().set_weights_file(weights, name).map_err(|e| e.to_string())?;
-        self.label = relabel(&self.label, name);
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), Error> {
+        self.mpc.rti_mut().set_weights_file(weights, name)?;
+        self.label.weights = Some(name.to_string());
         Ok(())
+    }
+    fn history(&self) -> Option<&[f64]> {
+        (M::HISTORY_LEN > 0).then(|| self.mpc.history())
+    }
+    fn set_history(&mut self, history: &[f64]) -> Result<(), Error> {
+        Ok(self.mpc.rti_mut().set_history(history)?)
+    }
+    fn set_stage_offsets(&mut self, offsets: &[f64]) -> Result<(), Error> {
+        Ok(self.mpc.rti_mut().set_stage_offsets(offsets)?)
     }
 }
 
-/// A controller's label with the residual weights it now runs.
-pub(crate) fn relabel(label: &str, weights: &str) -> String {
-    let base = label.split(" with residual ").next().unwrap_or_default();
-    format!("{base} with residual {weights}")
+impl<M: Model> Learning for Generated<M> {
+    fn attach_learner(&mut self, link: runtime::LearnerLink) -> Result<(), Error> {
+        self.mpc.attach_learner(link).map_err(|_| Error::unsupported(self.label.to_string(), Missing::Residual))
+    }
+    fn finish_learning(&mut self) -> Option<online::OnlineReport> {
+        None
+    }
+}
+
+/// A controller's name: its solver's, and the residual weights it runs.
+#[derive(Clone, Debug)]
+pub(crate) struct Label {
+    /// The solver's description.
+    pub solver: String,
+    /// The weights file or source (`"online"`) the residual runs, once set.
+    pub weights: Option<String>,
+}
+
+impl Label {
+    /// A solver's label without weights.
+    pub fn new(solver: String) -> Self {
+        Self { solver, weights: None }
+    }
+}
+
+impl std::fmt::Display for Label {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match &self.weights {
+            Some(w) => write!(f, "{} with residual {w}", self.solver),
+            None => f.write_str(&self.solver),
+        }
+    }
 }
 
 /// The generic solver, one real-time iteration per step with the plan shifted.
@@ -251,112 +322,140 @@ pub struct GenericController {
     fallbacks: u64,
     /// The residual's history window (as [`Generated`] keeps it), when the spec has one.
     window: Option<runtime::HistoryWindow>,
-    label: String,
+    label: Label,
 }
 
 impl GenericController {
     /// The generic solver of `spec` with its default options: any spec, no code generation.
-    pub fn new(spec: &codegen::Spec) -> Result<Self, String> {
-        let solver = generic::GenericSolver::new(spec, Default::default()).map_err(|e| e.to_string())?;
+    pub fn new(spec: &codegen::Spec) -> Result<Self, Error> {
+        let solver = generic::GenericSolver::new(spec, Default::default())?;
         let window = match learn::layout_of(spec) {
-            Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history).map_err(|e| e.to_string())?),
+            Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history)?),
             None => None,
         };
-        let label = format!("generic solver ({}, Clarabel)", spec.name);
+        let label = Label::new(format!("generic solver ({}, Clarabel)", spec.name));
         Ok(Self { solver, spec: spec.clone(), started: false, fallbacks: 0, window, label })
     }
 }
 
 impl Controller for GenericController {
     fn name(&self) -> String {
-        self.label.clone()
+        self.label.to_string()
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
-        let (n, nu) = (self.spec.horizon, self.spec.nu());
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
+        let (n, nu, nx) = (self.spec.horizon, self.spec.nu(), codegen::model::NX);
+        if q0.len() != nx {
+            return Err(Error::Size { what: "initial state", got: q0.len(), expected: nx });
+        }
         let x: Vec<f64> = (0..=n).flat_map(|_| q0.iter().copied()).collect();
-        self.solver.set_guess(&x, &vec![0.0; n * nu]).map_err(|e| e.to_string())?;
+        self.solver.set_guess(&x, &vec![0.0; n * nu])?;
         self.started = false;
         Ok(())
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         if self.started {
             self.solver.shift();
         }
         self.started = true;
-        self.solver.set_reference(x_ref, u_ref).map_err(|e| e.to_string())?;
+        self.solver.set_reference(x_ref, u_ref)?;
         if let Some(w) = &mut self.window {
             if w.filled() == 0 {
-                w.push(x_hat, &[0.0; 16][..self.spec.nu()]);
+                w.push(x_hat, &vec![0.0; self.spec.nu()]);
             }
-            self.solver.set_history(w.as_slice()).map_err(|e| e.to_string())?;
+            self.solver.set_history(w.as_slice())?;
         }
-        let (status, u0) = self.solver.rti(x_hat).map_err(|e| e.to_string())?;
+        let (status, u0) = self.solver.rti(x_hat)?;
         if status != runtime::QpStatus::Solved {
             self.fallbacks += 1;
         }
         // The plan's first input (the previous one, shifted, on failure), within the bounds.
         if f.len() != u0.len() {
-            return Err(format!("the input buffer holds {} numbers; the spec has {} inputs", f.len(), u0.len()));
+            return Err(Error::Size { what: "input buffer", got: f.len(), expected: u0.len() });
         }
         for (i, (out, v)) in f.iter_mut().zip(&u0).enumerate() {
             *out = v.clamp(self.spec.input_lower[i], self.spec.input_upper[i]);
         }
         Ok(())
     }
-    fn fallbacks(&self) -> u64 {
-        self.fallbacks
-    }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
         if let Some(w) = &mut self.window {
             w.push(x_hat, f);
         }
     }
-    fn history(&self) -> Option<&[f64]> {
-        self.window.as_ref().map(|w| w.as_slice())
+    fn status(&self) -> Status {
+        Status { fallbacks: self.fallbacks, ..Status::default() }
     }
-    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        let layout = learn::layout_of(&self.spec)
-            .ok_or_else(|| format!("{name}: {} has no residual network to load weights into", self.label))?;
-        weights.check(&layout, name).map_err(|e| e.to_string())?;
-        self.solver.set_weights(&weights.flat()).map_err(|e| format!("{name}: {e}"))?;
-        self.label = relabel(&self.label, name);
-        Ok(())
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
+        Some(self)
     }
-    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
-        None
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
+        Some(self)
     }
-    fn last_failed(&self) -> bool {
-        false
-    }
-    fn model_step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> bool {
-        if q.len() != 6 || u.len() != self.spec.nu() || q_next.len() != 6 {
-            return false;
+}
+
+impl PredictionModel for GenericController {
+    fn step(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), Error> {
+        let (nx, nu) = (codegen::model::NX, self.spec.nu());
+        for (what, got, expected) in [("state", q.len(), nx), ("input", u.len(), nu), ("next state", q_next.len(), nx)]
+        {
+            if got != expected {
+                return Err(Error::Size { what, got, expected });
+            }
         }
         q_next.copy_from_slice(&self.solver.step(q, u));
-        true
+        Ok(())
     }
-    fn model_step_jac(&mut self, q: &[f64], u: &[f64], q_next: &mut [f64], a: &mut [f64], b: &mut [f64]) -> bool {
-        let nu = self.spec.nu();
-        if q.len() != 6 || u.len() != nu || q_next.len() != 6 || a.len() != 36 || b.len() != 6 * nu {
-            return false;
+    fn step_jac(
+        &mut self,
+        q: &[f64],
+        u: &[f64],
+        q_next: &mut [f64],
+        a: &mut [f64],
+        b: &mut [f64],
+    ) -> Result<(), Error> {
+        let (nx, nu) = (codegen::model::NX, self.spec.nu());
+        for (what, got, expected) in [
+            ("state", q.len(), nx),
+            ("input", u.len(), nu),
+            ("next state", q_next.len(), nx),
+            ("a", a.len(), nx * nx),
+            ("b", b.len(), nx * nu),
+        ] {
+            if got != expected {
+                return Err(Error::Size { what, got, expected });
+            }
         }
         let (next, am, bm) = self.solver.rk4_step_jac(&q.to_vec().into(), &u.to_vec().into());
         q_next.copy_from_slice(next.as_slice());
-        for i in 0..6 {
-            for j in 0..6 {
-                a[i * 6 + j] = am[(i, j)];
+        for i in 0..nx {
+            for j in 0..nx {
+                a[i * nx + j] = am[(i, j)];
             }
             for k in 0..nu {
                 b[i * nu + k] = bm[(i, k)];
             }
         }
-        true
+        Ok(())
     }
     fn parameter(&self, name: &str) -> Option<f64> {
         self.spec.parameters.iter().position(|p| p.name == name).map(|i| self.solver.parameters()[i])
     }
-    fn set_model_history(&mut self, history: &[f64]) -> Result<(), String> {
-        self.solver.set_history(history).map_err(|e| e.to_string())
+    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), Error> {
+        let layout = learn::layout_of(&self.spec)
+            .ok_or_else(|| Error::unsupported(self.label.to_string(), Missing::Residual))?;
+        weights.check(&layout, name)?;
+        self.solver.set_weights(&weights.flat())?;
+        self.label.weights = Some(name.to_string());
+        Ok(())
+    }
+    fn history(&self) -> Option<&[f64]> {
+        self.window.as_ref().map(|w| w.as_slice())
+    }
+    fn set_history(&mut self, history: &[f64]) -> Result<(), Error> {
+        Ok(self.solver.set_history(history)?)
+    }
+    fn set_stage_offsets(&mut self, _offsets: &[f64]) -> Result<(), Error> {
+        Err(Error::unsupported(self.label.to_string(), Missing::StageOffsets))
     }
 }
 
@@ -399,15 +498,14 @@ pub enum Feedforward {
 /// horizon's reference states and inputs and the controller (for its guess and
 /// status). An error ends the run with that error. `asv track` writes `asv solve`
 /// instances from here, which keeps the instance format out of this crate.
-pub type StepHook<'a> = dyn FnMut(usize, &[f64; 6], &[f64], &[f64], &dyn Controller) -> Result<(), String> + 'a;
+pub type StepHook<'a> = dyn FnMut(usize, &[f64], &[f64], &[f64], &dyn Controller) -> Result<(), Error> + 'a;
 
 /// How [`run`] runs; `Default` is silent with no hook.
 #[derive(Default)]
 pub struct RunOptions<'a> {
-    /// Show a progress bar (on the terminal's standard error) while the loop runs.
-    pub progress: bool,
-    /// The progress bar's message, e.g. the command's name.
-    pub label: &'a str,
+    /// Called after every step with the steps done and the steps in all
+    /// (the CLI draws its progress bar from it).
+    pub progress: Option<&'a dyn Fn(usize, usize)>,
     /// Called after every control step, before the command is applied.
     pub on_step: Option<&'a mut StepHook<'a>>,
     /// Paces the loop at the wall clock: each step starts one `dt` after the
@@ -427,8 +525,11 @@ pub struct Run {
     pub states: Vec<[f64; 6]>,
     /// The reference state at `t`.
     pub reference: Vec<[f64; 6]>,
-    /// The command applied from `t` to `t + dt`, N.
-    pub commands: Vec<[f64; 4]>,
+    /// The commands applied from `t` to `t + dt`, N: [`Run::nu`] numbers per
+    /// step, step after step (one flat row each; [`Run::command_rows`]).
+    pub commands: Vec<f64>,
+    /// Inputs per command.
+    pub nu: usize,
     /// What the controller saw: the measured states with the commands.
     pub recording: Recording,
     /// The metrics of the run (errors after the scenario's convergence time, F_RMS).
@@ -448,6 +549,17 @@ pub struct Run {
     pub link: Option<runtime::LinkCounters>,
 }
 
+impl Run {
+    /// The command of each step ([`Run::nu`] numbers).
+    pub fn command_rows(&self) -> std::slice::ChunksExact<'_, f64> {
+        self.commands.chunks_exact(self.nu.max(1))
+    }
+}
+
+/// The truth simulator's thrusters: its vessel is the paper's, with its own
+/// fixed sizes (the one place they may be fixed).
+const SIM_THRUSTERS: usize = 4;
+
 /// Runs `controller` against the simulator of `scenario` for
 /// `scenario.simulation.duration`, following the scenario's sinusoid from its start
 /// offset, with the feedforward of `options.feedforward` as the reference inputs
@@ -461,22 +573,27 @@ pub fn run(
     scenario: &Scenario,
     controller: &mut dyn Controller,
     mut options: RunOptions<'_>,
-) -> Result<Run, String> {
-    if spec.nu() != 4 {
-        return Err(format!("the closed loop drives the paper's four thrusters; this spec has {}", spec.nu()));
+) -> Result<Run, Error> {
+    // The truth simulator is the paper's vessel (sim's own fixed sizes).
+    if spec.nu() != SIM_THRUSTERS {
+        return Err(Error::Mismatch(format!(
+            "the closed loop drives the simulator's {} thrusters; this spec has {}",
+            SIM_THRUSTERS,
+            spec.nu()
+        )));
     }
     let duration = scenario.simulation.duration;
     if !(duration > 0.0 && duration <= sim::scenario::MAX_DURATION) {
-        return Err(format!(
+        return Err(Error::Mismatch(format!(
             "the simulation's duration must be positive and at most {} s (one day), found {duration} s",
             sim::scenario::MAX_DURATION
-        ));
+        )));
     }
     if (spec.dt - scenario.simulation.dt).abs() > 1e-12 {
-        return Err(format!(
+        return Err(Error::Mismatch(format!(
             "the spec's dt ({} s) and the scenario's simulation.dt ({} s) differ; the controller runs once per simulation period",
             spec.dt, scenario.simulation.dt
-        ));
+        )));
     }
     let (n, dt) = (spec.horizon, spec.dt);
     let steps = (duration / dt).round() as usize;
@@ -492,24 +609,13 @@ pub fn run(
         Feedforward::TableI => None,
         Feedforward::Model => Some(model_feedforward(controller, spec, &path, steps + lead + n)?),
     };
-    let bar = if options.progress {
-        let b = indicatif::ProgressBar::new(steps as u64);
-        b.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} steps, {elapsed} (eta {eta})")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
-                .progress_chars("=> "),
-        );
-        b.set_message(options.label.to_string());
-        b
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
+    let (nx, nu) = (codegen::model::NX, spec.nu());
     let (mut t_log, mut q_true, mut q_ref_log, mut f_log) = (vec![], vec![], vec![], vec![]);
     let mut samples = Vec::with_capacity(steps);
     let mut times = Vec::with_capacity(steps);
-    let mut x_ref = vec![0.0; (n + 1) * 6];
-    let mut u_ref = vec![0.0; n * 4];
-    let mut f = [0.0; 4];
+    let mut x_ref = vec![0.0; (n + 1) * nx];
+    let mut u_ref = vec![0.0; n * nu];
+    let mut f = vec![0.0; nu];
     let clock = std::time::Instant::now();
     for step in 0..steps {
         let t = step as f64 * dt;
@@ -520,12 +626,12 @@ pub fn run(
             }
         }
         for k in 0..=n {
-            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + (lead + k) as f64 * dt));
+            x_ref[k * nx..(k + 1) * nx].copy_from_slice(&path.state(t + (lead + k) as f64 * dt));
         }
         for k in 0..n {
-            let u = &mut u_ref[k * 4..(k + 1) * 4];
+            let u = &mut u_ref[k * nu..(k + 1) * nu];
             match &table {
-                Some(table) => u.copy_from_slice(&table[(step + lead + k) * 4..(step + lead + k + 1) * 4]),
+                Some(table) => u.copy_from_slice(&table[(step + lead + k) * nu..(step + lead + k + 1) * nu]),
                 None => u.copy_from_slice(&feedforward(spec, &path, t + (lead + k) as f64 * dt)),
             }
         }
@@ -536,19 +642,21 @@ pub fn run(
         if let Some(hook) = options.on_step.as_mut() {
             hook(step, &measured, &x_ref, &u_ref, &*controller)?;
         }
-        let cmd = [f[0], f[1], f[2], f[3]];
-        controller.applied(&measured, &cmd);
+        controller.applied(&measured, &f);
+        // The truth vessel's command (sizes checked above).
+        let cmd: [f64; SIM_THRUSTERS] = std::array::from_fn(|i| f[i]);
         samples.push(Sample { t, q: measured, f: cmd });
         t_log.push(t);
         q_true.push(world.state());
         q_ref_log.push(path.state(t));
         f_log.push(cmd);
         world.step(&cmd);
-        bar.inc(1);
+        if let Some(progress) = options.progress {
+            progress(step + 1, steps);
+        }
     }
-    bar.finish_and_clear();
     let metrics = tracking(&t_log, &q_true, &q_ref_log, &f_log, scenario.simulation.convergence_time);
-    let recording = Recording::new(samples).map_err(|e| e.to_string())?;
+    let recording = Recording::new(samples)?;
     let deadline_misses = times.iter().filter(|&&us| us > dt * 1e6).count() as u64;
     times.sort_by(f64::total_cmp);
     let percentile =
@@ -557,14 +665,15 @@ pub fn run(
         t: t_log,
         states: q_true,
         reference: q_ref_log,
-        commands: f_log,
+        commands: f_log.iter().flatten().copied().collect(),
+        nu,
         recording,
         metrics,
         step_time_median_us: percentile(0.5).unwrap_or(0.0),
         step_time_p99_us: percentile(0.99).unwrap_or(0.0),
         step_time_max_us: times.last().copied().unwrap_or(0.0),
         deadline_misses,
-        fallbacks: controller.fallbacks(),
-        link: controller.link_counters(),
+        fallbacks: controller.status().fallbacks,
+        link: controller.status().link,
     })
 }

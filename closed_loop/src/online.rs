@@ -8,7 +8,7 @@
 //!   ([`learn::deploy`]); the controller sends it samples and picks up its
 //!   weights at the next step, without waiting for it.
 
-use crate::Controller;
+use crate::{Controller, Error, Learning, PredictionModel, Status};
 use learn::deploy::{LearnerReport, LearnerThread};
 use learn::online::{OnlineConfig, OnlineLearner, OnlineStats, PairBuilder};
 use runtime::WeightsFile;
@@ -46,7 +46,7 @@ impl Online {
         spec: &codegen::Spec,
         pretrained: &WeightsFile,
         cfg: OnlineConfig,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Error> {
         let name = format!("{} + online learning (step-locked, {})", inner.name(), cfg.describe());
         Ok(Self {
             learner: OnlineLearner::new(pretrained, cfg.clone())?,
@@ -61,22 +61,33 @@ impl Online {
     pub fn stats(&self) -> OnlineStats {
         self.learner.stats()
     }
+
+    /// The learner (its pairs, guard errors and weights).
+    pub fn learner(&self) -> &OnlineLearner {
+        &self.learner
+    }
+
+    /// The learner, mutably (e.g. for [`OnlineLearner::guard_errors`]).
+    pub fn learner_mut(&mut self) -> &mut OnlineLearner {
+        &mut self.learner
+    }
 }
 
 impl Controller for Online {
     fn name(&self) -> String {
         self.name.clone()
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         self.inner.step(x_ref, u_ref, x_hat, f)
     }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
         self.inner.applied(x_hat, f);
         // eps_{k-1} from the previous sample and this measurement (eq. 19), then one
         // learning step, then the new weights for the next plan (Algorithm 1).
+        let Ok(x_hat) = <&[f64; 6]>::try_from(x_hat) else { return };
         if let Some((h, eps, psi)) = self.pairs.observe(x_hat, f) {
             self.learner.push_at(h, eps, psi);
             if self.learner.step() {
@@ -85,24 +96,30 @@ impl Controller for Online {
             }
         }
     }
-    fn fallbacks(&self) -> u64 {
-        self.inner.fallbacks()
+    fn status(&self) -> Status {
+        self.inner.status()
+    }
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
+        self.inner.model()
+    }
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
+        self.inner.model_ref()
+    }
+    fn learning(&mut self) -> Option<&mut dyn Learning> {
+        Some(self)
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         self.inner.last_guess()
     }
-    fn last_failed(&self) -> bool {
-        self.inner.last_failed()
-    }
-    fn history(&self) -> Option<&[f64]> {
-        self.inner.history()
-    }
-    fn set_weights(&mut self, weights: &WeightsFile, name: &str) -> Result<(), String> {
-        self.inner.set_weights(weights, name)
-    }
-    crate::forward_model!(inner);
     fn reference_lead(&self) -> usize {
         self.inner.reference_lead()
+    }
+}
+
+impl Learning for Online {
+    fn attach_learner(&mut self, _link: runtime::LearnerLink) -> Result<(), Error> {
+        // It learns on the loop's thread; a second learner would fight it.
+        Err(Error::Mismatch(format!("{} learns step-locked and takes no learner thread", self.name)))
     }
     fn finish_learning(&mut self) -> Option<OnlineReport> {
         Some(OnlineReport {
@@ -134,10 +151,11 @@ impl Deployed {
         pretrained: &WeightsFile,
         cfg: OnlineConfig,
         capacity: usize,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, Error> {
         let name = format!("{} + online learning (learner thread, {})", inner.name(), cfg.describe());
         let (link, thread) = learn::deploy::spawn(spec, pretrained, cfg.clone(), capacity)?;
-        inner.attach_learner(link)?;
+        let label = inner.name();
+        inner.learning().ok_or_else(|| Error::unsupported(label, crate::Missing::Residual))?.attach_learner(link)?;
         Ok(Self { inner, thread: Some(thread), name, cfg, report: None })
     }
 
@@ -155,42 +173,48 @@ impl Controller for Deployed {
     fn name(&self) -> String {
         self.name.clone()
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
         self.inner.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         self.inner.step(x_ref, u_ref, x_hat, f)
     }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
         self.inner.applied(x_hat, f);
     }
-    fn fallbacks(&self) -> u64 {
-        self.inner.fallbacks()
+    fn status(&self) -> Status {
+        self.inner.status()
+    }
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
+        self.inner.model()
+    }
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
+        self.inner.model_ref()
+    }
+    fn learning(&mut self) -> Option<&mut dyn Learning> {
+        Some(self)
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         self.inner.last_guess()
     }
-    fn last_failed(&self) -> bool {
-        self.inner.last_failed()
-    }
-    fn history(&self) -> Option<&[f64]> {
-        self.inner.history()
-    }
-    fn link_counters(&self) -> Option<runtime::LinkCounters> {
-        self.inner.link_counters()
-    }
-    crate::forward_model!(inner);
     fn reference_lead(&self) -> usize {
         self.inner.reference_lead()
     }
+}
+
+impl Learning for Deployed {
+    fn attach_learner(&mut self, _link: runtime::LearnerLink) -> Result<(), Error> {
+        Err(Error::Mismatch(format!("{} already has its learner thread", self.name)))
+    }
     fn finish_learning(&mut self) -> Option<OnlineReport> {
         let thread = self.stop_learner();
+        let link = self.inner.status().link;
         Some(OnlineReport {
             mode: "learner thread",
             config: self.cfg.clone(),
             learner: thread.map(|t| t.learner).unwrap_or_default(),
             thread,
-            link: self.inner.link_counters(),
+            link,
         })
     }
 }

@@ -1,6 +1,6 @@
 //! Fig. 6's experiment: nominal MPC first, then the learning MPC from a given time.
 
-use crate::Controller;
+use crate::{Controller, Error, PredictionModel, Status};
 
 /// Runs `first` until `switch_at` seconds, then `second`. Both see every applied
 /// sample, so the second's history window is full when it takes over; its plan is
@@ -45,12 +45,12 @@ impl Controller for Switching {
             _ => format!("{a} until {} s, then {b}", self.switch_at),
         }
     }
-    fn initialize(&mut self, q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), Error> {
         self.step = 0;
         self.first.initialize(q0)?;
         self.second.initialize(q0)
     }
-    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         let k = self.step;
         self.step += 1;
         if k < self.switch_step {
@@ -62,27 +62,25 @@ impl Controller for Switching {
             self.second.step(x_ref, u_ref, x_hat, f)
         }
     }
-    fn fallbacks(&self) -> u64 {
-        self.first.fallbacks() + self.second.fallbacks()
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
+        self.first.applied(x_hat, f);
+        self.second.applied(x_hat, f);
+    }
+    fn status(&self) -> Status {
+        let (a, b) = (self.first.status(), self.second.status());
+        let active = self.active().status();
+        Status { fallbacks: a.fallbacks + b.fallbacks, ..active }
+    }
+    // The model of the controller in charge (the first before the loop starts).
+    fn model(&mut self) -> Option<&mut dyn PredictionModel> {
+        self.active_mut().model()
+    }
+    fn model_ref(&self) -> Option<&dyn PredictionModel> {
+        self.active().model_ref()
     }
     fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
         self.active().last_guess()
     }
-    fn last_failed(&self) -> bool {
-        self.active().last_failed()
-    }
-    fn history(&self) -> Option<&[f64]> {
-        self.active().history()
-    }
-    fn applied(&mut self, x_hat: &[f64; 6], f: &[f64]) {
-        self.first.applied(x_hat, f);
-        self.second.applied(x_hat, f);
-    }
-    fn set_weights(&mut self, weights: &runtime::WeightsFile, name: &str) -> Result<(), String> {
-        self.second.set_weights(weights, name)
-    }
-    // The model of the controller in charge (the first before the loop starts).
-    crate::forward_model!([active_mut()][active()]);
     fn reference_lead(&self) -> usize {
         self.active().reference_lead()
     }

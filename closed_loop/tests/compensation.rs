@@ -3,7 +3,10 @@
 //! own actuator chain and finer integration), the Table I form's analytic
 //! inverse dynamics, and the generated solver against the generic one.
 
-use closed_loop::{feedforward, model_feedforward, Compensated, Controller, Generated, GenericController};
+use closed_loop::{
+    feedforward, model_feedforward, Compensated, Controller, Error, Generated, GenericController, Missing,
+    PredictionModel, Status,
+};
 use sim::reference::Sinusoid;
 use sim::scenario::{Scenario, Simulator};
 use std::path::Path;
@@ -183,13 +186,12 @@ fn prediction_through_the_model_matches_the_simulator() {
         let (x_ref, u_ref) = (vec![0.0; 41 * 6], vec![0.0; 40 * 4]);
         let mut f = [0.0; 4];
         c.step(&x_ref, &u_ref, &x_hat, &mut f).unwrap();
-        let predicted = *c.planned_from();
+        let predicted = c.planned_from().to_vec();
         for _ in 0..lead {
             world.step(&commands[29]);
         }
         let actual = world.state();
-        let err =
-            |a: &[f64; 6], b: &[f64; 6], r: std::ops::Range<usize>| r.map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
+        let err = |a: &[f64], b: &[f64], r: std::ops::Range<usize>| r.map(|i| (a[i] - b[i]).abs()).fold(0.0, f64::max);
         let (pos, vel) = (err(&predicted, &actual, 0..3), err(&predicted, &actual, 3..6));
         let (pos0, vel0) = (err(&x_hat, &actual, 0..3), err(&x_hat, &actual, 3..6));
         let report = format!("lag {lag}: predicted {pos} m or rad, {vel} m/s; measured {pos0}, {vel0}");
@@ -205,21 +207,16 @@ impl Controller for Opaque {
     fn name(&self) -> String {
         "opaque".into()
     }
-    fn initialize(&mut self, _q0: &[f64; 6]) -> Result<(), String> {
+    fn initialize(&mut self, _q0: &[f64]) -> Result<(), Error> {
         Ok(())
     }
-    fn step(&mut self, _x_ref: &[f64], _u_ref: &[f64], _x_hat: &[f64; 6], f: &mut [f64]) -> Result<(), String> {
+    fn step(&mut self, _x_ref: &[f64], _u_ref: &[f64], _x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
         f.fill(0.0);
         Ok(())
     }
-    fn fallbacks(&self) -> u64 {
-        0
-    }
-    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
-        None
-    }
-    fn last_failed(&self) -> bool {
-        false
+    fn applied(&mut self, _x_hat: &[f64], _f: &[f64]) {}
+    fn status(&self) -> Status {
+        Status::default()
     }
 }
 
@@ -230,14 +227,17 @@ impl Controller for Opaque {
 fn compensation_refuses_what_it_cannot_do() {
     let spec = sim_hull("[parameters]\ninput_delay = { default = 0.2 }\n");
     let e = Compensated::new(Box::new(Opaque), &spec).err().unwrap();
-    assert!(e.contains("input_delay = 0.2 s") && e.contains("does not expose its model"), "{e}");
+    let text = e.to_string();
+    assert!(matches!(e, Error::Mismatch(_)), "{e:?}");
+    assert!(text.contains("input_delay = 0.2 s") && text.contains("does not expose its model"), "{e}");
     let bad = sim_hull("[parameters]\nactuator_lag = { default = -0.1 }\n");
     let e = Compensated::new(Box::new(GenericController::new(&bad).unwrap()), &bad).err().unwrap();
-    assert!(e.contains("actuator_lag = -0.1"), "{e}");
+    assert!(matches!(e, Error::Setting { .. }) && e.to_string().contains("actuator_lag = -0.1"), "{e}");
     let none = sim_hull("");
     let c = Compensated::new(Box::new(Opaque), &none).unwrap();
     assert_eq!((c.reference_lead(), c.name()), (0, "opaque".to_string()));
     let path = Sinusoid::new(calm().reference.clone(), 10.0);
     let e = model_feedforward(&mut Opaque, &none, &path, 5).unwrap_err();
-    assert!(e.contains("does not expose its model"), "{e}");
+    assert!(matches!(e, Error::Unsupported { missing: Missing::Model, .. }), "{e:?}");
+    assert!(e.to_string().contains("does not expose its prediction model"), "{e}");
 }

@@ -31,23 +31,23 @@ fn exact_model_run_is_logged_and_tracks() {
     let sc = exact_calm(40.0);
     let mut ctl = generated();
     let mut calls = Vec::new();
-    let mut hook = |step: usize, measured: &[f64; 6], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {
+    let mut hook = |step: usize, measured: &[f64], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {
         assert_eq!(x_ref.len(), (spec.horizon + 1) * 6);
         assert_eq!(u_ref.len(), spec.horizon * 4);
         assert!(c.last_guess().is_some());
-        calls.push((step, *measured));
+        calls.push((step, measured.to_vec()));
         Ok(())
     };
     let options = RunOptions { on_step: Some(&mut hook), ..RunOptions::default() };
     let r = run(&spec, &sc, &mut ctl, options).unwrap();
     let steps = 400;
-    assert_eq!((r.t.len(), r.states.len(), r.reference.len(), r.commands.len()), (steps, steps, steps, steps));
+    assert_eq!((r.t.len(), r.states.len(), r.reference.len(), r.command_rows().len()), (steps, steps, steps, steps));
     assert_eq!(r.recording.samples.len(), steps);
     assert!((r.recording.dt - 0.1).abs() < 1e-12);
     // The hook saw every step, with the state the controller was given.
     assert_eq!(calls.len(), steps);
     assert!(calls.iter().enumerate().all(|(k, (step, q))| *step == k && *q == r.recording.samples[k].q));
-    assert!(r.commands.iter().all(|f| f.iter().all(|f| f.abs() <= 6.0)));
+    assert!(r.commands.len() == steps * r.nu && r.commands.iter().all(|f| f.abs() <= 6.0));
     assert_eq!(r.fallbacks, 0);
     assert!(r.step_time_median_us > 0.0 && r.step_time_max_us >= r.step_time_median_us);
     let d = r.metrics.mean_distance_error;
@@ -62,12 +62,10 @@ fn generic_controller_runs_the_same_loop() {
     let g = run(&spec, &sc, &mut generic, RunOptions::default()).unwrap();
     let mut ctl = generated();
     let r = run(&spec, &sc, &mut ctl, RunOptions::default()).unwrap();
-    assert_eq!(g.commands.len(), 20);
+    assert_eq!(g.command_rows().len(), 20);
     // The same problem solved by both: the same commands up to solver tolerances.
     for (a, b) in g.commands.iter().zip(&r.commands) {
-        for (a, b) in a.iter().zip(b) {
-            assert!((a - b).abs() < 1e-3, "generic {a} vs generated {b}");
-        }
+        assert!((a - b).abs() < 1e-3, "generic {a} vs generated {b}");
     }
 }
 
@@ -75,18 +73,19 @@ fn generic_controller_runs_the_same_loop() {
 fn hook_errors_and_bad_setups_end_the_run() {
     let spec = nominal_spec();
     let mut sc = exact_calm(2.0);
-    let mut hook = |step: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+    let mut hook = |step: usize, _: &[f64], _: &[f64], _: &[f64], _: &dyn Controller| {
         if step == 3 {
-            Err("stop at 3".to_string())
+            Err(closed_loop::Error::Hook("stop at 3".into()))
         } else {
             Ok(())
         }
     };
     let options = RunOptions { on_step: Some(&mut hook), ..RunOptions::default() };
-    assert_eq!(run(&spec, &sc, &mut generated(), options).unwrap_err(), "stop at 3");
+    let err = run(&spec, &sc, &mut generated(), options).unwrap_err();
+    assert!(matches!(err, closed_loop::Error::Hook(_)) && err.to_string() == "stop at 3", "{err:?}");
     sc.simulation.dt = 0.05;
     let err = run(&spec, &sc, &mut generated(), RunOptions::default()).unwrap_err();
-    assert!(err.contains("differ"), "{err}");
+    assert!(matches!(err, closed_loop::Error::Mismatch(_)) && err.to_string().contains("differ"), "{err}");
 }
 
 #[test]

@@ -45,7 +45,7 @@ fn main() -> ExitCode {
             Ok(c) => crates.push(c),
             Err(e) => {
                 eprintln!("error: {e}");
-                return ExitCode::from(2);
+                return ExitCode::from(e.exit_code());
             }
         }
     }
@@ -96,17 +96,44 @@ fn main() -> ExitCode {
     }
 }
 
+/// Why the C ABI crate could not be made.
+#[derive(Debug, thiserror::Error)]
+enum CApiError {
+    /// The output folder has no name to derive `<name>_capi` from.
+    #[error("--c-api: the output folder {} has no name", .0.display())]
+    NoName(PathBuf),
+    /// No runtime crate where the C ABI crate's manifest points.
+    #[error(
+        "--c-api: no runtime crate at {}/../../runtime; the C ABI crate must sit in a workspace's generated/ folder",
+        .0.display()
+    )]
+    NoRuntime(PathBuf),
+    /// The generator failed (a bug).
+    #[error(transparent)]
+    Generate(#[from] codegen::GenerateError),
+}
+
+impl CApiError {
+    /// 2 for the user's layout, 1 for the generator's failure.
+    fn exit_code(&self) -> u8 {
+        match self {
+            CApiError::NoName(_) | CApiError::NoRuntime(_) => 2,
+            CApiError::Generate(_) => 1,
+        }
+    }
+}
+
 /// The C ABI crate beside the model crate at `out`: `<out>_capi`, depending on
 /// it and on the workspace's runtime (found two folders up, as in `generated/`).
-fn c_api_crate(spec: &codegen::Spec, out: &std::path::Path) -> Result<(PathBuf, Vec<codegen::GeneratedFile>), String> {
-    let model_dir = out.file_name().and_then(|n| n.to_str()).ok_or("the output folder has no name")?;
+fn c_api_crate(
+    spec: &codegen::Spec,
+    out: &std::path::Path,
+) -> Result<(PathBuf, Vec<codegen::GeneratedFile>), CApiError> {
+    let model_dir = out.file_name().and_then(|n| n.to_str()).ok_or_else(|| CApiError::NoName(out.to_path_buf()))?;
     let dir = out.with_file_name(format!("{model_dir}_capi"));
     let base = dir.parent().and_then(|p| p.parent()).map(|p| p.join("runtime").join("Cargo.toml"));
     if !base.is_some_and(|p| p.is_file()) {
-        return Err(format!(
-            "--c-api: no runtime crate at {}/../../runtime; the C ABI crate must sit in a workspace's generated/ folder",
-            dir.display()
-        ));
+        return Err(CApiError::NoRuntime(dir));
     }
     let layout = codegen::emit::c_api::CApiLayout {
         package: format!("{}_capi", spec.name),
@@ -114,7 +141,7 @@ fn c_api_crate(spec: &codegen::Spec, out: &std::path::Path) -> Result<(PathBuf, 
         model_package: None,
         runtime_path: "../../runtime".to_string(),
     };
-    let files = codegen::emit::c_api::generate(spec, &layout).map_err(|e| e.to_string())?;
+    let files = codegen::emit::c_api::generate(spec, &layout)?;
     Ok((dir, files))
 }
 

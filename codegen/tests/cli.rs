@@ -43,10 +43,10 @@ fn writes_then_reports_unchanged_then_checks() {
     let run = |extra: &[&str]| codegen().arg(&spec).arg("--out").arg(&out_dir).args(extra).output().unwrap();
     let first = run(&[]);
     assert!(first.status.success(), "{}", String::from_utf8_lossy(&first.stderr));
-    assert!(String::from_utf8_lossy(&first.stdout).contains("10 written, 0 unchanged"));
+    assert!(String::from_utf8_lossy(&first.stdout).contains("11 written, 0 unchanged"));
     assert!(out_dir.join("src/rk4.rs").exists());
     let second = run(&[]);
-    assert!(String::from_utf8_lossy(&second.stdout).contains("0 written, 10 unchanged"));
+    assert!(String::from_utf8_lossy(&second.stdout).contains("0 written, 11 unchanged"));
     assert!(run(&["--check"]).status.success());
     // An edited file makes --check fail with exit code 1, naming the file.
     std::fs::write(out_dir.join("src/rk4.rs"), "// edited\n").unwrap();

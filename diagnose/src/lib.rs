@@ -173,9 +173,15 @@ pub enum Error {
     /// A recording.
     #[error("{0}")]
     Data(#[from] data::DataError),
+    /// The patch could not be written into the model's document.
+    #[error("{0}")]
+    Patch(#[from] patch::PatchError),
     /// The patched model did not validate (a bug in the patch writer).
     #[error("the patched model does not validate (this is a bug in asv diagnose):\n{0}")]
-    Patch(String),
+    Patched(#[source] model::ModelError),
+    /// The patched model's solver could not be generated (a bug in the patch writer).
+    #[error("the patched model's solver cannot be generated (this is a bug in asv diagnose):\n{0}")]
+    Generate(#[source] codegen::GenerateError),
 }
 
 /// A recording's facts.
@@ -333,9 +339,9 @@ pub fn diagnose_with(
     let (patched_source, patched) = if fitted.terms.is_empty() {
         (None, model.clone())
     } else {
-        let p = patch::patch(model, &fitted.terms, peak.as_ref(), train_file).map_err(Error::Patch)?;
-        let parsed = VesselModel::parse(&p.source, "patched model").map_err(|e| Error::Patch(e.to_string()))?;
-        codegen::emit::generate(&parsed.spec).map_err(|e| Error::Patch(e.to_string()))?;
+        let p = patch::patch(model, &fitted.terms, peak.as_ref(), train_file)?;
+        let parsed = VesselModel::parse(&p.source, "patched model").map_err(Error::Patched)?;
+        codegen::emit::generate(&parsed.spec).map_err(Error::Generate)?;
         patch_changes = p.changes;
         (Some(p.source), parsed)
     };

@@ -60,6 +60,36 @@ pub struct Patch {
     pub changes: Vec<String>,
 }
 
+/// Why the patch could not be written into the model's file.
+#[derive(Debug, thiserror::Error)]
+pub enum PatchError {
+    /// The model's source does not parse as TOML (it was parsed when the model
+    /// was read, so this is a bug).
+    #[error("{file}: {source}")]
+    Parse {
+        /// The model's file.
+        file: String,
+        /// toml_edit's error.
+        source: toml_edit::TomlError,
+    },
+    /// A table the patch writes into has another shape in the model's file.
+    #[error("{key} is not {expected}")]
+    Shape {
+        /// The key, as written in the file (`[vehicle]`, `vehicle.force`).
+        key: &'static str,
+        /// The shape the patch needs (`a table`, `an array of tables`).
+        expected: &'static str,
+    },
+}
+
+impl PatchError {
+    /// Whether the user can fix this by changing the model's file (a table
+    /// written in a shape the patch cannot extend), as opposed to a bug.
+    pub fn is_user_error(&self) -> bool {
+        matches!(self, PatchError::Shape { .. })
+    }
+}
+
 /// A parameter name not used by the spec yet.
 fn fresh(model: &VesselModel, doc: &DocumentMut, base: &str) -> String {
     let taken = |n: &str| {
@@ -96,33 +126,82 @@ fn sum_of(terms: &[(f64, String)]) -> String {
     parts.join(" + ")
 }
 
+/// The patch as it is built: the spec's TOML document, the changes made, and
+/// the `[[vehicle.force]]` terms to append (axis, expression, label).
+struct Draft<'a> {
+    model: &'a VesselModel,
+    terms: &'a [Term],
+    doc: DocumentMut,
+    changes: Vec<String>,
+    forces: Vec<(usize, String, String)>,
+}
+
+impl<'a> Draft<'a> {
+    /// The fitted term of `effect`, if the diagnosis kept one.
+    fn find(&self, effect: Effect) -> Option<&'a Term> {
+        self.terms.iter().find(|t| t.effect == effect)
+    }
+}
+
+/// The patched hull: what the force terms are written against.
+struct Hull {
+    mass: [[f64; 3]; 3],
+    damping: [f64; 3],
+    quadratic: [f64; 3],
+}
+
 /// Builds the patched source for `terms` fitted on `model`.
-pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording: &str) -> Result<Patch, String> {
-    let mut doc: DocumentMut = model.source.parse().map_err(|e| format!("{}: {e}", model.file))?;
-    let mut changes = Vec::new();
-    let find = |e: Effect| terms.iter().find(|t| t.effect == e);
+pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording: &str) -> Result<Patch, PatchError> {
+    let doc: DocumentMut =
+        model.source.parse().map_err(|source| PatchError::Parse { file: model.file.clone(), source })?;
+    let mut d = Draft { model, terms, doc, changes: Vec::new(), forces: Vec::new() };
     let spec = &model.spec;
 
     // Solver name: a new crate next to the original one.
     let name = format!("{}_diagnosed", spec.name);
-    doc["solver"]["name"] = value(name.clone());
-    changes.push(format!("solver.name = \"{name}\" (a new solver crate; the original is untouched)"));
+    d.doc["solver"]["name"] = value(name.clone());
+    d.changes.push(format!("solver.name = \"{name}\" (a new solver crate; the original is untouched)"));
 
-    // Hull: mass, damping, quadratic damping.
+    let hull = patch_hull(&mut d)?;
+    let b = patch_thruster_arms(&mut d);
+    patch_thruster_map(&mut d, &b);
+    let current_note = patch_current(&mut d, &hull);
+    patch_wind(&mut d);
+    let wave_note = patch_waves(&mut d, peak);
+    let dynamics_note = patch_actuator_dynamics(&mut d);
+    write_forces(&mut d)?;
+
+    let header = format!(
+        "# Patched by `asv diagnose` from {} with the recording {}.\n# Changes:\n{}{}{}{}\n",
+        model.file,
+        recording,
+        d.changes.iter().map(|c| format!("#   - {c}\n")).collect::<String>(),
+        wave_note,
+        current_note,
+        dynamics_note
+    );
+    let source = format!("{header}{}", d.doc);
+    Ok(Patch { source, changes: d.changes })
+}
+
+/// Mass, damping and quadratic damping.
+fn patch_hull(d: &mut Draft<'_>) -> Result<Hull, PatchError> {
+    let spec = &d.model.spec;
     let mut mass = spec.mass;
-    if let Some(t) = find(Effect::InertiaError) {
+    if let Some(t) = d.find(Effect::InertiaError) {
         for i in 0..3 {
             mass[i][i] = t.theta[i];
         }
     }
-    if let Some(t) = find(Effect::AddedMassCoupling) {
+    if let Some(t) = d.find(Effect::AddedMassCoupling) {
         mass[1][2] = t.theta[0];
         mass[2][1] = t.theta[0];
     }
     let coupled = (0..3).any(|i| (0..3).any(|j| i != j && mass[i][j] != 0.0));
     let mass: [[f64; 3]; 3] = mass.map(|row| row.map(sig4));
-    if find(Effect::InertiaError).is_some() || find(Effect::AddedMassCoupling).is_some() {
-        let vehicle = doc["vehicle"].as_table_mut().ok_or("[vehicle] is not a table")?;
+    if d.find(Effect::InertiaError).is_some() || d.find(Effect::AddedMassCoupling).is_some() {
+        let vehicle =
+            d.doc["vehicle"].as_table_mut().ok_or(PatchError::Shape { key: "[vehicle]", expected: "a table" })?;
         if coupled {
             vehicle.remove("mass");
             let mut rows = Array::new();
@@ -132,46 +211,56 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
                 }
             }
             vehicle.insert("mass_matrix", value(rows));
-            changes.push(format!("vehicle.mass_matrix = {mass:?}"));
+            d.changes.push(format!("vehicle.mass_matrix = {mass:?}"));
         } else {
             vehicle.remove("mass_matrix");
             let diag = [mass[0][0], mass[1][1], mass[2][2]];
             vehicle.insert("mass", value(array(&diag)));
-            changes.push(format!("vehicle.mass = {diag:?}"));
+            d.changes.push(format!("vehicle.mass = {diag:?}"));
         }
     }
     let mut damping = spec.damping;
-    if let Some(t) = find(Effect::LinearDampingError) {
+    if let Some(t) = d.find(Effect::LinearDampingError) {
         damping = [t.theta[0], t.theta[1], t.theta[2]].map(sig4);
-        doc["vehicle"]["damping"] = value(array(&damping));
-        changes.push(format!("vehicle.damping = {damping:?}"));
+        d.doc["vehicle"]["damping"] = value(array(&damping));
+        d.changes.push(format!("vehicle.damping = {damping:?}"));
     }
     let mut quadratic = spec.damping_quadratic;
-    if let Some(t) = find(Effect::QuadraticDamping) {
+    if let Some(t) = d.find(Effect::QuadraticDamping) {
         quadratic = [t.theta[0], t.theta[1], t.theta[2]].map(sig4);
-        doc["vehicle"]["damping_quadratic"] = value(array(&quadratic));
-        changes.push(format!("vehicle.damping_quadratic = {quadratic:?}"));
+        d.doc["vehicle"]["damping_quadratic"] = value(array(&quadratic));
+        d.changes.push(format!("vehicle.damping_quadratic = {quadratic:?}"));
     }
-    // Thruster arms.
+    Ok(Hull { mass, damping, quadratic })
+}
+
+/// The thruster arms `a`, `b` of the paper's layout; returns the thrust matrix
+/// the force terms use.
+fn patch_thruster_arms(d: &mut Draft<'_>) -> [Vec<f64>; 3] {
+    let spec = &d.model.spec;
     let mut b = spec.thrust_matrix.clone();
-    if let (Some(t), ThrusterLayout::Paper { .. }) = (find(Effect::ThrusterGeometry), &spec.thruster_layout) {
+    if let (Some(t), ThrusterLayout::Paper { .. }) = (d.find(Effect::ThrusterGeometry), &spec.thruster_layout) {
         let (a, bb) = (sig4(t.theta[0]), sig4(t.theta[1]));
-        doc["vehicle"]["thrusters"]["a"] = value(a);
-        doc["vehicle"]["thrusters"]["b"] = value(bb);
+        d.doc["vehicle"]["thrusters"]["a"] = value(a);
+        d.doc["vehicle"]["thrusters"]["b"] = value(bb);
         b[2] = vec![a / 2.0, -a / 2.0, bb / 2.0, -bb / 2.0];
-        changes.push(format!("vehicle.thrusters.a = {a}, b = {bb}"));
+        d.changes.push(format!("vehicle.thrusters.a = {a}, b = {bb}"));
     }
 
-    let mut forces: Vec<(usize, String, String)> = Vec::new();
-    let inputs = spec.input_names();
+    b
+}
 
-    // Static thruster map: B (T(f) - f) per axis.
-    let eff = find(Effect::ThrusterEfficiency).map(|t| t.theta.clone());
-    let dz = find(Effect::ThrusterDeadzone).map(|t| sig4(t.theta[0]));
-    let sat = find(Effect::ThrusterSaturation).map(|t| sig4(t.theta[0]));
-    let dz_band = find(Effect::ThrusterDeadzone).is_some_and(|t| t.form == 1);
-    let sat_smooth = find(Effect::ThrusterSaturation).is_some_and(|t| t.form == 1);
-    let reverse: Option<[f64; 4]> = find(Effect::ThrusterAsymmetry)
+/// The static thruster map, `B (T(f) - f)` per axis: efficiency, dead-zone,
+/// saturation and reverse ratio.
+fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
+    let inputs = d.model.spec.input_names();
+    let eff = d.find(Effect::ThrusterEfficiency).map(|t| t.theta.clone());
+    let dz = d.find(Effect::ThrusterDeadzone).map(|t| sig4(t.theta[0]));
+    let sat = d.find(Effect::ThrusterSaturation).map(|t| sig4(t.theta[0]));
+    let dz_band = d.find(Effect::ThrusterDeadzone).is_some_and(|t| t.form == 1);
+    let sat_smooth = d.find(Effect::ThrusterSaturation).is_some_and(|t| t.form == 1);
+    let reverse: Option<[f64; 4]> = d
+        .find(Effect::ThrusterAsymmetry)
         .map(|t| std::array::from_fn(|k| sig4(t.theta[if t.form == 1 { k } else { 0 }])));
     if eff.is_some() || dz.is_some() || sat.is_some() || reverse.is_some() {
         let delivered: Vec<String> = (0..4)
@@ -207,7 +296,7 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
             let parts: Vec<(f64, String)> =
                 (0..4).filter(|&k| !delivered[k].is_empty()).map(|k| (b[axis][k], delivered[k].clone())).collect();
             add_force(
-                &mut forces,
+                &mut d.forces,
                 axis,
                 sum_of(&parts),
                 "asv diagnose: thrust delivered minus commanded (efficiency, dead-zone, saturation, reverse ratio)",
@@ -226,12 +315,16 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
         if let Some(r) = reverse {
             what.push(format!("reverse thrust ratio {r:?}"));
         }
-        changes.push(format!("[[vehicle.force]] thruster map: {}", what.join(", ")));
+        d.changes.push(format!("[[vehicle.force]] thruster map: {}", what.join(", ")));
     }
+}
 
-    // Current: the hull's forces at the relative velocity minus at the velocity.
+/// The current, through the hull's forces at the relative velocity minus at
+/// the velocity; returns the header note (empty unless the current varied).
+fn patch_current(d: &mut Draft<'_>, hull: &Hull) -> String {
+    let Hull { mass, damping, quadratic } = *hull;
     let mut current_note = String::new();
-    if let Some(t) = find(Effect::Current) {
+    if let Some(t) = d.find(Effect::Current) {
         let k = crate::family::CURRENT_KNOTS;
         let (cx, cy) = if t.form == 1 {
             let mean = |c: usize| t.theta[c * k..(c + 1) * k].iter().sum::<f64>() / k as f64;
@@ -240,10 +333,16 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
         } else {
             (t.theta[0], t.theta[1])
         };
-        let speed_name = fresh(model, &doc, "current_speed");
-        add_parameter(&mut doc, &speed_name, cx.hypot(cy), "m/s", "Current speed identified by asv diagnose");
-        let dir_name = fresh(model, &doc, "current_direction");
-        add_parameter(&mut doc, &dir_name, cy.atan2(cx), "rad", "Direction the current flows towards, inertial frame");
+        let speed_name = fresh(d.model, &d.doc, "current_speed");
+        add_parameter(&mut d.doc, &speed_name, cx.hypot(cy), "m/s", "Current speed identified by asv diagnose");
+        let dir_name = fresh(d.model, &d.doc, "current_direction");
+        add_parameter(
+            &mut d.doc,
+            &dir_name,
+            cy.atan2(cx),
+            "rad",
+            "Direction the current flows towards, inertial frame",
+        );
         let uc = format!("{speed_name} * cos({dir_name} - psi)");
         let vc = format!("{speed_name} * sin({dir_name} - psi)");
         let (ur, vr) = (format!("(u - {uc})"), format!("(v - {vc})"));
@@ -274,71 +373,77 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
         };
         for axis in 0..3 {
             let expr = format!("({}) - ({})", hull(axis, &ur, &vr), hull(axis, "u", "v"));
-            add_force(&mut forces, axis, expr, "asv diagnose: current, through the relative velocity");
+            add_force(&mut d.forces, axis, expr, "asv diagnose: current, through the relative velocity");
         }
-        changes.push(format!(
+        d.changes.push(format!(
             "[[vehicle.force]] current through the relative velocity, parameters {speed_name} = {}, {dir_name} = {}",
             sig4(cx.hypot(cy)),
             sig4(cy.atan2(cx))
         ));
     }
 
-    // Wind: relative wind, force coefficients per (m/s)^2.
-    if let Some(t) = find(Effect::Wind) {
+    current_note
+}
+
+/// The wind, as relative wind with force coefficients per (m/s)^2.
+fn patch_wind(d: &mut Draft<'_>) {
+    if let Some(t) = d.find(Effect::Wind) {
         let (speed, dir) = (t.theta[0], sim::metrics::wrap(t.theta[1]));
-        let speed_name = fresh(model, &doc, "wind_speed");
-        add_parameter(&mut doc, &speed_name, speed, "m/s", "Wind speed identified by asv diagnose");
-        let dir_name = fresh(model, &doc, "wind_direction");
-        add_parameter(&mut doc, &dir_name, dir, "rad", "Direction the wind blows towards, inertial frame");
+        let speed_name = fresh(d.model, &d.doc, "wind_speed");
+        add_parameter(&mut d.doc, &speed_name, speed, "m/s", "Wind speed identified by asv diagnose");
+        let dir_name = fresh(d.model, &d.doc, "wind_direction");
+        add_parameter(&mut d.doc, &dir_name, dir, "rad", "Direction the wind blows towards, inertial frame");
         let s2 = sig4(speed).powi(2);
         let urw = format!("({speed_name} * cos({dir_name} - psi) - u)");
         let vrw = format!("({speed_name} * sin({dir_name} - psi) - v)");
         let vr = format!("sqrt({urw}^2 + {vrw}^2)");
         add_force(
-            &mut forces,
+            &mut d.forces,
             0,
             format!("{} * {vr} * {urw}", lit(t.theta[2] / s2)),
             "asv diagnose: wind, relative wind",
         );
         add_force(
-            &mut forces,
+            &mut d.forces,
             1,
             format!("{} * {vr} * {vrw}", lit(t.theta[3] / s2)),
             "asv diagnose: wind, relative wind",
         );
         add_force(
-            &mut forces,
+            &mut d.forces,
             2,
             format!("{} * {urw} * {vrw}", lit(2.0 * t.theta[4] / s2)),
             "asv diagnose: wind, relative wind",
         );
-        changes.push(format!(
+        d.changes.push(format!(
             "[[vehicle.force]] wind, parameters {speed_name} = {}, {dir_name} = {}",
             sig4(speed),
             sig4(dir)
         ));
     }
+}
 
-    // Waves: the mean drift force; the oscillation is described in a comment.
+/// The mean wave drift force; the oscillation found goes into the returned note.
+fn patch_waves(d: &mut Draft<'_>, peak: Option<&Peak>) -> String {
     let mut wave_note = String::new();
-    if let Some(t) = find(Effect::Waves) {
+    if let Some(t) = d.find(Effect::Waves) {
         let (fx, fy, n) = (t.theta[0], t.theta[1], t.theta[2]);
-        let f_name = fresh(model, &doc, "wave_drift_force");
-        add_parameter(&mut doc, &f_name, fx.hypot(fy), "N", "Mean wave drift force identified by asv diagnose");
-        let d_name = fresh(model, &doc, "wave_drift_direction");
+        let f_name = fresh(d.model, &d.doc, "wave_drift_force");
+        add_parameter(&mut d.doc, &f_name, fx.hypot(fy), "N", "Mean wave drift force identified by asv diagnose");
+        let d_name = fresh(d.model, &d.doc, "wave_drift_direction");
         add_parameter(
-            &mut doc,
+            &mut d.doc,
             &d_name,
             fy.atan2(fx),
             "rad",
             "Direction the wave drift pushes towards, inertial frame",
         );
-        let n_name = fresh(model, &doc, "wave_drift_moment");
-        add_parameter(&mut doc, &n_name, n, "N m", "Mean wave drift yaw moment identified by asv diagnose");
-        add_force(&mut forces, 0, format!("{f_name} * cos({d_name} - psi)"), "asv diagnose: wave drift");
-        add_force(&mut forces, 1, format!("{f_name} * sin({d_name} - psi)"), "asv diagnose: wave drift");
-        add_force(&mut forces, 2, n_name.clone(), "asv diagnose: wave drift");
-        changes.push(format!("[[vehicle.force]] wave drift, parameters {f_name}, {d_name}, {n_name}"));
+        let n_name = fresh(d.model, &d.doc, "wave_drift_moment");
+        add_parameter(&mut d.doc, &n_name, n, "N m", "Mean wave drift yaw moment identified by asv diagnose");
+        add_force(&mut d.forces, 0, format!("{f_name} * cos({d_name} - psi)"), "asv diagnose: wave drift");
+        add_force(&mut d.forces, 1, format!("{f_name} * sin({d_name} - psi)"), "asv diagnose: wave drift");
+        add_force(&mut d.forces, 2, n_name.clone(), "asv diagnose: wave drift");
+        d.changes.push(format!("[[vehicle.force]] wave drift, parameters {f_name}, {d_name}, {n_name}"));
         if let Some(p) = peak {
             wave_note = format!(
                 "# Waves: an oscillating force of {:.3} N / {:.3} N / {:.3} N m RMS (surge / sway / yaw) at\n# {:.2} rad/s (period {:.2} s) was also found. It is random, so no deterministic\n# term can predict it; the drift above is its mean. The learned residual or a\n# disturbance observer is the tool for the oscillation.\n",
@@ -347,49 +452,67 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
         }
     }
 
-    // Lag and delay: reserved parameters.
+    wave_note
+}
+
+/// Lag, delay and a second-order response's damping ratio, as the reserved
+/// parameters; returns the header note.
+fn patch_actuator_dynamics(d: &mut Draft<'_>) -> String {
     let mut dynamics_note = String::new();
     for (effect, pname, what) in [
         (Effect::ActuatorLag, LAG_PARAMETER, "first-order thrust time constant"),
         (Effect::InputDelay, DELAY_PARAMETER, "command transport delay"),
     ] {
-        if let Some(t) = find(effect) {
-            if model.spec.parameters.iter().any(|p| p.name == pname) {
-                let mut inline = doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
+        if let Some(t) = d.find(effect) {
+            if d.model.spec.parameters.iter().any(|p| p.name == pname) {
+                let mut inline = d.doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
                 inline.insert("default", sig4(t.theta[0]).into());
-                doc["parameters"][pname] = value(inline);
+                d.doc["parameters"][pname] = value(inline);
             } else {
-                add_parameter(&mut doc, pname, t.theta[0], "s", &format!("Thruster {what} identified by asv diagnose"));
+                add_parameter(
+                    &mut d.doc,
+                    pname,
+                    t.theta[0],
+                    "s",
+                    &format!("Thruster {what} identified by asv diagnose"),
+                );
             }
-            changes.push(format!("parameters.{pname} = {} s", sig4(t.theta[0])));
+            d.changes.push(format!("parameters.{pname} = {} s", sig4(t.theta[0])));
             dynamics_note = "# Actuator dynamics: the spec has no typed term for them, so the identified\n# lag / delay are the reserved parameters actuator_lag / input_delay, which\n# asv diagnose replays; a generated solver sees them as runtime parameters only.\n".into();
         }
     }
-    if let Some(t) = find(Effect::ActuatorLag).filter(|t| t.form == 1) {
+    if let Some(t) = d.find(Effect::ActuatorLag).filter(|t| t.form == 1) {
         let pname = DAMPING_RATIO_PARAMETER;
-        if model.spec.parameters.iter().any(|p| p.name == pname) {
-            let mut inline = doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
+        if d.model.spec.parameters.iter().any(|p| p.name == pname) {
+            let mut inline = d.doc["parameters"][pname].as_inline_table().cloned().unwrap_or_default();
             inline.insert("default", sig4(t.theta[1]).into());
-            doc["parameters"][pname] = value(inline);
+            d.doc["parameters"][pname] = value(inline);
         } else {
             add_parameter(
-                &mut doc,
+                &mut d.doc,
                 pname,
                 t.theta[1],
                 "",
                 "Damping ratio of the second-order thrust response identified by asv diagnose (actuator_lag is 1 / w_n)",
             );
         }
-        changes.push(format!("parameters.{pname} = {} (second-order response)", sig4(t.theta[1])));
+        d.changes.push(format!("parameters.{pname} = {} (second-order response)", sig4(t.theta[1])));
         dynamics_note.push_str("# The response is second order: actuator_damping_ratio is its damping ratio and\n# actuator_lag its time constant 1 / w_n; closed_loop::Compensated compensates a\n# first-order lag of actuator_lag only.\n");
     }
 
-    if !forces.is_empty() {
-        if doc["vehicle"].get("force").is_none() {
-            doc["vehicle"]["force"] = Item::ArrayOfTables(ArrayOfTables::new());
+    dynamics_note
+}
+
+/// Appends the force terms as `[[vehicle.force]]` tables.
+fn write_forces(d: &mut Draft<'_>) -> Result<(), PatchError> {
+    if !d.forces.is_empty() {
+        if d.doc["vehicle"].get("force").is_none() {
+            d.doc["vehicle"]["force"] = Item::ArrayOfTables(ArrayOfTables::new());
         }
-        let list = doc["vehicle"]["force"].as_array_of_tables_mut().ok_or("vehicle.force is not an array of tables")?;
-        for (axis, expr, label) in forces {
+        let list = d.doc["vehicle"]["force"]
+            .as_array_of_tables_mut()
+            .ok_or(PatchError::Shape { key: "vehicle.force", expected: "an array of tables" })?;
+        for (axis, expr, label) in d.forces.drain(..) {
             let mut t = Table::new();
             t.insert("axis", value(["surge", "sway", "yaw"][axis]));
             t.insert("expr", value(expr));
@@ -398,17 +521,7 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
         }
     }
 
-    let header = format!(
-        "# Patched by `asv diagnose` from {} with the recording {}.\n# Changes:\n{}{}{}{}\n",
-        model.file,
-        recording,
-        changes.iter().map(|c| format!("#   - {c}\n")).collect::<String>(),
-        wave_note,
-        current_note,
-        dynamics_note
-    );
-    let source = format!("{header}{doc}");
-    Ok(Patch { source, changes })
+    Ok(())
 }
 
 #[cfg(test)]

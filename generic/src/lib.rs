@@ -23,7 +23,7 @@
 #![deny(missing_docs)]
 
 use codegen::graph::NodeId;
-use codegen::spec::Spec;
+use codegen::spec::{Spec, ANGLE_STATES};
 use nalgebra::{DMatrix, DVector};
 use runtime::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
 use runtime::{wrap_angle as wrap, CondensedQp, QpStatus};
@@ -379,7 +379,7 @@ impl GenericSolver {
             let w = if k == n - 1 { self.spec.weight_terminal } else { self.spec.weight_state };
             for i in 0..NX {
                 let mut d = self.x[k + 1][i] - self.x_ref[k + 1][i];
-                if i == 2 {
+                if ANGLE_STATES.contains(&i) {
                     d = wrap(d);
                 }
                 q[k * NX + i] = w[i];
@@ -443,7 +443,9 @@ impl GenericSolver {
         self.linearize();
         self.condense();
         let mut dx0: Vec<f64> = (0..NX).map(|i| x_hat[i] - self.x[0][i]).collect();
-        dx0[2] = wrap(dx0[2]);
+        for &i in &ANGLE_STATES {
+            dx0[i] = wrap(dx0[i]);
+        }
         let mut du = vec![0.0; self.nv];
         let mut qp = self.qp.take().expect("set up in new");
         let status = match qp.prepare(&self.view()) {

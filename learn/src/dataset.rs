@@ -42,8 +42,8 @@ pub struct NominalModel {
 
 impl NominalModel {
     /// The nominal model of `spec` (its residual, if any, contributes zero).
-    pub fn new(spec: &codegen::Spec) -> Result<Self, String> {
-        let solver = generic::GenericSolver::new(spec, Default::default()).map_err(|e| e.to_string())?;
+    pub fn new(spec: &codegen::Spec) -> Result<Self, NominalError> {
+        let solver = generic::GenericSolver::new(spec, Default::default())?;
         Ok(Self { solver, nu: spec.nu() })
     }
 
@@ -59,6 +59,14 @@ impl NominalModel {
         out.copy_from_slice(&next[..6]);
         out
     }
+}
+
+/// Why the nominal model of a spec cannot be built.
+#[derive(Debug, thiserror::Error)]
+pub enum NominalError {
+    /// The generic solver the nominal model steps with rejected the spec.
+    #[error("the nominal model cannot be built: {0}")]
+    Solver(#[from] generic::GenericError),
 }
 
 /// Training pairs, row-major: `inputs` is `len * layout.inputs()`, `targets`

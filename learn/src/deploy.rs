@@ -4,15 +4,17 @@
 //! measured state and the applied command, and at the start of the next step it
 //! takes the newest weights, both wait-free (see [`runtime::hot_swap`]). The
 //! learner thread here turns the samples into the pairs of eq. 17-19
-//! ([`PairBuilder`]), takes the configured Adam steps per pair with the guard
-//! rails of [`OnlineLearner`], and publishes every kept update.
+//! ([`PairBuilder`]), takes the configured update per pair with the guard
+//! rails of [`OnlineLearner`] (judged on held-out pairs, against the nominal
+//! model and the pretrained network), and publishes every kept update; a
+//! rolled-back one publishes nothing.
 //!
 //! When the learner falls behind (a slow machine, a large `steps_per_tick`, a
 //! stall), the sample ring fills and the control thread drops and counts the
 //! newest samples; the learner sees the gap in the step numbers and restarts
 //! its window there, so no pair straddles a gap.
 
-use crate::online::{OnlineConfig, OnlineLearner, OnlineStats, PairBuilder};
+use crate::online::{OnlineConfig, OnlineConfigError, OnlineLearner, OnlineStats, PairBuilder, PairError};
 use runtime::hot_swap::{sample_channel, weights_channel, SampleReceiver, WeightsPublisher};
 use runtime::{LearnerLink, WeightsFile};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -36,6 +38,20 @@ pub struct LearnerReport {
     pub published: u64,
 }
 
+/// Why the learner thread could not be started.
+#[derive(Debug, thiserror::Error)]
+pub enum SpawnError {
+    /// The online learning settings cannot be used.
+    #[error(transparent)]
+    Config(#[from] OnlineConfigError),
+    /// The pairs cannot be built for the network's window and outputs.
+    #[error(transparent)]
+    Pairs(#[from] PairError),
+    /// The operating system refused the thread.
+    #[error("cannot start the learner thread: {0}")]
+    Thread(#[source] std::io::Error),
+}
+
 /// The running learner thread.
 pub struct LearnerThread {
     stop: Arc<AtomicBool>,
@@ -50,7 +66,7 @@ pub fn spawn(
     pretrained: &WeightsFile,
     cfg: OnlineConfig,
     capacity: usize,
-) -> Result<(LearnerLink, LearnerThread), String> {
+) -> Result<(LearnerLink, LearnerThread), SpawnError> {
     let learner = OnlineLearner::new(pretrained, cfg)?;
     let pairs = PairBuilder::new(spec, &pretrained.layout)?;
     let (tx, rx) = sample_channel(6, spec.nu(), capacity);
@@ -62,7 +78,7 @@ pub fn spawn(
     let handle = std::thread::Builder::new()
         .name("asv-learner".into())
         .spawn(move || learn_loop(learner, pairs, rx, publisher, nu, &flag))
-        .map_err(|e| format!("cannot start the learner thread: {e}"))?;
+        .map_err(SpawnError::Thread)?;
     Ok((LearnerLink { samples: tx, weights: receiver }, LearnerThread { stop, handle: Some(handle) }))
 }
 

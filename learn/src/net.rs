@@ -100,6 +100,16 @@ pub fn forward(layers: &[Layer], s: &mut Scratch, b: usize) {
     }
 }
 
+/// Copies `src`'s weights and biases into `dst` in place (no allocation); the
+/// shapes must match.
+pub fn copy_layers(dst: &mut [Layer], src: &[Layer]) {
+    assert_eq!(dst.len(), src.len(), "layer counts differ");
+    for (d, s) in dst.iter_mut().zip(src) {
+        d.w.copy_from_slice(&s.w);
+        d.b.copy_from_slice(&s.b);
+    }
+}
+
 /// Gradient storage with the layers' shapes.
 pub fn zero_grads(layers: &[Layer]) -> Vec<Layer> {
     layers
@@ -194,6 +204,21 @@ impl Adam {
     /// Optimiser state for `layers`, all moments zero.
     pub fn new(layers: &[Layer]) -> Self {
         Self { m: zero_grads(layers), v: zero_grads(layers), t: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+    }
+
+    /// Makes this state a copy of `other`'s (moments, step count and
+    /// constants) without allocating; both must belong to the same layer shapes.
+    pub fn copy_from(&mut self, other: &Adam) {
+        copy_layers(&mut self.m, &other.m);
+        copy_layers(&mut self.v, &other.v);
+        self.t = other.t;
+        (self.beta1, self.beta2, self.eps) = (other.beta1, other.beta2, other.eps);
+    }
+
+    /// The optimiser's state: the first and second moments (with the layers'
+    /// shapes) and the number of steps taken.
+    pub fn state(&self) -> (&[Layer], &[Layer], i32) {
+        (&self.m, &self.v, self.t)
     }
 
     /// One update with learning rate `lr`.

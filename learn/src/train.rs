@@ -163,6 +163,25 @@ pub struct InvalidSetting {
     pub message: String,
 }
 
+/// Why a training run failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum TrainError {
+    /// A setting cannot be used with this network.
+    #[error(transparent)]
+    Setting(#[from] InvalidSetting),
+    /// The dataset has no pair for the training split.
+    #[error("no training pairs (the dataset is empty)")]
+    NoTrainingPairs,
+    /// An epoch's mean training loss was not finite.
+    #[error("training diverged at epoch {epoch} (loss {loss}); lower the learning rate")]
+    Diverged {
+        /// The 1-based epoch.
+        epoch: usize,
+        /// Its mean training loss.
+        loss: f64,
+    },
+}
+
 /// One epoch's figures.
 #[derive(Clone, Copy, Debug, Serialize)]
 pub struct EpochStats {
@@ -344,14 +363,14 @@ pub fn train(
     cfg: &TrainConfig,
     extra: &std::collections::BTreeMap<String, String>,
     progress: &mut dyn FnMut(&EpochStats),
-) -> Result<(WeightsFile, TrainReport), String> {
-    cfg.validate(&ds.layout).map_err(|e| e.to_string())?;
+) -> Result<(WeightsFile, TrainReport), TrainError> {
+    cfg.validate(&ds.layout)?;
     let start = Instant::now();
     let layout = ds.layout.clone();
     let (ni, no) = (layout.inputs(), layout.outputs.len());
     let (train_rows, val_rows, val_names) = split(ds, cfg);
     if train_rows.is_empty() {
-        return Err("no training pairs (the dataset is empty)".into());
+        return Err(TrainError::NoTrainingPairs);
     }
     let (mut mean, mut std) = column_stats(&ds.inputs, ni, &train_rows);
     let (_, tstd) = column_stats(&ds.targets, no, &train_rows);
@@ -417,10 +436,7 @@ pub fn train(
         train_time += t0.elapsed().as_secs_f64();
         let train_loss = sum / batches as f64;
         if !train_loss.is_finite() {
-            return Err(format!(
-                "training diverged at epoch {} (loss {train_loss}); lower the learning rate",
-                epoch + 1
-            ));
+            return Err(TrainError::Diverged { epoch: epoch + 1, loss: train_loss });
         }
         let val = evaluate(&layers, &batcher, &val_rows, &sizes).0;
         let criterion = if val_rows.is_empty() { train_loss } else { val };

@@ -6,7 +6,7 @@
 //! squares gain is the attenuated one, `a s^2 / (s^2 + sigma^2)` (errors in
 //! variables). The slope, signal level and noise are drawn at random.
 
-use learn::{train, Dataset, TrainConfig};
+use learn::{train, Dataset, InvalidSetting, TrainConfig, TrainError};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, StandardNormal};
 use runtime::weights::ResidualLayout;
@@ -103,12 +103,18 @@ fn input_noise_names_a_feature_and_a_standard_deviation() {
             input_noise: BTreeMap::from([(name.to_string(), sigma)]),
             ..TrainConfig::default()
         };
-        train(&ds, &cfg, &BTreeMap::new(), &mut |_| {}).map(|_| ()).err()
+        match train(&ds, &cfg, &BTreeMap::new(), &mut |_| {}) {
+            Ok(_) => None,
+            Err(TrainError::Setting(InvalidSetting { key, message })) => Some((key, message)),
+            Err(e) => panic!("not a setting error: {e}"),
+        }
     };
-    let unknown = run("w", 0.01).expect("refused");
+    let (key, unknown) = run("w", 0.01).expect("refused");
+    assert_eq!(key, ["input_noise", "w"]);
     assert!(unknown.contains("input_noise.w") && unknown.contains("u, f1"), "{unknown}");
     for bad in [-0.01, f64::NAN, f64::INFINITY] {
-        let e = run("u", bad).expect("refused");
+        let (key, e) = run("u", bad).expect("refused");
+        assert_eq!(key, ["input_noise", "u"]);
         assert!(e.contains("input_noise.u") && e.contains("standard deviation"), "{e}");
     }
     assert_eq!(run("u", 0.0), None);

@@ -1,7 +1,7 @@
 //! The step-locked online learner: it learns a residual it has not seen, and its
 //! guard rails roll back updates that make the recent error worse than nominal.
 
-use learn::online::{OnlineConfig, OnlineLearner};
+use learn::online::{OnlineConfig, OnlineConfigError, OnlineLearner};
 use rand::{Rng, SeedableRng};
 use runtime::{ResidualLayout, WeightsFile};
 
@@ -78,7 +78,11 @@ fn bad_pairs_are_ignored() {
     learner.push(&[f64::NAN; 8], &[0.0, 0.0]);
     learner.push(&[0.0; 7], &[0.0, 0.0]);
     assert_eq!(learner.stats().pairs, 0);
-    assert!(OnlineLearner::new(&start(), OnlineConfig { lr: 0.0, ..Default::default() }).is_err());
+    let err = OnlineLearner::new(&start(), OnlineConfig { lr: 0.0, ..Default::default() }).err().unwrap();
+    assert_eq!(err, OnlineConfigError::Invalid { key: "lr", value: 0.0, expected: "must be a positive number" });
+    assert_eq!(err.to_string(), "online learning settings: lr must be a positive number, found 0");
+    let err = OnlineLearner::check(&OnlineConfig { buffer: 8, batch: 16, ..Default::default() }).unwrap_err();
+    assert!(matches!(err, OnlineConfigError::Invalid { key: "buffer", value: 8.0, .. }), "{err}");
 }
 
 /// The last hidden layer's activations of `w` at `h` (the features RLS fits on),

@@ -53,6 +53,9 @@ pub struct Problem<'a> {
     pub input_upper: &'a [f64],
     /// Horizon `N`.
     pub horizon: usize,
+    /// The states that are angles, whose errors are wrapped to (-pi, pi]
+    /// (the generated crate's `ANGLE_STATES`: the heading).
+    pub angle_states: &'a [usize],
 }
 
 impl Problem<'_> {
@@ -76,7 +79,7 @@ pub fn cost(p: &Problem<'_>, x: &[f64], u: &[f64]) -> f64 {
         let w = if k == n { p.weight_terminal } else { p.weight_state };
         for i in 0..6 {
             let mut d = x[k * 6 + i] - p.x_ref[k * 6 + i];
-            if i == 2 {
+            if p.angle_states.contains(&i) {
                 d = wrap_angle(d);
             }
             c += w[i] * d * d;

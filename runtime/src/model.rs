@@ -32,6 +32,12 @@ pub trait Model {
     const WEIGHTS_LEN: usize;
     /// Length of the flattened residual history (0 without a residual).
     const HISTORY_LEN: usize;
+    /// The states that are angles (a generated crate's `ANGLE_STATES`): the real-time
+    /// iteration wraps their measured-minus-planned differences to (-pi, pi]. The
+    /// default is the heading `psi` of `q = [x, y, psi, u, v, r]`, for models
+    /// written by hand; [`generated_model!`](crate::generated_model) forwards the
+    /// generated constant.
+    const ANGLE_STATES: &'static [usize] = &[2];
 
     /// Input lower bounds (length `NU`).
     fn input_lower() -> &'static [f64];
@@ -83,6 +89,10 @@ pub trait Model {
 
     /// Linearises the horizon around the guess: sensitivities and defects.
     fn linearize(&mut self);
+    /// The defects `d_k = Phi(x_k, u_k) - x_{k+1}` of the last linearisation,
+    /// `N * NX` numbers: [`crate::Rti::set_stage_offsets`] adds a known
+    /// disturbance's effect to them between linearising and condensing.
+    fn defects_mut(&mut self) -> &mut [f64];
     /// Shifts the guess one period ahead.
     fn shift(&mut self);
     /// Condenses the linearised horizon into the dense QP ([`Model::qp`]).
@@ -254,13 +264,12 @@ macro_rules! generated_model {
         $crate::generated_model!(@impl $name = $krate, $krate::RESIDUAL_WEIGHTS,
             $krate::RESIDUAL_FEATURES * $krate::RESIDUAL_HISTORY, (weights), (history),
             fn residual_layout() -> Option<$crate::weights::ResidualLayout> {
-                const AXES: [&str; 3] = ["surge", "sway", "yaw"];
                 Some($crate::weights::ResidualLayout {
                     features: $krate::RESIDUAL_FEATURE_NAMES.iter().map(|s| s.to_string()).collect(),
                     history: $krate::RESIDUAL_HISTORY,
                     dt: $krate::DT,
                     hidden: $krate::RESIDUAL_HIDDEN.to_vec(),
-                    outputs: $krate::RESIDUAL_OUTPUT_ROWS.iter().map(|r| AXES[r - 3].to_string()).collect(),
+                    outputs: $krate::RESIDUAL_OUTPUT_NAMES.iter().map(|s| s.to_string()).collect(),
                 })
             }
         );
@@ -307,6 +316,7 @@ macro_rules! generated_model {
             const DT: f64 = $krate::DT;
             const WEIGHTS_LEN: usize = $wlen;
             const HISTORY_LEN: usize = $hlen;
+            const ANGLE_STATES: &'static [usize] = &$krate::ANGLE_STATES;
 
             fn input_lower() -> &'static [f64] {
                 &$krate::INPUT_LOWER
@@ -321,10 +331,9 @@ macro_rules! generated_model {
                 $krate::STATE_PENALTY
             }
             fn default_qp() -> $crate::QpBackend {
-                if $krate::QP_SOLVER == "clarabel" {
-                    $crate::QpBackend::Clarabel
-                } else {
-                    $crate::QpBackend::ActiveSet
+                match $krate::QP_SOLVER {
+                    $krate::QpSolver::ActiveSet => $crate::QpBackend::ActiveSet,
+                    $krate::QpSolver::Clarabel => $crate::QpBackend::Clarabel,
                 }
             }
             fn new() -> Self {
@@ -365,6 +374,9 @@ macro_rules! generated_model {
             }
             fn linearize(&mut self) {
                 self.linearize_horizon();
+            }
+            fn defects_mut(&mut self) -> &mut [f64] {
+                self.lin.defect.as_flattened_mut()
             }
             fn set_rolling_window(&mut self, rolling: bool) -> bool {
                 self.rolling_window(rolling)

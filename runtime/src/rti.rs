@@ -169,6 +169,10 @@ pub struct Rti<M: Model> {
     dx0: Vec<f64>,
     input: Vec<f64>,
     x_plan: Vec<f64>,
+    /// Known per-interval state increments added to the defects ([`Rti::set_stage_offsets`]), `N * NX`.
+    stage_offsets: Vec<f64>,
+    /// Whether [`Rti::stage_offsets`] are in use (without them the defects are the model's alone).
+    offsets_on: bool,
     prepared: bool,
     shift_pending: bool,
     prepare_time: Duration,
@@ -231,6 +235,8 @@ impl<M: Model> Rti<M> {
             dx0: vec![0.0; M::NX],
             input: vec![0.0; M::NU],
             x_plan: vec![0.0; (M::N + 1) * M::NX],
+            stage_offsets: vec![0.0; M::N * M::NX],
+            offsets_on: false,
             prepared: false,
             shift_pending: false,
             prepare_time: Duration::ZERO,
@@ -279,6 +285,37 @@ impl<M: Model> Rti<M> {
         Ok(())
     }
 
+    /// Sets known per-interval state increments `o_k` (`N * NX` numbers, interval
+    /// by interval): from the next preparation on the horizon's model is
+    /// `x_{k+1} = Phi(x_k, u_k) + o_k`, until [`Rti::clear_stage_offsets`].
+    ///
+    /// This is how a disturbance forecast enters the plan (a state observer's
+    /// bias and wave prediction, say, integrated over each interval along the
+    /// planned heading): it is added to the defects between linearising and
+    /// condensing, so it costs `N * NX` additions per step, and its dependence
+    /// on the state is not in the sensitivities (the caller recomputes it every
+    /// step around the latest plan). Non-finite values are refused and the
+    /// offsets in use are kept.
+    pub fn set_stage_offsets(&mut self, offsets: &[f64]) -> Result<(), InputError> {
+        check("stage offsets", offsets, M::N * M::NX)?;
+        self.stage_offsets.copy_from_slice(offsets);
+        self.offsets_on = true;
+        self.prepared = false;
+        Ok(())
+    }
+
+    /// Drops the stage offsets: the horizon's model is the model's own again.
+    pub fn clear_stage_offsets(&mut self) {
+        self.offsets_on = false;
+        self.stage_offsets.fill(0.0);
+        self.prepared = false;
+    }
+
+    /// The stage offsets in use (`N * NX`), `None` when none are set.
+    pub fn stage_offsets(&self) -> Option<&[f64]> {
+        self.offsets_on.then_some(self.stage_offsets.as_slice())
+    }
+
     /// Sets the residual's history window (flattened, newest past sample first).
     pub fn set_history(&mut self, history: &[f64]) -> Result<(), InputError> {
         check("history", history, M::HISTORY_LEN)?;
@@ -308,21 +345,11 @@ impl<M: Model> Rti<M> {
     pub fn set_weights_file(&mut self, weights: &WeightsFile, name: &str) -> Result<(), WeightsError> {
         let layout = M::residual_layout().ok_or_else(|| WeightsError::NoResidual { file: name.to_string() })?;
         weights.check(&layout, name)?;
-        let rolling = match weights.extra.get("window").map(String::as_str) {
-            None | Some("held") => false,
-            Some("rolling") => true,
-            Some(other) => {
-                return Err(WeightsError::Content {
-                    file: name.to_string(),
-                    message: format!("metadata `window` is `{other}`; `held` or `rolling` expected"),
-                })
-            }
-        };
+        let window = weights.window(name)?;
         let flat = weights.flat();
-        self.set_weights(&flat)
-            .map_err(|e| WeightsError::Content { file: name.to_string(), message: e.to_string() })?;
+        self.set_weights(&flat).map_err(|source| WeightsError::Refused { file: name.to_string(), source })?;
         // How the window is built inside the horizon is part of what the net was trained for.
-        self.model.set_rolling_window(rolling);
+        self.model.set_rolling_window(window.is_rolling());
         Ok(())
     }
 
@@ -353,6 +380,11 @@ impl<M: Model> Rti<M> {
             self.shift_pending = false;
         }
         self.model.linearize();
+        if self.offsets_on {
+            for (d, o) in self.model.defects_mut().iter_mut().zip(&self.stage_offsets) {
+                *d += o;
+            }
+        }
         self.prepare_failed = match &mut self.backend {
             Backend::ActiveSet(solver) => {
                 solver.prepare(&mut self.model);
@@ -395,8 +427,11 @@ impl<M: Model> Rti<M> {
             for i in 0..M::NX {
                 self.dx0[i] = x_hat[i] - x0[i];
             }
-            // Headings are compared on the circle: a measurement 2 pi away is the same pose.
-            self.dx0[2] = wrap_angle(self.dx0[2]);
+            // Angles (the heading) are compared on the circle: a measurement 2 pi away
+            // is the same pose.
+            for &i in M::ANGLE_STATES {
+                self.dx0[i] = wrap_angle(self.dx0[i]);
+            }
             match &mut self.backend {
                 Backend::ActiveSet(solver) => {
                     let r = solver.solve(&mut self.model, &self.dx0, &mut self.du);

@@ -20,6 +20,7 @@
 //! | `outputs` | `["surge","sway","yaw"]` | acceleration rows, JSON list |
 //! | `activation` | `tanh` | optional; `tanh` is the one supported |
 //! | `format` | `asv-residual-v1` | optional; other values are rejected |
+//! | `window` | `held` | optional; `held` (the default) or `rolling`, see [`WindowMode`] and [`WeightsFile::window`] |
 //!
 //! Any other metadata (training seeds, the window mode, ...) is kept in
 //! [`WeightsFile::extra`] and written back unchanged.
@@ -99,6 +100,58 @@ pub enum Precision {
     F64,
 }
 
+/// The metadata key of the window mode.
+pub const WINDOW_KEY: &str = "window";
+
+/// How the residual's window is built inside the horizon, as the network was
+/// trained: the `window` metadata (`held` or `rolling`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum WindowMode {
+    /// The measured window at every stage (the default, and what a file
+    /// without `window` metadata means).
+    #[default]
+    Held,
+    /// The plan's samples roll into the window stage by stage.
+    Rolling,
+}
+
+impl WindowMode {
+    /// Every mode, in the order of their metadata values.
+    pub const ALL: [WindowMode; 2] = [WindowMode::Held, WindowMode::Rolling];
+
+    /// The metadata value.
+    pub fn name(self) -> &'static str {
+        match self {
+            WindowMode::Held => "held",
+            WindowMode::Rolling => "rolling",
+        }
+    }
+
+    /// Whether the plan rolls into the window ([`crate::Rti::set_rolling_window`]).
+    pub fn is_rolling(self) -> bool {
+        self == WindowMode::Rolling
+    }
+}
+
+impl std::fmt::Display for WindowMode {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// A `window` value that names no [`WindowMode`].
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+#[error("`{0}` is not a window mode; `held` or `rolling` expected")]
+pub struct UnknownWindowMode(pub String);
+
+impl std::str::FromStr for WindowMode {
+    type Err = UnknownWindowMode;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        WindowMode::ALL.into_iter().find(|m| m.name() == s).ok_or_else(|| UnknownWindowMode(s.to_string()))
+    }
+}
+
 /// A residual network as stored in a file.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WeightsFile {
@@ -144,6 +197,23 @@ pub enum WeightsError {
     NoResidual {
         /// The file.
         file: String,
+    },
+    /// The `window` metadata names no [`WindowMode`].
+    #[error("{file}: metadata `window` is `{found}`; `held` or `rolling` expected")]
+    UnknownWindow {
+        /// The file.
+        file: String,
+        /// The value found.
+        found: String,
+    },
+    /// The model refused the network's flat weights (a size its layout check
+    /// let through: a bug, as the layout fixes the count).
+    #[error("{file}: {source}")]
+    Refused {
+        /// The file.
+        file: String,
+        /// The model's refusal.
+        source: crate::InputError,
     },
     /// The network was trained for another window, period or output set than the model's.
     #[error("{file}: trained for {what} {found}, but the model has {expected}")]
@@ -437,6 +507,23 @@ impl WeightsFile {
         Ok(())
     }
 
+    /// How the network was trained to see its window inside the horizon: the
+    /// `window` metadata ([`WindowMode::Held`] when there is none). `file`
+    /// names the file in the error for an unknown value.
+    pub fn window(&self, file: &str) -> Result<WindowMode, WeightsError> {
+        match self.extra.get(WINDOW_KEY) {
+            None => Ok(WindowMode::default()),
+            Some(v) => v
+                .parse()
+                .map_err(|UnknownWindowMode(found)| WeightsError::UnknownWindow { file: file.to_string(), found }),
+        }
+    }
+
+    /// Sets the `window` metadata (kept in [`WeightsFile::extra`]).
+    pub fn set_window(&mut self, mode: WindowMode) {
+        self.extra.insert(WINDOW_KEY.to_string(), mode.name().to_string());
+    }
+
     /// The layers with the normalisation folded in: the same function of the raw input.
     ///
     /// `net((h - m) / s)` has first layer `W diag(1/s) h + (b - W (m / s))`, and
@@ -491,5 +578,46 @@ impl WeightsFile {
             a = z;
         }
         a
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file() -> WeightsFile {
+        let layout = ResidualLayout {
+            features: vec!["u".into()],
+            history: 1,
+            dt: 0.1,
+            hidden: vec![2],
+            outputs: vec!["surge".into()],
+        };
+        WeightsFile::zeros(layout)
+    }
+
+    #[test]
+    fn window_mode_names_round_trip_and_default_to_held() {
+        for m in WindowMode::ALL {
+            assert_eq!(m.name().parse::<WindowMode>(), Ok(m));
+        }
+        assert_eq!("sliding".parse::<WindowMode>(), Err(UnknownWindowMode("sliding".into())));
+        let mut w = file();
+        assert_eq!(w.window("w.safetensors").unwrap(), WindowMode::Held);
+        w.set_window(WindowMode::Rolling);
+        assert_eq!(w.extra.get("window").map(String::as_str), Some("rolling"));
+        let back = WeightsFile::from_bytes(&w.to_bytes(Precision::F32), "w.safetensors").unwrap();
+        assert_eq!(back.window("w.safetensors").unwrap(), WindowMode::Rolling);
+    }
+
+    #[test]
+    fn an_unknown_window_names_the_file_and_the_value() {
+        let mut w = file();
+        w.extra.insert("window".into(), "sliding".into());
+        let e = w.window("w.safetensors").unwrap_err();
+        assert!(
+            matches!(&e, WeightsError::UnknownWindow { file, found } if file == "w.safetensors" && found == "sliding")
+        );
+        assert_eq!(e.to_string(), "w.safetensors: metadata `window` is `sliding`; `held` or `rolling` expected");
     }
 }

@@ -76,8 +76,7 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
     let dt = scenario.simulation.dt;
     let hull = VesselParams::table_i_model();
     let b = thrust_matrix(hull.a, hull.b);
-    let mut excitation =
-        Excitation::new(Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 }, &b, campaign.bound, campaign.seed);
+    let mut excitation = Excitation::new(Kind::WALK, &b, campaign.bound, campaign.seed);
     // Per-thruster Ornstein-Uhlenbeck dither, standard deviation 1 N, correlation time 2 s.
     let mut rng = StdRng::seed_from_u64(campaign.seed.wrapping_add(0x5eed));
     let mut dither = [0.0; 4];

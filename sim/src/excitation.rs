@@ -22,6 +22,16 @@ pub enum Kind {
     },
 }
 
+impl Kind {
+    /// The random walk of `asv excite --kind walk`, the pretraining dataset's
+    /// walk runs and the identification campaign: 3 N/sqrt(s) in surge and
+    /// sway and 0.6 N m/sqrt(s) in yaw, decaying at 0.3/s. The force wanders
+    /// on a 3.3 s time scale (`1 / decay`) with a stationary spread
+    /// (`intensity / sqrt(2 decay)`) of 3.9 N per axis and 0.77 N m in yaw,
+    /// the scale of the paper vessel's 6 N thrust bounds.
+    pub const WALK: Kind = Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
+}
+
 /// An excitation source.
 #[derive(Clone, Debug)]
 pub struct Excitation {

@@ -11,7 +11,9 @@
 //! - [`scenario`]: all of it from a TOML file, the paper's as the default, and the
 //!   [`scenario::Simulator`] that steps it;
 //! - [`recording`]: the CSV format of recordings, written and read strictly;
-//! - [`reference`](mod@reference) and [`metrics`]: the paper's sinusoid and its tracking metrics.
+//! - [`reference`](mod@reference) and [`metrics`]: the paper's sinusoid and its tracking metrics;
+//! - [`suite`]: the held-out scenario suite (`scenarios/suite/`), drawn from
+//!   documented ranges, with its tuning subset.
 //!
 //! **Independent on purpose.** This crate depends on no other crate of the
 //! workspace and writes its own force balance, RK4, 3x3 inverse, angle wrap and
@@ -21,6 +23,12 @@
 //! would be in both and invisible. Tests in `tests/tests/front_end.rs` check the
 //! copies agree where they should.
 
+#![deny(missing_docs)]
+// The numerics index small fixed-size matrices by row and column as the equations
+// do, and reject NaN with `!(x > 0.0)` on purpose (a NaN fails every comparison):
+// the two style lints against those idioms are off here, as in the generated crates.
+#![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
+
 pub mod campaign;
 pub mod disturbance;
 pub mod excitation;
@@ -28,4 +36,5 @@ pub mod metrics;
 pub mod recording;
 pub mod reference;
 pub mod scenario;
+pub mod suite;
 pub mod vessel;

@@ -200,7 +200,7 @@ impl Scenario {
         let sim = &s.simulation;
         let actuators = &s.vessel.actuators;
         // (holds, table, key the error points at, what was expected)
-        let checks: [(bool, &str, &str, &str); 10] = [
+        let checks: [(bool, &str, &str, &str); 13] = [
             (
                 sim.dt > 0.0 && sim.dt.is_finite(),
                 "simulation",
@@ -239,6 +239,24 @@ impl Scenario {
                 "current",
                 "limits",
                 "current.limits must be [low, high] with low <= high",
+            ),
+            (
+                s.wind.gust_intensity >= 0.0 && s.wind.gust_intensity.is_finite(),
+                "wind",
+                "gust_intensity",
+                "wind.gust_intensity must be a finite standard deviation >= 0 m/s (0 for a steady wind)",
+            ),
+            (
+                s.wind.gust_time_constant > 0.0 && s.wind.gust_time_constant.is_finite(),
+                "wind",
+                "gust_time_constant",
+                "wind.gust_time_constant must be a positive, finite number of seconds",
+            ),
+            (
+                s.current.turn_rate.is_finite(),
+                "current",
+                "turn_rate",
+                "current.turn_rate must be a finite number of rad/s (0 for a fixed direction)",
             ),
             (s.reference.speed > 0.0, "reference", "speed", "reference.speed must be positive"),
             (s.reference.wavelength > 0.0, "reference", "wavelength", "reference.wavelength must be positive"),
@@ -423,6 +441,15 @@ mod tests {
             ("[vessel.actuators]\nsaturation = nan\n", "saturation must be"),
             ("[current]\nlimits = [0.3, 0.1]\n", "current.limits must be"),
             ("[current]\nlimits = [nan, 0.1]\n", "current.limits must be"),
+            // The held-out suite's keys.
+            ("[wind]\ngust_intensity = -0.5\n", "wind.gust_intensity must be"),
+            ("[wind]\ngust_intensity = inf\n", "wind.gust_intensity must be"),
+            ("[wind]\ngust_intensity = nan\n", "wind.gust_intensity must be"),
+            ("[wind]\ngust_time_constant = 0.0\n", "wind.gust_time_constant must be"),
+            ("[wind]\ngust_time_constant = -3.0\n", "wind.gust_time_constant must be"),
+            ("[wind]\ngust_time_constant = inf\n", "wind.gust_time_constant must be"),
+            ("[current]\nturn_rate = nan\n", "current.turn_rate must be"),
+            ("[current]\nturn_rate = -inf\n", "current.turn_rate must be"),
         ] {
             let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
             assert!(e.starts_with("s.toml:2:1:") && e.contains(what), "{e}");
@@ -438,6 +465,55 @@ mod tests {
             assert!(e.starts_with("s.toml:3:1:") && e.contains("at most 86400 s"), "{e}");
         }
         assert!(Scenario::parse("[simulation]\nduration = 86400.0\n", "s.toml").is_ok());
+        // A gust key below others in its table: its own line and column.
+        let src =
+            "[current]\nturn_rate = 0.01\n\n[wind]\nspeed = 3.0\n  gust_intensity = 1.0\n  gust_time_constant = -2.0\n";
+        let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
+        assert!(e.starts_with("s.toml:7:3:") && e.contains("gust_time_constant must be"), "{e}");
+    }
+
+    /// The suite's keys read into their fields; left out, they are off.
+    #[test]
+    fn gust_and_turn_keys_read() {
+        let src = "[wind]\ngust_intensity = 0.8\ngust_time_constant = 3.0\n[current]\nturn_rate = -0.01\n";
+        let s = Scenario::parse(src, "s.toml").unwrap();
+        assert_eq!((s.wind.gust_intensity, s.wind.gust_time_constant, s.current.turn_rate), (0.8, 3.0, -0.01));
+        let p = Scenario::paper();
+        assert_eq!((p.wind.gust_intensity, p.wind.gust_time_constant, p.current.turn_rate), (0.0, 5.0, 0.0));
+        // A negative turn rate is a clockwise turn, not an error; zero gusts are a steady wind.
+        assert!(Scenario::parse("[wind]\ngust_intensity = 0.0\n[current]\nturn_rate = -1.0\n", "s.toml").is_ok());
+    }
+
+    /// A thruster losing 40 % mid-run (`[[change]] efficiency`): the run is the
+    /// healthy one until the change, and from the first period at or after `at`
+    /// that thruster delivers 60 % of its command and the others all of theirs.
+    #[test]
+    fn a_thruster_losing_40_percent_mid_run() {
+        let base = "[noise]\nenabled = true\n";
+        let failing = format!("{base}[[change]]\nat = 75.3\nefficiency = [1.0, 1.0, 0.6, 1.0]\n");
+        let (a, b) = (Scenario::parse(base, "a.toml").unwrap(), Scenario::parse(&failing, "b.toml").unwrap());
+        let (mut wa, mut wb) = (Simulator::new(&a, [0.0; 6]), Simulator::new(&b, [0.0; 6]));
+        let command = [1.0, 2.0, -1.5, 0.5];
+        for k in 0..1800 {
+            let (ma, mb) = (wa.measure(), wb.measure());
+            if k <= 753 {
+                assert_eq!(ma, mb, "the same measurements until the change acts (period {k})");
+            }
+            wa.step(&command);
+            wb.step(&command);
+            assert_eq!(wa.vessel.thrust, command);
+            if k < 753 {
+                assert_eq!(wa.state(), wb.state(), "identical before the change (period {k})");
+                assert_eq!(wb.vessel.thrust, command);
+            } else {
+                let expected = [1.0, 2.0, -0.9, 0.5];
+                for i in 0..4 {
+                    assert!((wb.vessel.thrust[i] - expected[i]).abs() < 1e-15, "period {k}: {:?}", wb.vessel.thrust);
+                }
+            }
+        }
+        assert_eq!(wb.vessel.params.actuators.efficiency, [1.0, 1.0, 0.6, 1.0]);
+        assert!(wa.state() != wb.state());
     }
 
     /// Without disturbances the simulator is the plain vessel: same result as

@@ -76,7 +76,13 @@ pub enum CacheError {
     },
     /// The generator failed (a bug: the spec was validated).
     #[error("generating the solver failed: {0}")]
-    Generate(String),
+    Generate(#[from] codegen::GenerateError),
+    /// The generated files could not be written into the cache entry.
+    #[error("generating the solver failed: {0}")]
+    Write(#[source] codegen::Error),
+    /// The generated model crate's manifest is not as the cache expects (a bug).
+    #[error("generating the solver failed: {0}")]
+    Manifest(&'static str),
     /// A file of the cache could not be read or written.
     #[error("{}: {source}", path.display())]
     Io {
@@ -85,6 +91,19 @@ pub enum CacheError {
         /// What went wrong.
         source: std::io::Error,
     },
+}
+
+impl CacheError {
+    /// Whether the user can fix this on their side (install a toolchain, point
+    /// `ASV_RUNTIME_DIR` at the runtime, free or permit the cache folder), as
+    /// opposed to a generator or build failure, which is a bug to report.
+    pub fn is_user_error(&self) -> bool {
+        match self {
+            CacheError::NoToolchain { .. } | CacheError::RuntimeMissing { .. } | CacheError::Io { .. } => true,
+            CacheError::Write(e) => e.is_user_error(),
+            CacheError::BuildFailed { .. } | CacheError::Generate(_) | CacheError::Manifest(_) => false,
+        }
+    }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> CacheError + '_ {
@@ -171,21 +190,21 @@ impl Cache {
             return Err(CacheError::RuntimeMissing { path: runtime });
         }
 
-        let mut model = codegen::emit::generate(spec).map_err(|e| CacheError::Generate(e.to_string()))?;
+        let mut model = codegen::emit::generate(spec)?;
         // Every entry's crates get their own package names: entries share the
         // target folder, and cargo names a path crate's outputs by its name and
         // its path relative to its workspace ("model"), which are the same in
         // every entry; with one name two entries would overwrite each other.
         let model_package = format!("{}_model_{:016x}", spec.name, spec.semantic_hash);
         let manifest = model.iter_mut().find(|f| f.path == Path::new("Cargo.toml"));
-        let manifest = manifest.ok_or_else(|| CacheError::Generate("the model crate has no Cargo.toml".into()))?;
+        let manifest = manifest.ok_or_else(|| CacheError::Manifest("the model crate has no Cargo.toml"))?;
         let renamed = manifest.contents.replacen(
             &format!("\nname = \"{}\"\n", spec.name),
             &format!("\nname = \"{model_package}\"\n"),
             1,
         );
         if renamed == manifest.contents {
-            return Err(CacheError::Generate("the model crate's Cargo.toml has no package name line".into()));
+            return Err(CacheError::Manifest("the model crate's Cargo.toml has no package name line"));
         }
         manifest.contents = renamed;
         let layout = CApiLayout {
@@ -194,7 +213,7 @@ impl Cache {
             model_path: "../model".into(),
             runtime_path: runtime.display().to_string(),
         };
-        let capi = c_api::generate(spec, &layout).map_err(|e| CacheError::Generate(e.to_string()))?;
+        let capi = c_api::generate(spec, &layout)?;
         let workspace = format!(
             "# Written by asv's solver cache for {} (spec hash {:#018x}); regenerated when needed, safe to delete.\n\
              [workspace]\nresolver = \"2\"\nmembers = [\"model\", \"capi\"]\n\n\
@@ -224,7 +243,7 @@ impl Cache {
         starting(&dir);
         // Only changed files are written, so cargo rebuilds only what changed.
         let write = |sub: &str, files: &[GeneratedFile]| {
-            codegen::output::write(&dir.join(sub), files).map_err(|e| CacheError::Generate(e.to_string()))
+            codegen::output::write(&dir.join(sub), files).map_err(CacheError::Write)
         };
         write("model", &model)?;
         write("capi", &capi)?;

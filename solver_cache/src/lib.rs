@@ -32,4 +32,4 @@ mod build;
 mod loaded;
 
 pub use build::{Built, Cache, CacheError};
-pub use loaded::{Library, LoadError, LoadedSolver, Sizes};
+pub use loaded::{CallError, Library, LoadError, LoadedSolver, Qp, Refusal, Sizes};

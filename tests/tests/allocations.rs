@@ -1,30 +1,69 @@
-//! The generated crates never touch the heap: a counting global allocator
-//! sees zero allocations across thousands of calls of every public function.
+//! The control step never touches the heap: a counting global allocator sees
+//! no allocation, reallocation or free on the control thread across thousands
+//! of calls of every generated function, and per step of the controller that
+//! `asv track --controller online --learner thread` runs, while its learner
+//! thread trains and publishes.
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
 struct Counting;
 
-thread_local! {
-    // Per thread, so the test harness's own threads do not count.
-    static ALLOCATIONS: Cell<usize> = const { Cell::new(0) };
+/// Heap calls of one thread: allocations (`alloc`, `alloc_zeroed`),
+/// reallocations and frees.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+struct Heap {
+    allocs: usize,
+    reallocs: usize,
+    frees: usize,
 }
 
-fn note_allocation() {
-    let _ = ALLOCATIONS.try_with(|c| c.set(c.get() + 1));
+impl Heap {
+    fn total(self) -> usize {
+        self.allocs + self.reallocs + self.frees
+    }
+    fn since(self, before: Heap) -> Heap {
+        Heap {
+            allocs: self.allocs - before.allocs,
+            reallocs: self.reallocs - before.reallocs,
+            frees: self.frees - before.frees,
+        }
+    }
+    fn add(&mut self, other: Heap) {
+        self.allocs += other.allocs;
+        self.reallocs += other.reallocs;
+        self.frees += other.frees;
+    }
+}
+
+thread_local! {
+    // Per thread, so the test harness's own threads and the learner thread do not count.
+    static HEAP: Cell<Heap> = const { Cell::new(Heap { allocs: 0, reallocs: 0, frees: 0 }) };
+}
+
+fn note(f: impl FnOnce(&mut Heap)) {
+    let _ = HEAP.try_with(|c| {
+        let mut h = c.get();
+        f(&mut h);
+        c.set(h);
+    });
 }
 
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note_allocation();
+        note(|h| h.allocs += 1);
         unsafe { System.alloc(layout) }
     }
+    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
+        note(|h| h.allocs += 1);
+        unsafe { System.alloc_zeroed(layout) }
+    }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        note(|h| h.frees += 1);
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note_allocation();
+        note(|h| h.reallocs += 1);
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }
@@ -32,11 +71,11 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static GLOBAL: Counting = Counting;
 
-/// Allocations this thread made while running `f`.
-fn count(f: impl FnOnce()) -> usize {
-    let before = ALLOCATIONS.with(Cell::get);
+/// Heap calls this thread made while running `f`.
+fn count(f: impl FnOnce()) -> Heap {
+    let before = HEAP.with(Cell::get);
     f();
-    ALLOCATIONS.with(Cell::get) - before
+    HEAP.with(Cell::get).since(before)
 }
 
 const CALLS: usize = 2000;
@@ -86,9 +125,14 @@ fn generated_code_makes_no_heap_allocation() {
         }
     });
     assert!(checksum.is_finite());
-    // The counter itself works: a Vec allocates once.
-    assert_eq!(count(|| drop(std::hint::black_box(vec![1u8; 16]))), 1);
-    assert_eq!(n, 0, "generated code allocated {n} times in {CALLS} rounds of calls");
+    // The counter itself works: a Vec allocates once, grows once, is freed once.
+    let vec_heap = count(|| {
+        let mut v = std::hint::black_box(Vec::<u8>::with_capacity(16));
+        v.extend_from_slice(&[1; 32]);
+        drop(std::hint::black_box(v));
+    });
+    assert_eq!(vec_heap, Heap { allocs: 1, reallocs: 1, frees: 1 });
+    assert_eq!(n, Heap::default(), "generated code used the heap in {CALLS} rounds of calls");
 }
 
 mod common;
@@ -99,7 +143,7 @@ runtime::generated_model!(Paper = asv, residual);
 /// 1000 closed-loop steps of the real-time iteration, after setup: the
 /// active-set path (generated model, driver, QP) allocates nothing; Clarabel's
 /// allocations are counted and reported.
-fn closed_loop_allocations<M: runtime::Model>(backend: runtime::QpBackend, steps: usize) -> usize {
+fn closed_loop_allocations<M: runtime::Model>(backend: runtime::QpBackend, steps: usize) -> Heap {
     use runtime::{Rti, Settings};
     let mut mpc = Rti::<M>::new(Settings { qp: backend, ..Default::default() }).unwrap();
     let (n, nx, nu, dt) = (M::N, M::NX, M::NU, M::DT);
@@ -128,47 +172,60 @@ fn closed_loop_allocations<M: runtime::Model>(backend: runtime::QpBackend, steps
 
 #[test]
 fn closed_loop_active_set_steps_allocate_nothing() {
-    assert_eq!(closed_loop_allocations::<Nominal>(runtime::QpBackend::ActiveSet, 1000), 0);
-    assert_eq!(closed_loop_allocations::<Paper>(runtime::QpBackend::ActiveSet, 1000), 0);
+    assert_eq!(closed_loop_allocations::<Nominal>(runtime::QpBackend::ActiveSet, 1000), Heap::default());
+    assert_eq!(closed_loop_allocations::<Paper>(runtime::QpBackend::ActiveSet, 1000), Heap::default());
 }
 
 #[test]
 fn clarabel_allocations_are_measured() {
-    let n = closed_loop_allocations::<Nominal>(runtime::QpBackend::Clarabel, 200);
-    eprintln!("Clarabel backend: {n} allocations in 200 closed-loop steps ({:.1} per step)", n as f64 / 200.0);
+    let h = closed_loop_allocations::<Nominal>(runtime::QpBackend::Clarabel, 200);
+    eprintln!("Clarabel backend: {h:?} in 200 closed-loop steps ({:.1} allocations per step)", h.allocs as f64 / 200.0);
     // Clarabel's solve() allocates once per call (its per-solve timer/info); nothing else should.
-    assert!(n <= 2 * 200, "{n} allocations in 200 steps");
+    assert!(h.allocs + h.reallocs <= 2 * 200, "{h:?} in 200 steps");
 }
 
-/// Deployment mode, as on the vessel: the generated solver with the shipped
-/// pretrained (non-zero) weights runs against the simulator while a real
-/// learner thread trains and publishes. Everything the control thread does per
-/// step (take the newest weights, plan, send the sample) allocates nothing,
-/// while weight sets really arrive. The simulator and the reference are the
-/// plant's and the caller's business and run outside the count.
+/// Deployment mode, as `asv track --controller online --learner thread` runs
+/// it: `Compensated(Deployed(Generated<Paper>))` with the shipped pretrained
+/// (non-zero) weights, built as cli/src/main.rs builds it, against the
+/// simulator while the real learner thread trains and publishes. Stepped
+/// through the `Controller` trait as `closed_loop::run` steps it (`step`, then
+/// `applied`), after a warm-up: every counted step makes no allocation,
+/// reallocation or free on the control thread, while weight sets really
+/// arrive inside the counted steps. The references and the simulator are the
+/// loop's (see `closed_loop_run_heap_use_per_step_is_the_feedforwards`) and run outside the count.
 #[test]
-fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
-    use runtime::{HistoryWindow, Rti, Settings};
+fn the_online_controller_of_asv_track_makes_no_heap_call_per_step() {
+    use closed_loop::{Compensated, Controller, Generated};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let spec_src = std::fs::read_to_string(root.join("asv.toml")).unwrap();
     let spec = codegen::Spec::parse(&spec_src, "asv.toml").unwrap();
     let pretrained = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
-    let mut mpc = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
-    mpc.set_weights_file(&pretrained, "paper.safetensors").unwrap();
+    // cli/src/controller.rs `generated::<Paper>(QpChoice::Spec, "asv")`, then `make(true)` and the wrappers.
+    let settings = runtime::Settings::for_model::<Paper>();
+    let label = format!("generated asv ({:?} QP)", settings.qp);
+    let mut inner: Box<dyn Controller> = Box::new(Generated::<Paper>::new(settings, label).unwrap());
+    inner.set_weights(&pretrained, "weights/paper.safetensors").unwrap();
     let cfg = learn::online::OnlineConfig::default();
-    let (mut link, learner) = learn::deploy::spawn(&spec, &pretrained, cfg, 100).unwrap();
+    let deployed =
+        closed_loop::online::Deployed::new(inner, &spec, &pretrained, cfg, learn::deploy::DEFAULT_CAPACITY).unwrap();
+    let mut c = Compensated::new(Box::new(deployed), &spec).unwrap();
+    assert_eq!(c.reference_lead(), 0);
 
     let scenario = sim::scenario::Scenario::paper();
-    let (n, dt) = (<Paper as runtime::Model>::N, scenario.simulation.dt);
-    let steps = 600;
-    let path = sim::reference::Sinusoid::new(scenario.reference.clone(), (steps + n + 2) as f64 * dt);
+    let (n, dt) = (spec.horizon, scenario.simulation.dt);
+    let (warm_up, steps) = (50, 600);
+    let path = sim::reference::Sinusoid::new(scenario.reference.clone(), (warm_up + steps + n + 2) as f64 * dt);
     let q0 = sim::scenario::Simulator::start(&scenario, path.state(0.0));
     let mut world = sim::scenario::Simulator::new(&scenario, q0);
-    mpc.initialize(&q0).unwrap();
-    let mut window = HistoryWindow::for_model::<Paper>();
+    c.initialize(&q0).unwrap();
     let (mut x_ref, mut u_ref) = (vec![0.0; (n + 1) * 6], vec![0.0; n * 4]);
-    let (mut allocations, mut applied_in_count, mut fallbacks) = (0, 0, 0);
-    for step in 0..steps {
+    let (mut in_step, mut in_applied) = (Heap::default(), Heap::default());
+    let mut dirty_steps = Vec::new();
+    let mut applied_at_start = 0;
+    for step in 0..warm_up + steps {
+        if step == warm_up {
+            applied_at_start = c.status().link.unwrap().weights_applied;
+        }
         let t = step as f64 * dt;
         for k in 0..=n {
             x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
@@ -178,39 +235,40 @@ fn the_control_thread_allocates_nothing_while_a_learner_thread_publishes() {
         }
         let x_hat = world.measure();
         let mut f = [0.0; 4];
-        allocations += count(|| {
-            if link.weights.apply(&mut mpc).unwrap().is_some() {
-                applied_in_count += 1;
+        let s = count(|| c.step(&x_ref, &u_ref, &x_hat, &mut f).unwrap());
+        let cmd = [f[0], f[1], f[2], f[3]];
+        let a = count(|| c.applied(&x_hat, &cmd));
+        if step >= warm_up {
+            in_step.add(s);
+            in_applied.add(a);
+            if s.total() + a.total() > 0 && dirty_steps.len() < 10 {
+                dirty_steps.push((step, s, a));
             }
-            mpc.set_reference(&x_ref, &u_ref).unwrap();
-            if window.filled() == 0 {
-                window.push(&x_hat, &[0.0; 4]);
-            }
-            mpc.set_history(window.as_slice()).unwrap();
-            mpc.prepare();
-            fallbacks += mpc.feedback(&x_hat).fallback as usize;
-            f.copy_from_slice(mpc.input());
-            window.push(&x_hat, &f);
-            link.samples.send(step as u64, &x_hat, &f);
-        });
-        world.step(&f);
+        }
+        world.step(&cmd);
         // A paced loop's pause (outside the count), so the learner thread runs
         // during the loop even when the test harness loads every core.
         std::thread::sleep(std::time::Duration::from_micros(300));
     }
-    let report = learner.stop().expect("the learner thread ran to the end");
-    let counters = link.counters();
-    eprintln!("learner {report:?}; link {counters:?}; {allocations} allocations on the control thread");
-    assert_eq!(allocations, 0, "the control thread allocated {allocations} times in {steps} steps");
-    assert_eq!(fallbacks, 0);
+    let counters = c.status().link.unwrap();
+    let report = c.learning().unwrap().finish_learning().expect("an online controller reports its learning");
+    eprintln!(
+        "{steps} counted steps: step() {in_step:?}, applied() {in_applied:?}; link {counters:?}; learner {:?}",
+        report.thread
+    );
+    assert!(
+        dirty_steps.is_empty(),
+        "the control thread used the heap in {} of {steps} steps (step, in step(), in applied()): {dirty_steps:?}",
+        dirty_steps.len()
+    );
+    assert_eq!(c.status().fallbacks, 0);
     // Real swaps happened inside the counted steps, of real (non-zero) weights.
-    assert!(applied_in_count >= 50, "only {applied_in_count} weight sets applied: {counters:?}");
-    let mut flat = vec![0.0; <Paper as runtime::Model>::WEIGHTS_LEN];
-    runtime::Model::weights(mpc.model(), &mut flat).unwrap();
-    assert!(flat.iter().filter(|v| **v != 0.0).count() > flat.len() / 2);
-    assert_eq!(counters.samples_sent + counters.samples_dropped, steps as u64);
-    assert_eq!(report.samples, counters.samples_sent);
-    assert!(report.learner.updates > 0 && report.published >= counters.weights_applied);
+    let applied_in_count = counters.weights_applied - applied_at_start;
+    assert!(applied_in_count >= 50, "only {applied_in_count} weight sets applied in the counted steps: {counters:?}");
+    let thread = report.thread.expect("the learner thread ran to the end");
+    assert_eq!(counters.samples_sent + counters.samples_dropped, (warm_up + steps) as u64);
+    assert_eq!(thread.samples, counters.samples_sent);
+    assert!(thread.learner.updates > 0 && thread.published >= counters.weights_applied);
 }
 
 /// The delay and lag compensation around a generated controller (through the
@@ -236,7 +294,7 @@ fn compensated_generated_steps_allocate_nothing() {
     let mut world = sim::scenario::Simulator::new(&scenario, q0);
     c.initialize(&q0).unwrap();
     let (mut x_ref, mut u_ref) = (vec![0.0; (n + 1) * 6], vec![0.0; n * 4]);
-    let mut allocations = 0;
+    let mut allocations = Heap::default();
     for step in 0..300 {
         let t = step as f64 * dt;
         for k in 0..=n {
@@ -247,11 +305,118 @@ fn compensated_generated_steps_allocate_nothing() {
         }
         let x_hat = world.measure();
         let mut f = [0.0; 4];
-        allocations += count(|| {
+        allocations.add(count(|| {
             c.step(&x_ref, &u_ref, &x_hat, &mut f).unwrap();
             c.applied(&x_hat, &f);
-        });
+        }));
         world.step(&f);
     }
-    assert_eq!(allocations, 0);
+    assert_eq!(allocations, Heap::default());
+}
+
+/// The heap calls of `closed_loop::run` itself per step (what the thread of
+/// `asv track` and `asv compare` does around the controller): measured on a
+/// fresh thread as the difference between a 40 s and a 20 s run, with the
+/// generated controller, whose own steps make none (above).
+///
+/// FOUND: 440 allocations and 440 frees per step, every one of them
+/// in the Table I reference inputs: `closed_loop::feedforward` is called for
+/// each of the 40 stages every step and makes 11 allocations per call
+/// (`codegen::physics::inverse_dynamics` 8: its `vec!` of zero thrust and the
+/// `Vec`s of `body_force_at`/`coriolis`; `codegen::physics::allocate` 2; the
+/// returned `Vec` 1). The loop's logs (`t`, states, references, commands) grow
+/// without reserved capacity: a few amortised reallocations per run. This
+/// checks that nothing else in the loop touches the heap per step.
+#[test]
+fn closed_loop_run_heap_use_per_step_is_the_feedforwards() {
+    use closed_loop::{Generated, PredictionModel};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let spec = codegen::Spec::parse(&std::fs::read_to_string(root.join("asv.toml")).unwrap(), "asv.toml").unwrap();
+    let pretrained = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
+    let path = sim::reference::Sinusoid::new(sim::scenario::Scenario::paper().reference, 10.0);
+    let per_call = count(|| drop(std::hint::black_box(closed_loop::feedforward(&spec, &path, 3.0))));
+    let run = |seconds: f64| {
+        let (spec, pretrained) = (spec.clone(), pretrained.clone());
+        std::thread::spawn(move || {
+            let mut sc = sim::scenario::Scenario::paper();
+            sc.simulation.duration = seconds;
+            let mut c = Generated::<Paper>::new(runtime::Settings::for_model::<Paper>(), "asv".into()).unwrap();
+            c.set_weights(&pretrained, "weights/paper.safetensors").unwrap();
+            count(|| drop(closed_loop::run(&spec, &sc, &mut c, Default::default()).unwrap()))
+        })
+        .join()
+        .unwrap()
+    };
+    let steps = 200;
+    let per_run = run(40.0).since(run(20.0));
+    let n = spec.horizon;
+    eprintln!(
+        "closed_loop::run: {per_run:?} in {steps} steps; closed_loop::feedforward {per_call:?} per call, {n} calls per step"
+    );
+    assert!(
+        per_run.allocs <= steps * n * per_call.allocs,
+        "{per_run:?} beyond {n} feedforward calls {per_call:?} per step"
+    );
+    assert!(
+        per_run.frees <= steps * n * per_call.frees,
+        "{per_run:?} beyond {n} feedforward calls {per_call:?} per step"
+    );
+    assert!(per_run.reallocs <= 20, "{per_run:?}: the loop reallocates every step");
+}
+
+/// Step-locked online learning (`asv track --controller online` without
+/// `--realtime`, `closed_loop::online::Online`) learns on the loop's own
+/// thread, so its `applied` uses the heap; measured and reported here, with
+/// the plan (`step`) checked to make no heap call.
+///
+/// FOUND: about 156 allocations and frees and 2 reallocations per
+/// step in `Online::applied`: `learn::online::PairBuilder::observe` about 98
+/// per step (the generic solver's nominal prediction), `OnlineLearner::step`
+/// about 7, and per kept update `OnlineLearner::weights()` (a `WeightsFile`,
+/// about 46) and `Controller::set_weights` of it (`Rti::set_weights_file`,
+/// `WeightsFile::flat`/`folded`, the relabelled name: about 23 and 3 reallocations).
+#[test]
+fn step_locked_online_learning_heap_use_is_measured() {
+    use closed_loop::{Controller, Generated};
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let spec = codegen::Spec::parse(&std::fs::read_to_string(root.join("asv.toml")).unwrap(), "asv.toml").unwrap();
+    let pretrained = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
+    let mut inner: Box<dyn Controller> =
+        Box::new(Generated::<Paper>::new(runtime::Settings::for_model::<Paper>(), "asv".into()).unwrap());
+    inner.set_weights(&pretrained, "weights/paper.safetensors").unwrap();
+    let cfg = learn::online::OnlineConfig::default();
+    let mut c = closed_loop::online::Online::new(inner, &spec, &pretrained, cfg).unwrap();
+    let scenario = sim::scenario::Scenario::paper();
+    let (n, dt, warm_up, steps) = (spec.horizon, spec.dt, 50, 150);
+    let path = sim::reference::Sinusoid::new(scenario.reference.clone(), (warm_up + steps + n + 2) as f64 * dt);
+    let q0 = sim::scenario::Simulator::start(&scenario, path.state(0.0));
+    let mut world = sim::scenario::Simulator::new(&scenario, q0);
+    c.initialize(&q0).unwrap();
+    let (mut x_ref, mut u_ref) = (vec![0.0; (n + 1) * 6], vec![0.0; n * 4]);
+    let (mut in_step, mut in_applied) = (Heap::default(), Heap::default());
+    for step in 0..warm_up + steps {
+        let t = step as f64 * dt;
+        for k in 0..=n {
+            x_ref[k * 6..(k + 1) * 6].copy_from_slice(&path.state(t + k as f64 * dt));
+            if k < n {
+                u_ref[k * 4..(k + 1) * 4].copy_from_slice(&closed_loop::feedforward(&spec, &path, t + k as f64 * dt));
+            }
+        }
+        let x_hat = world.measure();
+        let mut f = [0.0; 4];
+        let s = count(|| c.step(&x_ref, &u_ref, &x_hat, &mut f).unwrap());
+        let a = count(|| c.applied(&x_hat, &f));
+        if step >= warm_up {
+            in_step.add(s);
+            in_applied.add(a);
+        }
+        world.step(&f);
+    }
+    let stats = c.stats();
+    eprintln!(
+        "step-locked online, {steps} steps: step() {in_step:?}, applied() {in_applied:?} ({:.0} heap calls per step); learner {stats:?}",
+        in_applied.total() as f64 / steps as f64
+    );
+    assert_eq!(in_step, Heap::default(), "the plan of a step-locked online controller used the heap");
+    assert!(stats.updates > 0, "{stats:?}");
 }

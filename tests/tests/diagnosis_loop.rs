@@ -39,7 +39,9 @@ fn quiet(s: &mut Scenario) {
 
 /// Mean distance error (m) of `spec` tracking in `truth`, as `asv track` runs it.
 fn track(spec: &codegen::Spec, truth: &Scenario) -> (f64, String) {
-    let inner = Box::new(Loaded::new(&cache::library(spec), spec, 0, format!("generated {}", spec.name)).unwrap());
+    let inner = Box::new(
+        Loaded::new(&cache::library(spec), spec, solver_cache::Qp::Spec, format!("generated {}", spec.name)).unwrap(),
+    );
     let mut c = Compensated::new(inner, spec).unwrap();
     let mut sc = truth.clone();
     sc.simulation.duration = DURATION;

@@ -48,6 +48,7 @@ impl Model for Faulty {
     const DT: f64 = Paper::DT;
     const WEIGHTS_LEN: usize = Paper::WEIGHTS_LEN;
     const HISTORY_LEN: usize = Paper::HISTORY_LEN;
+    const ANGLE_STATES: &'static [usize] = Paper::ANGLE_STATES;
     fn input_lower() -> &'static [f64] {
         Paper::input_lower()
     }
@@ -107,6 +108,9 @@ impl Model for Faulty {
     }
     fn linearize(&mut self) {
         self.inner.linearize()
+    }
+    fn defects_mut(&mut self) -> &mut [f64] {
+        self.inner.defects_mut()
     }
     fn shift(&mut self) {
         self.inner.shift()
@@ -409,12 +413,11 @@ fn a_learner_that_panics_does_not_stop_the_controller() {
         }
     });
     let mut c = closed_loop::Generated::<Paper>::new(Settings::for_model::<Paper>(), "asv".into()).unwrap();
-    closed_loop::Controller::set_weights(&mut c, &w, "paper").unwrap();
-    closed_loop::Controller::attach_learner(&mut c, runtime::LearnerLink { samples: sender, weights: receiver })
-        .unwrap();
+    closed_loop::PredictionModel::set_weights(&mut c, &w, "paper").unwrap();
+    closed_loop::Learning::attach_learner(&mut c, runtime::LearnerLink { samples: sender, weights: receiver }).unwrap();
     let mut scenario = sim::scenario::Scenario::paper();
     scenario.simulation.duration = 40.0;
-    let mut pause = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn closed_loop::Controller| {
+    let mut pause = |_: usize, _: &[f64], _: &[f64], _: &[f64], _: &dyn closed_loop::Controller| {
         std::thread::sleep(std::time::Duration::from_micros(200));
         Ok(())
     };
@@ -430,6 +433,6 @@ fn a_learner_that_panics_does_not_stop_the_controller() {
     assert_eq!(run.t.len(), 400);
     assert_eq!(link.samples_sent + link.samples_dropped, 400);
     assert!(link.samples_dropped > 0, "{link:?}");
-    assert!(run.commands.iter().flatten().all(|f| f.is_finite() && f.abs() <= 6.0));
+    assert!(run.commands.iter().all(|f| f.is_finite() && f.abs() <= 6.0));
     assert!(run.metrics.mean_distance_error.is_finite());
 }

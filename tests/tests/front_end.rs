@@ -204,6 +204,7 @@ fn the_converged_cost_is_the_generated_cost() {
             input_lower: &s.input_lower,
             input_upper: &s.input_upper,
             horizon: n,
+            angle_states: &codegen::spec::ANGLE_STATES,
         };
         let ours = runtime::converged::cost(&problem, &x, &u);
         assert!(rel(ours, generated) < 1e-13, "{ours} vs {generated}");

@@ -1,70 +1,113 @@
 //! The lock-free weight swap under stress: a publisher thread swaps thousands of
-//! weight sets while the controller runs, and every step provably ran with one
-//! whole set, never a mix of two (each set carries its checksum; the model's own
-//! weights are read back after every swap and checked against it).
+//! weight sets while the controller runs, and after every swap the controller's
+//! model computes with exactly the set published under that version, never a mix
+//! of two and never the previous one. The truth is the tests' own MLP and vessel
+//! model (`common`, written by hand from the paper), evaluated with the weights
+//! regenerated from the version number, not with anything read back from the
+//! channel or the model.
+
+mod common;
 
 use rand::{Rng, SeedableRng};
-use runtime::hot_swap::{checksum, weights_channel};
+use runtime::hot_swap::weights_channel;
 use runtime::{Model, Rti, Settings};
 
 runtime::generated_model!(Paper = asv, residual);
 
 /// Set `version`: small random weights from a per-version seed, so that every
-/// set differs in every number and a mix of two has neither's checksum.
+/// set differs in every number (and a mix of two is neither).
 fn set(version: u64, len: usize) -> Vec<f64> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(version);
     (0..len).map(|_| rng.random_range(-0.02..0.02)).collect()
 }
 
+/// The paper's residual (eq. 15-17) by hand: 161-64-64-3, per-sample features
+/// `u, v, r, f1..f4`, outputs added to the rows of `u, v, r`, with `flat`.
+fn reference_mlp(flat: Vec<f64>, history: &[Vec<f64>]) -> common::Mlp {
+    common::Mlp {
+        sizes: vec![7 * 23, 64, 64, 3],
+        flat,
+        history: history.to_vec(),
+        features: vec![3, 4, 5, 6, 7, 8, 9],
+        rows: vec![3, 4, 5],
+    }
+}
+
 #[test]
-fn thousands_of_swaps_never_give_a_step_a_half_written_set() {
+fn after_every_swap_the_model_computes_with_exactly_the_new_set() {
     use std::sync::atomic::{AtomicBool, Ordering};
     use std::sync::Arc;
     let len = Paper::WEIGHTS_LEN;
+    let vessel = common::Vessel::paper_model();
+    assert_eq!(len, reference_mlp(vec![], &[]).sizes.windows(2).map(|w| w[1] * (w[0] + 1)).sum::<usize>());
     let (mut tx, mut rx) = weights_channel(len);
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    // The publisher swaps as fast as it can until the controller is done,
-    // storing every set's checksum as it goes, for the check below.
+    // The publisher swaps as fast as it can until the controller is done.
     let publisher = std::thread::spawn(move || {
-        let mut sums = Vec::new();
         let mut v = 0;
         while !flag.load(Ordering::Relaxed) {
             v += 1;
-            let flat = set(v, len);
-            sums.push(checksum(&flat));
-            assert_eq!(tx.publish(&flat).unwrap(), v);
+            assert_eq!(tx.publish(&set(v, len)).unwrap(), v);
         }
-        sums
+        v
     });
     let mut mpc = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
     let q0 = [0.0, 0.0, 0.0, 0.5, 0.0, 0.0];
     mpc.initialize(&q0).unwrap();
+    // A fixed measured past for the residual, so the probe below reads every input.
+    let mut rng = common::rng(41);
+    let history: Vec<Vec<f64>> = (0..22)
+        .map(|_| {
+            (0..7).map(|j| if j < 3 { rng.random_range(-0.5..0.5) } else { rng.random_range(-6.0..6.0) }).collect()
+        })
+        .collect();
+    mpc.set_history(&history.concat()).unwrap();
+    // The probe: one model step from a fixed state and input.
+    let (q_probe, f_probe) = ([0.3, -0.2, 0.4, 0.6, -0.1, 0.2], [2.0, -1.0, 3.0, 0.5]);
+    let probe = |mpc: &Rti<Paper>| {
+        let mut next = [0.0; 6];
+        mpc.model().rk4_step(&q_probe, &f_probe, &mut next).unwrap();
+        next
+    };
+    let truth = |v: u64| vessel.rk4(&q_probe, &f_probe, &[], Some(&reference_mlp(set(v, len), &history)));
+    // Before any swap the model runs its zero weights: the nominal hull.
+    let zero = vessel.rk4(&q_probe, &f_probe, &[], None);
+    assert!(probe(&mpc).iter().zip(&zero).all(|(a, b)| common::rel(*a, *b) < 1e-12));
+
     let (n, nx, nu) = (Paper::N, Paper::NX, Paper::NU);
     let x_ref: Vec<f64> = (0..=n).flat_map(|k| [0.05 * k as f64, 0.0, 0.0, 0.5, 0.0, 0.0]).collect();
     let u_ref = vec![0.5; n * nu];
-    let (mut q, mut next, mut flat) = (q0.to_vec(), vec![0.0; nx], vec![0.0; len]);
-    let mut seen: Vec<(u64, u64)> = Vec::new();
-    let mut last = 0;
-    // Until 2000 swaps were taken (how many steps that needs depends on the
-    // machine's load; the cap only keeps a broken channel from hanging the test).
-    const TAKEN: usize = 2000;
-    let mut steps = 0;
-    while seen.len() < TAKEN && steps < 50 * TAKEN {
-        steps += 1;
-        // The set this step takes must be whole, and newer than the last.
+    let (mut q, mut next) = (q0.to_vec(), vec![0.0; nx]);
+    // The version in use and what the model must compute with it.
+    let (mut last, mut expected) = (0, zero);
+    let (mut taken, mut worst, mut smallest_change) = (0, 0.0f64, f64::INFINITY);
+    // A fixed number of control steps (how many of them find a new set depends
+    // on how the machine schedules the publisher; at least one in 25 must).
+    const STEPS: usize = 2500;
+    for step in 1..=STEPS {
         if let Some(set) = rx.poll() {
-            assert!(set.is_intact(), "set {} read half-written", set.version);
             assert!(set.version > last, "versions go forwards: {} after {last}", set.version);
-            let (v, sum) = (set.version, set.checksum);
+            let v = set.version;
             mpc.set_weights(&set.flat).unwrap();
-            seen.push((v, sum));
-            last = v;
+            let want = truth(v);
+            // The swap changed what the model computes...
+            let change = want.iter().zip(&expected).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+            smallest_change = smallest_change.min(change);
+            (last, expected) = (v, want);
+            taken += 1;
         }
-        // What the model runs this step with is exactly the last set taken.
-        mpc.model().weights(&mut flat).unwrap();
-        if let Some(&(v, sum)) = seen.last() {
-            assert_eq!(checksum(&flat), sum, "a step after swap {v} runs a mixed set");
+        // ...and every step until the next swap computes with exactly that set.
+        let got = probe(&mpc);
+        for i in 0..6 {
+            let e = common::rel(got[i], expected[i]);
+            worst = worst.max(e);
+            assert!(
+                e < 1e-12,
+                "step {step}, version {last}: q_next[{i}] = {}, the set's own MLP gives {}",
+                got[i],
+                expected[i]
+            );
         }
         mpc.set_reference(&x_ref, &u_ref).unwrap();
         mpc.step(&q);
@@ -73,11 +116,12 @@ fn thousands_of_swaps_never_give_a_step_a_half_written_set() {
         q.copy_from_slice(&next);
     }
     stop.store(true, Ordering::Relaxed);
-    let sums = publisher.join().unwrap();
-    // Each set taken was the one published under its version.
-    for (v, sum) in &seen {
-        assert_eq!(sums[*v as usize - 1], *sum, "version {v}");
-    }
-    eprintln!("{} sets published, {} taken by {steps} control steps", sums.len(), seen.len());
-    assert_eq!(seen.len(), TAKEN, "only {} swaps taken in {steps} steps", seen.len());
+    let published = publisher.join().unwrap();
+    eprintln!(
+        "{published} sets published, {taken} taken by {STEPS} control steps; model vs reference MLP within {worst:e}, \
+         each swap moved the probe by at least {smallest_change:e}"
+    );
+    assert!(taken >= STEPS / 25, "only {taken} swaps taken in {STEPS} steps");
+    // Each swap is visible: far above the agreement with the reference.
+    assert!(smallest_change > 1e-6, "a swap moved the model step by only {smallest_change:e}");
 }

@@ -1,8 +1,12 @@
 //! Residual learning against independent truths: a trained network runs the
 //! same in the generated kernels, the training pairs are the controller's own
 //! windows, targets vanish where the model is exact, a bad weights file leaves
-//! the controller's weights untouched, and the shipped weights never track
-//! worse than nominal on scenarios drawn from their training distribution.
+//! the controller's weights untouched, the shipped weights never track worse
+//! than nominal on scenarios drawn from their training distribution, and a
+//! network trained on a known hull difference predicts that difference's
+//! analytic residual and input gains on states another generator produced.
+
+mod common;
 
 use rand::{Rng, SeedableRng};
 use runtime::{HistoryWindow, Model, Rti, Settings, WeightsFile};
@@ -195,7 +199,7 @@ fn learned_weights_never_track_worse_than_nominal_in_distribution() {
         for (c, err) in errs.iter_mut().enumerate() {
             let mut ctl = closed_loop::Generated::<Paper>::new(Settings::for_model::<Paper>(), "asv".into()).unwrap();
             if c == 1 {
-                closed_loop::Controller::set_weights(&mut ctl, &weights, "weights/paper.safetensors").unwrap();
+                closed_loop::PredictionModel::set_weights(&mut ctl, &weights, "weights/paper.safetensors").unwrap();
             }
             let run = closed_loop::run(&spec, &sc, &mut ctl, Default::default()).unwrap();
             *err = run.metrics.mean_distance_error;
@@ -264,4 +268,139 @@ fn the_rolling_window_is_the_plan_then_the_measured_past() {
     asv::rk4_step_jac(&held.x[7], &held.u[7], &p, &weights, &history, &mut next, &mut a, &mut b);
     assert!((held.defect[7][4] - (next[4] - held.x[8][4])).abs() < 1e-13);
     assert!((held.defect[7][4] - lin.defect[7][4]).abs() > 1e-9, "rolling and held differ inside the horizon");
+}
+
+/// Table I's "Sim" hull (the simulator's truth) by hand, in the tests' own
+/// model of eq. 1-5, integrated as the simulator does (10 RK4 substeps).
+fn table_i_sim_hull() -> common::Vessel {
+    common::Vessel {
+        mass: [[12.0, 0.0, 0.0], [0.0, 24.0, 0.0], [0.0, 0.0, 1.5]],
+        damping: [6.0, 8.0, 1.35],
+        substeps: 10,
+        ..common::Vessel::paper_model()
+    }
+}
+
+/// A residual trained (`learn::train`, the deployed held window) on simulated
+/// calm-water recordings, where the only mismatch is the hull (Table I "Sim"
+/// against "Model": 2/3 the mass, 1.5x the damping), against the analytic
+/// residual of that known difference, on states the simulator never produced.
+///
+/// - The held-out trajectories come from another generator: the tests' own
+///   hand-written vessel (`common::Vessel`) with the Sim hull, driven by a fresh
+///   random-walk excitation; the windows are built here by hand.
+/// - Values: the residual of eq. 19 the hull difference gives at each held-out
+///   `(q, f)`, `(rk4_sim(q, f) - rk4_model(q, f))[u, v, r] / dt`, both from
+///   the hand-written model. The learned net must be within 15 % RMS of it on
+///   every axis (a net at zero is 100 % off, one with a wrong sign 200 %).
+/// - Input gains: for a decoupled hull `m v' = tau - d v` with `tau` held over
+///   the period, the residual's gain on `tau` is, in closed form,
+///   `((1 - exp(-d_s dt / m_s)) / d_s - (1 - exp(-d_m dt / m_m)) / d_m) / dt`
+///   per axis (about `1/m_s - 1/m_m`: 0.026, 0.013, 0.20), and zero across
+///   axes. The net's own-thrust sensitivity along `B^+ e_j` (finite
+///   differences) must match within 15 % on the diagonal and stay under 20 %
+///   of the diagonal across axes.
+#[test]
+fn a_trained_residual_learns_the_known_hull_difference() {
+    let spec = spec("asv.toml");
+    let layout = learn::layout_of(&spec).unwrap();
+    assert_eq!(layout.features, ["u", "v", "r", "f1", "f2", "f3", "f4"]);
+    assert_eq!(layout.outputs, ["surge", "sway", "yaw"]);
+    let (dt, history) = (spec.dt, layout.history);
+    // The simulator's truth is Table I "Sim" with ideal thrusters; calm water
+    // and no sensor noise leave the hull as the only mismatch.
+    let mut sc = Scenario::paper();
+    let sim_hull = table_i_sim_hull();
+    assert_eq!(sc.vessel.mass, sim_hull.mass);
+    assert_eq!(sc.vessel.damping, sim_hull.damping);
+    assert_eq!((sc.vessel.damping_quadratic, sc.vessel.a, sc.vessel.b), ([0.0; 3], 0.45, 0.9));
+    assert_eq!(sc.vessel.actuators, sim::vessel::Actuators::default());
+    assert_eq!(sc.simulation.substeps, sim_hull.substeps);
+    assert!(!sc.noise.enabled);
+    sc.waves.enabled = false;
+    sc.wind.enabled = false;
+    sc.current.enabled = false;
+    let model_hull = common::Vessel::paper_model();
+    assert_eq!(spec.dt, model_hull.dt);
+
+    let mut nominal = learn::NominalModel::new(&spec).unwrap();
+    let mut ds = learn::Dataset::new(layout.clone());
+    for seed in 41..46 {
+        sc.simulation.seed = seed;
+        ds.add_recording(&excitation(&sc, 60.0, seed), &format!("run{seed}"), &mut nominal).unwrap();
+    }
+    let cfg = learn::TrainConfig { epochs: 80, ..learn::TrainConfig::quick() };
+    assert_eq!(cfg.window, learn::WindowMode::Held);
+    let (w, _) = learn::train(&ds, &cfg, &Default::default(), &mut |_| {}).unwrap();
+
+    // Held-out states from the hand-written Sim hull, from rest.
+    let b = sim::vessel::thrust_matrix(0.45, 0.9);
+    let pinv = sim::excitation::pseudo_inverse(&b);
+    let kind = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
+    let mut ex = sim::excitation::Excitation::new(kind, &b, 6.0, 9_001);
+    let (mut q, mut states, mut inputs) = ([0.0; 6], vec![], vec![]);
+    for _ in 0..400 {
+        let f = ex.next(dt);
+        states.push(q);
+        inputs.push(f);
+        q = sim_hull.rk4(&q, &f, &[], None);
+    }
+    // The residual of eq. 19 the hull difference gives at (q, f).
+    let analytic = |q: &[f64; 6], f: &[f64; 4]| -> [f64; 3] {
+        let (s, m) = (sim_hull.rk4(q, f, &[], None), model_hull.rk4(q, f, &[], None));
+        std::array::from_fn(|o| (s[3 + o] - m[3 + o]) / dt)
+    };
+    let gain = |m: f64, d: f64| (1.0 - (-d * dt / m).exp()) / d;
+    let closed_form: [f64; 3] = std::array::from_fn(|i| {
+        (gain(sim_hull.mass[i][i], sim_hull.damping[i]) - gain(model_hull.mass[i][i], model_hull.damping[i])) / dt
+    });
+    let (mut err2, mut ref2, mut sens, mut n) = ([0.0; 3], [0.0; 3], [[0.0; 3]; 3], 0.0);
+    for k in history + 1..states.len() {
+        // h_{k-1}: (u, v, r, f) of samples k-1, k-2, ..., k-1-T, newest first.
+        let h: Vec<f64> = (0..=history)
+            .flat_map(|j| {
+                let (q, f) = (&states[k - 1 - j], &inputs[k - 1 - j]);
+                [q[3], q[4], q[5], f[0], f[1], f[2], f[3]]
+            })
+            .collect();
+        let (q, f) = (&states[k - 1], &inputs[k - 1]);
+        let (y, want) = (w.forward(&h), analytic(q, f));
+        for o in 0..3 {
+            err2[o] += (y[o] - want[o]).powi(2);
+            ref2[o] += want[o].powi(2);
+        }
+        // The own thrust moved along B^+ e_j: a unit generalised force on axis j.
+        let d = 1e-3;
+        for (j, row) in sens.iter_mut().enumerate() {
+            let (mut hp, mut hm) = (h.clone(), h.clone());
+            for t in 0..4 {
+                hp[3 + t] += d * pinv[t][j];
+                hm[3 + t] -= d * pinv[t][j];
+            }
+            let (yp, ym) = (w.forward(&hp), w.forward(&hm));
+            for o in 0..3 {
+                row[o] += (yp[o] - ym[o]) / (2.0 * d);
+            }
+        }
+        n += 1.0;
+    }
+    for o in 0..3 {
+        let (rms_err, rms_ref) = ((err2[o] / n).sqrt(), (ref2[o] / n).sqrt());
+        eprintln!("axis {o}: analytic residual RMS {rms_ref:.4}, learned off by {rms_err:.4} RMS");
+        assert!(rms_ref > 0.02, "axis {o}: the hull difference gives a residual of only {rms_ref} RMS");
+        assert!(rms_err < 0.15 * rms_ref, "axis {o}: learned residual off by {rms_err} RMS, analytic {rms_ref} RMS");
+    }
+    for i in 0..3 {
+        let diag = sens[i][i] / n;
+        eprintln!("gain on axis {i}: learned {diag:.5}, closed form {:.5}", closed_form[i]);
+        assert!(
+            (diag - closed_form[i]).abs() < 0.15 * closed_form[i],
+            "axis {i}: gain {diag}, closed form {}",
+            closed_form[i]
+        );
+        for o in (0..3).filter(|&o| o != i) {
+            let cross = sens[i][o] / n;
+            assert!(cross.abs() < 0.2 * closed_form[o], "force on axis {i} moves axis {o} by {cross}");
+        }
+    }
 }

@@ -1,14 +1,18 @@
 //! Online learning (Algorithm 1) in the closed loop, in both modes: the
-//! step-locked mode reproduces bit for bit; the deployment mode learns on a real
-//! thread from exactly the step-locked mode's pairs; a learner that falls behind
-//! drops and counts samples and the control loop goes on.
+//! step-locked mode reproduces bit for bit; it learns from exactly the pairs of
+//! eq. 17 and 19 of its run (rebuilt here with an independent RK4) and what it
+//! learned predicts the run's later residual better than the pretrained
+//! weights; the deployment mode learns on a real thread from as many pairs; a
+//! learner that falls behind drops and counts samples and the control loop goes on.
 
 use closed_loop::online::{Deployed, Online};
-use closed_loop::{Controller, Generated, Run};
-use learn::online::OnlineConfig;
+use closed_loop::{Controller, Generated, Learning, PredictionModel, Run};
+use learn::online::{OnlineConfig, Pool};
 use runtime::{Settings, WeightsFile};
 use sim::scenario::Scenario;
 use std::path::PathBuf;
+
+mod common;
 
 runtime::generated_model!(Paper = asv, residual);
 
@@ -63,18 +67,146 @@ fn step_locked_learning_reproduces_bit_for_bit_and_changes_the_run() {
     assert_ne!(a.commands, off.commands);
 }
 
+/// A step-locked controller that keeps the learner's weights after `at` steps.
+struct Snapshot {
+    inner: Online,
+    at: usize,
+    steps: usize,
+    weights: Option<WeightsFile>,
+}
+
+impl Controller for Snapshot {
+    fn name(&self) -> String {
+        self.inner.name()
+    }
+    fn initialize(&mut self, q0: &[f64]) -> Result<(), closed_loop::Error> {
+        self.inner.initialize(q0)
+    }
+    fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), closed_loop::Error> {
+        self.inner.step(x_ref, u_ref, x_hat, f)
+    }
+    fn applied(&mut self, x_hat: &[f64], f: &[f64]) {
+        self.inner.applied(x_hat, f);
+        self.steps += 1;
+        if self.steps == self.at {
+            self.weights = Some(self.inner.learner().weights());
+        }
+    }
+    fn status(&self) -> closed_loop::Status {
+        self.inner.status()
+    }
+    fn learning(&mut self) -> Option<&mut dyn Learning> {
+        self.inner.learning()
+    }
+    fn last_guess(&self) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.inner.last_guess()
+    }
+}
+
+/// The pair of eq. 17 and 19 for step `k` of a run, built here from what the
+/// controller measured and applied: the window `h_k` (the features u, v, r,
+/// f1-f4 of step k, then of the `history` steps before, newest first), the
+/// residual acceleration `eps_k = (v_{k+1} - v_pred) / dt` with `v_pred` from an
+/// RK4 step of the hand-written Table I model (`common::Vessel`), and the
+/// heading at step k.
+fn independent_pair(samples: &[sim::recording::Sample], k: usize, history: usize) -> (Vec<f64>, [f64; 3], f64) {
+    let model = common::Vessel::paper_model();
+    let mut h = Vec::new();
+    for j in (k - history..=k).rev() {
+        let (q, f) = (samples[j].q, samples[j].f);
+        h.extend_from_slice(&[q[3], q[4], q[5], f[0], f[1], f[2], f[3]]);
+    }
+    let (q, f) = (samples[k].q, samples[k].f);
+    let pred = model.rk4(&q, &f, &[], None);
+    let next = samples[k + 1].q;
+    let eps = std::array::from_fn(|i| (next[3 + i] - pred[3 + i]) / model.dt);
+    (h, eps, q[2])
+}
+
+/// The mean of `w`'s error on the pairs, per output (the part a bias can
+/// remove), and the mean squared error over pairs and outputs.
+fn errors(w: &WeightsFile, pairs: &[(Vec<f64>, [f64; 3], f64)]) -> ([f64; 3], f64) {
+    let (mut mean, mut sq) = ([0.0; 3], 0.0);
+    for (h, eps, _) in pairs {
+        let y = w.forward(h);
+        for o in 0..3 {
+            mean[o] += (eps[o] - y[o]) / pairs.len() as f64;
+            sq += (eps[o] - y[o]).powi(2) / (3 * pairs.len()) as f64;
+        }
+    }
+    (mean, sq)
+}
+
+/// The step-locked learner learns from exactly the pairs of eq. 17 and 19 of
+/// its own run, every 4th held out (checked against the pairs rebuilt from the
+/// run's recording with an independent RK4 of the Table I model); the weights
+/// it had learned after 30 s leave less than 0.6x the pretrained weights' mean
+/// error on the residual of the 10 s after (pairs they never saw, rebuilt the
+/// same way); and the learner thread, fed
+/// the same samples, learns from as many pairs and its weights reach the
+/// controller.
 #[test]
 fn the_learner_thread_learns_from_the_step_locked_pairs_and_its_weights_reach_the_controller() {
     let (spec, weights, sc) = setup();
     let steps = (sc.simulation.duration / sc.simulation.dt).round() as u64;
-    let mut locked = Online::new(pretrained(&weights), &spec, &weights, cfg()).unwrap();
-    closed_loop::run(&spec, &sc, &mut locked, Default::default()).unwrap();
-    let locked = locked.finish_learning().unwrap().learner;
+    let inner = Online::new(pretrained(&weights), &spec, &weights, cfg()).unwrap();
+    let mut locked = Snapshot { inner, at: 300, steps: 0, weights: None };
+    let run = closed_loop::run(&spec, &sc, &mut locked, Default::default()).unwrap();
+    let samples = &run.recording.samples;
+    let (history, every) = (weights.layout.history, cfg().holdout_every);
+    assert_eq!(weights.layout.features, ["u", "v", "r", "f1", "f2", "f3", "f4"]);
+    let learner = locked.inner.learner();
+    // The newest pair is that of the second-to-last step; pair p (counted from
+    // the first, 0-based) is held out when p + 1 is a multiple of `every`.
+    let total = learner.stats().pairs as usize;
+    let first = samples.len() - 1 - total;
+    let (mut index, mut checked, mut worst) = ([0, 0], [0, 0], [0.0f64; 2]);
+    for p in (0..total).rev() {
+        let k = first + p;
+        let (pool, at) = if (p + 1) % every == 0 { (Pool::HeldOut, 1) } else { (Pool::Training, 0) };
+        let Some((h, eps, psi)) = learner.pair(pool, index[at]) else { continue };
+        index[at] += 1;
+        if k < history {
+            continue; // its window reaches back before the run's first sample
+        }
+        let (h_want, eps_want, psi_want) = independent_pair(samples, k, history);
+        assert_eq!(psi, psi_want, "pair {p} (step {k}): heading");
+        for (a, b) in h.iter().zip(&h_want) {
+            assert!((a - b).abs() <= 1e-12 * (1.0 + b.abs()), "pair {p} (step {k}): window {a} against {b}");
+        }
+        for (a, b) in eps.iter().zip(&eps_want) {
+            worst[at] = worst[at].max((a - b).abs());
+            assert!((a - b).abs() < 1e-9, "pair {p} (step {k}): eps {a} against {b} (eq. 19)");
+        }
+        checked[at] += 1;
+    }
+    eprintln!("checked {checked:?} (training, held out) pairs against eq. 19; worst eps difference {worst:?}");
+    eprintln!("{total} pairs, the first of step {first}; pools hold {index:?}");
+    assert_eq!(learner.pool_len(Pool::HeldOut), cfg().guard_window.min(total / every));
+    assert!(checked[0] > 250 && checked[1] >= 90, "{checked:?}");
+    // The residual of the last 10 s, which the weights of 30 s had not seen.
+    let later: Vec<_> = (locked.at..samples.len() - 1).map(|k| independent_pair(samples, k, history)).collect();
+    let (learned, before) = (errors(locked.weights.as_ref().unwrap(), &later), errors(&weights, &later));
+    let norm = |m: [f64; 3]| m.iter().map(|v| v * v).sum::<f64>().sqrt();
+    eprintln!(
+        "later residual: mean error {:?} (norm {:.4}) learned, {:?} (norm {:.4}) pretrained; mean squared {:.5} and {:.5}",
+        learned.0,
+        norm(learned.0),
+        before.0,
+        norm(before.0),
+        learned.1,
+        before.1
+    );
+    // Measured 0.45x. The default method moves only the output bias, so the mean
+    // squared error changes by exactly the squared mean's change (the wave-band
+    // residual, most of it, is the pretrained net's business).
+    assert!(norm(learned.0) < 0.6 * norm(before.0), "{learned:?} against pretrained {before:?}");
+    let locked = locked.learning().unwrap().finish_learning().unwrap().learner;
 
     let mut deployed = Deployed::new(pretrained(&weights), &spec, &weights, cfg(), 200).unwrap();
     // A short pause per step, as a paced loop has, so the learner thread runs
     // during the loop even when the test harness loads every core.
-    let mut pause = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+    let mut pause = |_: usize, _: &[f64], _: &[f64], _: &[f64], _: &dyn Controller| {
         std::thread::sleep(std::time::Duration::from_micros(300));
         Ok(())
     };

@@ -256,6 +256,7 @@ fn the_converged_mode_solves_to_the_nonlinear_kkt_conditions() {
         input_lower: &lo,
         input_upper: &hi,
         horizon: n,
+        angle_states: &asv_nominal::ANGLE_STATES,
     };
     let c = runtime::converged::solve(&mut mpc, &problem, &vec![0.0; n * nu], 1e-9, 100);
     assert_eq!(c.outcome, runtime::converged::Outcome::Solved, "after {} iterations", c.iterations);

@@ -43,7 +43,7 @@
 //! the next (1312 dropped); the pace was raised for that, the criterion kept.
 
 use closed_loop::online::{Deployed, Online};
-use closed_loop::{Controller, Generated, Run, RunOptions};
+use closed_loop::{Controller, Generated, Learning, PredictionModel, Run, RunOptions};
 use learn::online::OnlineConfig;
 use runtime::{Settings, WeightsFile};
 use sim::scenario::Scenario;
@@ -180,8 +180,8 @@ fn soak(controller: &mut dyn Controller, pace: Option<std::time::Duration>) -> (
     let mut watch = Watch::default();
     let mut consecutive = 0;
     let start = Instant::now();
-    let mut hook = |step: usize, x_hat: &[f64; 6], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {
-        if c.last_failed() {
+    let mut hook = |step: usize, x_hat: &[f64], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {
+        if c.status().last_failed {
             consecutive += 1;
             watch.longest_fallback_run = watch.longest_fallback_run.max(consecutive);
         } else {
@@ -191,14 +191,14 @@ fn soak(controller: &mut dyn Controller, pace: Option<std::time::Duration>) -> (
             // Cheap: the hook samples a few hundred times per run, and the
             // non-finite scan of the horizon is a few hundred comparisons.
             watch.memory.push((step, rss(), SMALL_LIVE.load(Ordering::Relaxed), LIVE.load(Ordering::Relaxed)));
-            if let Some(l) = c.link_counters() {
+            if let Some(l) = c.status().link {
                 watch.lag.push((step, step as i64 - l.weights_version as i64));
             }
             watch.non_finite += x_ref.iter().chain(u_ref).filter(|v| !v.is_finite()).count();
         }
         watch.non_finite += x_hat.iter().filter(|v| !v.is_finite()).count();
         if step == STEPS - WINDOW {
-            watch.version_at_last_window = c.link_counters().map(|l| l.weights_version);
+            watch.version_at_last_window = c.status().link.map(|l| l.weights_version);
         }
         if let Some(p) = pace {
             let due = p * (step as u32 + 1);
@@ -217,7 +217,7 @@ fn soak(controller: &mut dyn Controller, pace: Option<std::time::Duration>) -> (
 fn check(mode: &str, run: &Run, watch: &Watch, seconds: f64) -> String {
     assert_eq!(run.t.len(), STEPS);
     // Finite everywhere.
-    let bad = run.states.iter().flatten().chain(run.reference.iter().flatten()).chain(run.commands.iter().flatten());
+    let bad = run.states.iter().flatten().chain(run.reference.iter().flatten()).chain(run.commands.iter());
     let bad = bad.filter(|v| !v.is_finite()).count() + watch.non_finite;
     let m = &run.metrics;
     assert_eq!(bad, 0, "{mode}: {bad} non-finite values");
@@ -251,9 +251,11 @@ fn check(mode: &str, run: &Run, watch: &Watch, seconds: f64) -> String {
         "{mode}: live small-allocation heap grew from {small_first} to {small_last} bytes"
     );
     // Tracking: the first ten minutes after convergence against the last ten.
+    // The truth simulator's commands are its four thrusters'.
+    let commands: Vec<[f64; 4]> = run.command_rows().map(|c| std::array::from_fn(|i| c[i])).collect();
     let window = |from: usize, to: usize| {
         let conv = run.t[from];
-        sim::metrics::tracking(&run.t[..to], &run.states[..to], &run.reference[..to], &run.commands[..to], conv)
+        sim::metrics::tracking(&run.t[..to], &run.states[..to], &run.reference[..to], &commands[..to], conv)
     };
     let conv = (run.metrics.convergence_time / 0.1).round() as usize;
     let (first, last) = (window(conv, conv + WINDOW), window(STEPS - WINDOW, STEPS));

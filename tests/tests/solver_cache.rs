@@ -12,7 +12,7 @@
 //! workspace's own target folder, so the runtime's dependencies compiled for
 //! the workspace are reused.
 
-use closed_loop::{Controller, Generated, GenericController, Loaded, RunOptions};
+use closed_loop::{Controller, Generated, GenericController, Learning, Loaded, PredictionModel, RunOptions};
 use std::path::{Path, PathBuf};
 
 runtime::generated_model!(Paper = asv, residual);
@@ -41,7 +41,7 @@ fn a_compiled_in_spec_through_the_cache_gives_the_compiled_in_commands() {
     let weights = runtime::WeightsFile::load(&root().join("weights/paper.safetensors")).unwrap();
     let lib = library(&spec);
 
-    let mut loaded = Loaded::new(&lib, &spec, 0, "cached".into()).unwrap();
+    let mut loaded = Loaded::new(&lib, &spec, solver_cache::Qp::Spec, "cached".into()).unwrap();
     loaded.set_weights(&weights, "paper").unwrap();
     let settings = runtime::Settings::for_model::<Paper>();
     let mut compiled = Generated::<Paper>::new(settings, "compiled in".into()).unwrap();
@@ -51,7 +51,7 @@ fn a_compiled_in_spec_through_the_cache_gives_the_compiled_in_commands() {
     // The windows the steps used, as instance dumps record them.
     let run = |c: &mut dyn Controller| {
         let mut windows = Vec::new();
-        let mut hook = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], c: &dyn Controller| {
+        let mut hook = |_: usize, _: &[f64], _: &[f64], _: &[f64], c: &dyn Controller| {
             windows.push(c.history().unwrap().to_vec());
             Ok(())
         };
@@ -60,13 +60,8 @@ fn a_compiled_in_spec_through_the_cache_gives_the_compiled_in_commands() {
     };
     let (a, windows_a) = run(&mut loaded);
     let (b, windows_b) = run(&mut compiled);
-    let worst = a
-        .commands
-        .iter()
-        .zip(&b.commands)
-        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
-        .fold(0.0, f64::max);
-    assert_eq!(a.commands.len(), 400);
+    let worst = a.commands.iter().zip(&b.commands).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    assert_eq!(a.command_rows().len(), 400);
     assert!(worst <= 1e-12, "cached and compiled-in commands differ by up to {worst:e} N");
     assert_eq!(a.metrics.mean_distance_error, b.metrics.mean_distance_error);
     assert_eq!(windows_a, windows_b, "the windows the steps used differ");
@@ -88,19 +83,14 @@ fn a_spec_compiled_in_nowhere_closes_the_loop_as_the_generic_solver() {
     assert_eq!(spec.mass[0][0], 21.0);
     let lib = library(&spec);
     // Clarabel in both, so that the two solve the same QP the same way.
-    let mut loaded = Loaded::new(&lib, &spec, 2, "cached".into()).unwrap();
+    let mut loaded = Loaded::new(&lib, &spec, solver_cache::Qp::Clarabel, "cached".into()).unwrap();
     let mut generic = GenericController::new(&spec).unwrap();
     let sc = scenario(6.0);
     let a = closed_loop::run(&spec, &sc, &mut loaded, RunOptions::default()).unwrap();
     let b = closed_loop::run(&spec, &sc, &mut generic, RunOptions::default()).unwrap();
-    let worst = a
-        .commands
-        .iter()
-        .zip(&b.commands)
-        .flat_map(|(x, y)| (0..4).map(move |i| (x[i] - y[i]).abs()))
-        .fold(0.0, f64::max);
+    let worst = a.commands.iter().zip(&b.commands).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
     assert!(worst < 1e-5, "loaded and generic commands differ by up to {worst:e} N");
-    let effort: f64 = a.commands.iter().map(|u| u.iter().map(|v| v.abs()).sum::<f64>()).sum();
+    let effort: f64 = a.commands.iter().map(|v| v.abs()).sum();
     assert!(effort > 1.0, "the loop did nothing: {effort}");
 }
 
@@ -159,7 +149,7 @@ fn a_learner_thread_drives_a_loaded_solver() {
     sc.simulation.seed = 7;
     let lib = library(&spec);
     let loaded = || -> Box<dyn Controller> {
-        let mut c = Loaded::new(&lib, &spec, 0, "cached".into()).unwrap();
+        let mut c = Loaded::new(&lib, &spec, solver_cache::Qp::Spec, "cached".into()).unwrap();
         c.set_weights(&weights, "paper").unwrap();
         Box::new(c)
     };
@@ -167,7 +157,7 @@ fn a_learner_thread_drives_a_loaded_solver() {
     let off = closed_loop::run(&spec, &sc, loaded().as_mut(), RunOptions::default()).unwrap();
     let mut deployed = Deployed::new(loaded(), &spec, &weights, cfg.clone(), 200).unwrap();
     // A short pause per step, as a paced loop has, so the learner runs during the loop.
-    let mut pause = |_: usize, _: &[f64; 6], _: &[f64], _: &[f64], _: &dyn Controller| {
+    let mut pause = |_: usize, _: &[f64], _: &[f64], _: &[f64], _: &dyn Controller| {
         std::thread::sleep(std::time::Duration::from_micros(300));
         Ok(())
     };

@@ -4,8 +4,11 @@
 //! absolute paths, no hash-map order, so generating twice gives the same
 //! bytes. Crate skeleton files (Cargo.toml, lib.rs, constants, README) come
 //! from the tera templates in `templates/`, which receive finished strings
-//! (numbers formatted by [`numfmt`]); code bodies come from quote and are
-//! pretty-printed by prettyplease.
+//! (numbers formatted by [`numfmt`]); code bodies that depend on the spec come
+//! from quote and are pretty-printed by prettyplease. Code that does not depend
+//! on the spec (CPU detection, the MLP's SIMD kernels) is written by hand in
+//! `templates/static/` and copied verbatim ([`RESIDUAL_STATIC`]), so that its
+//! comments, the `// SAFETY:` notes of its `unsafe` blocks above all, survive.
 
 pub mod c_api;
 pub mod code;
@@ -15,7 +18,7 @@ pub mod residual;
 pub mod rk4;
 
 use crate::model::{Model, NX};
-use crate::spec::{Spec, ThrusterLayout, STATE_NAMES};
+use crate::spec::{Spec, ThrusterLayout, ANGLE_STATES, STATE_NAMES};
 use code::MathUse;
 use proc_macro2::{Ident, Span, TokenStream};
 use quote::quote;
@@ -76,6 +79,14 @@ const TEMPLATES: &[(&str, &str)] = &[
     ("ocp.rs", include_str!("../../../templates/ocp.rs.tera")),
 ];
 
+/// Source files that do not depend on the spec, copied verbatim into every crate
+/// with a residual: CPU feature detection and the MLP's fixed kernels (the SIMD
+/// ones with their `unsafe` blocks and `// SAFETY:` notes).
+pub const RESIDUAL_STATIC: &[(&str, &str)] = &[
+    ("src/cpu.rs", include_str!("../../../templates/static/cpu.rs")),
+    ("src/kernels.rs", include_str!("../../../templates/static/kernels.rs")),
+];
+
 /// The codegen version written into file headers.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -111,78 +122,20 @@ pub fn generate(spec: &Spec) -> Result<Vec<GeneratedFile>, GenerateError> {
     ];
     if let Some(t) = residual_tokens {
         files.push(rust_file("src/residual.rs", &header, syn::parse2(plain_indices(t)), "residual.rs")?);
-        files.push(rust_file("src/cpu.rs", &header, syn::parse2(cpu_module()), "cpu.rs")?);
+        for (path, src) in RESIDUAL_STATIC {
+            files.push(verbatim_file(path, &header, src)?);
+        }
     }
     files.sort_by(|a, b| a.path.cmp(&b.path));
     Ok(files)
 }
 
-/// `src/cpu.rs`: which vector instructions the processor has, found once with
-/// `cpuid` (the crate is `no_std`, so `std::is_x86_feature_detected` is not there).
-fn cpu_module() -> TokenStream {
-    quote! {
-        //! Run-time detection of the processor's vector instructions, for the MLP's
-        //! batch kernels ([`crate::residual::forward_jac_batch`]). `no_std`, so done
-        //! here with `cpuid` and `xgetbv`, as the standard library does it.
-
-        #[cfg(target_arch = "x86_64")]
-        use core::sync::atomic::{AtomicU8, Ordering};
-
-        /// 0: not checked yet, 1: no, 2: yes.
-        #[cfg(target_arch = "x86_64")]
-        static AVX2_FMA: AtomicU8 = AtomicU8::new(0);
-
-        /// Whether the processor has AVX2 and FMA and the operating system saves the
-        /// 256-bit registers; checked at the first call, then cached.
-        #[cfg(target_arch = "x86_64")]
-        #[inline]
-        pub(crate) fn has_avx2_fma() -> bool {
-            match AVX2_FMA.load(Ordering::Relaxed) {
-                1 => false,
-                2 => true,
-                _ => {
-                    let yes = detect();
-                    AVX2_FMA.store(if yes { 2 } else { 1 }, Ordering::Relaxed);
-                    yes
-                }
-            }
-        }
-
-        #[cfg(target_arch = "x86_64")]
-        #[allow(unused_unsafe)] // cpuid is an unsafe fn before Rust 1.89, safe after.
-        fn detect() -> bool {
-            use core::arch::x86_64::{__cpuid, __cpuid_count};
-            // SAFETY: cpuid exists on every x86-64 processor.
-            let max_leaf = unsafe { __cpuid(0) }.eax;
-            if max_leaf < 7 {
-                return false;
-            }
-            let leaf1 = unsafe { __cpuid(1) };
-            let (fma, osxsave, avx) =
-                (leaf1.ecx & (1 << 12) != 0, leaf1.ecx & (1 << 27) != 0, leaf1.ecx & (1 << 28) != 0);
-            if !(fma && osxsave && avx) {
-                return false;
-            }
-            // SAFETY: OSXSAVE is set, so xgetbv is available.
-            let xcr0 = unsafe { xcr0() };
-            if xcr0 & 0b110 != 0b110 {
-                // The OS does not save the SSE and AVX register state.
-                return false;
-            }
-            let leaf7 = unsafe { __cpuid_count(7, 0) };
-            leaf7.ebx & (1 << 5) != 0
-        }
-
-        /// The extended control register 0 (which register states the OS saves).
-        ///
-        /// # Safety
-        /// The processor must report OSXSAVE.
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "xsave")]
-        unsafe fn xcr0() -> u64 {
-            core::arch::x86_64::_xgetbv(0)
-        }
-    }
+/// Checks that a static source file parses and writes it after the header,
+/// byte for byte: its comments (the `// SAFETY:` notes above all) survive,
+/// which they would not through quote.
+fn verbatim_file(path: &str, header: &str, src: &str) -> Result<GeneratedFile, GenerateError> {
+    syn::parse_file(src).map_err(|source| GenerateError::Syntax { file: path.to_string(), source })?;
+    Ok(GeneratedFile { path: path.into(), contents: format!("{header}{src}") })
 }
 
 pub(crate) fn rust_file(
@@ -226,8 +179,10 @@ fn space_items(src: &str) -> String {
         out.push_str(line);
         out.push('\n');
         let Some(next) = lines.get(i + 1) else { continue };
-        let item_end = *line == "}" || (line.ends_with(';') && !line.starts_with(' '));
-        let imports_end = line.starts_with("use ") && !next.starts_with("use ");
+        // Not a doc or comment line that happens to end in `;`.
+        let item_end = *line == "}" || (line.ends_with(';') && !line.starts_with(' ') && !line.starts_with("//"));
+        // A `use` that opens a brace list (`use crate::{`) ends at its `};` line, an item end.
+        let imports_end = line.starts_with("use ") && line.ends_with(';') && !next.starts_with("use ");
         let module_doc_end = line.starts_with("//!") && !next.starts_with("//!");
         let consecutive_uses = line.starts_with("use ") && next.starts_with("use ");
         // Methods inside an impl: `    }` followed by the next method's docs or signature.
@@ -423,6 +378,9 @@ struct TemplateCtx {
     dt: String,
     substeps: usize,
     qp: String,
+    qp_variant: String,
+    angle_states: String,
+    angle_count: usize,
     nu: usize,
     np: usize,
     state_names: String,
@@ -511,6 +469,9 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
         dt: f(spec.dt, "solver.dt")?,
         substeps: spec.substeps,
         qp: spec.qp.name().to_string(),
+        qp_variant: spec.qp.variant().to_string(),
+        angle_states: format!("[{}]", ANGLE_STATES.map(|i| i.to_string()).join(", ")),
+        angle_count: ANGLE_STATES.len(),
         nu: ctx.nu,
         np: spec.parameters.len(),
         state_names: quoted_list(STATE_NAMES),

@@ -72,11 +72,55 @@ fn paired_rows(
 }
 
 /// Emits the module.
+/// Emits the module: the weights' layout, the single-sample forward pass and
+/// Jacobian, and the batch's layer-by-layer body (its fixed kernels and entry
+/// points are `templates/static/kernels.rs`).
 pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
+    // The activation is tanh, the one the spec language offers.
+    let Activation::Tanh = res.activation;
+    math.insert("tanh");
+    // `axpy` carries the adjoint through the hidden layers after the first.
+    let kernels_use = if res.hidden.len() > 1 {
+        quote!(
+            use crate::kernels::{axpy, dot, Kernel, COLUMNS};
+        )
+    } else {
+        quote!(
+            use crate::kernels::{dot, Kernel, COLUMNS};
+        )
+    };
+    let (weights, single, batch) = (weights_layout(res), single_sample(res), batch(res));
+    quote! {
+        //! The MLP residual (section IV-A): layout of the runtime weights, the history term
+        //! of the first layer, and the forward pass with its Jacobian, as loops over
+        //! fixed-size arrays.
+        #kernels_use
+        use crate::math::tanh;
+        use crate::{RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_HISTORY, RESIDUAL_INPUTS, RESIDUAL_OUTPUTS, RESIDUAL_WEIGHTS};
+        pub use crate::kernels::{forward_jac_batch, forward_jac_batch_portable};
+
+        /// Past samples of the MLP input window, newest first: row 0 is the sample one
+        /// control period before the current one, row `RESIDUAL_HISTORY - 1` the oldest.
+        /// Each row holds the features listed in [`crate::RESIDUAL_FEATURE_NAMES`].
+        pub type History = [[f64; RESIDUAL_FEATURES]; RESIDUAL_HISTORY];
+
+        /// The history's contribution to the first hidden layer's pre-activation, bias
+        /// included. It does not depend on the current state and input, so it is computed
+        /// once per call and shared by the RK4 stages.
+        pub type HistoryTerm = [f64; RESIDUAL_HIDDEN[0]];
+
+        #weights
+        #single
+        #batch
+    }
+}
+
+/// `ResidualWeights` (one field per layer), its zero value and its flat
+/// (de)serialisation, and the error of a wrong flat length.
+fn weights_layout(res: &Residual) -> TokenStream {
     let layers = res.hidden.len() + 1;
     let out = res.hidden.len();
 
-    // Struct fields and flat (de)serialisation, layer by layer.
     let mut fields = Vec::new();
     let mut zero = Vec::new();
     let mut load = Vec::new();
@@ -109,106 +153,253 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             rest = tail;
         });
     }
+    quote! {
+        /// The MLP's weights: runtime data, swapped without regenerating or recompiling.
+        ///
+        /// The first layer's input is `[features(q, f), history[0], history[1], ...]`,
+        /// `RESIDUAL_INPUTS` numbers. The flat layout of [`ResidualWeights::copy_from_flat`]
+        /// is each layer's weight rows followed by its biases, first layer first.
+        /// Input or output scaling belongs folded into the first and last layers.
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct ResidualWeights {
+            #(#fields)*
+        }
 
-    // The activation's value and slope; tanh is the one the spec language offers.
-    let Activation::Tanh = res.activation;
-    math.insert("tanh");
-    let act = |s: TokenStream| quote!(tanh(#s));
-    // Forward pass; `slopes` also records the activation derivative per unit.
-    let forward_layers = |slopes: bool, act: &dyn Fn(TokenStream) -> TokenStream| {
-        let mut code = Vec::new();
-        for l in 0..out {
-            let (w, b, a, d) = names(l);
-            let rows = width(res, l);
-            let pre = if l == 0 {
-                quote!(term[i] + dot(&weights.w0[i][..RESIDUAL_FEATURES], features))
-            } else {
-                let prev = names(l - 1).2;
-                quote!(weights.#b[i] + dot(&weights.#w[i], &#prev))
-            };
-            let value = act(quote!(s));
-            let slope = quote!(1.0 - t * t);
-            if slopes {
-                code.push(quote! {
-                    let mut #a = [0.0; #rows];
-                    let mut #d = [0.0; #rows];
-                    for i in 0..#rows {
-                        let s = #pre;
-                        let t = #value;
-                        #a[i] = t;
-                        #d[i] = #slope;
-                    }
-                });
-            } else {
-                code.push(quote! {
-                    let mut #a = [0.0; #rows];
-                    for i in 0..#rows {
-                        let s = #pre;
-                        #a[i] = #value;
-                    }
-                });
+        /// A flat weight vector of the wrong length.
+        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
+        pub struct WeightsLenError {
+            /// `RESIDUAL_WEIGHTS`.
+            pub expected: usize,
+            /// The length given.
+            pub found: usize,
+        }
+
+        impl core::fmt::Display for WeightsLenError {
+            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+                write!(f, "expected {} residual weights, found {}", self.expected, self.found)
             }
         }
-        let (w, b, _, _) = names(out);
-        let last = names(out - 1).2;
-        code.push(quote! {
-            for i in 0..RESIDUAL_OUTPUTS {
-                y[i] = weights.#b[i] + dot(&weights.#w[i], &#last);
-            }
-        });
-        quote!(#(#code)*)
-    };
-    let fwd = forward_layers(false, &act);
-    let fwd_slopes = forward_layers(true, &act);
 
-    // Reverse sweep, one adjoint row per output.
-    let mut back = Vec::new();
-    {
-        let (w_out, ..) = names(out);
-        let d_last = names(out - 1).3;
-        let g_last = format_ident!("g{}", out - 1);
-        let rows = width(res, out - 1);
-        back.push(quote! {
-            let mut #g_last = [0.0; #rows];
-            for i in 0..#rows {
-                #g_last[i] = weights.#w_out[o][i] * #d_last[i];
-            }
-        });
-        for l in (0..out - 1).rev() {
-            let g = format_ident!("g{}", l);
-            let g_next = format_ident!("g{}", l + 1);
-            let (_, _, _, d) = names(l);
-            let w_next = names(l + 1).0;
-            let rows = width(res, l);
-            let rows_next = width(res, l + 1);
-            back.push(quote! {
-                let mut #g = [0.0; #rows];
-                for i in 0..#rows_next {
-                    axpy(&mut #g, #g_next[i], &weights.#w_next[i]);
+        impl ResidualWeights {
+            /// All weights zero: the residual contributes nothing.
+            pub const ZERO: Self = Self { #(#zero)* };
+
+            /// Loads weights from the flat layout (see the type's docs).
+            pub fn copy_from_flat(&mut self, flat: &[f64]) -> Result<(), WeightsLenError> {
+                if flat.len() != RESIDUAL_WEIGHTS {
+                    return Err(WeightsLenError { expected: RESIDUAL_WEIGHTS, found: flat.len() });
                 }
-                for j in 0..#rows {
-                    #g[j] *= #d[j];
+                let mut rest = flat;
+                #(#load)*
+                debug_assert!(rest.is_empty());
+                Ok(())
+            }
+
+            /// Writes the weights in the flat layout.
+            pub fn write_flat(&self, flat: &mut [f64]) -> Result<(), WeightsLenError> {
+                if flat.len() != RESIDUAL_WEIGHTS {
+                    return Err(WeightsLenError { expected: RESIDUAL_WEIGHTS, found: flat.len() });
+                }
+                let mut rest = flat;
+                #(#store)*
+                debug_assert!(rest.is_empty());
+                Ok(())
+            }
+        }
+    }
+}
+
+/// The single-sample code: the history term, the forward pass and its Jacobian
+/// by a reverse sweep, one adjoint row per output.
+fn single_sample(res: &Residual) -> TokenStream {
+    let (fwd, fwd_slopes, back) = (forward_layers(res, false), forward_layers(res, true), reverse_sweep(res));
+    quote! {
+        /// The history part of the first layer: `b0 + W0[:, RESIDUAL_FEATURES..] * history`.
+        pub fn history_term(weights: &ResidualWeights, history: &History, term: &mut HistoryTerm) {
+            let past = history.as_flattened();
+            for (i, row) in weights.w0.iter().enumerate() {
+                term[i] = weights.b0[i] + dot(&row[RESIDUAL_FEATURES..], past);
+            }
+        }
+
+        /// The MLP output `y` for the newest sample's `features`, given the history term.
+        pub fn forward(
+            weights: &ResidualWeights,
+            term: &HistoryTerm,
+            features: &[f64; RESIDUAL_FEATURES],
+            y: &mut [f64; RESIDUAL_OUTPUTS],
+        ) {
+            #fwd
+        }
+
+        /// [`forward`] and the Jacobian `dy[o][j] = d y[o] / d features[j]`.
+        pub fn forward_jac(
+            weights: &ResidualWeights,
+            term: &HistoryTerm,
+            features: &[f64; RESIDUAL_FEATURES],
+            y: &mut [f64; RESIDUAL_OUTPUTS],
+            dy: &mut [[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS],
+        ) {
+            #fwd_slopes
+            for o in 0..RESIDUAL_OUTPUTS {
+                #(#back)*
+            }
+        }
+    }
+}
+
+/// The forward pass over the hidden layers and the output layer; with `slopes`,
+/// each hidden layer also records its activation's derivative `1 - t^2`.
+fn forward_layers(res: &Residual, slopes: bool) -> TokenStream {
+    let out = res.hidden.len();
+    let mut code = Vec::new();
+    for l in 0..out {
+        let (w, b, a, d) = names(l);
+        let rows = width(res, l);
+        let pre = if l == 0 {
+            quote!(term[i] + dot(&weights.w0[i][..RESIDUAL_FEATURES], features))
+        } else {
+            let prev = names(l - 1).2;
+            quote!(weights.#b[i] + dot(&weights.#w[i], &#prev))
+        };
+        let value = quote!(tanh(s));
+        let slope = quote!(1.0 - t * t);
+        if slopes {
+            code.push(quote! {
+                let mut #a = [0.0; #rows];
+                let mut #d = [0.0; #rows];
+                for i in 0..#rows {
+                    let s = #pre;
+                    let t = #value;
+                    #a[i] = t;
+                    #d[i] = #slope;
+                }
+            });
+        } else {
+            code.push(quote! {
+                let mut #a = [0.0; #rows];
+                for i in 0..#rows {
+                    let s = #pre;
+                    #a[i] = #value;
                 }
             });
         }
-        let rows0 = width(res, 0);
+    }
+    let (w, b, _, _) = names(out);
+    let last = names(out - 1).2;
+    code.push(quote! {
+        for i in 0..RESIDUAL_OUTPUTS {
+            y[i] = weights.#b[i] + dot(&weights.#w[i], &#last);
+        }
+    });
+    quote!(#(#code)*)
+}
+
+/// The reverse sweep for output `o`: the adjoints back through the hidden layers
+/// to the row `dy[o]` of the Jacobian.
+fn reverse_sweep(res: &Residual) -> Vec<TokenStream> {
+    let out = res.hidden.len();
+    let mut back = Vec::new();
+    let (w_out, ..) = names(out);
+    let d_last = names(out - 1).3;
+    let g_last = format_ident!("g{}", out - 1);
+    let rows = width(res, out - 1);
+    back.push(quote! {
+        let mut #g_last = [0.0; #rows];
+        for i in 0..#rows {
+            #g_last[i] = weights.#w_out[o][i] * #d_last[i];
+        }
+    });
+    for l in (0..out - 1).rev() {
+        let g = format_ident!("g{}", l);
+        let g_next = format_ident!("g{}", l + 1);
+        let (_, _, _, d) = names(l);
+        let w_next = names(l + 1).0;
+        let rows = width(res, l);
+        let rows_next = width(res, l + 1);
         back.push(quote! {
-            let mut row = [0.0; RESIDUAL_FEATURES];
-            for i in 0..#rows0 {
-                let gi = g0[i];
-                for j in 0..RESIDUAL_FEATURES {
-                    row[j] += gi * weights.w0[i][j];
-                }
+            let mut #g = [0.0; #rows];
+            for i in 0..#rows_next {
+                axpy(&mut #g, #g_next[i], &weights.#w_next[i]);
             }
-            dy[o] = row;
+            for j in 0..#rows {
+                #g[j] *= #d[j];
+            }
         });
     }
+    let rows0 = width(res, 0);
+    back.push(quote! {
+        let mut row = [0.0; RESIDUAL_FEATURES];
+        for i in 0..#rows0 {
+            let gi = g0[i];
+            for j in 0..RESIDUAL_FEATURES {
+                row[j] += gi * weights.w0[i][j];
+            }
+        }
+        dy[o] = row;
+    });
+    back
+}
 
-    // The batch: the same network for `B` samples at once, a column per sample.
-    // Every product is computed for a block of `COLUMNS` columns at a time with the
-    // accumulators in registers (`column_block`), so each weight is loaded once
-    // per block and no partial sum goes through memory; the weights the reverse
-    // sweep reads by column are transposed once per call.
+/// The batch: the same network for `B` samples at once, a column per sample.
+///
+/// Every product is computed for a block of `COLUMNS` columns at a time with the
+/// accumulators in registers (`column_block`), so each weight is loaded once per
+/// block and no partial sum goes through memory; the weights the reverse sweep
+/// reads by column are transposed once per call.
+fn batch(res: &Residual) -> TokenStream {
+    let (scratch, batch_fwd, batch_back) = (batch_scratch(res), batch_forward(res), batch_reverse(res));
+    quote! {
+        #scratch
+
+        /// The batch's forward pass and reverse sweep, inlined into each entry point
+        /// so that it is compiled for that entry point's instruction set.
+        #[inline(always)]
+        pub(crate) fn batch_body<K: Kernel, const B: usize>(
+            weights: &ResidualWeights,
+            term: &HistoryTerm,
+            features: &[[f64; RESIDUAL_FEATURES]; B],
+            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+            s: &mut BatchScratch<B>,
+        ) {
+            batch_forward::<K, B>(weights, term, features, y, s);
+            for o in 0..RESIDUAL_OUTPUTS {
+                batch_reverse::<K, B>(weights, o, dy, s);
+            }
+        }
+
+        /// The forward pass of [`batch_body`]: each hidden layer's activations and
+        /// slopes, and the outputs `y`.
+        #[inline(always)]
+        fn batch_forward<K: Kernel, const B: usize>(
+            weights: &ResidualWeights,
+            term: &HistoryTerm,
+            features: &[[f64; RESIDUAL_FEATURES]; B],
+            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+            s: &mut BatchScratch<B>,
+        ) {
+            #(#batch_fwd)*
+        }
+
+        /// The reverse sweep of [`batch_body`] for output `o`: the adjoints of the
+        /// hidden layers and row `o` of every sample's Jacobian `dy`.
+        #[inline(always)]
+        fn batch_reverse<K: Kernel, const B: usize>(
+            weights: &ResidualWeights,
+            o: usize,
+            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+            s: &mut BatchScratch<B>,
+        ) {
+            #(#batch_back)*
+        }
+    }
+}
+
+/// `BatchScratch`: per hidden layer, the activations, slopes and adjoints of a
+/// batch, and the transposed weights the reverse sweep reads by column.
+fn batch_scratch(res: &Residual) -> TokenStream {
+    let out = res.hidden.len();
     let mut scratch_fields = Vec::new();
     let mut scratch_zero = Vec::new();
     for l in 0..out {
@@ -238,9 +429,35 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             scratch_zero.push(quote!(#wt: [[0.0; #rows]; #prev_rows],));
         }
     }
-    // Each product runs over its rows two at a time (they share the loads of `x`)
-    // and over the blocks `c0..c0 + n` of the batch, written out as plain loops
-    // (a closure would not be compiled for the AVX2 entry point).
+    quote! {
+        /// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
+        /// activations and slopes, and the adjoints of the reverse sweep, a column per
+        /// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct BatchScratch<const B: usize> {
+            /// The newest samples' features, `[feature][column]`.
+            features: [[f64; B]; RESIDUAL_FEATURES],
+            /// The first layer's feature columns transposed, `[feature][unit]`.
+            w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+            #(#scratch_fields)*
+        }
+
+        impl<const B: usize> BatchScratch<B> {
+            /// All zeros.
+            pub const ZERO: Self = Self {
+                features: [[0.0; B]; RESIDUAL_FEATURES],
+                w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+                #(#scratch_zero)*
+            };
+        }
+    }
+}
+
+/// The batch's forward pass. Each product runs over its rows two at a time (they
+/// share the loads of `x`) and over the blocks `c0..c0 + n` of the batch, written
+/// out as plain loops (a closure would not be compiled for the AVX2 entry point).
+fn batch_forward(res: &Residual) -> Vec<TokenStream> {
+    let out = res.hidden.len();
     let mut batch_fwd = Vec::new();
     let tanh_store = |a: &Ident, d: &Ident| {
         let (a, d) = (a.clone(), d.clone());
@@ -312,6 +529,13 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             },
         ));
     }
+    batch_fwd
+}
+
+/// The batch's reverse sweep for output `o`, by the same paired-row products
+/// over the transposed weights.
+fn batch_reverse(res: &Residual) -> Vec<TokenStream> {
+    let out = res.hidden.len();
     let mut batch_back = Vec::new();
     {
         let w_out = names(out).0;
@@ -360,435 +584,5 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
             },
         ));
     }
-
-    let math_use = quote!(
-        use crate::math::tanh;
-    );
-    let hist_rows = quote!(RESIDUAL_HIDDEN[0]);
-    quote! {
-        //! The MLP residual (section IV-A): layout of the runtime weights, the history term
-        //! of the first layer, and the forward pass with its Jacobian, as loops over
-        //! fixed-size arrays.
-        #math_use
-        use crate::{RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_HISTORY, RESIDUAL_INPUTS, RESIDUAL_OUTPUTS, RESIDUAL_WEIGHTS};
-
-        /// Past samples of the MLP input window, newest first: row 0 is the sample one
-        /// control period before the current one, row `RESIDUAL_HISTORY - 1` the oldest.
-        /// Each row holds the features listed in [`crate::RESIDUAL_FEATURE_NAMES`].
-        pub type History = [[f64; RESIDUAL_FEATURES]; RESIDUAL_HISTORY];
-
-        /// The history's contribution to the first hidden layer's pre-activation, bias
-        /// included. It does not depend on the current state and input, so it is computed
-        /// once per call and shared by the RK4 stages.
-        pub type HistoryTerm = [f64; #hist_rows];
-
-        /// The MLP's weights: runtime data, swapped without regenerating or recompiling.
-        ///
-        /// The first layer's input is `[features(q, f), history[0], history[1], ...]`,
-        /// `RESIDUAL_INPUTS` numbers. The flat layout of [`ResidualWeights::copy_from_flat`]
-        /// is each layer's weight rows followed by its biases, first layer first.
-        /// Input or output scaling belongs folded into the first and last layers.
-        #[derive(Clone, Debug, PartialEq)]
-        pub struct ResidualWeights {
-            #(#fields)*
-        }
-
-        /// A flat weight vector of the wrong length.
-        #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-        pub struct WeightsLenError {
-            /// `RESIDUAL_WEIGHTS`.
-            pub expected: usize,
-            /// The length given.
-            pub found: usize,
-        }
-
-        impl core::fmt::Display for WeightsLenError {
-            fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-                write!(f, "expected {} residual weights, found {}", self.expected, self.found)
-            }
-        }
-
-        impl ResidualWeights {
-            /// All weights zero: the residual contributes nothing.
-            pub const ZERO: Self = Self { #(#zero)* };
-
-            /// Loads weights from the flat layout (see the type's docs).
-            pub fn copy_from_flat(&mut self, flat: &[f64]) -> Result<(), WeightsLenError> {
-                if flat.len() != RESIDUAL_WEIGHTS {
-                    return Err(WeightsLenError { expected: RESIDUAL_WEIGHTS, found: flat.len() });
-                }
-                let mut rest = flat;
-                #(#load)*
-                debug_assert!(rest.is_empty());
-                Ok(())
-            }
-
-            /// Writes the weights in the flat layout.
-            pub fn write_flat(&self, flat: &mut [f64]) -> Result<(), WeightsLenError> {
-                if flat.len() != RESIDUAL_WEIGHTS {
-                    return Err(WeightsLenError { expected: RESIDUAL_WEIGHTS, found: flat.len() });
-                }
-                let mut rest = flat;
-                #(#store)*
-                debug_assert!(rest.is_empty());
-                Ok(())
-            }
-        }
-
-        /// Dot product with four independent accumulators, so the loop vectorises.
-        #[inline(always)]
-        fn dot(a: &[f64], b: &[f64]) -> f64 {
-            let n = a.len().min(b.len());
-            let (a, b) = (&a[..n], &b[..n]);
-            let mut acc = [0.0; 4];
-            let mut ca = a.chunks_exact(4);
-            let mut cb = b.chunks_exact(4);
-            for (x, y) in (&mut ca).zip(&mut cb) {
-                for k in 0..4 {
-                    acc[k] += x[k] * y[k];
-                }
-            }
-            let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-            for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-                s += x * y;
-            }
-            s
-        }
-
-        /// `y += alpha * x`.
-        #[inline(always)]
-        #[allow(dead_code)]
-        fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
-            for (yi, xi) in y.iter_mut().zip(x) {
-                *yi += alpha * xi;
-            }
-        }
-
-        /// The history part of the first layer: `b0 + W0[:, RESIDUAL_FEATURES..] * history`.
-        pub fn history_term(weights: &ResidualWeights, history: &History, term: &mut HistoryTerm) {
-            let past = history.as_flattened();
-            for (i, row) in weights.w0.iter().enumerate() {
-                term[i] = weights.b0[i] + dot(&row[RESIDUAL_FEATURES..], past);
-            }
-        }
-
-        /// The MLP output `y` for the newest sample's `features`, given the history term.
-        pub fn forward(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[f64; RESIDUAL_FEATURES],
-            y: &mut [f64; RESIDUAL_OUTPUTS],
-        ) {
-            #fwd
-        }
-
-        /// [`forward`] and the Jacobian `dy[o][j] = d y[o] / d features[j]`.
-        pub fn forward_jac(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[f64; RESIDUAL_FEATURES],
-            y: &mut [f64; RESIDUAL_OUTPUTS],
-            dy: &mut [[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS],
-        ) {
-            #fwd_slopes
-            for o in 0..RESIDUAL_OUTPUTS {
-                #(#back)*
-            }
-        }
-
-        /// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
-        /// activations and slopes, and the adjoints of the reverse sweep, a column per
-        /// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
-        #[derive(Clone, Debug, PartialEq)]
-        pub struct BatchScratch<const B: usize> {
-            /// The newest samples' features, `[feature][column]`.
-            features: [[f64; B]; RESIDUAL_FEATURES],
-            /// The first layer's feature columns transposed, `[feature][unit]`.
-            w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
-            #(#scratch_fields)*
-        }
-
-        impl<const B: usize> BatchScratch<B> {
-            /// All zeros.
-            pub const ZERO: Self = Self {
-                features: [[0.0; B]; RESIDUAL_FEATURES],
-                w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
-                #(#scratch_zero)*
-            };
-        }
-
-        /// Columns per block of the batch products: 8 accumulators fit the vector
-        /// registers of SSE2 (4 x 2) and AVX2 (2 x 4).
-        const COLUMNS: usize = 8;
-
-        /// `init + sum_m w[m] x[m][c]` for the `n <= COLUMNS` columns `c0..c0 + n`,
-        /// with the accumulators in registers (a full block unrolls completely).
-        #[inline(always)]
-        fn column_block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS] {
-            let mut acc = [init; COLUMNS];
-            if n == COLUMNS {
-                for (&wm, row) in w.iter().zip(x) {
-                    let xs = &row[c0..c0 + COLUMNS];
-                    for c in 0..COLUMNS {
-                        acc[c] += wm * xs[c];
-                    }
-                }
-            } else {
-                for (&wm, row) in w.iter().zip(x) {
-                    for c in 0..n {
-                        acc[c] += wm * row[c0 + c];
-                    }
-                }
-            }
-            acc
-        }
-
-        /// The product kernel of [`batch_body`]: one block of `init + W x` columns.
-        trait Kernel {
-            /// `init + sum_m w[m] x[m][c]` for the columns `c0..c0 + n`.
-            fn block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS];
-            /// Two rows `wa`, `wb` of [`Kernel::block`] at once, sharing the loads of `x`.
-            fn block2<const B: usize>(
-                wa: &[f64],
-                wb: &[f64],
-                x: &[[f64; B]],
-                c0: usize,
-                n: usize,
-                ia: f64,
-                ib: f64,
-            ) -> ([f64; COLUMNS], [f64; COLUMNS]);
-        }
-
-        /// Plain loops, for any processor.
-        struct Portable;
-
-        impl Kernel for Portable {
-            #[inline(always)]
-            fn block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS] {
-                column_block(w, x, c0, n, init)
-            }
-            #[inline(always)]
-            fn block2<const B: usize>(
-                wa: &[f64],
-                wb: &[f64],
-                x: &[[f64; B]],
-                c0: usize,
-                n: usize,
-                ia: f64,
-                ib: f64,
-            ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-                (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib))
-            }
-        }
-
-        /// AVX2 with fused multiply-adds: the 8 columns in two 256-bit accumulators.
-        #[cfg(target_arch = "x86_64")]
-        struct Avx2;
-
-        #[cfg(target_arch = "x86_64")]
-        impl Kernel for Avx2 {
-            #[inline(always)]
-            fn block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, n: usize, init: f64) -> [f64; COLUMNS] {
-                if n < COLUMNS {
-                    return column_block(w, x, c0, n, init);
-                }
-                // SAFETY: only reached from `forward_jac_batch_avx2`, which runs on
-                // processors with AVX2 and FMA.
-                unsafe { avx2_block(w, x, c0, init) }
-            }
-            #[inline(always)]
-            fn block2<const B: usize>(
-                wa: &[f64],
-                wb: &[f64],
-                x: &[[f64; B]],
-                c0: usize,
-                n: usize,
-                ia: f64,
-                ib: f64,
-            ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-                if n < COLUMNS {
-                    return (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib));
-                }
-                // SAFETY: as in `block`.
-                unsafe { avx2_block2(wa, wb, x, c0, ia, ib) }
-            }
-        }
-
-        /// Two rows of [`avx2_block`] at once: each load of `x` feeds four fused
-        /// multiply-adds.
-        ///
-        /// # Safety
-        /// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        #[inline]
-        unsafe fn avx2_block2<const B: usize>(
-            wa: &[f64],
-            wb: &[f64],
-            x: &[[f64; B]],
-            c0: usize,
-            ia: f64,
-            ib: f64,
-        ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-            use core::arch::x86_64::{
-                _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
-            };
-            // Two rows of x per round, so that eight accumulators are in flight.
-            let mut acc = [_mm256_setzero_pd(); 8];
-            let rows = wa.len().min(wb.len()).min(x.len());
-            let mut m = 0;
-            while m < rows {
-                let r = if m + 1 < rows { 2 } else { 1 };
-                for k in 0..r {
-                    let xs = &x[m + k][c0..c0 + COLUMNS];
-                    // SAFETY: `xs` holds COLUMNS = 8 numbers.
-                    let (lo, hi) = unsafe { (_mm256_loadu_pd(xs.as_ptr()), _mm256_loadu_pd(xs.as_ptr().add(4))) };
-                    let (va, vb) = (_mm256_set1_pd(wa[m + k]), _mm256_set1_pd(wb[m + k]));
-                    acc[4 * k] = _mm256_fmadd_pd(va, lo, acc[4 * k]);
-                    acc[4 * k + 1] = _mm256_fmadd_pd(va, hi, acc[4 * k + 1]);
-                    acc[4 * k + 2] = _mm256_fmadd_pd(vb, lo, acc[4 * k + 2]);
-                    acc[4 * k + 3] = _mm256_fmadd_pd(vb, hi, acc[4 * k + 3]);
-                }
-                m += r;
-            }
-            let (ia, ib) = (_mm256_set1_pd(ia), _mm256_set1_pd(ib));
-            let parts = [
-                _mm256_add_pd(_mm256_add_pd(acc[0], acc[4]), ia),
-                _mm256_add_pd(_mm256_add_pd(acc[1], acc[5]), ia),
-                _mm256_add_pd(_mm256_add_pd(acc[2], acc[6]), ib),
-                _mm256_add_pd(_mm256_add_pd(acc[3], acc[7]), ib),
-            ];
-            let (mut a, mut b) = ([0.0; COLUMNS], [0.0; COLUMNS]);
-            // SAFETY: `a` and `b` hold 8 numbers each.
-            unsafe {
-                _mm256_storeu_pd(a.as_mut_ptr(), parts[0]);
-                _mm256_storeu_pd(a.as_mut_ptr().add(4), parts[1]);
-                _mm256_storeu_pd(b.as_mut_ptr(), parts[2]);
-                _mm256_storeu_pd(b.as_mut_ptr().add(4), parts[3]);
-            }
-            (a, b)
-        }
-
-        /// A full block of [`column_block`] with AVX2 and FMA.
-        ///
-        /// # Safety
-        /// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        #[inline]
-        unsafe fn avx2_block<const B: usize>(w: &[f64], x: &[[f64; B]], c0: usize, init: f64) -> [f64; COLUMNS] {
-            use core::arch::x86_64::{
-                _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
-            };
-            // Four rows of `x` per round into separate accumulators: a fused
-            // multiply-add takes four cycles, so one chain per half block would wait.
-            let mut acc = [_mm256_setzero_pd(); 8];
-            let rows = w.len().min(x.len());
-            let mut m = 0;
-            while m + 4 <= rows {
-                for r in 0..4 {
-                    let wv = _mm256_set1_pd(w[m + r]);
-                    let xs = &x[m + r][c0..c0 + COLUMNS];
-                    // SAFETY: `xs` holds COLUMNS = 8 numbers.
-                    unsafe {
-                        acc[2 * r] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr()), acc[2 * r]);
-                        acc[2 * r + 1] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr().add(4)), acc[2 * r + 1]);
-                    }
-                }
-                m += 4;
-            }
-            while m < rows {
-                let wv = _mm256_set1_pd(w[m]);
-                let xs = &x[m][c0..c0 + COLUMNS];
-                // SAFETY: as above.
-                unsafe {
-                    acc[0] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr()), acc[0]);
-                    acc[1] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr().add(4)), acc[1]);
-                }
-                m += 1;
-            }
-            let init = _mm256_set1_pd(init);
-            let lo = _mm256_add_pd(_mm256_add_pd(acc[0], acc[2]), _mm256_add_pd(acc[4], acc[6]));
-            let hi = _mm256_add_pd(_mm256_add_pd(acc[1], acc[3]), _mm256_add_pd(acc[5], acc[7]));
-            let (lo, hi) = (_mm256_add_pd(lo, init), _mm256_add_pd(hi, init));
-            let mut out = [0.0; COLUMNS];
-            // SAFETY: `out` holds 8 numbers.
-            unsafe {
-                _mm256_storeu_pd(out.as_mut_ptr(), lo);
-                _mm256_storeu_pd(out.as_mut_ptr().add(4), hi);
-            }
-            out
-        }
-
-        /// [`forward_jac`] for `B` samples that share the history term (the held
-        /// window of every interval of the horizon): the same numbers up to rounding,
-        /// computed layer by layer for all samples, so every weight is loaded once per
-        /// block of columns instead of once per sample.
-        ///
-        /// On x86-64 processors with AVX2 and FMA (checked once, at the first call)
-        /// the same code runs compiled for them; elsewhere it is
-        /// [`forward_jac_batch_portable`].
-        pub fn forward_jac_batch<const B: usize>(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[[f64; RESIDUAL_FEATURES]; B],
-            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-            s: &mut BatchScratch<B>,
-        ) {
-            #[cfg(target_arch = "x86_64")]
-            if crate::cpu::has_avx2_fma() {
-                // SAFETY: the processor supports AVX2 and FMA (checked just above).
-                unsafe { forward_jac_batch_avx2(weights, term, features, y, dy, s) };
-                return;
-            }
-            forward_jac_batch_portable(weights, term, features, y, dy, s);
-        }
-
-        /// [`forward_jac_batch`] compiled for AVX2 and FMA.
-        ///
-        /// # Safety
-        /// The processor must support AVX2 and FMA.
-        #[cfg(target_arch = "x86_64")]
-        #[target_feature(enable = "avx2,fma")]
-        unsafe fn forward_jac_batch_avx2<const B: usize>(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[[f64; RESIDUAL_FEATURES]; B],
-            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-            s: &mut BatchScratch<B>,
-        ) {
-            batch_body::<Avx2, B>(weights, term, features, y, dy, s);
-        }
-
-        /// [`forward_jac_batch`] for any processor (the baseline instruction set).
-        pub fn forward_jac_batch_portable<const B: usize>(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[[f64; RESIDUAL_FEATURES]; B],
-            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-            s: &mut BatchScratch<B>,
-        ) {
-            batch_body::<Portable, B>(weights, term, features, y, dy, s);
-        }
-
-        /// The batch's forward pass and reverse sweep, inlined into each entry point
-        /// so that it is compiled for that entry point's instruction set.
-        #[inline(always)]
-        fn batch_body<K: Kernel, const B: usize>(
-            weights: &ResidualWeights,
-            term: &HistoryTerm,
-            features: &[[f64; RESIDUAL_FEATURES]; B],
-            y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-            dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-            s: &mut BatchScratch<B>,
-        ) {
-            #(#batch_fwd)*
-            for o in 0..RESIDUAL_OUTPUTS {
-                #(#batch_back)*
-            }
-        }
-    }
+    batch_back
 }

@@ -23,7 +23,6 @@ pub(crate) fn sin(x: f64) -> f64 {
 /// `|r| <= ln 2 / 2` (Cody-Waite reduction with `ln 2` in two parts) and
 /// `expm1(r)` by its Taylor series to `r^13`, whose remainder is below
 /// 1e-17 relative there. `|x|` is clamped at 22, where tanh is 1 in f64;
-
 /// NaN stays NaN. Measured against `libm::tanh` over 10^6 random points
 /// on [-25, 25] and near 0, the largest relative error is below 1e-15
 /// (tests/tests/fast_tanh.rs).

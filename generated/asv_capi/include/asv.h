@@ -37,7 +37,7 @@ extern "C" {
 #endif
 
 /* The version of this interface; asv_abi_version() returns the library's. */
-#define ASV_ABI_VERSION 1
+#define ASV_ABI_VERSION 2
 /* The semantic hash of the spec the library was generated from. */
 #define ASV_SPEC_HASH UINT64_C(0xd38ed42f32996e30)
 
@@ -106,6 +106,13 @@ int asv_load_weights(asv_solver *s, const char *path);
 int asv_step(asv_solver *s, const double *x_ref, const double *u_ref, const double *x_hat, double *u);
 /* Records the command applied after the step at x_hat (the residual's window). */
 int asv_applied(asv_solver *s, const double *x_hat, const double *u);
+
+/* A disturbance forecast: known per-interval state increments o_k (N * NX
+ * numbers, interval by interval), so that the horizon's model is
+ * x_{k+1} = Phi(x_k, u_k) + o_k from the next step on; cleared by
+ * asv_clear_stage_offsets. */
+int asv_set_stage_offsets(asv_solver *s, const double *o);
+int asv_clear_stage_offsets(asv_solver *s);
 
 /* Converged mode (what `asv solve` runs): set references, a guess and a history
  * window, then iterate full SQP steps for a fixed x_hat without shifting; the

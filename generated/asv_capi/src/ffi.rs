@@ -2,8 +2,14 @@
 // change asv.toml or templates/ and run `cargo run -p codegen -- <path to asv.toml> --c-api`.
 
 //! The functions of `include/asv.h`.
+//!
+//! Every `unsafe` function here takes raw pointers from C. Each one's `# Safety`
+//! section states what it needs; in short: a solver pointer is null or came from
+//! `asv_new` or `asv_new_with` and is not freed, and calls on one
+//! solver never overlap in time; a number pointer is null or points to the stated
+//! count of `double`s. Null pointers are refused with `ERR_NULL` (or ignored by
+//! `asv_free`), and panics are caught and returned as `ERR_INTERNAL`.
 
-#![allow(clippy::missing_safety_doc)]
 use runtime::{InputError, Model, Mpc, QpBackend, Settings, Status};
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
@@ -12,7 +18,7 @@ use std::time::Duration;
 runtime::generated_model!(pub Solver = asv, residual);
 
 /// The version of this interface (the header's `ASV_ABI_VERSION`).
-pub const ABI_VERSION: u32 = 1;
+pub const ABI_VERSION: u32 = 2;
 const NX: usize = Solver::NX;
 const NU: usize = Solver::NU;
 const N: usize = Solver::N;
@@ -61,11 +67,18 @@ fn guarded(body: impl FnOnce() -> c_int) -> c_int {
 }
 
 /// `len` numbers at `p`, or `None` for a null pointer.
+///
+/// # Safety
+/// `p` is null or points to `len` readable numbers that nothing writes for `'a`.
 unsafe fn slice<'a>(p: *const f64, len: usize) -> Option<&'a [f64]> {
     (!p.is_null()).then(|| std::slice::from_raw_parts(p, len))
 }
 
 /// `len` writable numbers at `p`, or `None` for a null pointer.
+///
+/// # Safety
+/// `p` is null or points to `len` writable numbers that nothing else reads or
+/// writes for `'a`.
 unsafe fn slice_mut<'a>(p: *mut f64, len: usize) -> Option<&'a mut [f64]> {
     (!p.is_null()).then(|| std::slice::from_raw_parts_mut(p, len))
 }
@@ -84,6 +97,9 @@ pub extern "C" fn asv_spec_hash() -> u64 {
 
 /// The sizes the header's constants state: states, inputs, horizon,
 /// parameters, residual weights, history window.
+///
+/// # Safety
+/// Each pointer is null or points to one writable `size_t`.
 #[no_mangle]
 pub unsafe extern "C" fn asv_sizes(
     nx: *mut usize,
@@ -150,6 +166,10 @@ pub extern "C" fn asv_new_with(
 }
 
 /// Frees a solver made by `asv_new`; null is ignored.
+///
+/// # Safety
+/// `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed yet and
+/// not in use by another call; it must not be used after this call.
 #[no_mangle]
 pub unsafe extern "C" fn asv_free(s: *mut CSolver) {
     if !s.is_null() {
@@ -158,6 +178,11 @@ pub unsafe extern "C" fn asv_free(s: *mut CSolver) {
 }
 
 /// Why the last refused call on `s` was refused (empty when none was).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - the string returned lives until the next call that changes `s` or frees it.
 #[no_mangle]
 pub unsafe extern "C" fn asv_last_error(s: *const CSolver) -> *const c_char {
     static NULL_SOLVER: &CStr = c"the solver pointer is null";
@@ -168,6 +193,11 @@ pub unsafe extern "C" fn asv_last_error(s: *const CSolver) -> *const c_char {
 }
 
 /// Resets the plan to the state `x0`.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x0` is null or points to `NX` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_initialize(s: *mut CSolver, x0: *const f64) -> c_int {
     guarded(|| {
@@ -180,6 +210,11 @@ pub unsafe extern "C" fn asv_initialize(s: *mut CSolver, x0: *const f64) -> c_in
 }
 
 /// Sets the runtime parameters (`NP` numbers).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `p` is null or points to `NP` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_parameters(s: *mut CSolver, p: *const f64) -> c_int {
     guarded(|| {
@@ -194,6 +229,11 @@ pub unsafe extern "C" fn asv_set_parameters(s: *mut CSolver, p: *const f64) -> c
 }
 
 /// Writes the runtime parameters in use (`NP` numbers).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `p` is null or points to `NP` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_parameters(s: *const CSolver, p: *mut f64) -> c_int {
     guarded(|| {
@@ -206,6 +246,11 @@ pub unsafe extern "C" fn asv_parameters(s: *const CSolver, p: *mut f64) -> c_int
 }
 
 /// Residual weights in the generated flat layout (`len` must be `WEIGHTS_LEN`).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `flat` is null or points to `len` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_weights(
     s: *mut CSolver,
@@ -227,6 +272,11 @@ pub unsafe extern "C" fn asv_set_weights(
 }
 
 /// Residual weights from a safetensors file (PyTorch names), checked against the model.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `path` is null or a NUL-terminated string.
 #[no_mangle]
 pub unsafe extern "C" fn asv_load_weights(
     s: *mut CSolver,
@@ -248,6 +298,14 @@ pub unsafe extern "C" fn asv_load_weights(
 }
 
 /// One control step; writes the command into `u` and returns its status.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x_ref` is null or points to `(N + 1) * NX` readable numbers;
+/// - `u_ref` is null or points to `N * NU` readable numbers;
+/// - `x_hat` is null or points to `NX` readable numbers;
+/// - `u` is null or points to `NU` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_step(
     s: *mut CSolver,
@@ -301,6 +359,12 @@ fn status_code(status: Status) -> c_int {
 }
 
 /// Records the command `u` applied after the step at `x_hat`.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x_hat` is null or points to `NX` readable numbers;
+/// - `u` is null or points to `NU` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_applied(
     s: *mut CSolver,
@@ -326,6 +390,12 @@ pub unsafe extern "C" fn asv_applied(
 
 /// Sets the references of the horizon without stepping (converged mode; a
 /// step sets its own).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x_ref` is null or points to `(N + 1) * NX` readable numbers;
+/// - `u_ref` is null or points to `N * NU` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_reference(
     s: *mut CSolver,
@@ -348,6 +418,12 @@ pub unsafe extern "C" fn asv_set_reference(
 }
 
 /// Sets the guess the next QP is built around (converged mode, with `asv_iterate`).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x` is null or points to `(N + 1) * NX` readable numbers;
+/// - `u` is null or points to `N * NU` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_guess(
     s: *mut CSolver,
@@ -373,6 +449,11 @@ pub unsafe extern "C" fn asv_set_guess(
 /// newest sample first), e.g. to solve a recorded instance: `asv_iterate`,
 /// `asv_gradient` and `asv_model_step` use it until the next
 /// `asv_step`, which sets the window of applied commands again.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `h` is null or points to `HISTORY_LEN` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_set_history(s: *mut CSolver, h: *const f64) -> c_int {
     guarded(|| {
@@ -386,9 +467,49 @@ pub unsafe extern "C" fn asv_set_history(s: *mut CSolver, h: *const f64) -> c_in
     })
 }
 
+/// Sets known per-interval state increments (`N * NX` numbers, interval by
+/// interval): from the next step on, the horizon's model is
+/// `x_{k+1} = Phi(x_k, u_k) + o_k` (a disturbance forecast, e.g. an observer's
+/// bias and wave prediction). A NaN or infinity is refused and the offsets in
+/// use are kept.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `o` is null or points to `N * NX` readable numbers.
+#[no_mangle]
+pub unsafe extern "C" fn asv_set_stage_offsets(s: *mut CSolver, o: *const f64) -> c_int {
+    guarded(|| {
+        let (Some(s), Some(o)) = (s.as_mut(), slice(o, N * NX)) else { return ERR_NULL };
+        match s.mpc.rti_mut().set_stage_offsets(o) {
+            Ok(()) => SOLVED,
+            Err(e) => s.input_error(e),
+        }
+    })
+}
+
+/// Drops the stage offsets: the horizon's model is the model's own again.
+///
+/// # Safety
+/// `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and not
+/// in use by another call (the solver is not thread-safe).
+#[no_mangle]
+pub unsafe extern "C" fn asv_clear_stage_offsets(s: *mut CSolver) -> c_int {
+    guarded(|| {
+        let Some(s) = s.as_mut() else { return ERR_NULL };
+        s.mpc.rti_mut().clear_stage_offsets();
+        SOLVED
+    })
+}
+
 /// One full SQP iteration for the state `x_hat` without shifting the plan (with
 /// the references, history and guess as set): repeated, it converges to the
 /// nonlinear problem's solution. Returns a step status; the plan is `asv_plan`.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `x_hat` is null or points to `NX` readable numbers.
 #[no_mangle]
 pub unsafe extern "C" fn asv_iterate(s: *mut CSolver, x_hat: *const f64) -> c_int {
     guarded(|| {
@@ -403,6 +524,11 @@ pub unsafe extern "C" fn asv_iterate(s: *mut CSolver, x_hat: *const f64) -> c_in
 
 /// The gradient of the cost (eq. 11) with respect to the inputs at the guess
 /// (`N * NU` numbers; exact for a dynamically consistent guess).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `g` is null or points to `N * NU` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_gradient(s: *mut CSolver, g: *mut f64) -> c_int {
     guarded(|| {
@@ -420,6 +546,12 @@ pub unsafe extern "C" fn asv_gradient(s: *mut CSolver, g: *mut f64) -> c_int {
 }
 
 /// The plan of the last step.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `x` is null or points to `(N + 1) * NX` writable numbers that no other argument overlaps;
+/// - `u` is null or points to `N * NU` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_plan(s: *const CSolver, x: *mut f64, u: *mut f64) -> c_int {
     guarded(|| {
@@ -437,6 +569,12 @@ pub unsafe extern "C" fn asv_plan(s: *const CSolver, x: *mut f64, u: *mut f64) -
 }
 
 /// The guess the last step's QP was built around.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `x` is null or points to `(N + 1) * NX` writable numbers that no other argument overlaps;
+/// - `u` is null or points to `N * NU` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_guess(
     s: *const CSolver,
@@ -458,6 +596,11 @@ pub unsafe extern "C" fn asv_guess(
 }
 
 /// The window the next step's residual sees (`HISTORY_LEN` numbers).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `h` is null or points to `HISTORY_LEN` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_history(s: *const CSolver, h: *mut f64) -> c_int {
     guarded(|| {
@@ -470,6 +613,11 @@ pub unsafe extern "C" fn asv_history(s: *const CSolver, h: *mut f64) -> c_int {
 }
 
 /// Steps taken and steps that fell back.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `steps` and `fallbacks` are null or each point to one writable `uint64_t`, distinct.
 #[no_mangle]
 pub unsafe extern "C" fn asv_counters(
     s: *const CSolver,
@@ -490,6 +638,11 @@ pub unsafe extern "C" fn asv_counters(
 }
 
 /// The last step's preparation and feedback times, seconds.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `prepare` and `feedback` are null or each point to one writable `double`, distinct.
 #[no_mangle]
 pub unsafe extern "C" fn asv_last_times(
     s: *const CSolver,
@@ -511,6 +664,13 @@ pub unsafe extern "C" fn asv_last_times(
 
 /// One RK4 step of the model with the parameters, weights and history window
 /// in use (the last step's, or as `asv_set_history` set it).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `q` is null or points to `NX` readable numbers;
+/// - `f` is null or points to `NU` readable numbers;
+/// - `q_next` is null or points to `NX` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_model_step(
     s: *const CSolver,
@@ -535,6 +695,15 @@ pub unsafe extern "C" fn asv_model_step(
 }
 
 /// One RK4 step with its sensitivities `a` (`NX * NX`) and `b` (`NX * NU`).
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not being changed by another call;
+/// - `q` is null or points to `NX` readable numbers;
+/// - `f` is null or points to `NU` readable numbers;
+/// - `q_next` is null or points to `NX` writable numbers that no other argument overlaps;
+/// - `a` is null or points to `NX * NX` writable numbers that no other argument overlaps;
+/// - `b` is null or points to `NX * NU` writable numbers that no other argument overlaps.
 #[no_mangle]
 pub unsafe extern "C" fn asv_model_step_jac(
     s: *const CSolver,

@@ -21,8 +21,17 @@ pub const DT: f64 = 0.05;
 /// RK4 substeps per control period (`solver.substeps`).
 pub const SUBSTEPS: usize = 2;
 
-/// The QP solver the runtime uses by default (`solver.qp`): `"active_set"` or `"clarabel"`.
-pub const QP_SOLVER: &str = "clarabel";
+/// The QP solvers a spec can select (`solver.qp`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpSolver {
+    /// `solver.qp = "active_set"`: the active-set method on the Riccati recursion.
+    ActiveSet,
+    /// `solver.qp = "clarabel"`: Clarabel's interior-point method on the condensed QP.
+    Clarabel,
+}
+
+/// The QP solver the runtime uses by default (`solver.qp = "clarabel"`).
+pub const QP_SOLVER: QpSolver = QpSolver::Clarabel;
 
 /// The semantic hash of the spec this crate was generated from (`codegen::Spec::semantic_hash`):
 /// comments, formatting, key order and documentation strings do not change it.
@@ -30,6 +39,10 @@ pub const SPEC_HASH: u64 = 0xafc3557310341f1d;
 
 /// State names, in `q` order.
 pub const STATE_NAMES: [&str; NX] = ["x", "y", "psi", "u", "v", "r"];
+
+/// The states that are angles (the heading `psi`): their differences, in the cost
+/// and between a measurement and the plan, are wrapped to (-pi, pi].
+pub const ANGLE_STATES: [usize; 1] = [2];
 
 /// Input names, in `f` order.
 pub const INPUT_NAMES: [&str; NU] = ["f1", "f2", "f3"];
@@ -129,6 +142,10 @@ pub const RESIDUAL_OUTPUTS: usize = 2;
 
 /// The state rows each output is added to (3 = u, 4 = v, 5 = r).
 pub const RESIDUAL_OUTPUT_ROWS: [usize; RESIDUAL_OUTPUTS] = [4, 5];
+
+/// The axis of each output (`residual.outputs`), in output order: the names a
+/// weights file's `outputs` metadata must list.
+pub const RESIDUAL_OUTPUT_NAMES: [&str; RESIDUAL_OUTPUTS] = ["sway", "yaw"];
 
 /// Number of MLP weights and biases, the length of the flat layout of [`crate::ResidualWeights`].
 pub const RESIDUAL_WEIGHTS: usize = 182;

@@ -30,6 +30,8 @@ mod consts;
 #[rustfmt::skip]
 mod cpu;
 #[rustfmt::skip]
+mod kernels;
+#[rustfmt::skip]
 mod math;
 #[rustfmt::skip]
 pub mod model;

@@ -5,12 +5,14 @@
 //! of the first layer, and the forward pass with its Jacobian, as loops over
 //! fixed-size arrays.
 
+use crate::kernels::{dot, Kernel, COLUMNS};
 use crate::math::tanh;
 use crate::{
-
     RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_HISTORY, RESIDUAL_INPUTS,
     RESIDUAL_OUTPUTS, RESIDUAL_WEIGHTS,
 };
+
+pub use crate::kernels::{forward_jac_batch, forward_jac_batch_portable};
 
 /// Past samples of the MLP input window, newest first: row 0 is the sample one
 /// control period before the current one, row `RESIDUAL_HISTORY - 1` the oldest.
@@ -110,35 +112,6 @@ impl ResidualWeights {
     }
 }
 
-/// Dot product with four independent accumulators, so the loop vectorises.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let n = a.len().min(b.len());
-    let (a, b) = (&a[..n], &b[..n]);
-    let mut acc = [0.0; 4];
-    let mut ca = a.chunks_exact(4);
-    let mut cb = b.chunks_exact(4);
-    for (x, y) in (&mut ca).zip(&mut cb) {
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
-    for (x, y) in ca.remainder().iter().zip(cb.remainder()) {
-        s += x * y;
-    }
-    s
-}
-
-/// `y += alpha * x`.
-#[inline(always)]
-#[allow(dead_code)]
-fn axpy(y: &mut [f64], alpha: f64, x: &[f64]) {
-    for (yi, xi) in y.iter_mut().zip(x) {
-        *yi += alpha * xi;
-    }
-}
-
 /// The history part of the first layer: `b0 + W0[:, RESIDUAL_FEATURES..] * history`.
 pub fn history_term(
     weights: &ResidualWeights,
@@ -231,303 +204,31 @@ impl<const B: usize> BatchScratch<B> {
     };
 }
 
-/// Columns per block of the batch products: 8 accumulators fit the vector
-/// registers of SSE2 (4 x 2) and AVX2 (2 x 4).
-const COLUMNS: usize = 8;
-
-/// `init + sum_m w[m] x[m][c]` for the `n <= COLUMNS` columns `c0..c0 + n`,
-/// with the accumulators in registers (a full block unrolls completely).
-#[inline(always)]
-fn column_block<const B: usize>(
-    w: &[f64],
-    x: &[[f64; B]],
-    c0: usize,
-    n: usize,
-    init: f64,
-) -> [f64; COLUMNS] {
-    let mut acc = [init; COLUMNS];
-    if n == COLUMNS {
-        for (&wm, row) in w.iter().zip(x) {
-            let xs = &row[c0..c0 + COLUMNS];
-            for c in 0..COLUMNS {
-                acc[c] += wm * xs[c];
-            }
-        }
-    } else {
-        for (&wm, row) in w.iter().zip(x) {
-            for c in 0..n {
-                acc[c] += wm * row[c0 + c];
-            }
-        }
-    }
-    acc
-}
-
-/// The product kernel of [`batch_body`]: one block of `init + W x` columns.
-trait Kernel {
-    /// `init + sum_m w[m] x[m][c]` for the columns `c0..c0 + n`.
-    fn block<const B: usize>(
-        w: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        init: f64,
-    ) -> [f64; COLUMNS];
-    /// Two rows `wa`, `wb` of [`Kernel::block`] at once, sharing the loads of `x`.
-    fn block2<const B: usize>(
-        wa: &[f64],
-        wb: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        ia: f64,
-        ib: f64,
-    ) -> ([f64; COLUMNS], [f64; COLUMNS]);
-}
-
-/// Plain loops, for any processor.
-struct Portable;
-
-impl Kernel for Portable {
-    #[inline(always)]
-    fn block<const B: usize>(
-        w: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        init: f64,
-    ) -> [f64; COLUMNS] {
-        column_block(w, x, c0, n, init)
-    }
-
-    #[inline(always)]
-    fn block2<const B: usize>(
-        wa: &[f64],
-        wb: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        ia: f64,
-        ib: f64,
-    ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-        (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib))
-    }
-}
-
-/// AVX2 with fused multiply-adds: the 8 columns in two 256-bit accumulators.
-#[cfg(target_arch = "x86_64")]
-struct Avx2;
-
-#[cfg(target_arch = "x86_64")]
-impl Kernel for Avx2 {
-    #[inline(always)]
-    fn block<const B: usize>(
-        w: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        init: f64,
-    ) -> [f64; COLUMNS] {
-        if n < COLUMNS {
-            return column_block(w, x, c0, n, init);
-        }
-        unsafe { avx2_block(w, x, c0, init) }
-    }
-
-    #[inline(always)]
-    fn block2<const B: usize>(
-        wa: &[f64],
-        wb: &[f64],
-        x: &[[f64; B]],
-        c0: usize,
-        n: usize,
-        ia: f64,
-        ib: f64,
-    ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-        if n < COLUMNS {
-            return (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib));
-        }
-        unsafe { avx2_block2(wa, wb, x, c0, ia, ib) }
-    }
-}
-
-/// Two rows of [`avx2_block`] at once: each load of `x` feeds four fused
-/// multiply-adds.
-///
-/// # Safety
-/// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-unsafe fn avx2_block2<const B: usize>(
-    wa: &[f64],
-    wb: &[f64],
-    x: &[[f64; B]],
-    c0: usize,
-    ia: f64,
-    ib: f64,
-) -> ([f64; COLUMNS], [f64; COLUMNS]) {
-    use core::arch::x86_64::{
-        _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd,
-        _mm256_setzero_pd, _mm256_storeu_pd,
-    };
-    let mut acc = [_mm256_setzero_pd(); 8];
-    let rows = wa.len().min(wb.len()).min(x.len());
-    let mut m = 0;
-    while m < rows {
-        let r = if m + 1 < rows { 2 } else { 1 };
-        for k in 0..r {
-            let xs = &x[m + k][c0..c0 + COLUMNS];
-            let (lo, hi) = unsafe {
-                (_mm256_loadu_pd(xs.as_ptr()), _mm256_loadu_pd(xs.as_ptr().add(4)))
-            };
-            let (va, vb) = (_mm256_set1_pd(wa[m + k]), _mm256_set1_pd(wb[m + k]));
-            acc[4 * k] = _mm256_fmadd_pd(va, lo, acc[4 * k]);
-            acc[4 * k + 1] = _mm256_fmadd_pd(va, hi, acc[4 * k + 1]);
-            acc[4 * k + 2] = _mm256_fmadd_pd(vb, lo, acc[4 * k + 2]);
-            acc[4 * k + 3] = _mm256_fmadd_pd(vb, hi, acc[4 * k + 3]);
-        }
-        m += r;
-    }
-    let (ia, ib) = (_mm256_set1_pd(ia), _mm256_set1_pd(ib));
-    let parts = [
-        _mm256_add_pd(_mm256_add_pd(acc[0], acc[4]), ia),
-        _mm256_add_pd(_mm256_add_pd(acc[1], acc[5]), ia),
-        _mm256_add_pd(_mm256_add_pd(acc[2], acc[6]), ib),
-        _mm256_add_pd(_mm256_add_pd(acc[3], acc[7]), ib),
-    ];
-    let (mut a, mut b) = ([0.0; COLUMNS], [0.0; COLUMNS]);
-    unsafe {
-        _mm256_storeu_pd(a.as_mut_ptr(), parts[0]);
-        _mm256_storeu_pd(a.as_mut_ptr().add(4), parts[1]);
-        _mm256_storeu_pd(b.as_mut_ptr(), parts[2]);
-        _mm256_storeu_pd(b.as_mut_ptr().add(4), parts[3]);
-    }
-    (a, b)
-}
-
-/// A full block of [`column_block`] with AVX2 and FMA.
-///
-/// # Safety
-/// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[inline]
-unsafe fn avx2_block<const B: usize>(
-    w: &[f64],
-    x: &[[f64; B]],
-    c0: usize,
-    init: f64,
-) -> [f64; COLUMNS] {
-    use core::arch::x86_64::{
-        _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd,
-        _mm256_setzero_pd, _mm256_storeu_pd,
-    };
-    let mut acc = [_mm256_setzero_pd(); 8];
-    let rows = w.len().min(x.len());
-    let mut m = 0;
-    while m + 4 <= rows {
-        for r in 0..4 {
-            let wv = _mm256_set1_pd(w[m + r]);
-            let xs = &x[m + r][c0..c0 + COLUMNS];
-            unsafe {
-                acc[2 * r] = _mm256_fmadd_pd(
-                    wv,
-                    _mm256_loadu_pd(xs.as_ptr()),
-                    acc[2 * r],
-                );
-                acc[2 * r + 1] = _mm256_fmadd_pd(
-                    wv,
-                    _mm256_loadu_pd(xs.as_ptr().add(4)),
-                    acc[2 * r + 1],
-                );
-            }
-        }
-        m += 4;
-    }
-    while m < rows {
-        let wv = _mm256_set1_pd(w[m]);
-        let xs = &x[m][c0..c0 + COLUMNS];
-        unsafe {
-            acc[0] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr()), acc[0]);
-            acc[1] = _mm256_fmadd_pd(wv, _mm256_loadu_pd(xs.as_ptr().add(4)), acc[1]);
-        }
-        m += 1;
-    }
-    let init = _mm256_set1_pd(init);
-    let lo = _mm256_add_pd(_mm256_add_pd(acc[0], acc[2]), _mm256_add_pd(acc[4], acc[6]));
-    let hi = _mm256_add_pd(_mm256_add_pd(acc[1], acc[3]), _mm256_add_pd(acc[5], acc[7]));
-    let (lo, hi) = (_mm256_add_pd(lo, init), _mm256_add_pd(hi, init));
-    let mut out = [0.0; COLUMNS];
-    unsafe {
-        _mm256_storeu_pd(out.as_mut_ptr(), lo);
-        _mm256_storeu_pd(out.as_mut_ptr().add(4), hi);
-    }
-    out
-}
-
-/// [`forward_jac`] for `B` samples that share the history term (the held
-/// window of every interval of the horizon): the same numbers up to rounding,
-/// computed layer by layer for all samples, so every weight is loaded once per
-/// block of columns instead of once per sample.
-///
-/// On x86-64 processors with AVX2 and FMA (checked once, at the first call)
-/// the same code runs compiled for them; elsewhere it is
-/// [`forward_jac_batch_portable`].
-pub fn forward_jac_batch<const B: usize>(
-    weights: &ResidualWeights,
-    term: &HistoryTerm,
-    features: &[[f64; RESIDUAL_FEATURES]; B],
-    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-    s: &mut BatchScratch<B>,
-) {
-    #[cfg(target_arch = "x86_64")]
-    if crate::cpu::has_avx2_fma() {
-        unsafe { forward_jac_batch_avx2(weights, term, features, y, dy, s) };
-        return;
-    }
-    forward_jac_batch_portable(weights, term, features, y, dy, s);
-}
-
-/// [`forward_jac_batch`] compiled for AVX2 and FMA.
-///
-/// # Safety
-/// The processor must support AVX2 and FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_jac_batch_avx2<const B: usize>(
-    weights: &ResidualWeights,
-    term: &HistoryTerm,
-    features: &[[f64; RESIDUAL_FEATURES]; B],
-    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-    s: &mut BatchScratch<B>,
-) {
-    batch_body::<Avx2, B>(weights, term, features, y, dy, s);
-}
-
-/// [`forward_jac_batch`] for any processor (the baseline instruction set).
-pub fn forward_jac_batch_portable<const B: usize>(
-    weights: &ResidualWeights,
-    term: &HistoryTerm,
-    features: &[[f64; RESIDUAL_FEATURES]; B],
-    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
-    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
-    s: &mut BatchScratch<B>,
-) {
-    batch_body::<Portable, B>(weights, term, features, y, dy, s);
-}
-
 /// The batch's forward pass and reverse sweep, inlined into each entry point
 /// so that it is compiled for that entry point's instruction set.
 #[inline(always)]
-fn batch_body<K: Kernel, const B: usize>(
+pub(crate) fn batch_body<K: Kernel, const B: usize>(
     weights: &ResidualWeights,
     term: &HistoryTerm,
     features: &[[f64; RESIDUAL_FEATURES]; B],
     y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
     dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    batch_forward::<K, B>(weights, term, features, y, s);
+    for o in 0..RESIDUAL_OUTPUTS {
+        batch_reverse::<K, B>(weights, o, dy, s);
+    }
+}
+
+/// The forward pass of [`batch_body`]: each hidden layer's activations and
+/// slopes, and the outputs `y`.
+#[inline(always)]
+fn batch_forward<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
     s: &mut BatchScratch<B>,
 ) {
     for (j, row) in weights.w0.iter().enumerate() {
@@ -614,43 +315,52 @@ fn batch_body<K: Kernel, const B: usize>(
         }
         i += 2;
     }
-    for o in 0..RESIDUAL_OUTPUTS {
-        for m in 0..RESIDUAL_HIDDEN[0] {
-            let w = weights.w1[o][m];
-            for c in 0..B {
-                s.g0[o][m][c] = w * s.d0[m][c];
-            }
+}
+
+/// The reverse sweep of [`batch_body`] for output `o`: the adjoints of the
+/// hidden layers and row `o` of every sample's Jacobian `dy`.
+#[inline(always)]
+fn batch_reverse<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    o: usize,
+    dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
+    s: &mut BatchScratch<B>,
+) {
+    for m in 0..RESIDUAL_HIDDEN[0] {
+        let w = weights.w1[o][m];
+        for c in 0..B {
+            s.g0[o][m][c] = w * s.d0[m][c];
         }
-        let mut i = 0;
-        while i < RESIDUAL_FEATURES {
-            let mut c0 = 0;
-            while c0 < B {
-                let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                if i + 1 < RESIDUAL_FEATURES {
-                    let (za, zb) = K::block2(
-                        &s.w0t[i],
-                        &s.w0t[i + 1],
-                        &s.g0[o],
-                        c0,
-                        n,
-                        0.0,
-                        0.0,
-                    );
-                    for c in 0..n {
-                        dy[c0 + c][o][i] = za[c];
-                    }
-                    for c in 0..n {
-                        dy[c0 + c][o][i + 1] = zb[c];
-                    }
-                } else {
-                    let za = K::block(&s.w0t[i], &s.g0[o], c0, n, 0.0);
-                    for c in 0..n {
-                        dy[c0 + c][o][i] = za[c];
-                    }
+    }
+    let mut i = 0;
+    while i < RESIDUAL_FEATURES {
+        let mut c0 = 0;
+        while c0 < B {
+            let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
+            if i + 1 < RESIDUAL_FEATURES {
+                let (za, zb) = K::block2(
+                    &s.w0t[i],
+                    &s.w0t[i + 1],
+                    &s.g0[o],
+                    c0,
+                    n,
+                    0.0,
+                    0.0,
+                );
+                for c in 0..n {
+                    dy[c0 + c][o][i] = za[c];
                 }
-                c0 += n;
+                for c in 0..n {
+                    dy[c0 + c][o][i + 1] = zb[c];
+                }
+            } else {
+                let za = K::block(&s.w0t[i], &s.g0[o], c0, n, 0.0);
+                for c in 0..n {
+                    dy[c0 + c][o][i] = za[c];
+                }
             }
-            i += 2;
+            c0 += n;
         }
+        i += 2;
     }
 }

@@ -21,8 +21,17 @@ pub const DT: f64 = 0.1;
 /// RK4 substeps per control period (`solver.substeps`).
 pub const SUBSTEPS: usize = 1;
 
-/// The QP solver the runtime uses by default (`solver.qp`): `"active_set"` or `"clarabel"`.
-pub const QP_SOLVER: &str = "active_set";
+/// The QP solvers a spec can select (`solver.qp`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum QpSolver {
+    /// `solver.qp = "active_set"`: the active-set method on the Riccati recursion.
+    ActiveSet,
+    /// `solver.qp = "clarabel"`: Clarabel's interior-point method on the condensed QP.
+    Clarabel,
+}
+
+/// The QP solver the runtime uses by default (`solver.qp = "active_set"`).
+pub const QP_SOLVER: QpSolver = QpSolver::ActiveSet;
 
 /// The semantic hash of the spec this crate was generated from (`codegen::Spec::semantic_hash`):
 /// comments, formatting, key order and documentation strings do not change it.
@@ -30,6 +39,10 @@ pub const SPEC_HASH: u64 = 0xc82182fbcb930a93;
 
 /// State names, in `q` order.
 pub const STATE_NAMES: [&str; NX] = ["x", "y", "psi", "u", "v", "r"];
+
+/// The states that are angles (the heading `psi`): their differences, in the cost
+/// and between a measurement and the plan, are wrapped to (-pi, pi].
+pub const ANGLE_STATES: [usize; 1] = [2];
 
 /// Input names, in `f` order.
 pub const INPUT_NAMES: [&str; NU] = ["f1", "f2", "f3", "f4"];

@@ -23,8 +23,8 @@
 
 use crate::rk4::{rk4_step, rk4_step_jac};
 use crate::{
-
-    INPUT_LOWER, INPUT_UPPER, N, NP, NU, NX, WEIGHT_INPUT, WEIGHT_STATE, WEIGHT_TERMINAL,
+    ANGLE_STATES, INPUT_LOWER, INPUT_UPPER, N, NP, NU, NX, WEIGHT_INPUT, WEIGHT_STATE,
+    WEIGHT_TERMINAL,
 };
 
 use crate::{STATE_LOWER, STATE_UPPER};
@@ -48,14 +48,17 @@ pub fn wrap_angle(a: f64) -> f64 {
     if w <= -pi { w + 2.0 * pi } else { w }
 }
 
-/// The state residual `q - q_ref` with the heading difference wrapped to (-pi, pi].
+/// The state residual `q - q_ref` with the differences of the [`ANGLE_STATES`]
+/// (the heading) wrapped to (-pi, pi].
 /// Its Jacobian is the identity (the wrap has slope 1 wherever it is smooth).
 pub fn state_residual(q: &[f64; NX], q_ref: &[f64; NX]) -> [f64; NX] {
     let mut r = [0.0; NX];
     for i in 0..NX {
         r[i] = q[i] - q_ref[i];
     }
-    r[2] = wrap_angle(r[2]);
+    for i in ANGLE_STATES {
+        r[i] = wrap_angle(r[i]);
+    }
     r
 }
 

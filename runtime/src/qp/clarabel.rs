@@ -18,7 +18,8 @@ use super::QpStatus;
 use crate::{CondensedQp, Model};
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    DefaultSettings, DefaultSettingsBuilder, DefaultSettingsBuilderError, DefaultSolver, IPSolver, NonnegativeConeT,
+    SolverError, SolverStatus,
 };
 
 /// Settings of the Clarabel backend.
@@ -57,16 +58,26 @@ struct Layout {
     penalty: f64,
 }
 
-/// Setup failed (Clarabel rejected the problem data).
+/// Setup failed: Clarabel refused the settings or the problem data. Each
+/// variant keeps Clarabel's own error as its source.
 #[derive(Debug, thiserror::Error)]
-#[error("Clarabel setup failed: {0}")]
-pub struct ClarabelSetupError(pub String);
+pub enum ClarabelSetupError {
+    /// Clarabel's settings builder refused the settings (its error names the field).
+    #[error("Clarabel setup failed: {0}")]
+    Settings(#[from] DefaultSettingsBuilderError),
+    /// Clarabel's setup refused the problem data (`SolverError::BadInputData`,
+    /// which says what is inconsistent) or a setting (`SolverError::SettingsError`,
+    /// which names the field).
+    #[error("Clarabel setup failed: {0}")]
+    Solver(#[from] SolverError),
+}
 
 fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, ClarabelSetupError> {
     // Below the default tolerances, the static regularisation and the refinement
     // stop are what limit accuracy: tighten them with the tolerance.
     let precise = s.tolerance < 1e-9;
-    DefaultSettingsBuilder::default()
+    let mut builder = DefaultSettingsBuilder::default();
+    builder
         .verbose(false)
         .static_regularization_constant(if precise { 1e-12 } else { 1e-8 })
         .iterative_refinement_reltol(if precise { 1e-16 } else { 1e-13 })
@@ -79,9 +90,11 @@ fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, ClarabelSetupE
         .tol_feas(s.tolerance)
         .tol_infeas_abs(s.tolerance)
         .tol_infeas_rel(s.tolerance)
-        .max_iter(s.max_iterations)
-        .build()
-        .map_err(|e| ClarabelSetupError(format!("{e:?}")))
+        .max_iter(s.max_iterations);
+    // The builder's own check first: `build` would turn its typed error (which
+    // names the field) into text.
+    builder.validate().map_err(SolverError::from)?;
+    Ok(builder.build()?)
 }
 
 impl ClarabelQp {
@@ -156,8 +169,7 @@ impl ClarabelQp {
         layout.fill_q(qp, &vec![0.0; nx], &mut q);
         layout.fill_b(qp, &vec![0.0; nx], &mut b);
         let cones = [NonnegativeConeT(m)];
-        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings(&cfg)?)
-            .map_err(|e| ClarabelSetupError(format!("{e:?}")))?;
+        let solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings(&cfg)?)?;
         Ok(Self { solver, layout, p_values, a_values, q, b })
     }
 
