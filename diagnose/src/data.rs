@@ -33,8 +33,9 @@ pub struct Data {
     pub t: Vec<f64>,
     /// Measured states at the samples.
     pub q: Vec<[f64; 6]>,
-    /// Commands, one per sample (held over the following interval).
-    pub f: Vec<[f64; 4]>,
+    /// Commands, one per sample (held over the following interval), one
+    /// entry per thruster.
+    pub f: Vec<Vec<f64>>,
     /// Interval midpoint states: the average of the two samples, heading unwrapped.
     pub mid: Vec<[f64; 6]>,
     /// Mean acceleration over each interval, `(nu_{k+1} - nu_k) / dt`.
@@ -75,6 +76,20 @@ pub enum DataError {
         /// Its step.
         dt: f64,
     },
+    /// The recording logs another number of thruster commands than the model has thrusters.
+    #[error("{file}:1: the header `{header}` logs {recording} thruster command(s) but the model {model_file} has {model} thrusters; diagnosing this recording needs a {recording}-thruster model (or a recording with {model} command columns f1..f{model})")]
+    ThrusterCount {
+        /// The recording.
+        file: String,
+        /// Its header line (line 1).
+        header: String,
+        /// Commands per sample in the recording.
+        recording: usize,
+        /// The model's file.
+        model_file: String,
+        /// The model's thrusters.
+        model: usize,
+    },
     /// Nothing moves.
     #[error("{file}: {what}; a recording needs the vessel driven (thrust commands and motion) to identify anything")]
     NoExcitation {
@@ -89,14 +104,30 @@ impl Data {
     /// Prepares a validated recording; `role` ("training" or "held-out") and
     /// `file` name it in errors.
     pub fn new(rec: &Recording, file: &str, role: &'static str) -> Result<Data, DataError> {
-        let dt = rec.dt;
-        let n = rec.samples.len();
-        let seconds = rec.duration();
+        let t: Vec<f64> = rec.samples.iter().map(|s| s.t).collect();
+        let q: Vec<[f64; 6]> = rec.samples.iter().map(|s| s.q).collect();
+        let f: Vec<Vec<f64>> = rec.samples.iter().map(|s| s.f.to_vec()).collect();
+        Data::from_samples(t, q, f, rec.dt, file, role)
+    }
+
+    /// Prepares samples already validated as a recording is (regular time
+    /// `t` of step `dt`, finite values, the same number of commands in every
+    /// row); `role` and `file` name them in errors.
+    pub fn from_samples(
+        t: Vec<f64>,
+        mut q: Vec<[f64; 6]>,
+        f: Vec<Vec<f64>>,
+        dt: f64,
+        file: &str,
+        role: &'static str,
+    ) -> Result<Data, DataError> {
+        let n = t.len();
+        let seconds = if n > 1 { t[n - 1] - t[0] } else { 0.0 };
         let needed = if role == "training" { MIN_TRAINING_SECONDS } else { MIN_HELDOUT_SECONDS };
         if !(dt <= MAX_DT) {
             return Err(DataError::TooCoarse { file: file.to_string(), dt });
         }
-        if seconds + 0.5 * dt < needed {
+        if n < 2 || seconds + 0.5 * dt < needed {
             return Err(DataError::TooShort {
                 file: file.to_string(),
                 role: if role == "training" { "a training recording" } else { "a held-out recording" },
@@ -111,27 +142,47 @@ impl Data {
             let (lo, hi) = (0..n).map(get).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
             hi - lo
         };
-        if (0..4).all(|k| spread(&|i| rec.samples[i].f[k]) == 0.0) {
+        let nu = f[0].len();
+        if (0..nu).all(|k| spread(&|i| f[i][k]) == 0.0) {
             return Err(DataError::NoExcitation {
                 file: file.to_string(),
                 what: "every thruster command is constant".into(),
             });
         }
-        if (3..6).all(|k| spread(&|i| rec.samples[i].q[k]) < 1e-9) {
+        if (3..6).all(|k| spread(&|i| q[i][k]) < 1e-9) {
             return Err(DataError::NoExcitation { file: file.to_string(), what: "the velocities never change".into() });
         }
-        let t: Vec<f64> = rec.samples.iter().map(|s| s.t).collect();
         // Unwrap the heading so that midpoints and differences never jump by 2 pi.
-        let mut q: Vec<[f64; 6]> = rec.samples.iter().map(|s| s.q).collect();
         for i in 1..n {
             let d = sim::metrics::wrap(q[i][2] - q[i - 1][2]);
             q[i][2] = q[i - 1][2] + d;
         }
-        let f: Vec<[f64; 4]> = rec.samples.iter().map(|s| s.f).collect();
         let mid = (0..n - 1).map(|i| std::array::from_fn(|j| 0.5 * (q[i][j] + q[i + 1][j]))).collect();
         let acc = (0..n - 1).map(|i| std::array::from_fn(|j| (q[i + 1][3 + j] - q[i][3 + j]) / dt)).collect();
         let window = ((WINDOW_SECONDS / dt).round() as usize).max(1);
         Ok(Data { dt, t, q, f, mid, acc, window })
+    }
+
+    /// Thruster commands per sample, `K`.
+    pub fn nu(&self) -> usize {
+        self.f.first().map_or(0, Vec::len)
+    }
+
+    /// Checks that this recording (file `file`) logs one command per thruster
+    /// of `model`: the error names the file, its header line and both counts.
+    pub fn check_thrusters(&self, file: &str, model: &crate::model::VesselModel) -> Result<(), DataError> {
+        if self.nu() == model.nu() {
+            return Ok(());
+        }
+        let mut header: Vec<String> = ["t", "x", "y", "psi", "u", "v", "r"].iter().map(|c| c.to_string()).collect();
+        header.extend((1..=self.nu()).map(|k| format!("f{k}")));
+        Err(DataError::ThrusterCount {
+            file: file.to_string(),
+            header: header.join(","),
+            recording: self.nu(),
+            model_file: model.file.clone(),
+            model: model.nu(),
+        })
     }
 
     /// Number of intervals.

@@ -19,8 +19,7 @@
 //! inertia error.
 
 use crate::data::Data;
-use crate::model::{ActuatorChain, VesselModel};
-use codegen::spec::ThrusterLayout;
+use crate::model::{ActuatorChain, Shift, Thruster, VesselModel};
 
 /// A family of missing physics.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -49,7 +48,9 @@ pub enum Effect {
     ActuatorLag,
     /// Commands take effect late.
     InputDelay,
-    /// Wrong thruster moment arms (`a`, `b`).
+    /// Thrusters placed or turned elsewhere than modelled: the arms `a`, `b`
+    /// of the paper's layout, or each thruster's angle and position (or its
+    /// column of the thrust matrix) for a matrix layout.
     ThrusterGeometry,
     /// Reverse thrust weaker (or stronger) than forward thrust for the same command.
     ThrusterAsymmetry,
@@ -131,13 +132,17 @@ impl Effect {
         self.forms().get(form).copied()
     }
 
-    /// Names of the internal parameters of form `form`, as reported.
-    pub fn parameter_names_of(self, form: usize) -> &'static [&'static str] {
+    /// Names of the internal parameters of form `form` on `model`, as
+    /// reported (the per-thruster families have one or more per thruster).
+    pub fn parameter_names_of(self, form: usize, model: &VesselModel) -> Vec<String> {
+        let per_thruster = |prefix: &str| (1..=model.nu()).map(|k| format!("{prefix}{k}")).collect();
         match (self, form) {
-            (Effect::Current, 1) => &CURRENT_VARYING_NAMES,
-            (Effect::ActuatorLag, 1) => &["time_constant", "damping_ratio"],
-            (Effect::ThrusterAsymmetry, 1) => &["r1", "r2", "r3", "r4"],
-            _ => self.parameter_names(),
+            (Effect::Current, 1) => CURRENT_VARYING_NAMES.iter().map(|n| n.to_string()).collect(),
+            (Effect::ActuatorLag, 1) => vec!["time_constant".into(), "damping_ratio".into()],
+            (Effect::ThrusterAsymmetry, 1) => per_thruster("r"),
+            (Effect::ThrusterEfficiency, _) => per_thruster("f"),
+            (Effect::ThrusterGeometry, _) => geometry_slots(model).iter().map(|s| s.name()).collect(),
+            _ => self.parameter_names().iter().map(|n| n.to_string()).collect(),
         }
     }
 
@@ -146,7 +151,8 @@ impl Effect {
         Effect::ALL.into_iter().find(|e| e.id() == id)
     }
 
-    /// Names of the internal parameters, as reported.
+    /// Names of the internal parameters of the default form on the paper's
+    /// four thrusters, as reported ([`Effect::parameter_names_of`] for any model).
     pub fn parameter_names(self) -> &'static [&'static str] {
         match self {
             Effect::QuadraticDamping => &["X_|u|u", "Y_|v|v", "N_|r|r"],
@@ -188,12 +194,16 @@ impl Effect {
         )
     }
 
-    /// Whether the family can apply to `model` (moment arms need the `a`, `b` layout).
-    pub fn applies_to(self, model: &VesselModel) -> bool {
-        match self {
-            Effect::ThrusterGeometry => matches!(model.spec.thruster_layout, ThrusterLayout::Paper { .. }),
-            _ => true,
-        }
+    /// Whether the family can apply to `model` (every family applies to every
+    /// thruster layout: the geometry family takes the layout's own form).
+    pub fn applies_to(self, _model: &VesselModel) -> bool {
+        true
+    }
+
+    /// Whether the family has parameters per thruster (whose identifiability
+    /// from the recording is checked before they are fitted).
+    pub fn is_per_thruster(self) -> bool {
+        matches!(self, Effect::ThrusterEfficiency | Effect::ThrusterGeometry | Effect::ThrusterAsymmetry)
     }
 
     /// Whether parameters of this family are pruned one by one when
@@ -223,6 +233,16 @@ pub struct Term {
     pub active: Vec<bool>,
     /// Which of [`Effect::forms`] (0 for a family with one form).
     pub form: usize,
+    /// Parameter names, see [`Effect::parameter_names_of`].
+    pub names: Vec<String>,
+    /// What cannot be told from the forces: `(thruster, why)`, e.g. the
+    /// position of a thruster along its own thrust line (see
+    /// [`crate::model::Thruster`]), or a parameter the recording does not
+    /// excite. Reported with the finding, never given a value.
+    pub notes: Vec<(Option<usize>, String)>,
+    /// Parameters found not identifiable from the recording: never fitted
+    /// (re-pruning does not give them back).
+    pub unidentified: Vec<usize>,
 }
 
 impl Term {
@@ -245,25 +265,27 @@ impl Term {
             Effect::Current => vec![0.0, 0.0],
             Effect::Wind => vec![5.0, 0.0, 0.0, 0.0, 0.0],
             Effect::Waves => vec![0.0, 0.0, 0.0],
-            Effect::ThrusterEfficiency => vec![1.0; 4],
+            Effect::ThrusterEfficiency => vec![1.0; model.nu()],
             Effect::ThrusterDeadzone => vec![0.0],
             Effect::ThrusterSaturation => vec![1e3],
             Effect::ActuatorLag => vec![model.actuators.lag],
             Effect::InputDelay => vec![model.actuators.delay],
-            Effect::ThrusterGeometry => match model.spec.thruster_layout {
-                ThrusterLayout::Paper { a, b } => vec![a, b],
-                _ => vec![0.0, 0.0],
+            Effect::ThrusterGeometry => match model.paper_arms() {
+                Some((a, b)) => vec![a, b],
+                None => vec![0.0; geometry_slots(model).len()],
             },
             Effect::ThrusterAsymmetry => vec![1.0],
         };
         let theta = match (effect, form) {
             (Effect::Current, 1) => vec![0.0; 2 * CURRENT_KNOTS],
             (Effect::ActuatorLag, 1) => vec![theta[0], model.actuators.damping_ratio.unwrap_or(1.0)],
-            (Effect::ThrusterAsymmetry, 1) => vec![1.0; 4],
+            (Effect::ThrusterAsymmetry, 1) => vec![1.0; model.nu()],
             _ => theta,
         };
         let active = vec![true; theta.len()];
-        Term { effect, theta, active, form }
+        let names = effect.parameter_names_of(form, model);
+        let notes = if effect == Effect::ThrusterGeometry { geometry_notes(model) } else { Vec::new() };
+        Term { effect, theta, active, form, names, notes, unidentified: Vec::new() }
     }
 
     /// The value parameter `i` of form `form` takes when it is not fitted.
@@ -277,8 +299,25 @@ impl Term {
     }
 
     /// Names of the term's parameters.
-    pub fn parameter_names(&self) -> &'static [&'static str] {
-        self.effect.parameter_names_of(self.form)
+    pub fn parameter_names(&self) -> &[String] {
+        &self.names
+    }
+
+    /// The thruster parameter `i` belongs to, for the per-thruster families.
+    pub fn thruster_of(&self, i: usize, model: &VesselModel) -> Option<usize> {
+        match (self.effect, self.form) {
+            (Effect::ThrusterEfficiency, _) | (Effect::ThrusterAsymmetry, 1) => Some(i),
+            (Effect::ThrusterGeometry, _) => geometry_slots(model).get(i).and_then(|s| s.thruster),
+            _ => None,
+        }
+    }
+
+    /// The notes that concern what was found: those about a thruster with a
+    /// fitted parameter, and every finding about the recording.
+    pub fn relevant_notes(&self, model: &VesselModel) -> Vec<String> {
+        let fitted: Vec<usize> =
+            (0..self.theta.len()).filter(|&i| self.active[i]).filter_map(|i| self.thruster_of(i, model)).collect();
+        self.notes.iter().filter(|(k, _)| k.is_none_or(|k| fitted.contains(&k))).map(|(_, why)| why.clone()).collect()
     }
 
     /// Number of fitted parameters.
@@ -321,6 +360,15 @@ pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
 
 /// Bounds of parameter `i` of `term` (form-aware).
 pub fn term_bounds(term: &Term, i: usize, model: &VesselModel) -> (f64, f64) {
+    if term.effect == Effect::ThrusterGeometry && model.paper_arms().is_none() {
+        // A turn of up to about 35 degrees, a shift of up to 3 m, a column
+        // entry off by up to 10 (N per N, or m).
+        return match geometry_slots(model).get(i).map(|s| s.kind) {
+            Some(SlotKind::Angle) => (-0.6, 0.6),
+            Some(SlotKind::Shift(_)) => (-3.0, 3.0),
+            _ => (-10.0, 10.0),
+        };
+    }
     match (term.effect, term.form, i) {
         (Effect::ActuatorLag, 1, 1) => (0.2, 3.0),
         (Effect::Current, _, _) | (Effect::ThrusterAsymmetry, _, _) | (Effect::ActuatorLag, _, _) => {
@@ -351,7 +399,7 @@ pub struct Context<'a> {
     /// The recording.
     pub data: &'a Data,
     /// Thrust the model's own actuator chain delivers, per interval.
-    pub base_thrust: Vec<[f64; 4]>,
+    pub base_thrust: Vec<Vec<f64>>,
     /// The model's body force `F` at each midpoint with that thrust.
     pub base_force: Vec<[f64; 3]>,
     /// The measured residual force `M a_meas - F`, per interval (not smoothed).
@@ -379,7 +427,7 @@ impl<'a> Context<'a> {
         let find = |e: Effect| terms.iter().find(|t| t.effect == e);
         let chain = chain_of(terms, model);
         let actuators_changed = terms.iter().any(|t| t.effect.is_actuator());
-        let thrust: std::borrow::Cow<[[f64; 4]]> = if actuators_changed {
+        let thrust: std::borrow::Cow<[Vec<f64>]> = if actuators_changed {
             chain.delivered(&self.data.f[..n], self.data.dt).into()
         } else {
             self.base_thrust.as_slice().into()
@@ -426,10 +474,12 @@ impl<'a> Context<'a> {
         let current = find(Effect::Current);
         let wind = find(Effect::Wind).map(|t| t.theta.clone());
         let drift = find(Effect::Waves).map(|t| [t.theta[0], t.theta[1], t.theta[2]]);
-        let geometry = find(Effect::ThrusterGeometry).and_then(|t| match model.spec.thruster_layout {
-            ThrusterLayout::Paper { a, b } => Some([t.theta[0] - a, t.theta[1] - b]),
-            _ => None,
-        });
+        let geometry = find(Effect::ThrusterGeometry)
+            .and_then(|t| model.paper_arms().map(|(a, b)| [t.theta[0] - a, t.theta[1] - b]));
+        // A matrix layout's geometry: each thruster's column change.
+        let columns = find(Effect::ThrusterGeometry)
+            .filter(|_| model.paper_arms().is_none())
+            .map(|t| column_changes(model, &t.theta));
         let through_model = actuators_changed || current.is_some();
 
         let mut out = Vec::with_capacity(n);
@@ -450,6 +500,13 @@ impl<'a> Context<'a> {
             if let Some([da, db]) = geometry {
                 let f = &thrust[k];
                 force[2] += 0.5 * da * (f[0] - f[1]) + 0.5 * db * (f[2] - f[3]);
+            }
+            if let Some(dc) = &columns {
+                for (j, d) in dc.iter().enumerate() {
+                    for i in 0..3 {
+                        force[i] += d[i] * thrust[k][j];
+                    }
+                }
             }
             if inertia_changed {
                 let pu = dm[0][0] * nr[0] + dm[0][1] * nr[1] + dm[0][2] * nr[2];
@@ -508,7 +565,7 @@ pub fn chain_of(terms: &[Term], model: &VesselModel) -> ActuatorChain {
     let mut chain = model.actuators.clone();
     for t in terms {
         match t.effect {
-            Effect::ThrusterEfficiency => chain.efficiency = [t.theta[0], t.theta[1], t.theta[2], t.theta[3]],
+            Effect::ThrusterEfficiency => chain.efficiency = t.theta.clone(),
             Effect::ThrusterDeadzone => {
                 chain.deadzone = t.theta[0];
                 chain.deadzone_band = t.form == 1;
@@ -522,11 +579,129 @@ pub fn chain_of(terms: &[Term], model: &VesselModel) -> ActuatorChain {
                 chain.damping_ratio = (t.form == 1).then(|| t.theta[1]);
             }
             Effect::ThrusterAsymmetry => {
-                chain.reverse = std::array::from_fn(|k| t.theta[if t.form == 1 { k } else { 0 }]);
+                chain.reverse = (0..model.nu()).map(|k| t.theta[if t.form == 1 { k } else { 0 }]).collect();
             }
             Effect::InputDelay => chain.delay = t.theta[0],
             _ => {}
         }
     }
     chain
+}
+
+/// What one parameter of a matrix layout's geometry family moves.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SlotKind {
+    /// The paper's arm `a` (0) or `b` (1).
+    Arm(usize),
+    /// A placed thruster's angle, rad.
+    Angle,
+    /// A placed thruster's identifiable position coordinate, m.
+    Shift(Shift),
+    /// One entry (row 0, 1, 2: surge, sway, yaw) of a column of another form.
+    Entry(usize),
+}
+
+/// One parameter of the geometry family.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Slot {
+    /// The thruster (none for the paper's arms, which move two thrusters each).
+    pub thruster: Option<usize>,
+    /// What it moves.
+    pub kind: SlotKind,
+}
+
+impl Slot {
+    /// The reported name: `a`, `b`; `angle3`, `dy3` (`dx3`, `dn3`); `B_yaw3`.
+    pub fn name(&self) -> String {
+        let k = self.thruster.map_or(0, |k| k + 1);
+        match self.kind {
+            SlotKind::Arm(0) => "a".into(),
+            SlotKind::Arm(_) => "b".into(),
+            SlotKind::Angle => format!("angle{k}"),
+            SlotKind::Shift(Shift::X) => format!("dx{k}"),
+            SlotKind::Shift(Shift::Y) => format!("dy{k}"),
+            SlotKind::Shift(Shift::Normal) => format!("dn{k}"),
+            SlotKind::Entry(row) => format!("B_{}{k}", ["surge", "sway", "yaw"][row]),
+        }
+    }
+}
+
+/// The geometry family's parameters on `model`, in order: the arms `a`, `b`
+/// of the paper's layout; for a matrix, per thruster its angle error and its
+/// one identifiable position error when its column is a unit force at an
+/// angle (see [`crate::model::Thruster`]), else the errors of its three
+/// column entries.
+pub fn geometry_slots(model: &VesselModel) -> Vec<Slot> {
+    if model.paper_arms().is_some() {
+        return vec![Slot { thruster: None, kind: SlotKind::Arm(0) }, Slot { thruster: None, kind: SlotKind::Arm(1) }];
+    }
+    let mut out = Vec::new();
+    for (k, t) in model.thrusters.iter().enumerate() {
+        match &t.placement {
+            Some(p) => {
+                out.push(Slot { thruster: Some(k), kind: SlotKind::Angle });
+                out.push(Slot { thruster: Some(k), kind: SlotKind::Shift(p.shift) });
+            }
+            None => out.extend((0..3).map(|row| Slot { thruster: Some(k), kind: SlotKind::Entry(row) })),
+        }
+    }
+    out
+}
+
+/// The change of each thruster's column that geometry parameters `theta`
+/// (see [`geometry_slots`]) make on a matrix layout.
+pub fn column_changes(model: &VesselModel, theta: &[f64]) -> Vec<[f64; 3]> {
+    let mut out = Vec::with_capacity(model.nu());
+    let mut i = 0;
+    for t in &model.thrusters {
+        match &t.placement {
+            Some(p) => {
+                let moved = Thruster::moved_column(p, theta[i], theta[i + 1]);
+                out.push(std::array::from_fn(|r| moved[r] - t.column[r]));
+                i += 2;
+            }
+            None => {
+                out.push([theta[i], theta[i + 1], theta[i + 2]]);
+                i += 3;
+            }
+        }
+    }
+    out
+}
+
+/// What the forces cannot tell about each thruster's place on `model`, in words.
+fn geometry_notes(model: &VesselModel) -> Vec<(Option<usize>, String)> {
+    if model.paper_arms().is_some() {
+        return Vec::new();
+    }
+    let r = crate::report::short;
+    model
+        .thrusters
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let n = k + 1;
+            let why = match &t.placement {
+                Some(p) => match p.shift {
+                    Shift::Y => format!(
+                        "x{n}: thruster {n} pushes along x, so moving it along x changes no force or moment; its x position is not identifiable (the model's thrust line is y = {} m)",
+                        r(p.y)
+                    ),
+                    Shift::X => format!(
+                        "y{n}: thruster {n} pushes along y, so moving it along y changes no force or moment; its y position is not identifiable (the model's thrust line is x = {} m)",
+                        r(p.x)
+                    ),
+                    Shift::Normal => format!(
+                        "x{n}, y{n}: thruster {n} pushes at {} deg; only the shift of its thrust line, dn{n} = dx sin a - dy cos a, is identifiable, not where along the line it sits",
+                        r(p.angle.to_degrees())
+                    ),
+                },
+                None => format!(
+                    "thruster {n}: its column {:?} is not a unit force at an angle, so no position or angle is derived from it; its column entries' errors are fitted directly (B_surge{n}, B_sway{n}, B_yaw{n})",
+                    t.column
+                ),
+            };
+            (Some(k), why)
+        })
+        .collect()
 }

@@ -32,6 +32,11 @@ pub const COMPENSATION_Z: f64 = 3.0;
 /// real hull error is the same everywhere, and one split alone can move with
 /// a disturbance that changes over the recording.
 pub const COMPENSATION_SPLITS: usize = 2;
+/// A per-thruster parameter is not identifiable from a recording when its
+/// Jacobian column keeps less than this fraction of its length after
+/// projecting out the family's earlier parameters (a correlation above
+/// 0.9999995: only exact dependence, a weak one is left to the |z| pruning).
+pub const IDENTIFIABLE: f64 = 1e-3;
 /// Parameters of per-axis or per-thruster families are kept only above this |z|.
 pub const KEEP_Z: f64 = 3.0;
 /// ... and only when they change the model's value by more than this fraction:
@@ -483,9 +488,53 @@ impl<'a> Problem<'a> {
             }
             term = best.1;
         }
+        if effect.is_per_thruster() {
+            self.mark_unidentifiable(&terms, &mut term);
+        }
         terms.push(term);
         self.fit(&mut terms, &self.points, 30);
         terms
+    }
+
+    /// Switches off the parameters of `term` (a per-thruster family started
+    /// on top of `base`) that this recording cannot tell apart: one whose
+    /// effect on the fit is nil (a thruster never commanded, no reverse
+    /// thrust), or the same as a combination of the family's other
+    /// parameters' (two thrusters always commanded alike). Gram-Schmidt on
+    /// the columns of the Jacobian, in parameter order; the later of two
+    /// dependent parameters goes, with a note saying why.
+    pub fn mark_unidentifiable(&self, base: &[Term], term: &mut Term) {
+        let model = self.ctx.model;
+        let mut probe: Vec<Term> = base.to_vec();
+        probe.iter_mut().for_each(|t| t.active.iter_mut().for_each(|a| *a = false));
+        probe.push(term.clone());
+        let r0 = self.residuals(&probe, &self.points);
+        let columns = self.jacobian(&probe, &self.points, &r0, false);
+        let active: Vec<usize> = (0..term.theta.len()).filter(|&i| term.active[i]).collect();
+        let mut basis: Vec<Vec<f64>> = Vec::new();
+        for (c, &i) in columns.iter().zip(&active) {
+            let norm = c.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let mut rest = c.clone();
+            for b in &basis {
+                let dot: f64 = rest.iter().zip(b).map(|(x, y)| x * y).sum();
+                rest.iter_mut().zip(b).for_each(|(x, y)| *x -= dot * y);
+            }
+            let left = rest.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let name = &term.names[i];
+            if norm == 0.0 || !norm.is_finite() || left < IDENTIFIABLE * norm {
+                let why = if norm == 0.0 {
+                    format!("{name}: not identifiable from this recording (changing it changes no force the recording shows)")
+                } else {
+                    format!("{name}: not identifiable from this recording (its effect is that of the family's other parameters combined, e.g. thrusters always commanded alike)")
+                };
+                term.active[i] = false;
+                term.theta[i] = Term::neutral_value(term.effect, term.form, model, i);
+                term.unidentified.push(i);
+                term.notes.push((None, why));
+            } else {
+                basis.push(rest.into_iter().map(|x| x / left).collect());
+            }
+        }
     }
 
     /// Drops insignificant parameters of the per-axis families among `which`
@@ -530,7 +579,9 @@ impl<'a> Problem<'a> {
     pub fn reprune(&self, terms: &[Term]) -> Vec<Term> {
         let mut all = terms.to_vec();
         for t in all.iter_mut().filter(|t| t.effect.prunes_parameters()) {
-            t.active.iter_mut().for_each(|a| *a = true);
+            for i in 0..t.active.len() {
+                t.active[i] = !t.unidentified.contains(&i);
+            }
         }
         self.fit(&mut all, &self.points, 30);
         let which: Vec<usize> = (0..all.len()).collect();

@@ -64,6 +64,11 @@ pub struct Finding {
     /// (a parameter correlation above 0.9): their sum is well determined, the
     /// split between them is not.
     pub confounded_with: Vec<&'static str>,
+    /// What the forces or this recording cannot tell about the family, each
+    /// with its reason (e.g. a thruster's position along its own thrust
+    /// line); such parameters are not fitted and get no value.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub not_identifiable: Vec<String>,
 }
 
 /// A hull change the selection found but the compensation check dropped
@@ -226,6 +231,10 @@ pub fn diagnose_with(
     excluded_forms: &[(Effect, usize)],
     progress: &dyn Fn(&str),
 ) -> Result<Analysis, Error> {
+    train.check_thrusters(train_file, model)?;
+    if let Some((d, file)) = heldout {
+        d.check_thrusters(file, model)?;
+    }
     progress("replaying the recording through the model");
     let (acc0, force0) = acc_residual(model, train);
     let location = locate::locate(model, train, &acc0, &force0);
@@ -485,7 +494,11 @@ fn finding(
 ) -> Finding {
     let (parameters, uncertainty) = parameters(term, se, peak);
     let confidence = 1.0 / (1.0 + (-0.5 * evidence).exp());
-    let explanation = report::explain(term, &parameters, &uncertainty, model);
+    let mut explanation = report::explain(term, &parameters, &uncertainty, model);
+    let not_identifiable = term.relevant_notes(model);
+    if !not_identifiable.is_empty() {
+        explanation.push_str(&format!(" Not identifiable, so not given a value: {}.", not_identifiable.join("; ")));
+    }
     Finding {
         effect: term.effect.id(),
         form: term.form_name(),
@@ -495,5 +508,6 @@ fn finding(
         confidence,
         explanation,
         confounded_with: Vec::new(),
+        not_identifiable,
     }
 }

@@ -114,7 +114,7 @@ pub fn regime_variables(data: &Data) -> Vec<(String, Vec<f64>)> {
         ("heading".to_string(), col(&|k| sim::metrics::wrap(data.mid[k][2]))),
         ("thrust level".to_string(), col(&|k| data.f[k].iter().map(|f| f * f).sum::<f64>().sqrt())),
     ];
-    for j in 0..4 {
+    for j in 0..data.nu() {
         out.push((format!("f{}", j + 1), col(&|k| data.f[k][j])));
         out.push((format!("|f{}|", j + 1), col(&|k| data.f[k][j].abs())));
     }
@@ -197,13 +197,14 @@ fn background(psd: &[f64], k: usize) -> f64 {
 
 /// The residual force's spectrum and its significant peak, if any. A peak
 /// the commands have as strongly is the manoeuvre, not the environment, and is ignored.
-pub fn spectrum(force: &[[f64; 3]], commands: &[[f64; 4]], dt: f64) -> Spectrum {
+pub fn spectrum<C: AsRef<[f64]>>(force: &[[f64; 3]], commands: &[C], dt: f64) -> Spectrum {
     let series: [Vec<f64>; 3] = std::array::from_fn(|i| force.iter().map(|f| f[i]).collect());
     let (omega, p0) = welch(&series[0], dt);
     let psd: [Vec<f64>; 3] = [p0, welch(&series[1], dt).1, welch(&series[2], dt).1];
     let input: Vec<f64> = {
+        let nu = commands.first().map_or(0, |f| f.as_ref().len());
         let per: Vec<Vec<f64>> =
-            (0..4).map(|j| welch(&commands.iter().map(|f| f[j]).collect::<Vec<_>>(), dt).1).collect();
+            (0..nu).map(|j| welch(&commands.iter().map(|f| f.as_ref()[j]).collect::<Vec<_>>(), dt).1).collect();
         (0..omega.len()).map(|k| per.iter().map(|p| p[k]).sum()).collect()
     };
     let df = if omega.len() > 1 { omega[1] / (2.0 * std::f64::consts::PI) } else { 0.0 };

@@ -27,8 +27,10 @@ pub struct ActuatorChain {
     pub delay: f64,
     /// First-order time constant, s (0: none).
     pub lag: f64,
-    /// Delivered over commanded thrust, per thruster.
-    pub efficiency: [f64; 4],
+    /// Delivered over commanded thrust, per thruster; a thruster past the
+    /// end of the list delivers its command (so the default, empty, is the
+    /// identity for any number of thrusters).
+    pub efficiency: Vec<f64>,
     /// Commands with `|f|` below this give no thrust, N.
     pub deadzone: f64,
     /// Largest thrust a thruster delivers, N.
@@ -37,8 +39,9 @@ pub struct ActuatorChain {
     pub deadzone_band: bool,
     /// The saturation is smooth (`s tanh(f / s)`) rather than a clip.
     pub saturation_smooth: bool,
-    /// Reverse over forward thrust per thruster (1: symmetric).
-    pub reverse: [f64; 4],
+    /// Reverse over forward thrust per thruster (1: symmetric); a thruster
+    /// past the end of the list is symmetric.
+    pub reverse: Vec<f64>,
     /// Damping ratio of a second-order response (`None`: first order);
     /// `lag` is then `1 / w_n`.
     pub damping_ratio: Option<f64>,
@@ -49,12 +52,12 @@ impl Default for ActuatorChain {
         ActuatorChain {
             delay: 0.0,
             lag: 0.0,
-            efficiency: [1.0; 4],
+            efficiency: Vec::new(),
             deadzone: 0.0,
             saturation: f64::INFINITY,
             deadzone_band: false,
             saturation_smooth: false,
-            reverse: [1.0; 4],
+            reverse: Vec::new(),
             damping_ratio: None,
         }
     }
@@ -76,9 +79,9 @@ impl ActuatorChain {
             (false, true) => f - self.deadzone * f.signum(),
             (false, false) => f,
         };
-        let f = self.efficiency[k] * f;
+        let f = self.efficiency.get(k).copied().unwrap_or(1.0) * f;
         if f < 0.0 {
-            self.reverse[k] * f
+            self.reverse.get(k).copied().unwrap_or(1.0) * f
         } else {
             f
         }
@@ -107,34 +110,40 @@ impl ActuatorChain {
 
     /// Whether the chain changes nothing.
     pub fn is_identity(&self) -> bool {
-        *self == ActuatorChain::default()
+        let ones = |v: &[f64]| v.iter().all(|x| *x == 1.0);
+        ones(&self.efficiency)
+            && ones(&self.reverse)
+            && ActuatorChain { efficiency: Vec::new(), reverse: Vec::new(), ..self.clone() } == ActuatorChain::default()
     }
 
     /// The mean thrust each thruster delivers over each sampling interval when
-    /// `commands[k]` is held from `t_k` to `t_k + dt`. Delay and lag are solved
-    /// exactly for piecewise-constant commands; before the first sample the
-    /// command is taken to be the first one, held long enough to settle.
-    pub fn delivered(&self, commands: &[[f64; 4]], dt: f64) -> Vec<[f64; 4]> {
+    /// `commands[k]` (one entry per thruster, any number of thrusters) is held
+    /// from `t_k` to `t_k + dt`. Delay and lag are solved exactly for
+    /// piecewise-constant commands; before the first sample the command is
+    /// taken to be the first one, held long enough to settle.
+    pub fn delivered<C: AsRef<[f64]>>(&self, commands: &[C], dt: f64) -> Vec<Vec<f64>> {
+        let Some(first) = commands.first() else { return Vec::new() };
+        let nu = first.as_ref().len();
         let steps = (self.delay / dt).floor();
         let n = steps as usize;
         let frac = (self.delay - steps * dt).max(0.0);
-        let at = |j: isize| -> [f64; 4] {
-            let f = commands[j.clamp(0, commands.len() as isize - 1) as usize];
-            std::array::from_fn(|k| self.static_map(k, f[k]))
+        let at = |j: isize| -> Vec<f64> {
+            let f = commands[j.clamp(0, commands.len() as isize - 1) as usize].as_ref();
+            (0..nu).map(|k| self.static_map(k, f[k])).collect()
         };
         let mut state = at(0);
-        let mut rate = [0.0; 4];
+        let mut rate = vec![0.0; nu];
         let mut out = Vec::with_capacity(commands.len());
         for i in 0..commands.len() as isize {
             let newer = at(i - n as isize);
             let older = at(i - n as isize - 1);
             let pieces = [(frac, older), (dt - frac, newer)];
-            let mut mean = [0.0; 4];
+            let mut mean = vec![0.0; nu];
             for (h, target) in pieces {
                 if h <= 0.0 {
                     continue;
                 }
-                for k in 0..4 {
+                for k in 0..nu {
                     let piece_mean = if let (Some(zeta), true) = (self.damping_ratio, self.lag > 0.0) {
                         self.second_order_piece(zeta, &mut state[k], &mut rate[k], target[k], h)
                     } else if self.lag > 0.0 {
@@ -169,6 +178,94 @@ pub struct VesselModel {
     mass_inverse: [[f64; 3]; 3],
     /// The actuator dynamics the model declares through its reserved parameters.
     pub actuators: ActuatorChain,
+    /// Each thruster's place, read back from its column of the thrust matrix.
+    pub thrusters: Vec<Thruster>,
+}
+
+/// Thrust-matrix columns whose force part has unit length within this are read
+/// as a thruster at an angle (the written matrix has four to six digits).
+pub const UNIT_COLUMN_TOLERANCE: f64 = 1e-6;
+
+/// A thruster as the model places it.
+///
+/// A thruster at `(x, y)` pushing at angle `a` contributes the column
+/// `[cos a, sin a, x sin a - y cos a]` of the thrust matrix. From a column of
+/// that form the angle and the thrust line `x sin a - y cos a = m` follow, but
+/// not where on that line the thruster sits: moving it along its own thrust
+/// changes no force and no moment. So the position kept is the line's point
+/// nearest the origin, and the coordinate along the line is reported as not
+/// identifiable rather than invented.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Thruster {
+    /// Its column of the thrust matrix `[surge, sway, yaw]`.
+    pub column: [f64; 3],
+    /// Angle and position, when the column has the form above; `None` for a
+    /// column of another form (a force gain other than one, a pure moment),
+    /// whose entries the geometry family then fits directly.
+    pub placement: Option<Placement>,
+}
+
+/// Angle and position of a thruster (see [`Thruster`]).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placement {
+    /// Direction of its thrust from the surge axis, rad.
+    pub angle: f64,
+    /// Position, m: the point of its thrust line nearest the origin.
+    pub x: f64,
+    /// See `x`.
+    pub y: f64,
+    /// Which position coordinate the force and moment depend on.
+    pub shift: Shift,
+}
+
+/// The one position coordinate of a thruster the forces can tell (the other
+/// runs along its thrust line).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Shift {
+    /// Thrust along x: only `y` matters (moment `-y f`).
+    Y,
+    /// Thrust along y: only `x` matters (moment `x f`).
+    X,
+    /// Oblique thrust: only the shift normal to the thrust line,
+    /// `dn = dx sin a - dy cos a` (the change of the moment arm), matters.
+    Normal,
+}
+
+impl Thruster {
+    /// Reads a thrust-matrix column.
+    pub fn of_column(column: [f64; 3]) -> Thruster {
+        let norm = column[0].hypot(column[1]);
+        let placement = ((norm - 1.0).abs() < UNIT_COLUMN_TOLERANCE).then(|| {
+            let angle = column[1].atan2(column[0]);
+            let (s, c) = angle.sin_cos();
+            let m = column[2];
+            // Exactly axis-aligned columns (as the paper's eq. 2 and most
+            // matrices write them) get the coordinate they have.
+            let shift = if column[1] == 0.0 {
+                Shift::Y
+            } else if column[0] == 0.0 {
+                Shift::X
+            } else {
+                Shift::Normal
+            };
+            Placement { angle, x: m * s, y: -m * c, shift }
+        });
+        Thruster { column, placement }
+    }
+
+    /// The column of this thruster turned by `da` and moved by `dp` in its
+    /// identifiable coordinate (see [`Shift`]); the turn is about the kept
+    /// position. Only for a placed thruster.
+    pub fn moved_column(p: &Placement, da: f64, dp: f64) -> [f64; 3] {
+        let (s0, c0) = p.angle.sin_cos();
+        let (x, y) = match p.shift {
+            Shift::Y => (p.x, p.y + dp),
+            Shift::X => (p.x + dp, p.y),
+            Shift::Normal => (p.x + dp * s0, p.y - dp * c0),
+        };
+        let (s, c) = (p.angle + da).sin_cos();
+        [c, s, x * s - y * c]
+    }
 }
 
 /// A model the diagnosis cannot work with.
@@ -199,15 +296,6 @@ impl VesselModel {
     /// Parses and validates `source` (named `file` in messages).
     pub fn parse(source: &str, file: &str) -> Result<VesselModel, ModelError> {
         let spec = Spec::parse(source, file).map_err(|e| ModelError::Spec(e.render()))?;
-        if spec.nu() != 4 {
-            return Err(ModelError::Unsupported {
-                file: file.to_string(),
-                message: format!(
-                    "the model has {} thrusters; recordings log four commands (f1..f4), so diagnosis needs a 4-thruster model",
-                    spec.nu()
-                ),
-            });
-        }
         let graph = Graph::build(&spec);
         let params: Vec<f64> = spec.parameters.iter().map(|p| p.default).collect();
         let find = |name: &str| spec.parameters.iter().find(|p| p.name == name).map(|p| p.default);
@@ -218,6 +306,8 @@ impl VesselModel {
             ..Default::default()
         };
         let mass_inverse = graph.mass_inverse;
+        let b = &spec.thrust_matrix;
+        let thrusters = (0..spec.nu()).map(|k| Thruster::of_column([b[0][k], b[1][k], b[2][k]])).collect();
         Ok(VesselModel {
             spec,
             source: source.to_string(),
@@ -226,6 +316,7 @@ impl VesselModel {
             params,
             mass_inverse,
             actuators,
+            thrusters,
         })
     }
 
@@ -237,13 +328,28 @@ impl VesselModel {
         VesselModel::parse(&source, &file)
     }
 
+    /// The arms `a`, `b` when the spec gives the paper's layout (eq. 2);
+    /// `None` for any other form (a matrix, or thrusters placed one by one),
+    /// which the diagnosis reads through the thrust matrix's columns.
+    pub fn paper_arms(&self) -> Option<(f64, f64)> {
+        match self.spec.thruster_layout {
+            codegen::spec::ThrusterLayout::Paper { a, b } => Some((a, b)),
+            _ => None,
+        }
+    }
+
+    /// Number of thrusters, `K`.
+    pub fn nu(&self) -> usize {
+        self.spec.nu()
+    }
+
     /// Mass matrix `M`.
     pub fn mass(&self) -> [[f64; 3]; 3] {
         self.spec.mass
     }
 
     /// `q_dot` at state `q` with delivered thrust `f`.
-    pub fn qdot(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 6] {
+    pub fn qdot(&self, q: &[f64; 6], f: &[f64]) -> [f64; 6] {
         if !self.spec.forces.is_empty() {
             return self.graph.eval_qdot(q, f, &self.params);
         }
@@ -256,7 +362,7 @@ impl VesselModel {
     /// `f64` (`codegen::physics`, the same code that builds the graph; fifty times
     /// faster than interpreting the graph, and the fits call it millions of
     /// times); with them, the graph is interpreted. A test checks the two agree.
-    pub fn body_force(&self, q: &[f64; 6], f: &[f64; 4]) -> [f64; 3] {
+    pub fn body_force(&self, q: &[f64; 6], f: &[f64]) -> [f64; 3] {
         let m = &self.spec.mass;
         if !self.spec.forces.is_empty() {
             let qd = self.graph.eval_qdot(q, f, &self.params);
@@ -266,13 +372,13 @@ impl VesselModel {
     }
 
     /// One RK4 step of `h` seconds with thrust `f` held.
-    pub fn rk4_step(&self, q: &[f64; 6], f: &[f64; 4], h: f64) -> [f64; 6] {
+    pub fn rk4_step(&self, q: &[f64; 6], f: &[f64], h: f64) -> [f64; 6] {
         codegen::physics::rk4(q, h, |x| self.qdot(x, f))
     }
 
     /// Integrates over one sampling interval of `dt` with thrust `f` held, in
     /// RK4 substeps of at most 0.05 s.
-    pub fn advance(&self, q: &[f64; 6], f: &[f64; 4], dt: f64) -> [f64; 6] {
+    pub fn advance(&self, q: &[f64; 6], f: &[f64], dt: f64) -> [f64; 6] {
         let n = (dt / 0.05).ceil().max(1.0) as usize;
         let h = dt / n as f64;
         let mut q = *q;
@@ -335,8 +441,12 @@ mod tests {
         assert_eq!(out[5][0], 0.0);
         assert!((out[6][0] - 1.0).abs() < 1e-12, "half the interval delivers: {}", out[6][0]);
         assert_eq!(out[7][0], 2.0);
-        let chain =
-            ActuatorChain { saturation: 1.5, deadzone: 0.5, efficiency: [0.5, 1.0, 1.0, 1.0], ..Default::default() };
+        let chain = ActuatorChain {
+            saturation: 1.5,
+            deadzone: 0.5,
+            efficiency: vec![0.5, 1.0, 1.0, 1.0],
+            ..Default::default()
+        };
         assert_eq!(chain.static_map(0, 2.0), 0.75);
         assert_eq!(chain.static_map(1, 0.4), 0.0);
         assert_eq!(chain.static_map(1, -3.0), -1.5);
@@ -346,7 +456,7 @@ mod tests {
             saturation_smooth: true,
             deadzone: 0.5,
             deadzone_band: true,
-            reverse: [1.0, 0.7, 1.0, 1.0],
+            reverse: vec![1.0, 0.7, 1.0, 1.0],
             ..Default::default()
         };
         let smooth = 4.0 * (2.0f64 / 4.0).tanh();

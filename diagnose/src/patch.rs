@@ -1,7 +1,8 @@
 //! Writing the identified physics into the model: a patched `asv.toml`.
 //!
 //! Typed spec terms are used where the spec has them (`mass`/`mass_matrix`,
-//! `damping`, `damping_quadratic`, thruster arms `a`, `b`); the environment
+//! `damping`, `damping_quadratic`, the thruster arms `a`, `b` or the
+//! `thrusters.matrix` of any number of thrusters); the environment
 //! becomes `[[vehicle.force]]` expressions over runtime `[parameters]` (so a
 //! controller can update the current or the wind while it runs); the static
 //! thruster map (efficiency, dead-zone as a cut or a band, saturation hard or
@@ -17,7 +18,6 @@
 use crate::family::{Effect, Term};
 use crate::locate::Peak;
 use crate::model::{VesselModel, DAMPING_RATIO_PARAMETER, DELAY_PARAMETER, LAG_PARAMETER};
-use codegen::spec::ThrusterLayout;
 use toml_edit::{value, Array, ArrayOfTables, DocumentMut, InlineTable, Item, Table, Value};
 
 /// Rounds to four significant digits.
@@ -234,20 +234,113 @@ fn patch_hull(d: &mut Draft<'_>) -> Result<Hull, PatchError> {
     Ok(Hull { mass, damping, quadratic })
 }
 
-/// The thruster arms `a`, `b` of the paper's layout; returns the thrust matrix
-/// the force terms use.
+/// Rounds to six significant digits: the precision thrust-matrix entries are
+/// written to (an angle error's cosine needs more than four).
+pub fn sig6(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let e = x.abs().log10().floor() as i32 - 5;
+    let s = 10f64.powi(e);
+    let r = (x / s).round() * s;
+    format!("{:.*}", (-e).max(0) as usize, r).parse().unwrap_or(r)
+}
+
+/// The thruster geometry: the arms `a`, `b` of the paper's layout, or the
+/// moved columns of a matrix layout written back as `thrusters.matrix` (the
+/// form the spec gave them in, for any number of thrusters); returns the
+/// thrust matrix the force terms use.
 fn patch_thruster_arms(d: &mut Draft<'_>) -> [Vec<f64>; 3] {
     let spec = &d.model.spec;
     let mut b = spec.thrust_matrix.clone();
-    if let (Some(t), ThrusterLayout::Paper { .. }) = (d.find(Effect::ThrusterGeometry), &spec.thruster_layout) {
-        let (a, bb) = (sig4(t.theta[0]), sig4(t.theta[1]));
-        d.doc["vehicle"]["thrusters"]["a"] = value(a);
-        d.doc["vehicle"]["thrusters"]["b"] = value(bb);
-        b[2] = vec![a / 2.0, -a / 2.0, bb / 2.0, -bb / 2.0];
-        d.changes.push(format!("vehicle.thrusters.a = {a}, b = {bb}"));
+    let Some(t) = d.find(Effect::ThrusterGeometry) else { return b };
+    match d.model.paper_arms() {
+        Some(_) => {
+            let (a, bb) = (sig4(t.theta[0]), sig4(t.theta[1]));
+            d.doc["vehicle"]["thrusters"]["a"] = value(a);
+            d.doc["vehicle"]["thrusters"]["b"] = value(bb);
+            b[2] = vec![a / 2.0, -a / 2.0, bb / 2.0, -bb / 2.0];
+            d.changes.push(format!("vehicle.thrusters.a = {a}, b = {bb}"));
+        }
+        None => {
+            let changes = crate::family::column_changes(d.model, &t.theta);
+            let old = b.clone();
+            for (k, dc) in changes.iter().enumerate() {
+                for r in 0..3 {
+                    b[r][k] = sig6(b[r][k] + dc[r]);
+                }
+            }
+            let moved: Vec<usize> = (0..d.model.nu()).filter(|&k| changes[k].iter().any(|x| *x != 0.0)).collect();
+            let written = if d.doc["vehicle"]["thrusters"].get("layout").is_some() {
+                write_layout(d, &old, &changes, &moved)
+            } else {
+                write_matrix(d, &b);
+                moved
+                    .iter()
+                    .map(|&k| format!("thruster {} column [{}, {}, {}]", k + 1, b[0][k], b[1][k], b[2][k]))
+                    .collect()
+            };
+            d.changes.push(format!("vehicle.thrusters: {}", written.join(", ")));
+        }
     }
-
     b
+}
+
+/// Writes the thrust matrix `b` as `vehicle.thrusters.matrix`.
+fn write_matrix(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
+    let mut rows = Array::new();
+    for row in b {
+        let mut a = Array::new();
+        for &x in row {
+            a.push(x);
+        }
+        rows.push(a);
+    }
+    d.doc["vehicle"]["thrusters"]["matrix"] = value(rows);
+}
+
+/// Moves the thrusters `moved` of a `layout = [{x, y, angle_deg}, ...]`
+/// (inline or as `[[vehicle.thrusters.layout]]`) so that their columns are
+/// the old ones `old` plus `changes`: the new angle and thrust line, and on
+/// that line the point as far along the thrust from the line's point nearest
+/// the origin as the user's was (the position along the line, which no force
+/// tells, is kept as written). Returns the changes in words.
+fn write_layout(d: &mut Draft<'_>, old: &[Vec<f64>; 3], changes: &[[f64; 3]], moved: &[usize]) -> Vec<String> {
+    let mut out = Vec::new();
+    let place = |k: usize, x: f64, y: f64| -> (f64, f64, f64) {
+        let (s0, c0) = old[1][k].atan2(old[0][k]).sin_cos();
+        let along = x * c0 + y * s0;
+        let c: [f64; 3] = std::array::from_fn(|r| old[r][k] + changes[k][r]);
+        let a = c[1].atan2(c[0]);
+        let (s, co) = a.sin_cos();
+        (sig6(c[2] * s + along * co), sig6(-c[2] * co + along * s), sig6(a.to_degrees()))
+    };
+    let get = |t: &dyn toml_edit::TableLike, key: &str| {
+        t.get(key).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64))).unwrap_or(0.0)
+    };
+    let item = &mut d.doc["vehicle"]["thrusters"]["layout"];
+    if let Some(list) = item.as_array_of_tables_mut() {
+        for &k in moved {
+            if let Some(t) = list.get_mut(k) {
+                let (x, y, a) = place(k, get(t, "x"), get(t, "y"));
+                t["x"] = value(x);
+                t["y"] = value(y);
+                t["angle_deg"] = value(a);
+                out.push(format!("thruster {} at x = {x}, y = {y}, angle_deg = {a}", k + 1));
+            }
+        }
+    } else if let Some(list) = item.as_array_mut() {
+        for &k in moved {
+            if let Some(t) = list.get_mut(k).and_then(|v| v.as_inline_table_mut()) {
+                let (x, y, a) = place(k, get(t, "x"), get(t, "y"));
+                t.insert("x", x.into());
+                t.insert("y", y.into());
+                t.insert("angle_deg", a.into());
+                out.push(format!("thruster {} at x = {x}, y = {y}, angle_deg = {a}", k + 1));
+            }
+        }
+    }
+    out
 }
 
 /// The static thruster map, `B (T(f) - f)` per axis: efficiency, dead-zone,
@@ -259,11 +352,12 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
     let sat = d.find(Effect::ThrusterSaturation).map(|t| sig4(t.theta[0]));
     let dz_band = d.find(Effect::ThrusterDeadzone).is_some_and(|t| t.form == 1);
     let sat_smooth = d.find(Effect::ThrusterSaturation).is_some_and(|t| t.form == 1);
-    let reverse: Option<[f64; 4]> = d
+    let nu = d.model.nu();
+    let reverse: Option<Vec<f64>> = d
         .find(Effect::ThrusterAsymmetry)
-        .map(|t| std::array::from_fn(|k| sig4(t.theta[if t.form == 1 { k } else { 0 }])));
+        .map(|t| (0..nu).map(|k| sig4(t.theta[if t.form == 1 { k } else { 0 }])).collect());
     if eff.is_some() || dz.is_some() || sat.is_some() || reverse.is_some() {
-        let delivered: Vec<String> = (0..4)
+        let delivered: Vec<String> = (0..nu)
             .map(|k| {
                 let f = &inputs[k];
                 let mut x = f.clone();
@@ -282,7 +376,7 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
                     x = format!("{} * ({x})", lit(e));
                 }
                 // Reverse thrust: the factor is r where the thrust is negative, 1 elsewhere.
-                if let Some(r) = reverse.map(|r| r[k]).filter(|r| *r != 1.0) {
+                if let Some(r) = reverse.as_ref().map(|r| r[k]).filter(|r| *r != 1.0) {
                     x = format!("({x}) * (1 + {} * 0.5 * (1 - sign({x})))", lit(r - 1.0));
                 }
                 if x == *f {
@@ -294,7 +388,7 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
             .collect();
         for axis in 0..3 {
             let parts: Vec<(f64, String)> =
-                (0..4).filter(|&k| !delivered[k].is_empty()).map(|k| (b[axis][k], delivered[k].clone())).collect();
+                (0..nu).filter(|&k| !delivered[k].is_empty()).map(|k| (b[axis][k], delivered[k].clone())).collect();
             add_force(
                 &mut d.forces,
                 axis,
@@ -312,7 +406,7 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
         if let Some(s) = sat {
             what.push(format!("saturation {s} N ({})", if sat_smooth { "smooth" } else { "hard" }));
         }
-        if let Some(r) = reverse {
+        if let Some(r) = &reverse {
             what.push(format!("reverse thrust ratio {r:?}"));
         }
         d.changes.push(format!("[[vehicle.force]] thruster map: {}", what.join(", ")));

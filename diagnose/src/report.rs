@@ -90,7 +90,7 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
             )
         }
         Effect::ThrusterEfficiency => {
-            let parts: Vec<String> = (0..4)
+            let parts: Vec<String> = (0..term.theta.len())
                 .filter(|&k| term.active[k])
                 .map(|k| {
                     let n = format!("f{}", k + 1);
@@ -126,7 +126,7 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
                 .filter(|(i, _)| term.active[*i])
                 .map(|(i, n)| {
                     let who = if term.form == 1 { format!("thruster {}", i + 1) } else { "every thruster".to_string() };
-                    format!("{who} pushes {:.1} % ± {:.1} % as hard in reverse as forward", 100.0 * v[*n], 100.0 * e.get(*n).copied().unwrap_or(0.0))
+                    format!("{who} pushes {:.1} % ± {:.1} % as hard in reverse as forward", 100.0 * v[n.as_str()], 100.0 * e.get(n.as_str()).copied().unwrap_or(0.0))
                 })
                 .collect();
             format!("{} (form `{}`): fixed-pitch propellers are less efficient turning backwards.", capitalise(&parts.join("; ")), term.form_name().unwrap_or(""))
@@ -135,11 +135,11 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
             "Commands take effect {} late (a transport delay: communication, or the speed controller's update).",
             pm(v, e, "delay", "s")
         ),
+        Effect::ThrusterGeometry if model.paper_arms().is_none() => {
+            explain_placement(term, v, e, model)
+        }
         Effect::ThrusterGeometry => {
-            let (a0, b0) = match spec.thruster_layout {
-                codegen::spec::ThrusterLayout::Paper { a, b } => (a, b),
-                _ => (f64::NAN, f64::NAN),
-            };
+            let (a0, b0) = model.paper_arms().unwrap_or((f64::NAN, f64::NAN));
             let mut parts = Vec::new();
             if term.active[0] {
                 parts.push(format!("a = {} where the model has {}", pm(v, e, "a", "m"), short(a0)));
@@ -150,6 +150,44 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
             format!("The thrusters sit elsewhere than modelled, so their yaw moment arms are wrong: {}.", parts.join("; "))
         }
     }
+}
+
+/// The geometry of a matrix layout, thruster by thruster, with what the
+/// forces cannot tell.
+fn explain_placement(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>, model: &VesselModel) -> String {
+    use crate::family::SlotKind;
+    let slots = crate::family::geometry_slots(model);
+    let mut parts = Vec::new();
+    for (k, t) in model.thrusters.iter().enumerate() {
+        let mine: Vec<(usize, &crate::family::Slot)> =
+            slots.iter().enumerate().filter(|(i, s)| s.thruster == Some(k) && term.active[*i]).collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let words: Vec<String> = mine
+            .iter()
+            .map(|(i, s)| {
+                let n = &term.names[*i];
+                match s.kind {
+                    SlotKind::Angle => {
+                        let deg = |x: f64| short(x.to_degrees());
+                        let a0 = t.placement.map_or(f64::NAN, |p| p.angle);
+                        format!(
+                            "turned by {} ± {} deg (thrust at {} deg where the model has {})",
+                            deg(v[n.as_str()]),
+                            deg(e.get(n.as_str()).copied().unwrap_or(f64::NAN)),
+                            deg(a0 + v[n.as_str()]),
+                            deg(a0)
+                        )
+                    }
+                    SlotKind::Shift(_) => format!("moved by {n} = {}", pm(v, e, n, "m")),
+                    _ => format!("{n} off by {}", pm(v, e, n, "")),
+                }
+            })
+            .collect();
+        parts.push(format!("thruster {} {}", k + 1, words.join(" and ")));
+    }
+    format!("The thrusters push elsewhere or in another direction than modelled: {}.", parts.join("; "))
 }
 
 fn capitalise(s: &str) -> String {
