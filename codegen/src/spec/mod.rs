@@ -65,6 +65,29 @@ pub enum ThrusterLayout {
     },
     /// An explicit 3 x K allocation matrix.
     Matrix,
+    /// Thrusters placed in the body frame, from which B follows.
+    Placed(Vec<Placement>),
+}
+
+/// A thruster's place in the body frame (x forward, y starboard, origin at the
+/// reference point of the model) and the fixed direction of its force.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Placement {
+    /// Longitudinal position, m (forward positive).
+    pub x: f64,
+    /// Lateral position, m (starboard positive).
+    pub y: f64,
+    /// Direction of the force, degrees from the x axis towards y.
+    pub angle_deg: f64,
+}
+
+impl Placement {
+    /// This thruster's column of B: the force `[cos a, sin a]` and its moment
+    /// about the origin, `x sin a - y cos a` (z down, so yaw is positive to starboard).
+    pub fn column(&self) -> [f64; 3] {
+        let (s, c) = self.angle_deg.to_radians().sin_cos();
+        [c, s, self.x * s - self.y * c]
+    }
 }
 
 /// An extra body-frame force or moment term (`[[vehicle.force]]`).
@@ -276,6 +299,13 @@ impl Spec {
                 let _ = write!(c, "layout=paper({},{});", num(a), num(b));
             }
             ThrusterLayout::Matrix => c.push_str("layout=matrix;"),
+            ThrusterLayout::Placed(ref placed) => {
+                c.push_str("layout=placed(");
+                for p in placed {
+                    let _ = write!(c, "{},{},{};", num(p.x), num(p.y), num(p.angle_deg));
+                }
+                c.push_str(");");
+            }
         }
         for f in &self.forces {
             let _ = write!(c, "force[{}]={};", f.axis.name(), canonical_expr(&f.expr));

@@ -54,6 +54,16 @@ pub struct RawThrusters {
     pub a: Option<Num>,
     pub b: Option<Num>,
     pub matrix: Option<Matrix>,
+    pub layout: Option<Spanned<Vec<Spanned<RawPlacement>>>>,
+}
+
+/// One thruster of `[vehicle.thrusters] layout`.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawPlacement {
+    pub x: Num,
+    pub y: Num,
+    pub angle_deg: Num,
 }
 
 #[derive(Debug, Deserialize)]
@@ -68,7 +78,7 @@ pub struct RawForce {
 #[serde(deny_unknown_fields)]
 pub struct RawCost {
     pub state: Vector,
-    pub input: Vector,
+    pub input: Option<Vector>,
     pub terminal: Vector,
 }
 

@@ -148,6 +148,10 @@ impl Validator<'_> {
         let forces = self.forces_table(&vehicle.force, &names);
         let (weight_state, weight_input, weight_terminal) = self.cost_table(raw.cost.get_ref(), nu, &thrust_matrix);
         let (input_lower, input_upper, state_bounds) = self.bounds_table(raw.bounds.get_ref(), nu);
+        let weight_input = match weight_input {
+            Some(w) => w,
+            None => self.default_input_weights(&raw.cost, &input_lower, &input_upper),
+        };
         let qp = self.qp_choice(solver, &state_bounds);
         let residual = raw.residual.as_ref().map(|r| self.residual(r.get_ref(), dt, nu));
 
@@ -301,8 +305,9 @@ impl Validator<'_> {
     /// `[vehicle.thrusters]`: the paper's layout (`a`, `b`) or an explicit matrix.
     fn thrusters_table(&mut self, vehicle: &RawVehicle) -> ([Vec<f64>; 3], ThrusterLayout) {
         let th = vehicle.thrusters.get_ref();
-        match (&th.a, &th.b, &th.matrix) {
-            (Some(a), Some(b), None) => {
+        match (&th.a, &th.b, &th.matrix, &th.layout) {
+            (None, None, None, Some(layout)) => self.placed_thrusters(layout),
+            (Some(a), Some(b), None, None) => {
                 for (x, n) in [(a, "a"), (b, "b")] {
                     if !(x.get_ref().is_finite() && *x.get_ref() > 0.0) {
                         self.err(
@@ -320,7 +325,7 @@ impl Validator<'_> {
                     ThrusterLayout::Paper { a, b },
                 )
             }
-            (None, None, Some(m)) => {
+            (None, None, Some(m), None) => {
                 let rows = self.matrix(m, 3, None, "thrusters.matrix");
                 let k = rows.first().map_or(0, Vec::len);
                 if k == 0 || k > 16 {
@@ -336,12 +341,39 @@ impl Validator<'_> {
             _ => {
                 self.err_help(
                 vehicle.thrusters.span(),
-                "[vehicle.thrusters] needs either both `a` and `b` (the paper's four thrusters) or `matrix` (3 x K)",
+                "[vehicle.thrusters] needs exactly one of: both `a` and `b` (the paper's four thrusters), `matrix` (3 x K) or `layout` (a list of {x, y, angle_deg})",
                 "the paper's vessel: a = 0.45, b = 0.90",
             );
                 ([vec![0.0; 4], vec![0.0; 4], vec![0.0; 4]], ThrusterLayout::Matrix)
             }
         }
+    }
+
+    /// `[vehicle.thrusters] layout`: each thruster's place and direction, B from them.
+    fn placed_thrusters(
+        &mut self,
+        layout: &Spanned<Vec<Spanned<RawPlacement>>>,
+    ) -> ([Vec<f64>; 3], ThrusterLayout) {
+        let k = layout.get_ref().len();
+        if k == 0 || k > 16 {
+            self.err(
+                layout.span(),
+                format!("thrusters.layout needs between 1 and 16 thrusters, found {k}"),
+            );
+        }
+        let mut placed = Vec::with_capacity(k);
+        for (i, p) in layout.get_ref().iter().enumerate() {
+            let p = p.get_ref();
+            for (v, n) in [(&p.x, "x"), (&p.y, "y"), (&p.angle_deg, "angle_deg")] {
+                if !v.get_ref().is_finite() {
+                    self.err(v.span(), format!("thrusters.layout[{i}].{n} must be finite, found {}", v.get_ref()));
+                }
+            }
+            placed.push(Placement { x: *p.x.get_ref(), y: *p.y.get_ref(), angle_deg: *p.angle_deg.get_ref() });
+        }
+        let columns: Vec<[f64; 3]> = placed.iter().map(Placement::column).collect();
+        let rows = std::array::from_fn(|i| columns.iter().map(|c| c[i]).collect());
+        (rows, ThrusterLayout::Placed(placed))
     }
 
     /// `[parameters]`: names that clash with nothing, finite defaults.
@@ -425,21 +457,55 @@ impl Validator<'_> {
         forces
     }
 
-    /// `[cost]`: the stage, input and terminal weights.
+    /// `[cost]`: the stage, input and terminal weights. An omitted `input` is
+    /// `None` here and filled in by [`Validator::default_input_weights`] once the
+    /// bounds are known.
     fn cost_table(
         &mut self,
         cost: &RawCost,
         nu: usize,
         thrust_matrix: &[Vec<f64>; 3],
-    ) -> ([f64; 6], Vec<f64>, [f64; 6]) {
+    ) -> ([f64; 6], Option<Vec<f64>>, [f64; 6]) {
         let weight_state = self.six(&cost.state, "cost.state");
         self.nonnegative(&cost.state, &weight_state, "cost.state");
-        let weight_input = self.vector(&cost.input, nu, "cost.input");
-        self.nonnegative(&cost.input, &weight_input, "cost.input");
+        let weight_input = cost.input.as_ref().map(|input| {
+            let w = self.vector(input, nu, "cost.input");
+            self.nonnegative(input, &w, "cost.input");
+            w
+        });
         let weight_terminal = self.six(&cost.terminal, "cost.terminal");
         self.nonnegative(&cost.terminal, &weight_terminal, "cost.terminal");
-        self.check_zero_input_weights(&cost.input, &weight_input, thrust_matrix);
+        if let (Some(input), Some(w)) = (&cost.input, &weight_input) {
+            self.check_zero_input_weights(input, w, thrust_matrix);
+        }
         (weight_state, weight_input, weight_terminal)
+    }
+
+    /// The input weights of a spec that gives none: the paper's `W_R = 1` at its
+    /// 12 N thrust range, applied to each thruster's thrust as a fraction of its
+    /// own range, `(12 N / (upper - lower))^2`. A vessel ten times the paper's,
+    /// with ten times its thrust, then trades tracking against thrust as the
+    /// paper's does; the effort sweep (`asv compare --effort-sweep`) tunes from there.
+    fn default_input_weights(&mut self, cost: &Spanned<RawCost>, lower: &[f64], upper: &[f64]) -> Vec<f64> {
+        const PAPER_RANGE: f64 = 12.0;
+        let mut w = Vec::with_capacity(lower.len());
+        for (i, (l, u)) in lower.iter().zip(upper).enumerate() {
+            let range = u - l;
+            if !(range.is_finite() && range > 0.0) {
+                self.err_help(
+                    cost.span(),
+                    format!(
+                        "cost.input is omitted, so it defaults from the thrust range, but bounds.input of f{} spans {range}",
+                        i + 1
+                    ),
+                    "give cost.input explicitly, or finite bounds with lower < upper",
+                );
+                w.push(1.0);
+            } else {
+                w.push((PAPER_RANGE / range).powi(2));
+            }
+        }
+        w
     }
 
     /// `[bounds]`: the input box and the optional soft state bounds.
