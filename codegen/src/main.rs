@@ -4,7 +4,7 @@
 //! 2 bad input (the spec, its path, or the arguments).
 
 use clap::Parser;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -25,10 +25,19 @@ struct Args {
     /// Print nothing on success.
     #[arg(long, short)]
     quiet: bool,
-    /// Also generate the C ABI crate `<solver.name>_capi` next to the crate: a
-    /// cdylib over the workspace's runtime with a C header (`include/<name>.h`).
+    /// Also generate the C ABI crate `<solver.name>_capi`: a cdylib with a C
+    /// header (`include/<name>.h`). In a workspace's `generated/` folder it sits
+    /// next to the model crate and uses the workspace's runtime; anywhere else
+    /// `--out DIR` becomes a stand-alone bundle (`DIR/model`, `DIR/capi`, a copy
+    /// of the runtime in `DIR/runtime`, `DIR/<name>.h`) that needs only cargo.
     #[arg(long)]
     c_api: bool,
+    /// With `--c-api`: also run `cargo build --release` on the C ABI crate; a
+    /// stand-alone bundle then gets `lib<name>_capi.so` (`.dylib`, `.dll`) next
+    /// to its header. Builds in `CARGO_TARGET_DIR` when set, else the
+    /// workspace's or the bundle's `target/`.
+    #[arg(long, requires = "c_api", conflicts_with = "check")]
+    build: bool,
 }
 
 fn main() -> ExitCode {
@@ -39,18 +48,22 @@ fn main() -> ExitCode {
         Err(e) => return fail(&e),
     };
     let out = args.out.clone().unwrap_or_else(|| codegen::output::default_dir(&args.spec, &spec.name));
-    let mut crates = vec![(out.clone(), files)];
-    if args.c_api {
-        match c_api_crate(&spec, &out) {
-            Ok(c) => crates.push(c),
-            Err(e) => {
-                eprintln!("error: {e}");
-                return ExitCode::from(e.exit_code());
-            }
+    let plan = if args.c_api { c_api_plan(&spec, &out, files) } else { Ok(Plan::model_only(out.clone(), files)) };
+    let plan = match plan {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("error: {e}");
+            return ExitCode::from(e.exit_code());
+        }
+    };
+    if let (Some(lock), false) = (plan.lock, args.check) {
+        if let Err(e) = write_lock(&out, lock) {
+            return fail(&e);
         }
     }
+    let crates = &plan.crates;
     let mut stale = false;
-    for (dir, files) in &crates {
+    for (dir, files) in crates {
         let report = if args.check { codegen::output::check(dir, files) } else { codegen::output::write(dir, files) };
         let report = match report {
             Ok(r) => r,
@@ -90,59 +103,139 @@ fn main() -> ExitCode {
         }
     }
     if stale {
-        ExitCode::from(1)
-    } else {
-        ExitCode::SUCCESS
+        return ExitCode::from(1);
+    }
+    if args.build {
+        if let Err(e) = build(&spec, &plan, args.quiet) {
+            eprintln!("error: {e}");
+            return ExitCode::from(e.exit_code());
+        }
+    }
+    ExitCode::SUCCESS
+}
+
+/// What to write, and where the C ABI crate is built.
+struct Plan {
+    /// `(folder, files)` of each crate (or bundle part).
+    crates: Vec<(PathBuf, Vec<codegen::GeneratedFile>)>,
+    /// A stand-alone bundle's lock file, written into `--out` when it has none.
+    lock: Option<&'static str>,
+    /// The cargo workspace holding the C ABI crate, and whether it is a
+    /// stand-alone bundle (`None` without `--c-api`).
+    workspace: Option<(PathBuf, bool)>,
+}
+
+impl Plan {
+    fn model_only(out: PathBuf, files: Vec<codegen::GeneratedFile>) -> Self {
+        Plan { crates: vec![(out, files)], lock: None, workspace: None }
     }
 }
 
-/// Why the C ABI crate could not be made.
+/// Why the C ABI crate could not be made or built.
 #[derive(Debug, thiserror::Error)]
 enum CApiError {
     /// The output folder has no name to derive `<name>_capi` from.
     #[error("--c-api: the output folder {} has no name", .0.display())]
     NoName(PathBuf),
-    /// No runtime crate where the C ABI crate's manifest points.
-    #[error(
-        "--c-api: no runtime crate at {}/../../runtime; the C ABI crate must sit in a workspace's generated/ folder",
-        .0.display()
-    )]
-    NoRuntime(PathBuf),
     /// The generator failed (a bug).
     #[error(transparent)]
     Generate(#[from] codegen::GenerateError),
+    /// cargo could not be started.
+    #[error("--build: `{cargo}` does not run ({source}); install Rust (https://rustup.rs) or set CARGO")]
+    NoCargo { cargo: String, source: std::io::Error },
+    /// cargo ran and failed.
+    #[error("--build: `cargo build --release -p {package}` failed in {} (its messages are above)", .dir.display())]
+    BuildFailed { package: String, dir: PathBuf },
+    /// The built library could not be copied next to the header.
+    #[error("--build: copying {} to {}: {source}", .from.display(), .to.display())]
+    Copy { from: PathBuf, to: PathBuf, source: std::io::Error },
 }
 
 impl CApiError {
-    /// 2 for the user's layout, 1 for the generator's failure.
+    /// 2 for the user's layout or toolchain, 1 for the generator's or the build's failure.
     fn exit_code(&self) -> u8 {
         match self {
-            CApiError::NoName(_) | CApiError::NoRuntime(_) => 2,
-            CApiError::Generate(_) => 1,
+            CApiError::NoName(_) | CApiError::NoCargo { .. } | CApiError::Copy { .. } => 2,
+            CApiError::Generate(_) | CApiError::BuildFailed { .. } => 1,
         }
     }
 }
 
-/// The C ABI crate beside the model crate at `out`: `<out>_capi`, depending on
-/// it and on the workspace's runtime (found two folders up, as in `generated/`).
-fn c_api_crate(
-    spec: &codegen::Spec,
-    out: &std::path::Path,
-) -> Result<(PathBuf, Vec<codegen::GeneratedFile>), CApiError> {
+/// The model crate at `out` and its C ABI crate: `<out>_capi` beside it when
+/// that sits in a workspace with a runtime two folders up (as in
+/// `generated/`), else a stand-alone bundle in `out`.
+fn c_api_plan(spec: &codegen::Spec, out: &Path, model: Vec<codegen::GeneratedFile>) -> Result<Plan, CApiError> {
     let model_dir = out.file_name().and_then(|n| n.to_str()).ok_or_else(|| CApiError::NoName(out.to_path_buf()))?;
     let dir = out.with_file_name(format!("{model_dir}_capi"));
-    let base = dir.parent().and_then(|p| p.parent()).map(|p| p.join("runtime").join("Cargo.toml"));
-    if !base.is_some_and(|p| p.is_file()) {
-        return Err(CApiError::NoRuntime(dir));
+    let workspace = dir.parent().and_then(Path::parent).map(Path::to_path_buf);
+    match workspace.filter(|w| w.join("runtime").join("Cargo.toml").is_file()) {
+        Some(ws) => {
+            let layout = codegen::emit::c_api::CApiLayout {
+                package: format!("{}_capi", spec.name),
+                model_path: format!("../{model_dir}"),
+                model_package: None,
+                runtime_path: "../../runtime".to_string(),
+            };
+            let files = codegen::emit::c_api::generate(spec, &layout)?;
+            Ok(Plan {
+                crates: vec![(out.to_path_buf(), model), (dir, files)],
+                lock: None,
+                workspace: Some((ws, false)),
+            })
+        }
+        None => {
+            let bundle = codegen::emit::bundle::generate(spec)?;
+            let crates = bundle.parts.into_iter().map(|(sub, files)| (out.join(sub), files)).collect();
+            Ok(Plan { crates, lock: Some(bundle.lock), workspace: Some((out.to_path_buf(), true)) })
+        }
     }
-    let layout = codegen::emit::c_api::CApiLayout {
-        package: format!("{}_capi", spec.name),
-        model_path: format!("../{model_dir}"),
-        model_package: None,
-        runtime_path: "../../runtime".to_string(),
+}
+
+/// Writes the bundle's lock file unless it has one (cargo keeps it up to date
+/// from then on; rewriting it would undo that on every generation).
+fn write_lock(out: &Path, lock: &str) -> Result<(), codegen::Error> {
+    let path = out.join("Cargo.lock");
+    if path.exists() {
+        return Ok(());
+    }
+    let io = |source| codegen::Error::Io { path: path.display().to_string(), source };
+    std::fs::create_dir_all(out).map_err(io)?;
+    std::fs::write(&path, lock).map_err(io)
+}
+
+/// `cargo build --release -p <name>_capi` in the plan's workspace; a bundle
+/// then gets the library copied next to its header.
+fn build(spec: &codegen::Spec, plan: &Plan, quiet: bool) -> Result<(), CApiError> {
+    let Some((root, bundle)) = &plan.workspace else { return Ok(()) };
+    let package = format!("{}_capi", spec.name);
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let target = std::env::var_os("CARGO_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
+    let mut cmd = std::process::Command::new(&cargo);
+    cmd.current_dir(root).args(["build", "--release", "-p", &package, "--target-dir"]).arg(&target);
+    if quiet {
+        cmd.arg("-q");
+    }
+    let status = cmd.status().map_err(|source| CApiError::NoCargo { cargo: cargo.to_string_lossy().into(), source })?;
+    if !status.success() {
+        return Err(CApiError::BuildFailed { package, dir: root.clone() });
+    }
+    let file = format!("{}{package}{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX);
+    let built = target.join("release").join(&file);
+    let library = if *bundle {
+        // Copy beside and rename: a process that has the old library mapped
+        // keeps its file, instead of seeing it rewritten under it.
+        let (to, tmp) = (root.join(&file), root.join(format!("{file}.codegen-tmp")));
+        let copy_err = |source| CApiError::Copy { from: built.clone(), to: to.clone(), source };
+        std::fs::copy(&built, &tmp).map_err(copy_err)?;
+        std::fs::rename(&tmp, &to).map_err(copy_err)?;
+        to
+    } else {
+        built
     };
-    let files = codegen::emit::c_api::generate(spec, &layout)?;
-    Ok((dir, files))
+    if !quiet {
+        println!("{}: built", library.display());
+    }
+    Ok(())
 }
 
 fn fail(e: &codegen::Error) -> ExitCode {

@@ -13,6 +13,7 @@
 //! - [`hot_swap`]: online learning in deployment mode: weights from a learner
 //!   thread and samples to it, with no lock, allocation or free on the control thread;
 //! - [`delay`]: input-delay compensation, the state when the next command acts;
+//! - [`feedforward`]: the model's equilibrium thrust along a reference trajectory;
 //! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
 //!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
 //!   for soft state bounds).
@@ -32,6 +33,7 @@
 
 pub mod converged;
 pub mod delay;
+pub mod feedforward;
 pub mod hot_swap;
 pub mod model;
 pub mod mpc;
@@ -41,6 +43,7 @@ pub mod weights;
 pub mod window;
 
 pub use delay::{ActuatorError, ActuatorPredictor, DelayCompensator, DELAY_PARAMETER, LAG_PARAMETER};
+pub use feedforward::{model_feedforward, FeedforwardError};
 pub use hot_swap::{LearnerLink, LinkCounters};
 pub use model::{CondensedQp, Model, WeightsLenError};
 pub use mpc::Mpc;

@@ -148,8 +148,9 @@ fn the_c_abi_refuses_bad_calls_with_the_documented_statuses() {
         assert_eq!(asv_step(s, x_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), std::ptr::null_mut()), -1);
         let mut bad_ref = x_ref.clone();
         bad_ref[100] = f64::NAN;
-        // A reference with a NaN is a data fault: refused, and the step runs on the previous one.
-        assert_eq!(asv_step(s, bad_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), u.as_mut_ptr()), 0);
+        // A reference with a NaN is a data fault: refused (status 5, ABI 3), and the step runs on the previous one.
+        assert_eq!(asv_step(s, bad_ref.as_ptr(), u_ref.as_ptr(), x0.as_ptr(), u.as_mut_ptr()), 5);
+        assert!(CStr::from_ptr(asv_last_error(s)).to_str().unwrap().contains("x_ref[100]"));
         assert!(u.iter().all(|v| v.is_finite() && v.abs() <= 6.0), "{u:?}");
         assert_eq!(asv_applied(s, nan.as_ptr(), u.as_ptr()), -2);
         let (mut steps, mut fallbacks) = (0u64, 0u64);

@@ -13,7 +13,7 @@ use serde::Serialize;
 
 /// The version of the C interface, in the header and returned by `<name>_abi_version()`.
 /// Raised whenever a function's signature or meaning changes.
-pub const ABI_VERSION: u32 = 2;
+pub const ABI_VERSION: u32 = 3;
 
 /// Where the C ABI crate finds its dependencies, and what it is called.
 #[derive(Clone, Debug, PartialEq, Eq)]
@@ -58,6 +58,7 @@ const TEMPLATES: &[(&str, &str)] = &[
     ("Cargo.toml", include_str!("../../../templates/capi/Cargo.toml.tera")),
     ("lib.rs", include_str!("../../../templates/capi/lib.rs.tera")),
     ("ffi.rs", include_str!("../../../templates/capi/ffi.rs.tera")),
+    ("queries.rs", include_str!("../../../templates/capi/queries.rs.tera")),
     ("header.h", include_str!("../../../templates/capi/header.h.tera")),
     ("README.md", include_str!("../../../templates/capi/README.md.tera")),
 ];
@@ -100,6 +101,12 @@ pub fn generate(spec: &Spec, layout: &CApiLayout) -> Result<Vec<GeneratedFile>, 
     // The functions' lines depend on the name's length, so they are laid out by
     // prettyplease (deterministic, `#[rustfmt::skip]` in lib.rs), like the model crate's code.
     let ffi = super::rust_file("src/ffi.rs", &header_for(&ctx), syn::parse_file(&render("ffi.rs")?), "capi ffi.rs")?;
+    let queries = super::rust_file(
+        "src/queries.rs",
+        &header_for(&ctx),
+        syn::parse_file(&render("queries.rs")?),
+        "capi queries.rs",
+    )?;
     let header = header_for(&ctx);
     let mut files = vec![
         GeneratedFile { path: "Cargo.toml".into(), contents: render("Cargo.toml")? },
@@ -107,6 +114,7 @@ pub fn generate(spec: &Spec, layout: &CApiLayout) -> Result<Vec<GeneratedFile>, 
         GeneratedFile { path: format!("include/{}.h", spec.name).into(), contents: render("header.h")? },
         GeneratedFile { path: "src/lib.rs".into(), contents: format!("{header}{}", render("lib.rs")?) },
         ffi,
+        queries,
     ];
     files.sort_by(|a, b| a.path.cmp(&b.path));
     Ok(files)

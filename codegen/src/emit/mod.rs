@@ -10,6 +10,7 @@
 //! `templates/static/` and copied verbatim ([`RESIDUAL_STATIC`]), so that its
 //! comments, the `// SAFETY:` notes of its `unsafe` blocks above all, survive.
 
+pub mod bundle;
 pub mod c_api;
 pub mod code;
 pub mod dynamics;
@@ -57,6 +58,10 @@ pub enum GenerateError {
         /// syn's error.
         source: syn::Error,
     },
+    /// A stand-alone bundle could not be assembled from the embedded
+    /// workspace files (a build of codegen from a broken workspace).
+    #[error("stand-alone bundle: {0}")]
+    Bundle(String),
 }
 
 /// What every emitter needs.
@@ -511,6 +516,7 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
                 format!("the paper's four fixed thrusters (eq. 2) with a = {} m, b = {} m", f(a, "a")?, f(b, "b")?)
             }
             ThrusterLayout::Matrix => format!("an explicit 3 x {} allocation matrix", ctx.nu),
+            ThrusterLayout::Placed(_) => format!("{} thrusters placed in the body frame", ctx.nu),
         },
         forces: spec
             .forces

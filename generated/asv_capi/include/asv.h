@@ -14,8 +14,21 @@
  *   parameters   []  ASV_NP
  *
  * Functions return a status: 0 (or positive) for a completed call, negative
- * for a refused one (ASV_ERR_*); asv_last_error() says why in words.
- * A step never allocates; no function panics or blocks.
+ * for a refused one (ASV_ERR_*); asv_last_error() says why in words
+ * and asv_status_name() names a code. A step never allocates; no function
+ * panics or blocks.
+ *
+ * Safety, for every function: a solver pointer is NULL or came from
+ * asv_new / asv_new_with and is not freed; calls on one solver never
+ * overlap in time (it is not thread-safe; distinct solvers are independent); a
+ * number pointer is NULL or points to the stated count of numbers, and an
+ * output array overlaps no other argument. NULL is refused with
+ * ASV_ERR_NULL. Functions that take a length check it (ASV_ERR_SIZE).
+ *
+ * Without the macros below (from Python's ctypes, say), every size, the
+ * period, the bounds, the weights and the status names are functions:
+ * asv_nx(), asv_nu(), asv_horizon(), asv_dt(),
+ * asv_input_bounds(), asv_cost_weights(), asv_status_name().
  *
  *     asv_solver *s = asv_new(ASV_QP_SPEC);
  *     asv_initialize(s, x0);
@@ -37,7 +50,7 @@ extern "C" {
 #endif
 
 /* The version of this interface; asv_abi_version() returns the library's. */
-#define ASV_ABI_VERSION 2
+#define ASV_ABI_VERSION 3
 /* The semantic hash of the spec the library was generated from. */
 #define ASV_SPEC_HASH UINT64_C(0xd38ed42f32996e30)
 
@@ -64,12 +77,16 @@ extern "C" {
 #define ASV_INFEASIBLE 2
 #define ASV_NUMERICAL_ERROR 3
 #define ASV_NONFINITE_STATE 4
+/* A reference with a NaN or infinity: refused (counted, last_error names the
+ * argument and index), and the step ran on the previous references. */
+#define ASV_REFUSED_REFERENCE 5
 /* Refusals: nothing was changed. */
 #define ASV_ERR_NULL -1         /* a null pointer */
 #define ASV_ERR_INPUT -2        /* a NaN or infinity in the data */
 #define ASV_ERR_WEIGHTS -3      /* wrong weight count, or no residual */
 #define ASV_ERR_FILE -4         /* a weights file that does not load or fit */
 #define ASV_ERR_INTERNAL -5     /* a bug: please report it */
+#define ASV_ERR_SIZE -6         /* a length argument that does not fit */
 
 /* The solver: plan, QP workspace, residual weights and window. Opaque. */
 typedef struct asv_solver asv_solver;
@@ -78,6 +95,22 @@ uint32_t asv_abi_version(void);
 uint64_t asv_spec_hash(void);
 /* The library's sizes, to check against the constants above. */
 int asv_sizes(size_t *nx, size_t *nu, size_t *n, size_t *np, size_t *weights_len, size_t *history_len);
+/* The same one by one, and the control period in seconds (no solver needed). */
+size_t asv_nx(void);
+size_t asv_nu(void);
+size_t asv_horizon(void);
+size_t asv_np(void);
+size_t asv_weights_len(void);
+size_t asv_history_len(void);
+double asv_dt(void);
+/* The spec's input bounds (NU numbers each, N per thruster) and diagonal cost
+ * weights: stage states (NX), inputs (NU), terminal states (NX).
+ * Safety: each pointer is NULL or points to that many writable doubles, distinct. */
+int asv_input_bounds(double *lower, double *upper);
+int asv_cost_weights(double *state, double *input, double *terminal);
+/* The name of a status code ("solved", "refused_reference", "err_null", ...;
+ * "unknown" for others): a static string, never freed. */
+const char *asv_status_name(int code);
 
 /* A solver with the spec's parameter defaults and zero residual weights;
  * NULL when the QP choice is unknown or the setup fails. */
@@ -101,11 +134,46 @@ int asv_load_weights(asv_solver *s, const char *path);
 
 /* One control step: the references of the horizon and the measured state;
  * writes the command into u (ASV_NU numbers). Returns a step status. A
- * reference with a NaN or infinity is refused and the step runs on the previous
- * references; a non-finite state gives ASV_NONFINITE_STATE and the fallback. */
+ * reference with a NaN or infinity gives ASV_REFUSED_REFERENCE and the
+ * step runs on the previous references; a non-finite state gives
+ * ASV_NONFINITE_STATE and the fallback; both are counted
+ * (asv_event_counters) and last_error names the argument and index.
+ * With compensation set, the plan starts from the predicted state.
+ * Safety: x_ref (N + 1) * NX, u_ref N * NU, x_hat NX readable doubles; u NU
+ * writable doubles overlapping no other argument. */
 int asv_step(asv_solver *s, const double *x_ref, const double *u_ref, const double *x_hat, double *u);
-/* Records the command applied after the step at x_hat (the residual's window). */
+/* Records the command applied after the step at x_hat (the residual's window,
+ * and the commands in flight of the compensation). */
 int asv_applied(asv_solver *s, const double *x_hat, const double *u);
+
+/* The model's feedforward along a reference trajectory: for each period j the
+ * least-cost thrust (the spec's input weights) that takes the model from
+ * x_ref[j] to the velocities of x_ref[j + 1] in one step, clipped to the bounds
+ * (least squares where the thrusters cannot reach all three velocities). Uses
+ * the solver's parameters and residual weights; the residual sees the
+ * trajectory's own past (padded with x_ref[0] and idle thrusters). x_ref holds
+ * x_ref_len = (count + 1) * NX doubles (count >= 1), u_ref receives
+ * u_ref_len = count * NU (count = N gives a step's u_ref). Wrong lengths give
+ * ASV_ERR_SIZE, a NaN or infinity ASV_ERR_INPUT (a refused
+ * reference); nothing is written then. Allocates (call it before the loop).
+ * Safety: x_ref points to x_ref_len readable doubles, u_ref to u_ref_len
+ * writable doubles overlapping x_ref nowhere. */
+int asv_feedforward(asv_solver *s, const double *x_ref, size_t x_ref_len, double *u_ref,
+                           size_t u_ref_len);
+
+/* Delay and lag compensation: a transport delay and a first-order thrust lag
+ * (s, finite, >= 0; 0 and 0 switch it off, the default). Each step then plans
+ * from the state the model predicts lead = round((delay + lag) / dt) periods
+ * after the measurement under the commands in flight (those recorded by
+ * asv_applied; none right after this call or asv_initialize), so
+ * give the step the references from lead periods later. A value that is not a
+ * time gives ASV_ERR_INPUT and the compensation in use is kept.
+ * asv_compensation reads delay, lag and lead back (Safety: distinct
+ * writable pointers); asv_planned_from writes the state the last step
+ * planned from (NX doubles). */
+int asv_set_compensation(asv_solver *s, double delay, double lag);
+int asv_compensation(const asv_solver *s, double *delay, double *lag, size_t *lead);
+int asv_planned_from(const asv_solver *s, double *x);
 
 /* A disturbance forecast: known per-interval state increments o_k (N * NX
  * numbers, interval by interval), so that the horizon's model is
@@ -132,6 +200,13 @@ int asv_guess(const asv_solver *s, double *x, double *u);
 int asv_history(const asv_solver *s, double *h);
 /* Steps taken and steps that fell back. */
 int asv_counters(const asv_solver *s, uint64_t *steps, uint64_t *fallbacks);
+/* The same, the references refused for a NaN or infinity (by a step or by
+ * asv_feedforward), the steps whose measured state had one, and the plan's
+ * restarts from the measurement after consecutive fallbacks.
+ * Safety: five distinct pointers to one writable uint64_t each. */
+int asv_event_counters(const asv_solver *s, uint64_t *steps, uint64_t *fallbacks,
+                              uint64_t *refused_references, uint64_t *refused_states,
+                              uint64_t *reinitializations);
 /* The last step's preparation and feedback times, seconds. */
 int asv_last_times(const asv_solver *s, double *prepare, double *feedback);
 

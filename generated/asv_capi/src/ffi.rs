@@ -10,7 +10,7 @@
 //! count of `double`s. Null pointers are refused with `ERR_NULL` (or ignored by
 //! `asv_free`), and panics are caught and returned as `ERR_INTERNAL`.
 
-use runtime::{InputError, Model, Mpc, QpBackend, Settings, Status};
+use runtime::{ActuatorPredictor, InputError, Model, Mpc, QpBackend, Settings, Status};
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
@@ -18,40 +18,64 @@ use std::time::Duration;
 runtime::generated_model!(pub Solver = asv, residual);
 
 /// The version of this interface (the header's `ASV_ABI_VERSION`).
-pub const ABI_VERSION: u32 = 2;
-const NX: usize = Solver::NX;
-const NU: usize = Solver::NU;
-const N: usize = Solver::N;
-const SOLVED: c_int = 0;
-const MAX_ITERATIONS: c_int = 1;
-const INFEASIBLE: c_int = 2;
-const NUMERICAL_ERROR: c_int = 3;
-const NONFINITE_STATE: c_int = 4;
-const ERR_NULL: c_int = -1;
-const ERR_INPUT: c_int = -2;
-const ERR_WEIGHTS: c_int = -3;
-const ERR_FILE: c_int = -4;
-const ERR_INTERNAL: c_int = -5;
+pub const ABI_VERSION: u32 = 3;
+
+pub(crate) const NX: usize = Solver::NX;
+
+pub(crate) const NU: usize = Solver::NU;
+
+pub(crate) const N: usize = Solver::N;
+
+pub(crate) const SOLVED: c_int = 0;
+
+pub(crate) const MAX_ITERATIONS: c_int = 1;
+
+pub(crate) const INFEASIBLE: c_int = 2;
+
+pub(crate) const NUMERICAL_ERROR: c_int = 3;
+
+pub(crate) const NONFINITE_STATE: c_int = 4;
+
+pub(crate) const REFUSED_REFERENCE: c_int = 5;
+
+pub(crate) const ERR_NULL: c_int = -1;
+
+pub(crate) const ERR_INPUT: c_int = -2;
+
+pub(crate) const ERR_WEIGHTS: c_int = -3;
+
+pub(crate) const ERR_FILE: c_int = -4;
+
+pub(crate) const ERR_INTERNAL: c_int = -5;
+
+pub(crate) const ERR_SIZE: c_int = -6;
 
 /// The solver behind the header's opaque `asv_solver`.
 pub struct CSolver {
-    mpc: Mpc<Solver>,
+    pub(crate) mpc: Mpc<Solver>,
     /// The guess the last step's QP was built around (states, inputs).
     guess: (Vec<f64>, Vec<f64>),
     /// The last step's preparation and feedback times.
     times: (Duration, Duration),
     /// Why the last refused call was refused.
     error: CString,
+    /// Delay and lag compensation (`None`: plan from the measurement).
+    pub(crate) predictor: Option<ActuatorPredictor>,
+    /// The state the last step planned from (the measurement, or its prediction).
+    pub(crate) planned_from: Vec<f64>,
+    /// Steps whose measured state had a NaN or infinity.
+    pub(crate) refused_states: u64,
+    /// References `asv_feedforward` refused for a NaN or infinity.
+    pub(crate) refused_feedforward: u64,
 }
 
 impl CSolver {
-    fn refuse(&mut self, code: c_int, why: impl std::fmt::Display) -> c_int {
+    pub(crate) fn refuse(&mut self, code: c_int, why: impl std::fmt::Display) -> c_int {
         self.error = CString::new(why.to_string().replace('\0', " "))
             .unwrap_or_default();
         code
     }
-
-    fn input_error(&mut self, e: InputError) -> c_int {
+    pub(crate) fn input_error(&mut self, e: InputError) -> c_int {
         let code = if matches!(e, InputError::NoResidual { .. }) {
             ERR_WEIGHTS
         } else {
@@ -62,7 +86,7 @@ impl CSolver {
 }
 
 /// Runs `body`, turning a panic (a bug) into `ERR_INTERNAL`.
-fn guarded(body: impl FnOnce() -> c_int) -> c_int {
+pub(crate) fn guarded(body: impl FnOnce() -> c_int) -> c_int {
     catch_unwind(AssertUnwindSafe(body)).unwrap_or(ERR_INTERNAL)
 }
 
@@ -70,7 +94,7 @@ fn guarded(body: impl FnOnce() -> c_int) -> c_int {
 ///
 /// # Safety
 /// `p` is null or points to `len` readable numbers that nothing writes for `'a`.
-unsafe fn slice<'a>(p: *const f64, len: usize) -> Option<&'a [f64]> {
+pub(crate) unsafe fn slice<'a>(p: *const f64, len: usize) -> Option<&'a [f64]> {
     (!p.is_null()).then(|| std::slice::from_raw_parts(p, len))
 }
 
@@ -79,7 +103,7 @@ unsafe fn slice<'a>(p: *const f64, len: usize) -> Option<&'a [f64]> {
 /// # Safety
 /// `p` is null or points to `len` writable numbers that nothing else reads or
 /// writes for `'a`.
-unsafe fn slice_mut<'a>(p: *mut f64, len: usize) -> Option<&'a mut [f64]> {
+pub(crate) unsafe fn slice_mut<'a>(p: *mut f64, len: usize) -> Option<&'a mut [f64]> {
     (!p.is_null()).then(|| std::slice::from_raw_parts_mut(p, len))
 }
 
@@ -156,6 +180,10 @@ pub extern "C" fn asv_new_with(
                 guess,
                 times: (Duration::ZERO, Duration::ZERO),
                 error: CString::default(),
+                predictor: None,
+                planned_from: vec![0.0; NX],
+                refused_states: 0,
+                refused_feedforward: 0,
             }),
         )
     });
@@ -192,7 +220,8 @@ pub unsafe extern "C" fn asv_last_error(s: *const CSolver) -> *const c_char {
     }
 }
 
-/// Resets the plan to the state `x0`.
+/// Resets the plan to the state `x0`; the compensation (if set) forgets the
+/// commands in flight (thrusters idle).
 ///
 /// # Safety
 /// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
@@ -203,7 +232,12 @@ pub unsafe extern "C" fn asv_initialize(s: *mut CSolver, x0: *const f64) -> c_in
     guarded(|| {
         let (Some(s), Some(x0)) = (s.as_mut(), slice(x0, NX)) else { return ERR_NULL };
         match s.mpc.initialize(x0) {
-            Ok(()) => SOLVED,
+            Ok(()) => {
+                if let Some(p) = &mut s.predictor {
+                    p.reset();
+                }
+                SOLVED
+            }
             Err(e) => s.input_error(e),
         }
     })
@@ -299,6 +333,11 @@ pub unsafe extern "C" fn asv_load_weights(
 
 /// One control step; writes the command into `u` and returns its status.
 ///
+/// A NaN or infinity in `x_hat` gives `NONFINITE_STATE` (the fallback); one in
+/// `x_ref` or `u_ref` gives `REFUSED_REFERENCE` (the step ran on the previous
+/// references); both are counted, and `last_error` names the argument and index.
+/// With compensation set the plan starts from the predicted state.
+///
 /// # Safety
 /// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
 ///   not in use by another call (the solver is not thread-safe);
@@ -324,26 +363,82 @@ pub unsafe extern "C" fn asv_step(
         ) else {
             return s.refuse(ERR_NULL, "a reference, state or command pointer is null");
         };
+        let bad_state = first_nonfinite(x_hat);
+        let bad_reference = first_nonfinite(x_ref)
+            .map(|i| ("x_ref", i))
+            .or_else(|| first_nonfinite(u_ref).map(|i| ("u_ref", i)));
+        let mut from = std::mem::take(&mut s.planned_from);
+        match (&mut s.predictor, bad_state) {
+            (Some(p), None) => {
+                let model = s.mpc.rti().model();
+                let predicted = p
+                    .predict(
+                        x_hat,
+                        &mut from,
+                        |q, f, q_next| {
+                            let _ = model.rk4_step(q, f, q_next);
+                        },
+                    );
+                if predicted.is_err() || first_nonfinite(&from).is_some() {
+                    from.copy_from_slice(x_hat);
+                }
+            }
+            _ => from.copy_from_slice(x_hat),
+        }
         let guess = &mut s.guess;
-        let report = match s
+        let stepped = s
             .mpc
             .step_with(
                 x_ref,
                 u_ref,
-                x_hat,
+                &from,
                 |rti| {
                     guess.0.copy_from_slice(rti.model().guess_x());
                     guess.1.copy_from_slice(rti.model().guess_u());
                 },
-            )
-        {
+            );
+        s.planned_from = from;
+        let report = match stepped {
             Ok(report) => report,
             Err(e) => return s.input_error(e),
         };
         s.times = (report.prepare_time, report.feedback_time);
         u.copy_from_slice(s.mpc.input());
+        if let Some(i) = bad_state {
+            s.refused_states += 1;
+            return s
+                .refuse(
+                    NONFINITE_STATE,
+                    format!(
+                        "x_hat[{i}] is {}: the step fell back to the previous plan",
+                        x_hat[i]
+                    ),
+                );
+        }
+        if let Some((what, i)) = bad_reference {
+            let (width, v) = if what == "x_ref" {
+                (NX, x_ref[i])
+            } else {
+                (NU, u_ref[i])
+            };
+            let why = format!(
+                "{what}[{i}] (stage {}, component {}) is {v}: the references were refused and the step ran on the previous ones",
+                i / width, i % width
+            );
+            let code = status_code(report.status);
+            return s
+                .refuse(
+                    if code == NONFINITE_STATE { code } else { REFUSED_REFERENCE },
+                    why,
+                );
+        }
         status_code(report.status)
     })
+}
+
+/// The index of the first NaN or infinity in `v`.
+pub(crate) fn first_nonfinite(v: &[f64]) -> Option<usize> {
+    v.iter().position(|x| !x.is_finite())
 }
 
 /// The header's code of a step status.
@@ -358,7 +453,8 @@ fn status_code(status: Status) -> c_int {
     }
 }
 
-/// Records the command `u` applied after the step at `x_hat`.
+/// Records the command `u` applied after the step at `x_hat` (the residual's
+/// window, and the commands in flight of the compensation).
 ///
 /// # Safety
 /// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
@@ -382,7 +478,12 @@ pub unsafe extern "C" fn asv_applied(
                 .refuse(ERR_INPUT, "the applied state or command has a NaN or infinity");
         }
         match s.mpc.applied(x_hat, u) {
-            Ok(()) => SOLVED,
+            Ok(()) => {
+                if let Some(p) = &mut s.predictor {
+                    let _ = p.record(u);
+                }
+                SOLVED
+            }
             Err(e) => s.input_error(e),
         }
     })

@@ -15,5 +15,8 @@
 
 #[rustfmt::skip]
 mod ffi;
+#[rustfmt::skip]
+mod queries;
 
 pub use ffi::*;
+pub use queries::*;
