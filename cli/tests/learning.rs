@@ -406,7 +406,7 @@ fn solve_takes_weights_and_history() {
         .iter()
         .map(|x| x.as_f64().unwrap())
         .collect();
-    for (a, b) in u0.iter().zip(rec.samples[20].f) {
+    for (a, &b) in u0.iter().zip(&rec.samples[20].f) {
         assert!((a - b.clamp(-6.0, 6.0)).abs() < 1e-9, "{u0:?} vs {:?}", rec.samples[20].f);
     }
     v.as_object_mut().unwrap().remove("weights");

@@ -645,7 +645,7 @@ pub fn run(
         controller.applied(&measured, &f);
         // The truth vessel's command (sizes checked above).
         let cmd: [f64; SIM_THRUSTERS] = std::array::from_fn(|i| f[i]);
-        samples.push(Sample { t, q: measured, f: cmd });
+        samples.push(Sample { t, q: measured, f: cmd.to_vec() });
         t_log.push(t);
         q_true.push(world.state());
         q_ref_log.push(path.state(t));

@@ -112,7 +112,7 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
             local[1] -= origin[1];
             tracker.command(t, &local, campaign.bound)
         };
-        samples.push(Sample { t: i as f64 * dt, q, f });
+        samples.push(Sample { t: i as f64 * dt, q, f: f.to_vec() });
         world.step(&f);
     }
     Recording::new(samples).expect("a simulated log is regular and finite")

@@ -104,7 +104,7 @@ pub fn record(
     for k in 0..steps {
         let q = world.measure();
         let f = ex.next(dt);
-        samples.push(crate::recording::Sample { t: k as f64 * dt, q, f });
+        samples.push(crate::recording::Sample { t: k as f64 * dt, q, f: f.to_vec() });
         world.step(&f);
     }
     crate::recording::Recording::new(samples)

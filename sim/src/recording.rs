@@ -3,12 +3,15 @@
 //! A recording is a CSV file whose first line is the header
 //!
 //! ```text
-//! t,x,y,psi,u,v,r,f1,f2,f3,f4
+//! t,x,y,psi,u,v,r,f1,f2,...,fK
 //! ```
 //!
 //! followed by one row per sample, in SI units and radians: the state
-//! `q = [x, y, psi, u, v, r]` at time `t` and the thruster command `f = [f1, f2, f3, f4]`
-//! applied from `t` to `t + dt`. The time stamps increase by a constant step `dt`.
+//! `q = [x, y, psi, u, v, r]` at time `t` and the command of each of the vessel's `K >= 1`
+//! thrusters `f = [f1, ..., fK]` applied from `t` to `t + dt` (the paper's vessel has
+//! four: `t,x,y,psi,u,v,r,f1,f2,f3,f4`). `K` is read from the header: the thruster
+//! columns are the consecutive run `f1, f2, ...` right after `r`. The time stamps
+//! increase by a constant step `dt`.
 //!
 //! Users bring these files from real vessels, so [`Recording::read_csv`] is strict: every
 //! deviation is a [`RecordingError`] that names the file, the line (1-based, the header is
@@ -19,7 +22,7 @@
 //! - whitespace around fields is ignored (this includes the `\r` of CRLF line ends);
 //! - blank lines at the end of the file are ignored (blank lines elsewhere are errors);
 //! - a UTF-8 byte order mark before the header is ignored, as spreadsheet programs add it;
-//! - columns after the eleven expected ones are allowed: their names are kept in
+//! - columns after the thruster columns are allowed: their names are kept in
 //!   [`Recording::extra_columns`] so the caller can say they are ignored, and their
 //!   values are never parsed.
 //!
@@ -37,8 +40,17 @@ use std::io::{self, BufRead, BufReader, BufWriter, Read, Write};
 use std::path::Path;
 use std::sync::atomic::{AtomicU64, Ordering};
 
-/// The header of a recording: the column names, in the order they must appear.
+/// The columns every recording starts with: time and the state, in this order.
+pub const STATE_COLUMNS: [&str; 7] = ["t", "x", "y", "psi", "u", "v", "r"];
+
+/// The header of a recording of the paper's four-thruster vessel (see [`columns`] for any
+/// thruster count).
 pub const COLUMNS: [&str; 11] = ["t", "x", "y", "psi", "u", "v", "r", "f1", "f2", "f3", "f4"];
+
+/// The header of a recording with `nu` thrusters: [`STATE_COLUMNS`], then `f1..f{nu}`.
+pub fn columns(nu: usize) -> Vec<String> {
+    STATE_COLUMNS.iter().map(|c| c.to_string()).chain((1..=nu).map(|k| format!("f{k}"))).collect()
+}
 
 /// The fewest data rows a recording may have.
 ///
@@ -61,8 +73,9 @@ pub struct Sample {
     /// State `[x, y, psi, u, v, r]`: position (m), heading (rad), surge and sway
     /// velocity (m/s) and yaw rate (rad/s).
     pub q: [f64; 6],
-    /// Thruster command `[f1, f2, f3, f4]` (N), held from `t` to `t + dt`.
-    pub f: [f64; 4],
+    /// Thruster commands `[f1, ..., fK]` (N), held from `t` to `t + dt`; every sample of
+    /// a [`Recording`] has the same length, [`Recording::nu`].
+    pub f: Vec<f64>,
 }
 
 /// A validated recording: samples at a constant time step.
@@ -73,7 +86,7 @@ pub struct Recording {
     /// The sampling step, s: the first interval, `samples[1].t - samples[0].t`, which
     /// every other interval matches within `1e-6 * dt + 1e-9` s.
     pub dt: f64,
-    /// Names of the columns after the eleven expected ones, in file order. Their values
+    /// Names of the columns after the thruster columns, in file order. Their values
     /// were not parsed and are not kept; [`Recording::write_csv`] does not write them.
     pub extra_columns: Vec<String>,
 }
@@ -97,34 +110,32 @@ pub enum RecordingError {
     },
 
     /// The file is empty or its first line is blank, so there is no header.
-    #[error(
-        "{file}: line 1: no header (the file is empty or its first line is blank); expected the header `{}`",
-        header()
-    )]
+    #[error("{file}: line 1: no header (the file is empty or its first line is blank); expected {}", HEADER_HELP)]
     NoHeader {
         /// The file.
         file: String,
     },
 
-    /// One of the eleven expected columns is not in the header.
+    /// A state column, the first thruster column `f1`, or a thruster column inside the
+    /// run `f1..fK` (`f1,f3` lacks `f2`) is not in the header.
     #[error(
         "{file}: line 1: the header lacks column `{column}` (expected as column {position}); \
-         expected the header `{}`, optionally followed by extra columns",
-        header()
+         expected {}, optionally followed by extra columns",
+        HEADER_HELP
     )]
     MissingColumn {
         /// The file.
         file: String,
         /// The missing column.
-        column: &'static str,
+        column: String,
         /// Where it belongs, 1-based.
         position: usize,
     },
 
-    /// A name among the first eleven header fields is not a recording column at all.
+    /// A name among the state columns, or where `f1` belongs, is not a recording column.
     #[error(
-        "{file}: line 1, column {position}: {}; {}column {position} must be `{expected}` (expected the header `{}`)",
-        unknown_name(.found), did_you_mean(*.suggestion), header()
+        "{file}: line 1, column {position}: {}; {}column {position} must be `{expected}` (expected {})",
+        unknown_name(.found), did_you_mean(.suggestion.as_deref()), HEADER_HELP
     )]
     UnknownColumn {
         /// The file.
@@ -134,29 +145,66 @@ pub enum RecordingError {
         /// Its position in the header, 1-based.
         position: usize,
         /// The name expected at that position.
-        expected: &'static str,
+        expected: String,
         /// The closest expected name, if it is close enough to be a likely typo.
-        suggestion: Option<&'static str>,
+        suggestion: Option<String>,
     },
 
-    /// A recording column appears among the first eleven, but in the wrong place
-    /// (columns swapped or duplicated).
+    /// A recording column appears among the state or thruster columns, but in the wrong
+    /// place (columns swapped or duplicated).
     #[error(
         "{file}: line 1, column {position}: found `{found}` where `{expected}` belongs (`{found}` is column {belongs}); \
-         expected the header `{}`",
-        header()
+         expected {}",
+        HEADER_HELP
     )]
     MisplacedColumn {
         /// The file.
         file: String,
         /// The column name found.
-        found: &'static str,
+        found: String,
         /// Its position in the header, 1-based.
         position: usize,
         /// The name expected at that position.
-        expected: &'static str,
+        expected: String,
         /// Where `found` belongs, 1-based.
         belongs: usize,
+    },
+
+    /// A thruster column after an extra column: the thruster columns must be one
+    /// consecutive run, or a column between them would silently end the run and drop
+    /// the thrusters after it.
+    #[error(
+        "{file}: line 1, column {position}: thruster column `{column}` after the extra column `{extra}` \
+         (column {extra_position}); the thruster columns f1..fK must be consecutive, right after `r`"
+    )]
+    ThrusterAfterExtra {
+        /// The file.
+        file: String,
+        /// The thruster column.
+        column: String,
+        /// Its position in the header, 1-based.
+        position: usize,
+        /// The first extra column, shortened to 40 characters.
+        extra: String,
+        /// Its position, 1-based.
+        extra_position: usize,
+    },
+
+    /// A sample given to [`Recording::new`] has a different number of thruster commands
+    /// than the first sample (or the first sample has none).
+    #[error(
+        "{file}: line {line}: {found} thruster commands, expected {expected} \
+         (the first sample's count; a recording has at least one thruster)"
+    )]
+    ThrusterCount {
+        /// The file.
+        file: String,
+        /// The line the sample would have in a written file, 1-based.
+        line: usize,
+        /// Commands in this sample.
+        found: usize,
+        /// Commands expected: the first sample's count (at least 1).
+        expected: usize,
     },
 
     /// A row has a different number of fields than the header (a blank line before the
@@ -184,7 +232,7 @@ pub enum RecordingError {
         /// The line, 1-based.
         line: usize,
         /// The column.
-        column: &'static str,
+        column: String,
         /// The text found, shortened to 40 characters.
         text: String,
     },
@@ -198,7 +246,7 @@ pub enum RecordingError {
         /// The line, 1-based.
         line: usize,
         /// The column.
-        column: &'static str,
+        column: String,
         /// The text found (or the value, for [`Recording::new`]), shortened to 40 characters.
         text: String,
     },
@@ -256,9 +304,20 @@ fn step_tolerance(dt: f64) -> f64 {
     1e-6 * dt + 1e-9
 }
 
-/// The expected header, as one line.
-fn header() -> String {
-    COLUMNS.join(",")
+/// What a header must look like, for messages that cannot know the thruster count.
+const HEADER_HELP: &str =
+    "the header `t,x,y,psi,u,v,r,f1,...,fK` (K >= 1 thrusters; four: `t,x,y,psi,u,v,r,f1,f2,f3,f4`)";
+
+/// The 1-based index `k` of a thruster column name `fk`, written canonically (`f1`,
+/// not `f01` or `f0`).
+fn thruster_index(name: &str) -> Option<usize> {
+    let k: usize = name.strip_prefix('f')?.parse().ok()?;
+    (k >= 1 && format!("f{k}") == name).then_some(k)
+}
+
+/// Where a recording column belongs, 0-based: a state column's place, or `6 + k` for `fk`.
+fn place_of(name: &str) -> Option<usize> {
+    STATE_COLUMNS.iter().position(|&c| c == name).or_else(|| thruster_index(name).map(|k| 6 + k))
 }
 
 /// User text for a message: shortened, with control and invisible characters escaped so
@@ -304,16 +363,18 @@ fn shorten(text: &str) -> String {
     }
 }
 
-/// The expected column closest to `name`, if it is a likely typo of it.
+/// The expected column closest to `name`, if it is a likely typo of it: among the state
+/// columns and `f1` (the only thruster column an unknown name can stand for, as a
+/// misspelt later one ends the thruster run and becomes an extra column).
 ///
 /// The names are one to three characters long, so an absolute edit distance (as the
 /// spec parser uses) would call almost anything close; a normalised similarity of at
 /// least one half is required instead, on lowercased names so `PSI` suggests `psi`. Ties
 /// go to the column expected at `position`, the most likely intent.
-fn closest_column(name: &str, position: usize) -> Option<&'static str> {
+fn closest_column(name: &str, position: usize) -> Option<String> {
     let lower = name.to_lowercase();
     let mut best: Option<(f64, &'static str)> = None;
-    for (i, &c) in COLUMNS.iter().enumerate() {
+    for (i, &c) in STATE_COLUMNS.iter().chain(&["f1"]).enumerate() {
         let score = strsim::normalized_damerau_levenshtein(&lower, c);
         let better = match best {
             None => true,
@@ -323,61 +384,116 @@ fn closest_column(name: &str, position: usize) -> Option<&'static str> {
             best = Some((score, c));
         }
     }
-    best.filter(|&(score, _)| score >= 0.5).map(|(_, c)| c)
+    best.filter(|&(score, _)| score >= 0.5).map(|(_, c)| c.to_owned())
 }
 
-/// Checks the header (line 1, already trimmed) and returns the names of the extra columns.
-fn check_header(file: &str, line: &str) -> Result<Vec<String>, RecordingError> {
+/// A checked header: the thruster count and the extra columns' names.
+struct Header {
+    nu: usize,
+    extra_columns: Vec<String>,
+}
+
+/// The error for `found` at 0-based `position` where `expected` belongs: a known column
+/// in the wrong place is misplaced (if `expected` is elsewhere in the header) or says that
+/// `expected` was dropped; anything else is unknown.
+fn wrong_column(file: &str, names: &[&str], position: usize, found: &str, expected: String) -> RecordingError {
+    match place_of(found) {
+        Some(belongs) if names.contains(&expected.as_str()) => RecordingError::MisplacedColumn {
+            file: file.to_owned(),
+            found: found.to_owned(),
+            position: position + 1,
+            expected,
+            belongs: belongs + 1,
+        },
+        Some(_) => RecordingError::MissingColumn { file: file.to_owned(), column: expected, position: position + 1 },
+        None => RecordingError::UnknownColumn {
+            file: file.to_owned(),
+            found: shorten(found),
+            position: position + 1,
+            suggestion: closest_column(found, position),
+            expected,
+        },
+    }
+}
+
+/// Checks the header (line 1, already trimmed): the state columns, then the run
+/// `f1..fK` (`K >= 1`), then extra columns, none of them a thruster column.
+fn check_header(file: &str, line: &str) -> Result<Header, RecordingError> {
     let names: Vec<&str> = line.split(',').map(str::trim).collect();
-    for (i, &expected) in COLUMNS.iter().enumerate() {
+    for (i, &expected) in STATE_COLUMNS.iter().enumerate() {
         let Some(&found) = names.get(i) else {
-            return Err(RecordingError::MissingColumn { file: file.to_owned(), column: expected, position: i + 1 });
+            return Err(RecordingError::MissingColumn {
+                file: file.to_owned(),
+                column: expected.to_owned(),
+                position: i + 1,
+            });
         };
-        if found == expected {
-            continue;
-        }
-        match COLUMNS.iter().position(|&c| c == found) {
-            // A known name in the wrong place: either the expected one is absent (it was
-            // dropped and the rest shifted left) or the columns are swapped or duplicated.
-            Some(belongs) => {
-                return Err(if names.contains(&expected) {
-                    RecordingError::MisplacedColumn {
-                        file: file.to_owned(),
-                        found: COLUMNS[belongs],
-                        position: i + 1,
-                        expected,
-                        belongs: belongs + 1,
-                    }
-                } else {
-                    RecordingError::MissingColumn { file: file.to_owned(), column: expected, position: i + 1 }
-                });
-            }
-            None => {
-                return Err(RecordingError::UnknownColumn {
-                    file: file.to_owned(),
-                    found: shorten(found),
-                    position: i + 1,
-                    expected,
-                    suggestion: closest_column(found, i),
-                })
-            }
+        if found != expected {
+            return Err(wrong_column(file, &names, i, found, expected.to_owned()));
         }
     }
-    Ok(names[COLUMNS.len()..].iter().map(|s| s.to_string()).collect())
+    let first = STATE_COLUMNS.len();
+    let mut nu = 0;
+    while let Some(&found) = names.get(first + nu) {
+        let expected = format!("f{}", nu + 1);
+        if found == expected {
+            nu += 1;
+            continue;
+        }
+        match thruster_index(found) {
+            // Past `f1`, any other name ends the run (extra columns may repeat a state
+            // column's name, as they always could); `f1` itself must be there.
+            None if nu > 0 => break,
+            // A thruster column repeated.
+            Some(k) if k <= nu => {
+                return Err(RecordingError::MisplacedColumn {
+                    file: file.to_owned(),
+                    found: found.to_owned(),
+                    position: first + nu + 1,
+                    expected,
+                    belongs: first + k,
+                })
+            }
+            _ => return Err(wrong_column(file, &names, first + nu, found, expected)),
+        }
+    }
+    if nu == 0 {
+        return Err(RecordingError::MissingColumn {
+            file: file.to_owned(),
+            column: "f1".to_owned(),
+            position: first + 1,
+        });
+    }
+    let extra = &names[first + nu..];
+    if let Some(at) = extra.iter().position(|n| thruster_index(n).is_some()) {
+        return Err(RecordingError::ThrusterAfterExtra {
+            file: file.to_owned(),
+            column: extra[at].to_owned(),
+            position: first + nu + at + 1,
+            extra: shorten(extra[0]),
+            extra_position: first + nu + 1,
+        });
+    }
+    Ok(Header { nu, extra_columns: extra.iter().map(|s| s.to_string()).collect() })
 }
 
 /// Parses one value of a data row.
-fn parse_value(file: &str, line: usize, column: &'static str, text: &str) -> Result<f64, RecordingError> {
+fn parse_value(file: &str, line: usize, column: &str, text: &str) -> Result<f64, RecordingError> {
     // `f64::from_str` also accepts `inf`, `NaN` and overflowing literals such as `1e400`;
     // they parse, so they are reported as non-finite rather than as non-numeric.
     let value: f64 = text.parse().map_err(|_| RecordingError::NotANumber {
         file: file.to_owned(),
         line,
-        column,
+        column: column.to_owned(),
         text: shorten(text),
     })?;
     if !value.is_finite() {
-        return Err(RecordingError::NonFinite { file: file.to_owned(), line, column, text: shorten(text) });
+        return Err(RecordingError::NonFinite {
+            file: file.to_owned(),
+            line,
+            column: column.to_owned(),
+            text: shorten(text),
+        });
     }
     Ok(value)
 }
@@ -403,7 +519,7 @@ impl Clock {
                 return Err(RecordingError::NonFinite {
                     file: file.to_owned(),
                     line,
-                    column: "t",
+                    column: "t".to_owned(),
                     text: shorten(&format!("{t:?} - {previous:?}")),
                 });
             }
@@ -431,22 +547,33 @@ static SAVE_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 impl Recording {
     /// A recording of `samples`, validated like [`Recording::read_csv`] validates a file:
-    /// at least [`MIN_ROWS`] samples, finite values, strictly increasing time at a constant
+    /// at least [`MIN_ROWS`] samples, the same number `K >= 1` of thruster commands in
+    /// each (the first sample's), finite values, strictly increasing time at a constant
     /// step. `dt` is inferred from the first interval and `extra_columns` is empty.
     ///
     /// Checking the same things as the reader means whatever `new` accepts can be written
     /// and read back. Errors name the file `<in-memory recording>` and sample `i` line `i + 2`.
     pub fn new(samples: Vec<Sample>) -> Result<Recording, RecordingError> {
         let mut clock = Clock::default();
+        let nu = samples.first().map_or(1, |s| s.f.len().max(1));
+        let names = columns(nu);
         for (index, sample) in samples.iter().enumerate() {
             let line = line_of(index);
+            if sample.f.len() != nu {
+                return Err(RecordingError::ThrusterCount {
+                    file: IN_MEMORY.to_owned(),
+                    line,
+                    found: sample.f.len(),
+                    expected: nu,
+                });
+            }
             let values = std::iter::once(&sample.t).chain(&sample.q).chain(&sample.f);
-            for (&value, &column) in values.zip(COLUMNS.iter()) {
+            for (&value, column) in values.zip(&names) {
                 if !value.is_finite() {
                     return Err(RecordingError::NonFinite {
                         file: IN_MEMORY.to_owned(),
                         line,
-                        column,
+                        column: column.clone(),
                         text: format!("{value:?}"),
                     });
                 }
@@ -480,7 +607,7 @@ impl Recording {
     pub fn write_csv<W: Write>(&self, w: W) -> io::Result<()> {
         // One `write!` per number would be one system call each on an unbuffered file.
         let mut w = BufWriter::new(w);
-        writeln!(w, "{}", header())?;
+        writeln!(w, "{}", columns(self.nu()).join(","))?;
         for sample in &self.samples {
             write!(w, "{:?}", sample.t)?;
             for value in sample.q.iter().chain(&sample.f) {
@@ -545,8 +672,9 @@ impl Recording {
         if text.is_empty() {
             return Err(RecordingError::NoHeader { file: name.to_owned() });
         }
-        let extra_columns = check_header(name, text)?;
-        let fields = COLUMNS.len() + extra_columns.len();
+        let Header { nu, extra_columns } = check_header(name, text)?;
+        let names = columns(nu);
+        let fields = names.len() + extra_columns.len();
 
         let mut samples = Vec::new();
         let mut clock = Clock::default();
@@ -573,13 +701,13 @@ impl Recording {
             if found != fields {
                 return Err(RecordingError::FieldCount { file: name.to_owned(), line, found, expected: fields });
             }
-            let mut values = [0.0; 11];
-            for ((value, &column), field) in values.iter_mut().zip(COLUMNS.iter()).zip(text.split(',')) {
-                *value = parse_value(name, line, column, field.trim())?;
+            let mut sample = Sample { t: 0.0, q: [0.0; 6], f: vec![0.0; nu] };
+            let slots = std::iter::once(&mut sample.t).chain(&mut sample.q).chain(&mut sample.f);
+            for ((slot, column), field) in slots.zip(&names).zip(text.split(',')) {
+                *slot = parse_value(name, line, column, field.trim())?;
             }
-            let [t, x, y, psi, u, v, r, f1, f2, f3, f4] = values;
-            clock.tick(name, line, t)?;
-            samples.push(Sample { t, q: [x, y, psi, u, v, r], f: [f1, f2, f3, f4] });
+            clock.tick(name, line, sample.t)?;
+            samples.push(sample);
         }
         Self::finish(name, samples, clock, extra_columns)
     }
@@ -589,6 +717,13 @@ impl Recording {
         let file = path.display().to_string();
         let f = File::open(path).map_err(|source| RecordingError::Io { file: file.clone(), source })?;
         Self::read_csv(f, &file)
+    }
+
+    /// The number of thrusters `K`: the length of every sample's `f` (0 only for a
+    /// recording whose fields were emptied by hand; one from [`Recording::new`] or the
+    /// reader has at least [`MIN_ROWS`] samples and `K >= 1`).
+    pub fn nu(&self) -> usize {
+        self.samples.first().map_or(0, |s| s.f.len())
     }
 
     /// The time the samples span, s: last time stamp minus first (0 with fewer than two

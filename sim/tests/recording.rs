@@ -2,7 +2,7 @@
 //! checking the variant and that the message points at the right line and column.
 
 use rand::{Rng, SeedableRng};
-use sim::recording::{Recording, RecordingError, Sample, COLUMNS, MIN_ROWS};
+use sim::recording::{columns, Recording, RecordingError, Sample, COLUMNS, MIN_ROWS};
 use std::path::PathBuf;
 
 const HEADER: &str = "t,x,y,psi,u,v,r,f1,f2,f3,f4";
@@ -59,13 +59,17 @@ fn awkward_samples() -> Vec<Sample> {
         .map(|k| Sample {
             t: 1000.0 + k as f64 * 0.1,
             q: std::array::from_fn(|i| awkward[(k + i) % awkward.len()]),
-            f: std::array::from_fn(|i| -awkward[(k + 2 * i + 1) % awkward.len()]),
+            f: (0..4).map(|i| -awkward[(k + 2 * i + 1) % awkward.len()]).collect(),
         })
         .collect()
 }
 
 fn bits(r: &Recording) -> Vec<u64> {
-    r.samples.iter().flat_map(|s| std::iter::once(s.t).chain(s.q).chain(s.f)).map(f64::to_bits).collect()
+    r.samples
+        .iter()
+        .flat_map(|s| std::iter::once(s.t).chain(s.q).chain(s.f.iter().copied()))
+        .map(f64::to_bits)
+        .collect()
 }
 
 fn temp_dir(name: &str) -> PathBuf {
@@ -124,7 +128,7 @@ fn new_infers_dt_and_validates_like_the_reader() {
     let mut samples = awkward_samples();
     samples[3].q[2] = f64::NAN;
     let e = Recording::new(samples).unwrap_err();
-    assert!(matches!(e, RecordingError::NonFinite { line: 5, column: "psi", .. }), "{e}");
+    assert!(matches!(&e, RecordingError::NonFinite { line: 5, column, .. } if column == "psi"), "{e}");
     let e = Recording::new(awkward_samples()[..MIN_ROWS - 1].to_vec()).unwrap_err();
     assert!(matches!(e, RecordingError::TooFewRows { found: 9, needed: 10, .. }), "{e}");
 }
@@ -174,22 +178,23 @@ fn empty_file_or_blank_first_line_has_no_header() {
 #[test]
 fn missing_column_lists_the_expected_header() {
     let (e, msg) = read_err(&file("t,x,y,u,v,r,f1,f2,f3,f4", &rows(12)));
-    assert!(matches!(e, RecordingError::MissingColumn { column: "psi", position: 4, .. }), "{msg}");
+    assert!(matches!(&e, RecordingError::MissingColumn { column, position: 4, .. } if column == "psi"), "{msg}");
     assert!(msg.contains("line 1") && msg.contains("`psi`") && msg.contains(HEADER), "{msg}");
 
     // A truncated header misses the first column it does not reach.
     let (e, msg) = read_err(&file("t,x,y,psi", &rows(12)));
-    assert!(matches!(e, RecordingError::MissingColumn { column: "u", position: 5, .. }), "{msg}");
+    assert!(matches!(&e, RecordingError::MissingColumn { column, position: 5, .. } if column == "u"), "{msg}");
 }
 
 #[test]
 fn unknown_column_suggests_the_closest_name_and_gives_the_position() {
     let (e, msg) = read_err(&file("t,x,y,PSI,u,v,r,f1,f2,f3,f4", &rows(12)));
-    assert!(matches!(e, RecordingError::UnknownColumn { position: 4, expected: "psi", suggestion: Some("psi"), .. }));
+    assert!(matches!(&e, RecordingError::UnknownColumn { position: 4, expected, suggestion: Some(s), .. }
+        if expected == "psi" && s == "psi"));
     assert!(msg.contains("line 1, column 4") && msg.contains("`PSI` is not a recording column; did you mean `psi`?"));
 
     let (e, msg) = read_err(&file("t,x,y,psy,u,v,r,f1,f2,f3,f4", &rows(12)));
-    assert!(matches!(e, RecordingError::UnknownColumn { suggestion: Some("psi"), .. }), "{msg}");
+    assert!(matches!(&e, RecordingError::UnknownColumn { suggestion: Some(s), .. } if s == "psi"), "{msg}");
     assert!(msg.contains("did you mean `psi`?"), "{msg}");
 
     // `yaw` shares no letter with `psi`: no suggestion, but the message says what belongs there.
@@ -198,9 +203,17 @@ fn unknown_column_suggests_the_closest_name_and_gives_the_position() {
     assert!(msg.contains("`yaw` is not a recording column; column 4 must be `psi`"), "{msg}");
     assert!(!msg.contains("did you mean"), "{msg}");
 
-    // A renamed last column: ties between f1..f4 go to the one expected there.
+    // A misspelt first thruster column.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,F1,f2,f3,f4", &rows(12)));
+    assert!(
+        matches!(&e, RecordingError::UnknownColumn { position: 8, expected, suggestion: Some(s), .. }
+            if expected == "f1" && s == "f1"),
+        "{msg}"
+    );
+
+    // A skipped thruster number: `f4` is missing, not `f5` an extra column.
     let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,f1,f2,f3,f5", &rows(12)));
-    assert!(matches!(e, RecordingError::UnknownColumn { position: 11, suggestion: Some("f4"), .. }), "{msg}");
+    assert!(matches!(&e, RecordingError::MissingColumn { position: 11, column, .. } if column == "f4"), "{msg}");
 
     // A `#` comment in place of the header is not a header.
     let (e, msg) = read_err(&file("# exported by logger 2.1", &rows(12)));
@@ -211,7 +224,8 @@ fn unknown_column_suggests_the_closest_name_and_gives_the_position() {
 fn swapped_columns_are_misplaced() {
     let (e, msg) = read_err(&file("t,y,x,psi,u,v,r,f1,f2,f3,f4", &rows(12)));
     assert!(
-        matches!(e, RecordingError::MisplacedColumn { found: "y", position: 2, expected: "x", belongs: 3, .. }),
+        matches!(&e, RecordingError::MisplacedColumn { found, position: 2, expected, belongs: 3, .. }
+            if found == "y" && expected == "x"),
         "{msg}"
     );
     assert!(msg.contains("line 1, column 2") && msg.contains(HEADER), "{msg}");
@@ -246,11 +260,14 @@ fn wrong_number_of_fields_names_the_line() {
 #[test]
 fn non_numeric_value_names_line_column_and_text() {
     let (e, msg) = read_err(&file(HEADER, &with_field(rows(12), 2, 5, "abc")));
-    assert!(matches!(&e, RecordingError::NotANumber { line: 4, column: "v", text, .. } if text == "abc"), "{msg}");
+    assert!(
+        matches!(&e, RecordingError::NotANumber { line: 4, column, text, .. } if text == "abc" && column == "v"),
+        "{msg}"
+    );
     assert!(msg.contains("line 4, column `v`: `abc` is not a number"), "{msg}");
 
     let (e, msg) = read_err(&file(HEADER, &with_field(rows(12), 0, 8, "")));
-    assert!(matches!(e, RecordingError::NotANumber { line: 2, column: "f2", .. }), "{msg}");
+    assert!(matches!(&e, RecordingError::NotANumber { line: 2, column, .. } if column == "f2"), "{msg}");
 
     // Decimal commas, units and quotes are not numbers.
     for text in ["\"1.5\"", "1.5 m", "0x10", "1,5e"] {
@@ -336,6 +353,7 @@ fn extra_columns_are_listed_and_their_values_not_parsed() {
     assert_eq!(rec.samples.len(), 12);
     assert_eq!(rec.samples[3].q, [1.0, 2.0, 0.5, 1.5, -0.1, 0.01]);
     assert_eq!(rec.samples[3].f, [10.0, 10.0, -5.0, 5.0]);
+    assert_eq!(rec.nu(), 4);
 }
 
 #[test]
@@ -346,6 +364,7 @@ fn whitespace_crlf_byte_order_mark_and_trailing_blank_lines_are_allowed() {
     let plain = read(&file(HEADER, &rows(12))).unwrap();
     assert_eq!(rec, plain);
     assert_eq!(COLUMNS.join(","), HEADER);
+    assert_eq!(columns(4).join(","), HEADER);
 }
 
 #[test]
@@ -362,12 +381,12 @@ fn adversarial_inputs_are_errors_not_panics() {
     let at = bytes.iter().rposition(|&b| b == b'5').unwrap();
     bytes[at] = 0xff;
     let e = Recording::read_csv(bytes.as_slice(), "g").unwrap_err();
-    assert!(matches!(e, RecordingError::NotANumber { line: 13, column: "f4", .. }), "{e}");
+    assert!(matches!(&e, RecordingError::NotANumber { line: 13, column, .. } if column == "f4"), "{e}");
 
     // Very long lines: a megabyte field (shortened in the message) and a huge header.
     let long = "9".repeat(1 << 20);
     let (e, msg) = read_err(&file(HEADER, &with_field(rows(12), 2, 2, &format!("{long}x"))));
-    assert!(matches!(e, RecordingError::NotANumber { line: 4, column: "y", .. }));
+    assert!(matches!(&e, RecordingError::NotANumber { line: 4, column, .. } if column == "y"));
     assert!(msg.len() < 400, "message not shortened: {} bytes", msg.len());
     let (e, _) = read_err(&file(HEADER, &with_field(rows(12), 2, 2, &long)));
     assert!(matches!(e, RecordingError::NonFinite { line: 4, .. }), "1e(2^20) overflows");
@@ -388,7 +407,7 @@ fn adversarial_inputs_are_errors_not_panics() {
     body = with_field(body, 0, 0, "-1.5e308");
     body = with_field(body, 1, 0, "1.5e308");
     let (e, _) = read_err(&file(HEADER, &body));
-    assert!(matches!(e, RecordingError::NonFinite { line: 3, column: "t", .. }), "{e}");
+    assert!(matches!(&e, RecordingError::NonFinite { line: 3, column, .. } if column == "t"), "{e}");
 
     // Header only, with and without a newline; lone carriage returns; NUL bytes.
     for text in [HEADER.to_owned(), format!("{HEADER}\n"), "\r\r\r".to_owned(), "\0\0\0\n\0".to_owned()] {
@@ -428,4 +447,103 @@ fn random_mutations_of_a_valid_file_never_panic() {
     }
     // Some mutations (inside the ignored extra column, or to trailing whitespace) are harmless.
     assert!(accepted > 0);
+}
+
+/// Samples with `nu` thruster commands each, awkward values included.
+fn samples_with(nu: usize) -> Vec<Sample> {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(nu as u64);
+    (0..12)
+        .map(|k| Sample {
+            t: k as f64 * 0.05,
+            q: std::array::from_fn(|_| rng.random_range(-10.0..10.0)),
+            f: (0..nu).map(|i| if i == k % nu { -0.0 } else { rng.random_range(-6.0..6.0) }).collect(),
+        })
+        .collect()
+}
+
+#[test]
+fn any_thruster_count_round_trips_bit_exactly() {
+    for nu in [1, 2, 6, 12] {
+        let rec = Recording::new(samples_with(nu)).unwrap();
+        assert_eq!(rec.nu(), nu);
+        let mut out = Vec::new();
+        rec.write_csv(&mut out).unwrap();
+        let text = String::from_utf8(out).unwrap();
+        // The header, written by hand: the state, then f1..f{nu}.
+        let mut header = "t,x,y,psi,u,v,r".to_owned();
+        for k in 1..=nu {
+            header += &format!(",f{k}");
+        }
+        assert_eq!(text.lines().next().unwrap(), header);
+        assert!(text.lines().skip(1).all(|l| l.split(',').count() == 7 + nu));
+        let back = read(&text).unwrap();
+        assert_eq!(back.nu(), nu);
+        assert_eq!(bits(&back), bits(&rec));
+        assert_eq!(back, rec);
+    }
+    // K = 2 with an extra column after the thrusters; a state name may be repeated there.
+    let body: Vec<String> = (0..12).map(|k| format!("{:?},1,2,0.5,1.5,-0.1,0.01,3,-4,7,8", k as f64 * 0.1)).collect();
+    let rec = read(&file("t,x,y,psi,u,v,r,f1,f2,depth,x", &body)).unwrap();
+    assert_eq!(rec.nu(), 2);
+    assert_eq!(rec.samples[0].f, [3.0, -4.0]);
+    assert_eq!(rec.extra_columns, ["depth", "x"]);
+}
+
+#[test]
+fn thruster_columns_must_be_f1_to_fk_consecutive() {
+    let body = |n: usize| -> Vec<String> {
+        (0..12).map(|k| format!("{:?},1,2,0.5,1.5,-0.1,0.01{}", k as f64 * 0.1, ",1".repeat(n))).collect()
+    };
+    // f1, f3: f2 is missing, at column 9.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,f1,f3", &body(2)));
+    assert!(matches!(&e, RecordingError::MissingColumn { column, position: 9, .. } if column == "f2"), "{msg}");
+    assert!(msg.contains("line 1") && msg.contains("`f2`"), "{msg}");
+    // No thruster at all.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r", &body(0)));
+    assert!(matches!(&e, RecordingError::MissingColumn { column, position: 8, .. } if column == "f1"), "{msg}");
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,depth", &body(1)));
+    assert!(matches!(&e, RecordingError::UnknownColumn { position: 8, expected, .. } if expected == "f1"), "{msg}");
+    // Starting at f2, or at f0.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,f2,f3", &body(2)));
+    assert!(matches!(&e, RecordingError::MissingColumn { column, position: 8, .. } if column == "f1"), "{msg}");
+    let (e, _) = read_err(&file("t,x,y,psi,u,v,r,f0,f1", &body(2)));
+    assert!(matches!(&e, RecordingError::UnknownColumn { position: 8, .. }), "{e}");
+    // A repeated thruster column.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,f1,f2,f2", &body(3)));
+    assert!(
+        matches!(&e, RecordingError::MisplacedColumn { found, expected, position: 10, belongs: 9, .. }
+            if found == "f2" && expected == "f3"),
+        "{msg}"
+    );
+    // A thruster column after an extra column.
+    let (e, msg) = read_err(&file("t,x,y,psi,u,v,r,f1,f2,depth,f3", &body(4)));
+    assert!(
+        matches!(&e, RecordingError::ThrusterAfterExtra { column, position: 11, extra_position: 10, .. }
+            if column == "f3"),
+        "{msg}"
+    );
+    assert!(msg.contains("line 1, column 11") && msg.contains("`depth`"), "{msg}");
+    // A row short of one thruster value.
+    let mut rows6 = body(6);
+    rows6[4] = "0.4,1,2,0.5,1.5,-0.1,0.01,1,1,1,1,1".to_owned();
+    let (e, msg) = read_err(&file(&columns(6).join(","), &rows6));
+    assert!(matches!(e, RecordingError::FieldCount { line: 6, found: 12, expected: 13, .. }), "{msg}");
+}
+
+#[test]
+fn new_refuses_samples_with_different_thruster_counts() {
+    let mut samples = samples_with(6);
+    samples[4].f.pop();
+    let e = Recording::new(samples).unwrap_err();
+    assert!(matches!(e, RecordingError::ThrusterCount { line: 6, found: 5, expected: 6, .. }), "{e}");
+    assert!(e.to_string().starts_with("<in-memory recording>: line 6: 5 thruster commands, expected 6"), "{e}");
+    // None at all.
+    let samples: Vec<Sample> = samples_with(2).into_iter().map(|s| Sample { f: Vec::new(), ..s }).collect();
+    let e = Recording::new(samples).unwrap_err();
+    assert!(matches!(e, RecordingError::ThrusterCount { line: 2, found: 0, expected: 1, .. }), "{e}");
+    // A NaN in the sixth thruster names `f6`.
+    let mut samples = samples_with(6);
+    samples[2].f[5] = f64::NAN;
+    let e = Recording::new(samples).unwrap_err();
+    assert!(matches!(&e, RecordingError::NonFinite { line: 4, column, .. } if column == "f6"), "{e}");
 }

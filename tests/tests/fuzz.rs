@@ -166,7 +166,7 @@ fn recording_seed(rows: usize, crlf: bool, extra: bool) -> Vec<u8> {
             sim::recording::Sample {
                 t,
                 q: [0.2 * t, (0.3 * t).sin(), 0.1 * t, 0.2, -0.01, 0.02 * t.cos()],
-                f: [1.0, -0.5, 0.25 * t, -1e-3],
+                f: vec![1.0, -0.5, 0.25 * t, -1e-3],
             }
         })
         .collect();
@@ -203,8 +203,13 @@ fn check_recording(bytes: &[u8]) -> Result<(), TestCaseError> {
             let line = match &e {
                 E::Io { .. } => return Err(TestCaseError::fail(format!("I/O error from a byte slice: {message}"))),
                 E::TooFewRows { .. } => None,
-                E::NoHeader { .. } | E::MissingColumn { .. } | E::UnknownColumn { .. } | E::MisplacedColumn { .. } => {
-                    Some(1)
+                E::NoHeader { .. }
+                | E::MissingColumn { .. }
+                | E::UnknownColumn { .. }
+                | E::MisplacedColumn { .. }
+                | E::ThrusterAfterExtra { .. } => Some(1),
+                E::ThrusterCount { .. } => {
+                    return Err(TestCaseError::fail(format!("a thruster-count error from the reader: {message}")))
                 }
                 E::FieldCount { line, .. }
                 | E::NotANumber { line, .. }

@@ -113,10 +113,10 @@ fn independent_pair(samples: &[sim::recording::Sample], k: usize, history: usize
     let model = common::Vessel::paper_model();
     let mut h = Vec::new();
     for j in (k - history..=k).rev() {
-        let (q, f) = (samples[j].q, samples[j].f);
+        let (q, f) = (samples[j].q, &samples[j].f);
         h.extend_from_slice(&[q[3], q[4], q[5], f[0], f[1], f[2], f[3]]);
     }
-    let (q, f) = (samples[k].q, samples[k].f);
+    let (q, f) = (samples[k].q, &samples[k].f);
     let pred = model.rk4(&q, &f, &[], None);
     let next = samples[k + 1].q;
     let eps = std::array::from_fn(|i| (next[3 + i] - pred[3 + i]) / model.dt);
