@@ -162,7 +162,8 @@ int asv_feedforward(asv_solver *s, const double *x_ref, size_t x_ref_len, double
                            size_t u_ref_len);
 
 /* Delay and lag compensation: a transport delay and a first-order thrust lag
- * (s, finite, >= 0; 0 and 0 switch it off, the default). Each step then plans
+ * (s, finite, >= 0, at most the horizon N * DT; 0 and 0 switch it off, the
+ * default). Each step then plans
  * from the state the model predicts lead = round((delay + lag) / dt) periods
  * after the measurement under the commands in flight (those recorded by
  * asv_applied; none right after this call or asv_initialize), so

@@ -218,7 +218,7 @@ pub unsafe extern "C" fn asv_feedforward(
 }
 
 /// Compensates a transport delay `delay` and a first-order thrust lag `lag`
-/// (s, finite, >= 0; 0 and 0 switch it off): each step then plans from the
+/// (s, finite, >= 0 and at most the horizon `N * DT`; 0 and 0 switch it off): each step then plans from the
 /// state the model predicts `lead = round((delay + lag) / dt)` periods after the
 /// measurement, under the commands in flight (recorded by `asv_applied`;
 /// none when this is called: thrusters idle). Give the step the references
@@ -236,6 +236,17 @@ pub unsafe extern "C" fn asv_set_compensation(
 ) -> c_int {
     guarded(|| {
         let Some(s) = s.as_mut() else { return ERR_NULL };
+        let longest = N as f64 * Solver::DT;
+        if let Some((what, v)) = [("delay", delay), ("lag", lag)]
+            .into_iter()
+            .find(|(_, v)| *v > longest)
+        {
+            return s
+                .refuse(
+                    ERR_INPUT,
+                    format!("{what} = {v} s is longer than the horizon ({longest} s)"),
+                );
+        }
         match ActuatorPredictor::new(NX, NU, Solver::DT, delay, lag) {
             Ok(p) => {
                 s.predictor = (!p.is_identity()).then_some(p);
