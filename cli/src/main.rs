@@ -6,6 +6,7 @@ mod bench;
 mod controller;
 mod diagnosis;
 mod failure;
+mod import;
 mod learning;
 mod solve;
 mod track;
@@ -85,6 +86,9 @@ enum Command {
     Diagnose(DiagnoseArgs),
     /// Drive the simulator with excitation inputs (eq. 32) and write the recording.
     Excite(ExciteArgs),
+    /// Turn a vessel's own log (any CSV columns and units, through a TOML map) into
+    /// recordings for diagnose, dataset and train.
+    Import(import::ImportArgs),
 }
 
 /// `asv bench`'s arguments.
@@ -372,6 +376,7 @@ fn main() -> ExitCode {
         Command::Bench(args) => bench(args),
         Command::Compare(args) => compare(args),
         Command::Track(args) => track::command(args),
+        Command::Import(args) => import::command(args),
     }
 }
 

@@ -14,7 +14,7 @@
 //! unit = "iso8601"         # "s", "ms", "us", "ns" or "iso8601" (2024-05-01T12:00:00.25Z)
 //!
 //! [resample]               # optional
-//! dt = 0.1                 # s; default: the median step between the log's rows
+//! dt = 0.1                 # s; default: the median step between the log's rows (6 digits)
 //! max_gap = 0.5            # s; default: 3 x the larger of dt and the median step
 //!
 //! [position]               # either latitude + longitude, or north + east
@@ -64,7 +64,8 @@
 //! commands are held until the next one, a step longer than `max_gap` in any mapped
 //! column splits the log into segments, and missing body velocities come from central
 //! differences of the resampled positions and heading, rotated into the body frame.
-//! Times are written relative to the log's first kept row.
+//! Times are written relative to the log's first kept row, on one grid `t = j dt` for
+//! all segments.
 //!
 //! **Errors** are located and never panics: a bad map is `MAP.toml:LINE: key K: expected
 //! ..., found ...`; a bad log `RAW.csv:LINE: column 'X': expected a number, found '...'`;

@@ -263,6 +263,41 @@ pub(crate) fn line_at(src: &str, offset: usize) -> usize {
     src.as_bytes()[..end].iter().filter(|&&b| b == b'\n').count() + 1
 }
 
+/// The dotted key (`velocity.u.unit`, `thruster[2].column`) whose key or value spans
+/// `offset`, the innermost one; empty if none does (or the text is not TOML). Used to
+/// name the key in the TOML deserializer's errors, which carry only a span.
+fn key_at(src: &str, offset: usize) -> String {
+    use toml::de::{DeTable, DeValue};
+    // A table's own span need not cover its keys (a `[header]` table spans its header),
+    // so every child is searched, and the innermost match wins.
+    fn find(value: &DeValue, offset: usize) -> Option<String> {
+        let inside = |span: std::ops::Range<usize>| span.start <= offset && offset < span.end.max(span.start + 1);
+        let children: Vec<(String, &toml::Spanned<DeValue>, Option<std::ops::Range<usize>>)> = match value {
+            DeValue::Table(table) => table.iter().map(|(k, v)| (k.get_ref().to_string(), v, Some(k.span()))).collect(),
+            DeValue::Array(items) => items.iter().enumerate().map(|(i, v)| (format!("[{}]", i + 1), v, None)).collect(),
+            _ => return None,
+        };
+        for (name, v, key_span) in children {
+            let join = |sub: String| {
+                if sub.starts_with('[') || sub.is_empty() {
+                    name.clone() + &sub
+                } else {
+                    format!("{name}.{sub}")
+                }
+            };
+            if let Some(sub) = find(v.get_ref(), offset) {
+                return Some(join(sub));
+            }
+            if key_span.is_some_and(inside) || inside(v.span()) {
+                return Some(join(String::new()));
+            }
+        }
+        None
+    }
+    let Ok(root) = DeTable::parse(src) else { return String::new() };
+    find(&DeValue::Table(root.get_ref().clone()), offset).unwrap_or_default()
+}
+
 /// Builds located map errors.
 struct Ctx<'a> {
     src: &'a str,
@@ -366,7 +401,7 @@ impl Map {
             ImportError::Map {
                 file: file.to_owned(),
                 line: line_at(src, offset),
-                key: String::new(),
+                key: key_at(src, offset),
                 message: e.message().trim().to_owned(),
             }
         })?;
@@ -400,7 +435,7 @@ impl Map {
             if let Some(s) = raw.time.scale.as_ref().or(raw.time.offset.as_ref()) {
                 return Err(cx.err(
                     s.span().start,
-                    "time",
+                    if raw.time.scale.is_some() { "time.scale" } else { "time.offset" },
                     "expected no scale or offset with unit \"iso8601\" (time stamps are absolute)".into(),
                 ));
             }

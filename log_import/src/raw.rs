@@ -123,6 +123,15 @@ fn closest<'a>(name: &str, header: &'a [String]) -> Option<&'a str> {
         .map(|(_, h)| h.as_str())
 }
 
+/// The header's names for a message: quoted, at most 40 of them.
+fn found_names(header: &[String]) -> String {
+    let mut names: Vec<String> = header.iter().take(40).map(|h| show(h)).collect();
+    if header.len() > 40 {
+        names.push(format!("... ({} in all)", header.len()));
+    }
+    names.join(", ")
+}
+
 /// The header's index of every mapped column.
 fn resolve(map: &Map, header: &[String], header_line: usize, file: &str) -> Result<Vec<usize>, ImportError> {
     map.columns()
@@ -139,7 +148,7 @@ fn resolve(map: &Map, header: &[String], header_line: usize, file: &str) -> Resu
                     log: file.to_owned(),
                     header_line,
                     suggestion: closest(&c.name, header).map(str::to_owned),
-                    found: header.iter().map(|h| show(h)).collect::<Vec<_>>().join(", "),
+                    found: found_names(header),
                 }),
                 [first, second, ..] => Err(ImportError::Map {
                     file: map.file.clone(),
@@ -199,8 +208,15 @@ fn time(text: &str, map: &Map, base: &mut Option<i64>, file: &str, line: usize) 
 }
 
 /// Checks a converted value against what its quantity allows (latitudes, propeller tables).
-fn check(map: &Map, slot: usize, value: f64, text: &str, file: &str, line: usize) -> Result<f64, ImportError> {
-    let columns = map.columns();
+fn check(
+    map: &Map,
+    columns: &[&Column],
+    slot: usize,
+    value: f64,
+    text: &str,
+    file: &str,
+    line: usize,
+) -> Result<f64, ImportError> {
     let column = columns[slot + 1];
     let err = |message: String| ImportError::Log { file: file.to_owned(), line, column: column.name.clone(), message };
     if let Position::LatLon { .. } = map.position {
@@ -282,7 +298,7 @@ pub fn read(map: &Map, bytes: &[u8], file: &str) -> Result<Rows, ImportError> {
         for (slot, (&i, column)) in index.iter().zip(&columns).skip(1).enumerate() {
             let text = &fields[i];
             values.push(match number(text, column, file, line)? {
-                Some(v) => check(map, slot, v, text, file, line)?,
+                Some(v) => check(map, &columns, slot, v, text, file, line)?,
                 None => f64::NAN,
             });
         }

@@ -6,8 +6,9 @@
 //! 1. **Gaps.** A step longer than `max_gap` between two consecutive samples of any
 //!    series splits the log there. The stretches every series covers without such a gap
 //!    are the candidate segments; one shorter than [`MIN_ROWS`] samples is dropped.
-//! 2. **Grid.** Each segment is sampled at `t = start + k dt` from its start, the
-//!    latest of the series' first samples after the gap.
+//! 2. **Grid.** One grid for the whole log, `t = j dt` from its first row: each
+//!    segment gets the grid times inside its stretch (from the latest of the series'
+//!    first samples after the gap to the earliest of their last before the next).
 //! 3. **States** (positions, heading, logged velocities) are interpolated linearly
 //!    between the two samples around each grid time. The heading is unwrapped first
 //!    (each step taken as the shorter way round, so samples must be less than half a
@@ -218,14 +219,19 @@ fn series(map: &Map, rows: &Rows) -> AllSeries {
     s
 }
 
-/// The median step between kept rows, or `None` with fewer than two rows.
+/// The median step between kept rows, rounded to 6 significant digits (so that a
+/// logger's 100 ms, read as `0.100000000000000009`, is 0.1), or `None` with fewer than
+/// two rows.
 pub fn median_step(rows: &Rows) -> Option<f64> {
     let mut steps: Vec<f64> = rows.rows.windows(2).map(|w| w[1].t - w[0].t).collect();
     if steps.is_empty() {
         return None;
     }
     steps.sort_by(f64::total_cmp);
-    Some(steps[steps.len() / 2])
+    let median = steps[steps.len() / 2];
+    // Formatting and parsing a finite positive number cannot fail; the fallback is
+    // the unrounded median.
+    Some(format!("{median:.5e}").parse().unwrap_or(median))
 }
 
 /// A written segment: where it starts in the log and its recording.
@@ -258,6 +264,21 @@ pub fn resample(map: &Map, rows: &Rows, dt: f64, max_gap: f64, file: &str) -> Re
     let mut all: Vec<&Series> = vec![&s.north, &s.heading];
     all.extend(s.velocity.iter().flatten());
     all.extend(&s.thrusters);
+    // A column without a single value is worth naming (a wrong column mapped, say).
+    let mut names: Vec<&str> = match &map.position {
+        Position::LatLon { latitude, .. } => vec![&latitude.name],
+        Position::NorthEast { north, .. } => vec![&north.name],
+    };
+    names.push(&map.heading.name);
+    names.extend(map.velocity.iter().flatten().map(|c| c.name.as_str()));
+    names.extend(map.thrusters.iter().map(|t| t.column.name.as_str()));
+    if let Some(i) = all.iter().position(|series| series.t.is_empty()) {
+        let (name, what) = (names[i], if i == 0 { " (with its pair, in the same rows)" } else { "" });
+        return Err(ImportError::Data {
+            file: file.to_owned(),
+            message: format!("column '{name}'{what} has no values in any row with a time stamp"),
+        });
+    }
     let mut spans = s.north.runs(max_gap);
     for series in &all[1..] {
         spans = intersect(&spans, &series.runs(max_gap));
@@ -265,7 +286,10 @@ pub fn resample(map: &Map, rows: &Rows, dt: f64, max_gap: f64, file: &str) -> Re
     let t0 = rows.rows.first().map_or(0.0, |r| r.t);
     // Samples of each stretch: every grid time up to its end (a hair of slack so a span
     // of exactly n dt, up to rounding, gets its last sample).
-    let count = |(a, b): (f64, f64)| ((b - a) / dt * (1.0 + 1e-12) + 1e-9).floor() + 1.0;
+    // All segments share one grid, the multiples of dt from the first row: index range
+    // of a stretch, with a hair of slack for rounding at its ends.
+    let first = |a: f64| (a / dt - 1e-9).ceil();
+    let count = |(a, b): (f64, f64)| (b / dt + 1e-9).floor() - first(a) + 1.0;
     let total: f64 = spans.iter().map(|&span| count(span)).filter(|&n| n >= MIN_ROWS as f64).sum();
     if total > MAX_SAMPLES as f64 {
         return Err(ImportError::Data {
@@ -284,9 +308,27 @@ pub fn resample(map: &Map, rows: &Rows, dt: f64, max_gap: f64, file: &str) -> Re
             continue;
         }
         let n = n as usize;
-        let grid: Vec<f64> = (0..n).map(|k| a + k as f64 * dt).collect();
+        let j0 = first(a);
+        let grid: Vec<f64> = (0..n).map(|k| (j0 + k as f64) * dt).collect();
         let samples = segment(map, &s, &grid, dt);
         let start = grid[0];
+        // Finite inputs can still overflow in a difference (positions near 1e308).
+        let bad = samples.iter().find_map(|x| {
+            let names = ["x", "y", "psi", "u", "v", "r"];
+            x.q.iter().zip(names).find(|(v, _)| !v.is_finite()).map(|(_, name)| (x.t, name))
+        });
+        if let Some((t, name)) = bad {
+            let line = rows.rows.iter().find(|r| r.t - t0 >= t).map_or(0, |r| r.line);
+            return Err(ImportError::Log {
+                file: file.to_owned(),
+                line,
+                column: String::new(),
+                message: format!(
+                    "{name} at t = {t:.3} s is not a finite number; expected positions and headings whose \
+                     differences fit in a 64-bit float"
+                ),
+            });
+        }
         let recording = Recording::new(samples).map_err(|e| ImportError::Data {
             file: file.to_owned(),
             message: format!("the segment starting {start:.3} s into the log is not a valid recording: {e}"),

@@ -22,6 +22,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("learn", &["codegen", "generic", "runtime", "sim"][..]),
         ("solver_cache", &["codegen"][..]),
         ("closed_loop", &["codegen", "generic", "learn", "runtime", "sim", "solver_cache"][..]),
+        ("log_import", &["sim"][..]),
         (
             "asv-cli",
             &[
@@ -33,6 +34,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "diagnose",
                 "generic",
                 "learn",
+                "log_import",
                 "plots",
                 "runtime",
                 "sim",
