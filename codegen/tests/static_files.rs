@@ -54,22 +54,27 @@ fn the_qp_solver_angles_and_output_names_are_typed_constants() {
 #[test]
 fn every_c_abi_function_documents_its_safety() {
     // The checked-in crate (the `--check` run of CI keeps it equal to a fresh one).
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../generated/asv_capi/src/ffi.rs");
-    let ffi = std::fs::read_to_string(&path).expect("generated/asv_capi/src/ffi.rs");
-    assert!(!ffi.contains("missing_safety_doc"));
-    let lines: Vec<&str> = ffi.lines().collect();
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../generated/asv_capi/src");
     let mut functions = 0;
-    for (i, line) in lines.iter().enumerate() {
-        if line.contains("unsafe extern \"C\" fn") || line.trim_start().starts_with("unsafe fn ") {
-            functions += 1;
-            let docs: Vec<&str> = lines[..i]
-                .iter()
-                .rev()
-                .take_while(|l| l.trim_start().starts_with("///") || l.trim_start().starts_with("#["))
-                .copied()
-                .collect();
-            assert!(docs.iter().any(|l| l.trim() == "/// # Safety"), "no # Safety section above `{}`", line.trim());
+    for file in ["ffi.rs", "queries.rs"] {
+        let ffi = std::fs::read_to_string(dir.join(file)).unwrap_or_else(|e| panic!("{file}: {e}"));
+        assert!(!ffi.contains("missing_safety_doc"));
+        let lines: Vec<&str> = ffi.lines().collect();
+        for (i, line) in lines.iter().enumerate() {
+            let code = line.trim_start().trim_start_matches("pub(crate) ").trim_start_matches("pub ");
+            if code.starts_with("unsafe extern \"C\" fn") || code.starts_with("unsafe fn ") {
+                functions += 1;
+                let docs: Vec<&str> = lines[..i]
+                    .iter()
+                    .rev()
+                    .take_while(|l| l.trim_start().starts_with("///") || l.trim_start().starts_with("#["))
+                    .copied()
+                    .collect();
+                let name = line.trim();
+                assert!(docs.iter().any(|l| l.trim() == "/// # Safety"), "{file}: no # Safety section above `{name}`");
+            }
         }
     }
-    assert_eq!(functions, 26, "the C ABI's unsafe functions (24 exported, 2 helpers)");
+    // ABI 3: 24 exported in ffi.rs and 2 helpers, 7 exported in queries.rs.
+    assert_eq!(functions, 33, "the C ABI's unsafe functions");
 }
