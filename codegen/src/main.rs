@@ -167,7 +167,10 @@ impl CApiError {
 fn c_api_plan(spec: &codegen::Spec, out: &Path, model: Vec<codegen::GeneratedFile>) -> Result<Plan, CApiError> {
     let model_dir = out.file_name().and_then(|n| n.to_str()).ok_or_else(|| CApiError::NoName(out.to_path_buf()))?;
     let dir = out.with_file_name(format!("{model_dir}_capi"));
-    let workspace = dir.parent().and_then(Path::parent).map(Path::to_path_buf);
+    // `generated/asv_capi` has the workspace `""`: the current folder.
+    let workspace =
+        dir.parent().and_then(Path::parent).map(|w| if w.as_os_str().is_empty() { Path::new(".") } else { w });
+    let workspace = workspace.map(Path::to_path_buf);
     match workspace.filter(|w| w.join("runtime").join("Cargo.toml").is_file()) {
         Some(ws) => {
             let layout = codegen::emit::c_api::CApiLayout {

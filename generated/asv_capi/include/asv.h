@@ -23,7 +23,8 @@
  * overlap in time (it is not thread-safe; distinct solvers are independent); a
  * number pointer is NULL or points to the stated count of numbers, and an
  * output array overlaps no other argument. NULL is refused with
- * ASV_ERR_NULL. Functions that take a length check it (ASV_ERR_SIZE).
+ * ASV_ERR_NULL. Stated lengths are checked: asv_feedforward's
+ * (ASV_ERR_SIZE) and asv_set_weights' (ASV_ERR_WEIGHTS).
  *
  * Without the macros below (from Python's ctypes, say), every size, the
  * period, the bounds, the weights and the status names are functions:
