@@ -403,3 +403,50 @@ fn meridian_arc_and_convergence_against_geodesy() {
     let first_order = -d_lon * lat0.sin();
     assert!((gamma - first_order).abs() < 1e-3 * first_order.abs(), "{gamma} vs {first_order}");
 }
+
+#[test]
+fn an_enu_log_with_flu_body_axes_maps_to_the_same_states() {
+    // ROS REP 103: x east, y north, yaw from east counterclockwise, body y to port and
+    // z up, so sway and yaw rate change sign. The map undoes each, as the docs say.
+    let mut log = String::from("sec,px,py,yaw,vx,vy,wz,cmd\n");
+    for k in 0..200 {
+        let t = k as f64 * 0.1;
+        let ([x, y, psi], _) = truth(t);
+        let [u, v, r] = body(t);
+        log.push_str(&format!("{t:?},{y:?},{x:?},{:?},{u:?},{:?},{:?},1.5\n", PI / 2.0 - psi, -v, -r));
+    }
+    let src = r#"
+[time]
+column = "sec"
+unit = "s"
+
+[position]
+north = { column = "py", unit = "m" }
+east = { column = "px", unit = "m" }
+
+[heading]
+column = "yaw"
+unit = "rad"
+convention = "enu"
+
+[velocity]
+u = { column = "vx", unit = "m/s" }
+v = { column = "vy", unit = "m/s", scale = -1.0 }
+r = { column = "wz", unit = "rad/s", scale = -1.0 }
+
+[[thruster]]
+column = "cmd"
+unit = "N"
+"#;
+    let map = Map::parse(src, "enu.toml").unwrap_or_else(|e| panic!("{e}"));
+    let out = import(&map, log.as_bytes(), "enu.csv").unwrap_or_else(|e| panic!("{e}"));
+    assert_eq!(out.recordings.len(), 1);
+    for s in &out.recordings[0].samples {
+        let ([x, y, psi], _) = truth(s.t);
+        let [u, v, r] = body(s.t);
+        let q = s.q;
+        assert!((q[0] - x).abs() < 1e-9 && (q[1] - y).abs() < 1e-9, "{s:?}");
+        assert!(angle_error(q[2], psi) < 1e-9, "{s:?}");
+        assert!((q[3] - u).abs() < 1e-9 && (q[4] - v).abs() < 1e-9 && (q[5] - r).abs() < 1e-9, "{s:?}");
+    }
+}
