@@ -684,12 +684,12 @@ fn geometry_notes(model: &VesselModel) -> Vec<(Option<usize>, String)> {
             let why = match &t.placement {
                 Some(p) => match p.shift {
                     Shift::Y => format!(
-                        "x{n}: thruster {n} pushes along x, so moving it along x changes no force or moment; its x position is not identifiable (the model's thrust line is y = {} m)",
-                        r(p.y)
+                        "x{n}: thruster {n} pushes along x, so moving it along x changes no force or moment; its x position is not identifiable (kept at x = {} m)",
+                        r(p.x)
                     ),
                     Shift::X => format!(
-                        "y{n}: thruster {n} pushes along y, so moving it along y changes no force or moment; its y position is not identifiable (the model's thrust line is x = {} m)",
-                        r(p.x)
+                        "y{n}: thruster {n} pushes along y, so moving it along y changes no force or moment; its y position is not identifiable (kept at y = {} m)",
+                        r(p.y)
                     ),
                     Shift::Normal => format!(
                         "x{n}, y{n}: thruster {n} pushes at {} deg; only the shift of its thrust line, dn{n} = dx sin a - dy cos a, is identifiable, not where along the line it sits",

@@ -192,9 +192,10 @@ pub const UNIT_COLUMN_TOLERANCE: f64 = 1e-6;
 /// `[cos a, sin a, x sin a - y cos a]` of the thrust matrix. From a column of
 /// that form the angle and the thrust line `x sin a - y cos a = m` follow, but
 /// not where on that line the thruster sits: moving it along its own thrust
-/// changes no force and no moment. So the position kept is the line's point
-/// nearest the origin, and the coordinate along the line is reported as not
-/// identifiable rather than invented.
+/// changes no force and no moment. So the position kept is the one the spec
+/// wrote (`layout`) or, for a matrix, the line's point nearest the origin, and
+/// the coordinate along the line is reported as not identifiable rather than
+/// invented.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Thruster {
     /// Its column of the thrust matrix `[surge, sway, yaw]`.
@@ -210,7 +211,8 @@ pub struct Thruster {
 pub struct Placement {
     /// Direction of its thrust from the surge axis, rad.
     pub angle: f64,
-    /// Position, m: the point of its thrust line nearest the origin.
+    /// Position, m: the layout's mount point, or for a matrix the point of
+    /// its thrust line nearest the origin (angle errors turn it about this).
     pub x: f64,
     /// See `x`.
     pub y: f64,
@@ -231,41 +233,74 @@ pub enum Shift {
     Normal,
 }
 
+/// Force components below this are read as zero: a column from a layout's
+/// `angle_deg = 90` has `cos` of about `6e-17`, not `0`.
+const AXIS_TOLERANCE: f64 = 1e-12;
+
 impl Thruster {
-    /// Reads a thrust-matrix column.
-    pub fn of_column(column: [f64; 3]) -> Thruster {
+    /// Reads a thrust-matrix column; `mount`, when the spec placed the
+    /// thruster (`layout`) and the point is on the column's thrust line, is
+    /// kept as its position instead of the line's point nearest the origin.
+    pub fn of_column(column: [f64; 3], mount: Option<(f64, f64)>) -> Thruster {
         let norm = column[0].hypot(column[1]);
         let placement = ((norm - 1.0).abs() < UNIT_COLUMN_TOLERANCE).then(|| {
             let angle = column[1].atan2(column[0]);
             let (s, c) = angle.sin_cos();
             let m = column[2];
-            // Exactly axis-aligned columns (as the paper's eq. 2 and most
-            // matrices write them) get the coordinate they have.
-            let shift = if column[1] == 0.0 {
+            // Axis-aligned columns (as the paper's eq. 2 and most matrices
+            // write them) get the one coordinate they have.
+            let shift = if column[1].abs() < AXIS_TOLERANCE {
                 Shift::Y
-            } else if column[0] == 0.0 {
+            } else if column[0].abs() < AXIS_TOLERANCE {
                 Shift::X
             } else {
                 Shift::Normal
             };
-            Placement { angle, x: m * s, y: -m * c, shift }
+            let (x, y) = match mount {
+                Some((x, y)) if (x * s - y * c - m).abs() < 1e-9 * (1.0 + m.abs()) => (x, y),
+                _ => (m * s, -m * c),
+            };
+            Placement { angle, x, y, shift }
         });
         Thruster { column, placement }
     }
 
-    /// The column of this thruster turned by `da` and moved by `dp` in its
-    /// identifiable coordinate (see [`Shift`]); the turn is about the kept
-    /// position. Only for a placed thruster.
-    pub fn moved_column(p: &Placement, da: f64, dp: f64) -> [f64; 3] {
+    /// Where a placed thruster is after turning by `da` about its position
+    /// and moving by `dp` in its identifiable coordinate (see [`Shift`]):
+    /// `(x, y, angle)`.
+    pub fn moved(p: &Placement, da: f64, dp: f64) -> (f64, f64, f64) {
         let (s0, c0) = p.angle.sin_cos();
         let (x, y) = match p.shift {
             Shift::Y => (p.x, p.y + dp),
             Shift::X => (p.x + dp, p.y),
             Shift::Normal => (p.x + dp * s0, p.y - dp * c0),
         };
-        let (s, c) = (p.angle + da).sin_cos();
+        (x, y, p.angle + da)
+    }
+
+    /// The column of a placed thruster after [`Thruster::moved`].
+    pub fn moved_column(p: &Placement, da: f64, dp: f64) -> [f64; 3] {
+        let (x, y, a) = Thruster::moved(p, da, dp);
+        let (s, c) = a.sin_cos();
         [c, s, x * s - y * c]
     }
+}
+
+/// The mount points `(x, y)` of a `[vehicle.thrusters] layout` in `source`,
+/// when it has one (inline tables or `[[vehicle.thrusters.layout]]`): read
+/// from the document, so that the diagnosis keeps the user's positions along
+/// each thrust line, which the thrust matrix does not hold.
+fn layout_mounts(source: &str) -> Option<Vec<(f64, f64)>> {
+    let doc: toml_edit::DocumentMut = source.parse().ok()?;
+    let item = doc.get("vehicle")?.get("thrusters")?.get("layout")?;
+    let num = |t: &dyn toml_edit::TableLike, k: &str| {
+        t.get(k).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64)))
+    };
+    let point = |t: &dyn toml_edit::TableLike| Some((num(t, "x")?, num(t, "y")?));
+    if let Some(list) = item.as_array_of_tables() {
+        return list.iter().map(|t| point(t)).collect();
+    }
+    item.as_array()?.iter().map(|v| point(v.as_inline_table()?)).collect()
 }
 
 /// A model the diagnosis cannot work with.
@@ -307,7 +342,10 @@ impl VesselModel {
         };
         let mass_inverse = graph.mass_inverse;
         let b = &spec.thrust_matrix;
-        let thrusters = (0..spec.nu()).map(|k| Thruster::of_column([b[0][k], b[1][k], b[2][k]])).collect();
+        let mounts = layout_mounts(source).filter(|m| m.len() == spec.nu());
+        let thrusters = (0..spec.nu())
+            .map(|k| Thruster::of_column([b[0][k], b[1][k], b[2][k]], mounts.as_ref().map(|m| m[k])))
+            .collect();
         Ok(VesselModel {
             spec,
             source: source.to_string(),

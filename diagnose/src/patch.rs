@@ -34,7 +34,12 @@ pub fn sig4(x: f64) -> f64 {
 
 /// A number as an expression literal.
 fn lit(x: f64) -> String {
-    let v = sig4(x);
+    lit_with(x, sig4)
+}
+
+/// A number as an expression literal, rounded by `round`.
+fn lit_with(x: f64, round: fn(f64) -> f64) -> String {
+    let v = round(x);
     let s = format!("{v}");
     if v < 0.0 {
         format!("({s})")
@@ -121,8 +126,13 @@ fn add_force(forces: &mut Vec<(usize, String, String)>, axis: usize, expr: Strin
 
 /// Joins `coefficient * factor` terms, dropping zeros.
 fn sum_of(terms: &[(f64, String)]) -> String {
+    sum_with(terms, sig4)
+}
+
+/// [`sum_of`] with the coefficients rounded by `round`.
+fn sum_with(terms: &[(f64, String)], round: fn(f64) -> f64) -> String {
     let parts: Vec<String> =
-        terms.iter().filter(|(c, _)| sig4(*c) != 0.0).map(|(c, f)| format!("{} * {f}", lit(*c))).collect();
+        terms.iter().filter(|(c, _)| round(*c) != 0.0).map(|(c, f)| format!("{} * {f}", lit_with(*c, round))).collect();
     parts.join(" + ")
 }
 
@@ -264,15 +274,16 @@ fn patch_thruster_arms(d: &mut Draft<'_>) -> [Vec<f64>; 3] {
         }
         None => {
             let changes = crate::family::column_changes(d.model, &t.theta);
-            let old = b.clone();
             for (k, dc) in changes.iter().enumerate() {
                 for r in 0..3 {
                     b[r][k] = sig6(b[r][k] + dc[r]);
                 }
             }
             let moved: Vec<usize> = (0..d.model.nu()).filter(|&k| changes[k].iter().any(|x| *x != 0.0)).collect();
-            let written = if d.doc["vehicle"]["thrusters"].get("layout").is_some() {
-                write_layout(d, &old, &changes, &moved)
+            // A layout's thrusters all have unit columns (placements).
+            let placed = d.model.thrusters.iter().all(|t| t.placement.is_some());
+            let written = if placed && d.doc["vehicle"]["thrusters"].get("layout").is_some() {
+                write_layout(d, &t.theta, &moved)
             } else {
                 write_matrix(d, &b);
                 moved
@@ -300,45 +311,34 @@ fn write_matrix(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
 }
 
 /// Moves the thrusters `moved` of a `layout = [{x, y, angle_deg}, ...]`
-/// (inline or as `[[vehicle.thrusters.layout]]`) so that their columns are
-/// the old ones `old` plus `changes`: the new angle and thrust line, and on
-/// that line the point as far along the thrust from the line's point nearest
-/// the origin as the user's was (the position along the line, which no force
-/// tells, is kept as written). Returns the changes in words.
-fn write_layout(d: &mut Draft<'_>, old: &[Vec<f64>; 3], changes: &[[f64; 3]], moved: &[usize]) -> Vec<String> {
+/// (inline or as `[[vehicle.thrusters.layout]]`) by the fitted geometry
+/// `theta`: each turned about its written position and moved in its one
+/// identifiable coordinate (the position along its own thrust line, which no
+/// force tells, stays as written). Returns the changes in words.
+fn write_layout(d: &mut Draft<'_>, theta: &[f64], moved: &[usize]) -> Vec<String> {
+    let slots = crate::family::geometry_slots(d.model);
+    let place = |k: usize| -> Option<(f64, f64, f64)> {
+        let p = d.model.thrusters[k].placement?;
+        let i = slots.iter().position(|s| s.thruster == Some(k))?;
+        let (x, y, a) = crate::model::Thruster::moved(&p, theta[i], theta[i + 1]);
+        Some((sig6(x), sig6(y), sig6(a.to_degrees())))
+    };
+    let places: Vec<(usize, (f64, f64, f64))> = moved.iter().filter_map(|&k| Some((k, place(k)?))).collect();
     let mut out = Vec::new();
-    let place = |k: usize, x: f64, y: f64| -> (f64, f64, f64) {
-        let (s0, c0) = old[1][k].atan2(old[0][k]).sin_cos();
-        let along = x * c0 + y * s0;
-        let c: [f64; 3] = std::array::from_fn(|r| old[r][k] + changes[k][r]);
-        let a = c[1].atan2(c[0]);
-        let (s, co) = a.sin_cos();
-        (sig6(c[2] * s + along * co), sig6(-c[2] * co + along * s), sig6(a.to_degrees()))
-    };
-    let get = |t: &dyn toml_edit::TableLike, key: &str| {
-        t.get(key).and_then(|v| v.as_float().or_else(|| v.as_integer().map(|i| i as f64))).unwrap_or(0.0)
-    };
     let item = &mut d.doc["vehicle"]["thrusters"]["layout"];
-    if let Some(list) = item.as_array_of_tables_mut() {
-        for &k in moved {
-            if let Some(t) = list.get_mut(k) {
-                let (x, y, a) = place(k, get(t, "x"), get(t, "y"));
-                t["x"] = value(x);
-                t["y"] = value(y);
-                t["angle_deg"] = value(a);
-                out.push(format!("thruster {} at x = {x}, y = {y}, angle_deg = {a}", k + 1));
-            }
+    for (k, (x, y, a)) in places {
+        if let Some(t) = item.as_array_of_tables_mut().and_then(|l| l.get_mut(k)) {
+            t["x"] = value(x);
+            t["y"] = value(y);
+            t["angle_deg"] = value(a);
+        } else if let Some(t) = item.as_array_mut().and_then(|l| l.get_mut(k)).and_then(|v| v.as_inline_table_mut()) {
+            t.insert("x", x.into());
+            t.insert("y", y.into());
+            t.insert("angle_deg", a.into());
+        } else {
+            continue;
         }
-    } else if let Some(list) = item.as_array_mut() {
-        for &k in moved {
-            if let Some(t) = list.get_mut(k).and_then(|v| v.as_inline_table_mut()) {
-                let (x, y, a) = place(k, get(t, "x"), get(t, "y"));
-                t.insert("x", x.into());
-                t.insert("y", y.into());
-                t.insert("angle_deg", a.into());
-                out.push(format!("thruster {} at x = {x}, y = {y}, angle_deg = {a}", k + 1));
-            }
-        }
+        out.push(format!("thruster {} at x = {x}, y = {y}, angle_deg = {a}", k + 1));
     }
     out
 }
@@ -389,10 +389,12 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
         for axis in 0..3 {
             let parts: Vec<(f64, String)> =
                 (0..nu).filter(|&k| !delivered[k].is_empty()).map(|k| (b[axis][k], delivered[k].clone())).collect();
+            // Coefficients to the precision the thrust matrix is written to.
+            let round = if d.model.paper_arms().is_some() { sig4 } else { sig6 };
             add_force(
                 &mut d.forces,
                 axis,
-                sum_of(&parts),
+                sum_with(&parts, round),
                 "asv diagnose: thrust delivered minus commanded (efficiency, dead-zone, saturation, reverse ratio)",
             );
         }
