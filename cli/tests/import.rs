@@ -198,3 +198,98 @@ fn bad_input_exits_2_with_a_located_message() {
     assert!(stderr.contains("nowhere.csv"), "{stderr}");
     assert!(!out.exists());
 }
+
+/// `asv diagnose` on a campaign imported from a logger's units finds what it finds on
+/// the simulator's own recording: the import keeps what the diagnosis needs. The log
+/// has ISO-8601 stamps, positions in km, compass degrees and thrusts in kN, and no
+/// velocities (derived by the import), so the two recordings differ by the derivation.
+#[test]
+fn an_imported_campaign_diagnoses_like_the_original() {
+    let dir = scratch("diagnose");
+    let campaign =
+        sim::campaign::Campaign { excitation: 80.0, tracking: 40.0, bound: 6.0, seed: 1, ..Default::default() };
+    let original = sim::campaign::record(&Scenario::paper(), &campaign);
+    original.save(&dir.join("orig.csv")).unwrap();
+    let mut log = String::from("stamp;n_km;e_km;hdg;port;stbd;bow;stern\n");
+    for s in &original.samples {
+        let ms = (s.t * 1000.0).round() as i64;
+        let (sec, frac) = (ms / 1000, ms % 1000);
+        log.push_str(&format!(
+            "2026-06-01T10:{:02}:{:02}.{frac:03}Z;{:?};{:?};{:?};{:?};{:?};{:?};{:?}\n",
+            sec / 60,
+            sec % 60,
+            s.q[0] / 1000.0,
+            s.q[1] / 1000.0,
+            s.q[2].to_degrees().rem_euclid(360.0),
+            s.f[0] / 1000.0,
+            s.f[1] / 1000.0,
+            s.f[2] / 1000.0,
+            s.f[3] / 1000.0
+        ));
+    }
+    std::fs::write(dir.join("raw.csv"), log).unwrap();
+    let map = r#"[log]
+delimiter = ";"
+[time]
+column = "stamp"
+unit = "iso8601"
+[position]
+north = { column = "n_km", unit = "km" }
+east = { column = "e_km", unit = "km" }
+[heading]
+column = "hdg"
+unit = "deg"
+[[thruster]]
+column = "port"
+unit = "kN"
+[[thruster]]
+column = "stbd"
+unit = "kN"
+[[thruster]]
+column = "bow"
+unit = "kN"
+[[thruster]]
+column = "stern"
+unit = "kN"
+"#;
+    std::fs::write(dir.join("map.toml"), map).unwrap();
+    let path = |name: &str| dir.join(name).to_str().unwrap().to_owned();
+    let (code, stdout, stderr) =
+        asv(&["import", "--map", &path("map.toml"), &path("raw.csv"), "--out", &path("imported.csv")]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stdout.contains("derived from positions and heading: u, v, r"), "{stdout}");
+
+    let model = concat!(env!("CARGO_MANIFEST_DIR"), "/../specs/nominal.toml");
+    let findings = |recording: &str| {
+        let json = path(&format!("{recording}.json"));
+        let (code, stdout, stderr) = asv(&[
+            "diagnose",
+            "--model",
+            model,
+            "--recording",
+            &path(recording),
+            "--out",
+            &path(&format!("{recording}.out")),
+            "--json",
+            &json,
+            "-q",
+        ]);
+        assert_eq!(code, 0, "{stdout}{stderr}");
+        let d: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        d["findings"].as_array().unwrap().clone()
+    };
+    let (a, b) = (findings("orig.csv"), findings("imported.csv"));
+    let effects =
+        |f: &[serde_json::Value]| f.iter().map(|x| x["effect"].as_str().unwrap().to_owned()).collect::<Vec<_>>();
+    assert_eq!(effects(&a), effects(&b));
+    assert!(!a.is_empty());
+    for (fa, fb) in a.iter().zip(&b) {
+        for (name, va) in fa["parameters"].as_object().unwrap() {
+            let (va, vb) = (va.as_f64().unwrap(), fb["parameters"][name].as_f64().unwrap());
+            let sigma = fa["uncertainty"][name].as_f64().unwrap_or(0.0);
+            eprintln!("{}: {name} = {va} on the original, {vb} imported (+- {sigma})", fa["effect"]);
+            // The derivation moves an estimate by much less than its own uncertainty.
+            assert!((va - vb).abs() <= 0.25 * sigma + 1e-3 * va.abs(), "{name}: {va} vs {vb} (+- {sigma})");
+        }
+    }
+}
