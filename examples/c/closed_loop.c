@@ -19,7 +19,7 @@
 #include "asv.h"
 
 static void fail(const char *what, asv_solver *s, int status) {
-    fprintf(stderr, "%s failed (%d): %s\n", what, status, asv_last_error(s));
+    fprintf(stderr, "%s failed (%d, %s): %s\n", what, status, asv_status_name(status), asv_last_error(s));
     exit(1);
 }
 
@@ -63,10 +63,12 @@ int main(int argc, char **argv) {
         if ((status = asv_applied(mpc, x, u)) < 0) fail("asv_applied", mpc, status);
         for (int i = 0; i < ASV_NX; i++) x[i] = x_next[i];
     }
-    uint64_t taken, fallbacks;
-    asv_counters(mpc, &taken, &fallbacks);
-    fprintf(stderr, "%llu steps, %llu fallbacks, final position (%.3f, %.3f) m\n", (unsigned long long)taken,
-            (unsigned long long)fallbacks, x[0], x[1]);
+    uint64_t taken, fallbacks, refused_refs, refused_states, restarts;
+    asv_event_counters(mpc, &taken, &fallbacks, &refused_refs, &refused_states, &restarts);
+    fprintf(stderr, "%llu steps, %llu fallbacks, %llu refused references, %llu refused states, %llu restarts, "
+            "final position (%.3f, %.3f) m\n", (unsigned long long)taken, (unsigned long long)fallbacks,
+            (unsigned long long)refused_refs, (unsigned long long)refused_states, (unsigned long long)restarts, x[0],
+            x[1]);
     asv_free(mpc);
     return 0;
 }
