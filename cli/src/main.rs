@@ -186,6 +186,18 @@ struct ExciteArgs {
     /// Thrust bound, N.
     #[arg(long, default_value_t = 6.0)]
     pub bound: f64,
+    /// A controller spec whose thrust matrix the excitation allocates through
+    /// (its thruster count must be the scenario vessel's). Default: the
+    /// scenario's nominal layout (the paper's eq. 2 with a = 0.45 m, b = 0.90 m
+    /// for the paper's vessel, a `[vessel.thrusters]` layout's own B otherwise).
+    #[arg(long)]
+    pub spec: Option<PathBuf>,
+    /// Standard deviation (N) of a dither in the null space of B added to
+    /// `random` and `walk` (2 s correlation time): moves redundant thrusters
+    /// against each other without changing the body force, only where the
+    /// layout has more thrusters than independent directions. 0 = off.
+    #[arg(long, default_value_t = 0.0)]
+    pub null_dither: f64,
     /// The recording to write.
     #[arg(long, default_value = "out/excite.csv")]
     pub out: PathBuf,
@@ -227,10 +239,10 @@ struct SolveArgs {
 /// `asv diagnose`'s arguments.
 #[derive(clap::Args)]
 struct DiagnoseArgs {
-    /// The model: an asv.toml spec with four thrusters.
+    /// The model: an asv.toml spec, with as many thrusters as the recording has command columns.
     #[arg(long)]
     pub model: PathBuf,
-    /// The training recording (CSV: t,x,y,psi,u,v,r,f1,f2,f3,f4), at least 60 s.
+    /// The training recording (CSV: t,x,y,psi,u,v,r,f1,...,fK; the paper's vessel: f1,f2,f3,f4), at least 60 s.
     #[arg(long)]
     pub recording: PathBuf,
     /// A held-out recording the fit before and after is measured on (at least 20 s).
@@ -481,7 +493,7 @@ fn train(args: TrainArgs) -> ExitCode {
 
 /// Runs `asv excite`.
 fn excite(args: ExciteArgs) -> ExitCode {
-    let ExciteArgs { scenario, kind, duration, seed, bound, out } = args;
+    let ExciteArgs { scenario, kind, duration, seed, bound, spec, null_dither, out } = args;
     let sc = match &scenario {
         None => sim::scenario::Scenario::paper(),
         Some(p) => match sim::scenario::Scenario::load(p) {
@@ -492,19 +504,54 @@ fn excite(args: ExciteArgs) -> ExitCode {
     if !(duration > 0.0 && duration <= sim::scenario::MAX_DURATION && bound > 0.0 && bound.is_finite()) {
         return fail(2, "--duration (at most 86400 s, one day) and --bound must be positive");
     }
+    if !(null_dither >= 0.0 && null_dither.is_finite()) {
+        return fail(2, "--null-dither must be a finite standard deviation >= 0 N");
+    }
+    // The experimenter's thrust matrix: the spec's, else the scenario's nominal layout.
+    let b = match &spec {
+        None => sc.vessel.nominal_thrust_matrix(),
+        Some(p) => {
+            let name = p.display().to_string();
+            let parsed = match std::fs::read_to_string(p) {
+                Ok(src) => match codegen::Spec::parse(&src, &name) {
+                    Ok(s) => s,
+                    Err(errors) => {
+                        eprint!("{}", errors.render());
+                        return ExitCode::from(2);
+                    }
+                },
+                Err(e) => return fail(2, &format!("{name}: {e}")),
+            };
+            if let Err(e) = closed_loop::check_thrusters(&parsed, &sc) {
+                let against = scenario.as_ref().map_or("the paper's scenario".to_string(), |p| p.display().to_string());
+                return fail(2, &format!("{name} against {against}: {e}"));
+            }
+            parsed.thrust_matrix
+        }
+    };
     if kind == ExciteKind::Campaign && duration < 10.0 * sc.simulation.dt {
         return fail(2, "--kind campaign needs a --duration of at least 10 control periods");
     }
     let recording = match kind {
         ExciteKind::Campaign => {
             let excitation = (duration * 2.0 / 3.0 / sc.simulation.dt).round() * sc.simulation.dt;
-            let campaign = sim::campaign::Campaign { excitation, tracking: duration - excitation, bound, seed };
+            let campaign = sim::campaign::Campaign {
+                excitation,
+                tracking: duration - excitation,
+                bound,
+                seed,
+                thrust_matrix: Some(b),
+            };
             Ok(sim::campaign::record(&sc, &campaign))
         }
-        ExciteKind::Random => sim::excitation::record(&sc, sim::excitation::Kind::Random, bound, duration, seed),
-        ExciteKind::Walk => {
-            let walk = sim::excitation::Kind::WALK;
-            sim::excitation::record(&sc, walk, bound, duration, seed)
+        ExciteKind::Random | ExciteKind::Walk => {
+            let ex_kind =
+                if kind == ExciteKind::Walk { sim::excitation::Kind::WALK } else { sim::excitation::Kind::Random };
+            let mut ex = sim::excitation::Excitation::new(ex_kind, &b, bound, seed);
+            if null_dither > 0.0 {
+                ex = ex.with_null_dither(&b, null_dither, 2.0, seed.wrapping_add(0xd1_7e));
+            }
+            sim::excitation::record_with(&sc, ex, duration)
         }
     };
     let recording = match recording {

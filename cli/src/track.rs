@@ -83,12 +83,9 @@ pub fn run(
     if let Some(d) = &dump.dir {
         std::fs::create_dir_all(d).map_err(|e| Error::io(d, e))?;
     }
-    // closed_loop::run checks this too; checked here first so that the message names the spec file.
-    if spec.nu() != 4 {
-        return Err(bad(format!(
-            "{spec_path}: asv track drives the paper's four thrusters; this spec has {}",
-            spec.nu()
-        )));
+    // closed_loop::run checks this too; checked here first so that the message names both files.
+    if let Err(e) = closed_loop::check_thrusters(spec, scenario) {
+        return Err(bad(format!("{spec_path} against {scenario_name}: {e}")));
     }
     // Each instance dump records the parameters by name, so that it is self-contained.
     let mut write_dump = |step: usize, measured: &[f64], x_ref: &[f64], u_ref: &[f64], c: &dyn Controller| {

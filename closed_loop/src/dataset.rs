@@ -341,7 +341,9 @@ pub fn record_run(
         }
         RunKind::Walk | RunKind::Random => {
             let ex_kind = if kind == RunKind::Walk { Kind::WALK } else { Kind::Random };
-            sim::excitation::record(&scenario, ex_kind, bound, cfg.duration, seed)?
+            // The experimenter allocates through the spec's B, on the scenario's vessel.
+            crate::check_thrusters(spec, &scenario)?;
+            sim::excitation::record(&scenario, &spec.thrust_matrix, ex_kind, bound, cfg.duration, seed)?
         }
     };
     let info = RunInfo { file: format!("run_{i:04}.csv"), seed, kind, conditions };

@@ -72,9 +72,12 @@ pub fn model_feedforward(
                 }
             }
             let rhs: [f64; 3] = std::array::from_fn(|i| (0..nu).map(|k| s(i, k) * u[k]).sum::<f64>() - res[i]);
-            let Some(y) = solve3(m, rhs) else {
+            // Singular for an underactuated layout (a twin-propeller boat's thrust
+            // cannot move its sway velocity): then the least-squares step, which
+            // matches the rows the thrust reaches and leaves the others' residual.
+            let Some(y) = solve3(m, rhs).or_else(|| least_squares3(m, rhs)) else {
                 return Err(Error::Mismatch(format!(
-                    "the model's thrust cannot move its velocities at t = {t} s (singular sensitivity)"
+                    "the model's thrust cannot move its velocities at t = {t} s (zero sensitivity)"
                 )));
             };
             let mut change = 0.0f64;
@@ -129,9 +132,40 @@ fn solve3(mut m: [[f64; 3]; 3], mut rhs: [f64; 3]) -> Option<[f64; 3]> {
     Some(y)
 }
 
+/// The minimum-norm least-squares solution of the symmetric 3 x 3 system
+/// `m y = rhs` (`m^+ rhs`, singular values below `1e-12` of the largest
+/// dropped); `None` when `m` is zero or not finite.
+pub(crate) fn least_squares3(m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
+    let a = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    let largest = a.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    if !(largest > 0.0 && largest.is_finite()) {
+        return None;
+    }
+    let pinv = a.svd(true, true).pseudo_inverse(1e-12 * largest).ok()?;
+    let y = pinv * nalgebra::Vector3::from(rhs);
+    Some([y[0], y[1], y[2]])
+}
+
 #[cfg(test)]
 mod tests {
-    use super::solve3;
+    use super::{least_squares3, solve3};
+
+    /// A rank-2 system with a consistent right-hand side is solved exactly,
+    /// with no component along the null direction (the minimum norm).
+    #[test]
+    fn least_squares3_solves_rank_deficient_systems_with_the_least_norm() {
+        // m = [[2, 1, 0], [1, 3, 0], [0, 0, 0]]: the third direction is the null space.
+        let m = [[2.0, 1.0, 0.0], [1.0, 3.0, 0.0], [0.0, 0.0, 0.0]];
+        let y = least_squares3(m, [3.0, 4.0, 0.0]).unwrap();
+        // By hand: 2 a + b = 3, a + 3 b = 4 -> a = 1, b = 1; and 0 along the null space.
+        for (got, want) in y.iter().zip([1.0, 1.0, 0.0]) {
+            assert!((got - want).abs() < 1e-12, "{y:?}");
+        }
+        // An inconsistent part of the right-hand side (outside the range) is dropped.
+        let y = least_squares3(m, [3.0, 4.0, 7.0]).unwrap();
+        assert!((y[0] - 1.0).abs() < 1e-12 && (y[1] - 1.0).abs() < 1e-12 && y[2].abs() < 1e-12, "{y:?}");
+        assert!(least_squares3([[0.0; 3]; 3], [1.0, 0.0, 0.0]).is_none());
+    }
 
     #[test]
     fn solve3_solves_and_refuses_singular_systems() {

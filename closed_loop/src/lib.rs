@@ -467,6 +467,12 @@ impl PredictionModel for GenericController {
 /// This is the Table I form only (mass, damping, quadratic damping, thrust
 /// matrix): it ignores `[[vehicle.force]]` terms, parameters and the residual.
 /// [`model_feedforward`] ([`Feedforward::Model`]) uses the full model.
+///
+/// Any thruster layout: through `B' (B B')^-1` when B spans surge, sway and
+/// yaw (the paper's four thrusters, bit for bit as before), else the
+/// least-squares allocation `B^+ tau` of an underactuated layout (a
+/// twin-propeller boat: the path's surge force and yaw moment exactly, the
+/// centripetal sway force of a turn, which no command gives, dropped).
 pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
     let f = table_i_feedforward(spec, path, t);
     f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
@@ -477,7 +483,21 @@ pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
 pub(crate) fn table_i_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
     let (nu, nu_dot) = path.body_motion(t);
     let tau = codegen::physics::inverse_dynamics(&codegen::physics::Hull::of(spec), &nu, &nu_dot);
-    codegen::physics::allocate(&spec.thrust_matrix, &tau).unwrap_or_else(|| vec![0.0; spec.nu()])
+    codegen::physics::allocate(&spec.thrust_matrix, &tau)
+        .unwrap_or_else(|| least_squares_allocation(&spec.thrust_matrix, &tau))
+}
+
+/// `B^+ tau` by the SVD (singular values below `1e-12` of the largest
+/// dropped): the least-squares, least-norm thrust of a rank-deficient layout.
+/// Zero thrust when B is zero.
+pub(crate) fn least_squares_allocation(b: &[Vec<f64>; 3], tau: &[f64; 3]) -> Vec<f64> {
+    let k = b[0].len();
+    let m = nalgebra::DMatrix::from_fn(3, k, |i, j| b[i][j]);
+    let largest = m.iter().fold(0.0f64, |s, v| s.max(v.abs()));
+    match m.svd(true, true).pseudo_inverse(1e-12 * largest.max(f64::MIN_POSITIVE)) {
+        Ok(pinv) => (pinv * nalgebra::DVector::from_column_slice(tau)).iter().copied().collect(),
+        Err(_) => vec![0.0; k],
+    }
 }
 
 /// Where [`run`]'s reference inputs come from.
@@ -556,9 +576,26 @@ impl Run {
     }
 }
 
-/// The truth simulator's thrusters: its vessel is the paper's, with its own
-/// fixed sizes (the one place they may be fixed).
-const SIM_THRUSTERS: usize = 4;
+/// Checks that the controller's spec drives as many thrusters as the
+/// scenario's vessel has: the loop hands the controller's command to the
+/// simulator as it is, thruster for thruster. (The two layouts' matrices may
+/// differ, as a model's geometry may be wrong; only the count must agree.)
+pub fn check_thrusters(spec: &codegen::Spec, scenario: &Scenario) -> Result<(), Error> {
+    let (model, truth) = (spec.nu(), scenario.vessel.nu());
+    if model == truth {
+        return Ok(());
+    }
+    let source = match &scenario.vessel.thrusters {
+        None => "the paper's four from vessel.a and vessel.b, as no [vessel.thrusters] is given",
+        Some(t) if t.matrix.is_some() => "the columns of [vessel.thrusters] matrix",
+        Some(_) => "the entries of [vessel.thrusters] layout",
+    };
+    Err(Error::Mismatch(format!(
+        "the spec `{}` has {model} thrusters (its [vehicle.thrusters]) but the scenario's vessel has {truth} \
+         ({source}); give the scenario a [vessel.thrusters] matrix or layout with {model} thrusters",
+        spec.name
+    )))
+}
 
 /// Runs `controller` against the simulator of `scenario` for
 /// `scenario.simulation.duration`, following the scenario's sinusoid from its start
@@ -566,22 +603,15 @@ const SIM_THRUSTERS: usize = 4;
 /// (both from [`Controller::reference_lead`] periods later than the measurement).
 ///
 /// The controller runs once per simulation period, so the spec's `dt` must equal
-/// the scenario's, and it must drive the paper's four thrusters. Errors of the
-/// controller or the hook end the run.
+/// the scenario's, and it must drive as many thrusters as the scenario's vessel
+/// has ([`check_thrusters`]). Errors of the controller or the hook end the run.
 pub fn run(
     spec: &codegen::Spec,
     scenario: &Scenario,
     controller: &mut dyn Controller,
     mut options: RunOptions<'_>,
 ) -> Result<Run, Error> {
-    // The truth simulator is the paper's vessel (sim's own fixed sizes).
-    if spec.nu() != SIM_THRUSTERS {
-        return Err(Error::Mismatch(format!(
-            "the closed loop drives the simulator's {} thrusters; this spec has {}",
-            SIM_THRUSTERS,
-            spec.nu()
-        )));
-    }
+    check_thrusters(spec, scenario)?;
     let duration = scenario.simulation.duration;
     if !(duration > 0.0 && duration <= sim::scenario::MAX_DURATION) {
         return Err(Error::Mismatch(format!(
@@ -610,7 +640,8 @@ pub fn run(
         Feedforward::Model => Some(model_feedforward(controller, spec, &path, steps + lead + n)?),
     };
     let (nx, nu) = (codegen::model::NX, spec.nu());
-    let (mut t_log, mut q_true, mut q_ref_log, mut f_log) = (vec![], vec![], vec![], vec![]);
+    let (mut t_log, mut q_true, mut q_ref_log) = (vec![], vec![], vec![]);
+    let mut f_log = Vec::with_capacity(steps * nu);
     let mut samples = Vec::with_capacity(steps);
     let mut times = Vec::with_capacity(steps);
     let mut x_ref = vec![0.0; (n + 1) * nx];
@@ -643,19 +674,18 @@ pub fn run(
             hook(step, &measured, &x_ref, &u_ref, &*controller)?;
         }
         controller.applied(&measured, &f);
-        // The truth vessel's command (sizes checked above).
-        let cmd: [f64; SIM_THRUSTERS] = std::array::from_fn(|i| f[i]);
-        samples.push(Sample { t, q: measured, f: cmd.to_vec() });
+        // The truth vessel's command, thruster for thruster (counts checked above).
+        samples.push(Sample { t, q: measured, f: f.clone() });
         t_log.push(t);
         q_true.push(world.state());
         q_ref_log.push(path.state(t));
-        f_log.push(cmd);
-        world.step(&cmd);
+        f_log.extend_from_slice(&f);
+        world.step(&f);
         if let Some(progress) = options.progress {
             progress(step + 1, steps);
         }
     }
-    let metrics = tracking(&t_log, &q_true, &q_ref_log, &f_log, scenario.simulation.convergence_time);
+    let metrics = tracking(&t_log, &q_true, &q_ref_log, &f_log, nu, scenario.simulation.convergence_time);
     let recording = Recording::new(samples)?;
     let deadline_misses = times.iter().filter(|&&us| us > dt * 1e6).count() as u64;
     times.sort_by(f64::total_cmp);
@@ -665,7 +695,7 @@ pub fn run(
         t: t_log,
         states: q_true,
         reference: q_ref_log,
-        commands: f_log.iter().flatten().copied().collect(),
+        commands: f_log,
         nu,
         recording,
         metrics,

@@ -93,7 +93,7 @@ fn worst_step_error(scenario: &Scenario, path: &Sinusoid, points: &[usize], u: i
 fn model_feedforward_keeps_the_true_vessel_on_the_path() {
     let spec = sim_hull(WEAK_THRUSTER_IN_A_CURRENT);
     let mut truth = calm();
-    truth.vessel.actuators.efficiency = [0.6, 1.0, 1.0, 1.0];
+    truth.vessel.actuators.efficiency = [0.6, 1.0, 1.0, 1.0].into();
     truth.current.enabled = true;
     truth.current.mean = 0.1;
     truth.current.noise = 0.0;
@@ -161,8 +161,8 @@ fn prediction_through_the_model_matches_the_simulator() {
             "[parameters]\ninput_delay = {{ default = 0.3 }}\nactuator_lag = {{ default = {lag} }}\n"
         ));
         let mut truth = calm();
-        truth.vessel.actuators.delay = 0.3;
-        truth.vessel.actuators.lag = lag;
+        truth.vessel.actuators.delay = 0.3.into();
+        truth.vessel.actuators.lag = lag.into();
         let inner = Box::new(GenericController::new(&spec).unwrap());
         let mut c = Compensated::new(inner, &spec).unwrap();
         assert_eq!(c.reference_lead(), lead);

@@ -266,36 +266,36 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
         }
         ThrusterEfficiency => {
             let (k, f) = (r.index(4), r.uniform(0.5, 0.8));
-            a.efficiency[k] = f;
+            a.efficiency.set(k, f, 4);
             vec![t(e, ["f1", "f2", "f3", "f4"][k], f, 0.03)]
         }
         ThrusterDeadzone => {
             let z = r.uniform(0.6, 1.6);
-            a.deadzone = z;
+            a.deadzone = z.into();
             a.deadzone_form = if c.form == 1 { DeadzoneForm::Band } else { DeadzoneForm::Cut };
             vec![t(e, "deadzone", z, 0.12)]
         }
         ThrusterSaturation => {
             let z = r.uniform(3.0, 4.5);
-            a.saturation = z;
+            a.saturation = z.into();
             a.saturation_form = if c.form == 1 { SaturationForm::Smooth } else { SaturationForm::Hard };
             vec![t(e, "saturation", z, if c.form == 1 { 0.3 } else { 0.2 })]
         }
         ActuatorLag if c.form == 1 => {
             let (tau, zeta) = (r.uniform(0.08, 0.25), r.uniform(0.5, 1.0));
-            a.lag = tau;
+            a.lag = tau.into();
             a.response = Response::SecondOrder;
             a.damping_ratio = zeta;
             vec![t(e, "time_constant", tau, 0.2 * tau), t(e, "damping_ratio", zeta, 0.25)]
         }
         ActuatorLag => {
             let tau = r.uniform(0.12, 0.5);
-            a.lag = tau;
+            a.lag = tau.into();
             vec![t(e, "time_constant", tau, 0.1 * tau)]
         }
         InputDelay => {
             let d = r.uniform(0.12, 0.45);
-            a.delay = d;
+            a.delay = d.into();
             vec![t(e, "delay", d, 0.03)]
         }
         ThrusterGeometry => {
@@ -305,12 +305,12 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
         }
         ThrusterAsymmetry if c.form == 1 => {
             let ratios: [f64; 4] = std::array::from_fn(|_| r.uniform(0.55, 0.85));
-            a.reverse_ratio = ratios;
+            a.reverse_ratio = ratios.into();
             (0..4).map(|k| t(e, ["r1", "r2", "r3", "r4"][k], ratios[k], 0.05)).collect()
         }
         ThrusterAsymmetry => {
             let ratio = r.uniform(0.6, 0.8);
-            a.reverse_ratio = [ratio; 4];
+            a.reverse_ratio = [ratio; 4].into();
             vec![t(e, "reverse_ratio", ratio, 0.05)]
         }
     }

@@ -108,9 +108,16 @@ pub enum DatasetError {
         /// Needed.
         needed: usize,
     },
-    /// The model's thruster count differs from the recording's four commands.
-    #[error("the model has {0} thrusters; recordings carry four commands")]
-    Thrusters(usize),
+    /// The model's thruster count differs from the recording's commands.
+    #[error("{file}: the recording carries {recording} thruster commands (f1..f{recording}) but the model has {model} thrusters")]
+    Thrusters {
+        /// The recording.
+        file: String,
+        /// The model's thrusters.
+        model: usize,
+        /// The recording's command columns.
+        recording: usize,
+    },
 }
 
 impl Dataset {
@@ -137,8 +144,8 @@ impl Dataset {
         nominal: &mut NominalModel,
     ) -> Result<usize, DatasetError> {
         let l = &self.layout;
-        if nominal.nu() != 4 {
-            return Err(DatasetError::Thrusters(nominal.nu()));
+        if nominal.nu() != rec.nu() {
+            return Err(DatasetError::Thrusters { file: name.to_string(), model: nominal.nu(), recording: rec.nu() });
         }
         if (rec.dt - l.dt).abs() > 1e-6 * l.dt {
             return Err(DatasetError::Period { file: name.to_string(), found: rec.dt, expected: l.dt });

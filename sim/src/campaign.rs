@@ -11,12 +11,13 @@
 //! measurements carry the scenario's noise, and the commands are clipped to the
 //! thrust bound, as a real log would be.
 
+use crate::allocation::ThrustMatrix;
 use crate::excitation::{Excitation, Kind};
 use crate::metrics::wrap;
 use crate::recording::{Recording, Sample};
 use crate::reference::Sinusoid;
 use crate::scenario::{Scenario, Simulator};
-use crate::vessel::{thrust_matrix, VesselParams};
+use crate::vessel::VesselParams;
 use rand::rngs::StdRng;
 use rand::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
@@ -32,12 +33,17 @@ pub struct Campaign {
     pub bound: f64,
     /// Seed of the excitation (the scenario's seed drives the disturbances and noise).
     pub seed: u64,
+    /// The thrust matrix the crew allocates through (3 x K, K the scenario
+    /// vessel's thrusters); `None`: the nominal one of the scenario's layout,
+    /// eq. 2 with the model's a = 0.45 m, b = 0.90 m for the paper's vessel
+    /// (whatever its true `a` and `b`), the layout's own `B` otherwise.
+    pub thrust_matrix: Option<ThrustMatrix>,
 }
 
 impl Default for Campaign {
     /// Three minutes: 120 s of excitation, 60 s of tracking, the paper's 6 N bound.
     fn default() -> Self {
-        Campaign { excitation: 120.0, tracking: 60.0, bound: 6.0, seed: 1 }
+        Campaign { excitation: 120.0, tracking: 60.0, bound: 6.0, seed: 1, thrust_matrix: None }
     }
 }
 
@@ -48,12 +54,12 @@ struct Tracker {
     path: Sinusoid,
     /// Table I's "Model" hull.
     hull: VesselParams,
-    b: Vec<Vec<f64>>,
-    pinv: [[f64; 3]; 4],
+    b: ThrustMatrix,
+    pinv: Vec<[f64; 3]>,
 }
 
 impl Tracker {
-    fn command(&self, t: f64, q: &[f64; 6], bound: f64) -> [f64; 4] {
+    fn command(&self, t: f64, q: &[f64; 6], bound: f64) -> Vec<f64> {
         let r = self.path.state(t);
         let hull = &self.hull;
         let ff = self.path.feedforward(t, &hull.mass, &hull.damping, &hull.damping_quadratic, &self.b);
@@ -63,32 +69,33 @@ impl Tracker {
         let gains_p = [8.0, 8.0, 3.0];
         let gains_d = [10.0, 10.0, 1.5];
         let tau: [f64; 3] = std::array::from_fn(|i| gains_p[i] * e_body[i] + gains_d[i] * (r[3 + i] - q[3 + i]));
-        std::array::from_fn(|k| {
-            let fb: f64 = (0..3).map(|j| self.pinv[k][j] * tau[j]).sum();
-            (ff[k] + fb).clamp(-bound, bound)
-        })
+        (0..self.pinv.len())
+            .map(|k| {
+                let fb: f64 = (0..3).map(|j| self.pinv[k][j] * tau[j]).sum();
+                (ff[k] + fb).clamp(-bound, bound)
+            })
+            .collect()
     }
 }
 
 /// Runs `campaign` in `scenario`'s world and returns what the sensors and the
 /// command log recorded, one sample per control period.
+///
+/// # Panics
+///
+/// If `campaign.thrust_matrix` has another thruster count than the scenario's vessel.
 pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
     let dt = scenario.simulation.dt;
     let hull = VesselParams::table_i_model();
-    let b = thrust_matrix(hull.a, hull.b);
+    let b = campaign.thrust_matrix.clone().unwrap_or_else(|| scenario.vessel.nominal_thrust_matrix());
     let mut excitation = Excitation::new(Kind::WALK, &b, campaign.bound, campaign.seed);
     // Per-thruster Ornstein-Uhlenbeck dither, standard deviation 1 N, correlation time 2 s.
     let mut rng = StdRng::seed_from_u64(campaign.seed.wrapping_add(0x5eed));
-    let mut dither = [0.0; 4];
+    let mut dither = vec![0.0; b[0].len()];
     let steps_excite = (campaign.excitation / dt).round() as usize;
     let steps_track = (campaign.tracking / dt).round() as usize;
     let path = Sinusoid::new(scenario.reference.clone(), campaign.tracking + 1.0);
-    let tracker = Tracker {
-        path,
-        hull,
-        b: b.iter().map(|row| row.to_vec()).collect(),
-        pinv: crate::excitation::pseudo_inverse(&b),
-    };
+    let tracker = Tracker { path, hull, pinv: crate::excitation::pseudo_inverse(&b), b };
     let mut world = Simulator::new(scenario, [0.0; 6]);
     let mut samples = Vec::with_capacity(steps_excite + steps_track);
     // The path is laid out from wherever the excitation left the vessel.
@@ -97,11 +104,14 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
         let q = world.measure();
         let f = if i < steps_excite {
             let base = excitation.next(dt);
-            std::array::from_fn(|k| {
-                let w: f64 = StandardNormal.sample(&mut rng);
-                dither[k] += -0.5 * dither[k] * dt + dt.sqrt() * w;
-                (base[k] + dither[k]).clamp(-campaign.bound, campaign.bound)
-            })
+            base.iter()
+                .zip(dither.iter_mut())
+                .map(|(&base, dither)| {
+                    let w: f64 = StandardNormal.sample(&mut rng);
+                    *dither += -0.5 * *dither * dt + dt.sqrt() * w;
+                    (base + *dither).clamp(-campaign.bound, campaign.bound)
+                })
+                .collect()
         } else {
             if i == steps_excite {
                 origin = [world.state()[0], world.state()[1], 0.0];
@@ -112,8 +122,8 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
             local[1] -= origin[1];
             tracker.command(t, &local, campaign.bound)
         };
-        samples.push(Sample { t: i as f64 * dt, q, f: f.to_vec() });
         world.step(&f);
+        samples.push(Sample { t: i as f64 * dt, q, f });
     }
     Recording::new(samples).expect("a simulated log is regular and finite")
 }

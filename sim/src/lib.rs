@@ -3,7 +3,10 @@
 //! - [`vessel`]: eq. 1-5 with the "Sim" rows of Table I and switchable truth
 //!   effects (quadratic damping, thruster efficiency, dead-zone, saturation, lag,
 //!   input delay, added-mass coupling, thruster geometry error), integrated by
-//!   RK4 at a substep finer than the control period with thrust held;
+//!   RK4 at a substep finer than the control period with thrust held, for the
+//!   paper's four thrusters or any layout of K ([`allocation`]: `B` from
+//!   positions and angles, the least-squares pseudo-inverse for full-rank and
+//!   underactuated layouts; [`actuators`]: each effect per thruster);
 //! - [`disturbance`]: waves (eq. 24-25), wind (eq. 26-29) and current (eq. 30-31),
 //!   each switchable and seeded;
 //! - [`excitation`]: the random and random-walk inputs of eq. 32, and [`campaign`]:
@@ -29,6 +32,8 @@
 // the two style lints against those idioms are off here, as in the generated crates.
 #![allow(clippy::needless_range_loop, clippy::neg_cmp_op_on_partial_ord)]
 
+pub mod actuators;
+pub mod allocation;
 pub mod campaign;
 pub mod disturbance;
 pub mod excitation;

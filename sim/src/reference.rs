@@ -1,6 +1,17 @@
 //! The paper's tracking reference (section V-C): a sinusoid `y = A sin(2 pi x / L)`
 //! followed at a constant speed along the path, with the heading along the
 //! path and the body velocities of a vessel that follows it exactly.
+//!
+//! **The heading is the path's tangent**, `psi = atan(dy/dx)`, with the body
+//! velocity `[speed, 0, dpsi/dt]`: no sway. That is the one reference every
+//! layout can follow, fully actuated or not: a vessel without sway authority
+//! (a twin-propeller catamaran, `[vessel.thrusters] matrix = [[1, 1], [0, 0],
+//! [y1, -y2]]`) moves sideways only by turning, and this reference never asks
+//! it to move sideways; [`Sinusoid::feedforward`] then allocates its surge
+//! force and yaw moment exactly and drops the small centripetal sway force
+//! (least squares). Under a cross current such a vessel must crab (head into
+//! the current to hold the path), which the reference does not plan for: the
+//! controller's feedback does it, from the heading error.
 
 use serde::Deserialize;
 
@@ -89,7 +100,15 @@ impl Sinusoid {
     /// The thrust that makes the reference at `t` an exact motion of a vessel with
     /// mass matrix `mass`, damping `damping` / `damping_quadratic` and allocation `b`
     /// (3 rows of K): inverse dynamics of eq. 5, `tau = M nu_dot + C(nu) nu + D(nu) nu`,
-    /// through the pseudo-inverse `f = B' (B B')^-1 tau`. Not clipped to any bound.
+    /// through the pseudo-inverse, `f = B^+ tau` (`B' (B B')^-1 tau` when B spans
+    /// surge, sway and yaw). Not clipped to any bound.
+    ///
+    /// For an underactuated `b` (a twin-propeller boat: no sway force) this is the
+    /// least-squares allocation ([`crate::allocation::allocate`]): the surge force
+    /// and yaw moment the path needs, exactly, and the sway force it needs in a
+    /// turn (`m11 u r`, the centripetal force) dropped, as no command can give it.
+    /// Such a vessel follows the same reference: its heading is the path's tangent
+    /// already (see the module docs), so the thrusters push along the path.
     ///
     /// This is the simulated crew's feedforward ([`crate::campaign`]), the truth
     /// side's own copy of the force balance, kept independent of the model code on
@@ -102,31 +121,20 @@ impl Sinusoid {
         mass: &[[f64; 3]; 3],
         damping: &[f64; 3],
         damping_quadratic: &[f64; 3],
-        b: &[Vec<f64>],
+        b: &crate::allocation::ThrustMatrix,
     ) -> Vec<f64> {
         let (nu, nudot) = self.body_motion(t);
         let m = mass;
         let mu = m[0][0] * nu[0] + m[0][1] * nu[1] + m[0][2] * nu[2];
         let mv = m[1][0] * nu[0] + m[1][1] * nu[1] + m[1][2] * nu[2];
         let coriolis = [-mv * nu[2], mu * nu[2], mv * nu[0] - mu * nu[1]];
-        let tau: Vec<f64> = (0..3)
-            .map(|i| {
-                (0..3).map(|j| m[i][j] * nudot[j]).sum::<f64>()
-                    + coriolis[i]
-                    + damping[i] * nu[i]
-                    + damping_quadratic[i] * nu[i].abs() * nu[i]
-            })
-            .collect();
-        let k = b[0].len();
-        let mut bbt = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                bbt[i][j] = (0..k).map(|c| b[i][c] * b[j][c]).sum();
-            }
-        }
-        let Some(inv) = crate::vessel::inverse3(&bbt) else { return vec![0.0; k] };
-        let w: Vec<f64> = (0..3).map(|i| (0..3).map(|j| inv[i][j] * tau[j]).sum()).collect();
-        (0..k).map(|c| (0..3).map(|i| b[i][c] * w[i]).sum()).collect()
+        let tau: [f64; 3] = std::array::from_fn(|i| {
+            (0..3).map(|j| m[i][j] * nudot[j]).sum::<f64>()
+                + coriolis[i]
+                + damping[i] * nu[i]
+                + damping_quadratic[i] * nu[i].abs() * nu[i]
+        });
+        crate::allocation::allocate(b, &tau)
     }
 }
 
@@ -139,7 +147,7 @@ mod tests {
     #[test]
     fn feedforward_of_a_straight_line_is_the_damping_force() {
         let s = Sinusoid::new(SinusoidParams { amplitude: 0.0, wavelength: 10.0, speed: 0.2 }, 10.0);
-        let b = vec![vec![1.0, 1.0, 0.0, 0.0], vec![0.0, 0.0, 1.0, 1.0], vec![0.225, -0.225, 0.45, -0.45]];
+        let b = [vec![1.0, 1.0, 0.0, 0.0], vec![0.0, 0.0, 1.0, 1.0], vec![0.225, -0.225, 0.45, -0.45]];
         let f = s.feedforward(
             3.0,
             &[[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]],

@@ -2,6 +2,7 @@
 //! experiment (Table I "Sim" vessel, waves, wind and current on, the 0.2 m/s
 //! sinusoid from a 0.5 m offset) as the default of every key.
 
+use crate::actuators::PerThruster;
 use crate::disturbance::{CurrentParams, Disturbances, WaveParams, WindParams};
 use crate::reference::SinusoidParams;
 use crate::vessel::{Environment, Vessel, VesselParams};
@@ -104,8 +105,8 @@ pub struct Change {
     pub wind_speed: Option<f64>,
     /// `wind.direction`, rad.
     pub wind_direction: Option<f64>,
-    /// `vessel.actuators.efficiency`, per thruster.
-    pub efficiency: Option<[f64; 4]>,
+    /// `vessel.actuators.efficiency`: one number for all thrusters, or one each.
+    pub efficiency: Option<PerThruster>,
 }
 
 impl Change {
@@ -126,8 +127,8 @@ impl Change {
         if let Some(v) = self.wind_direction {
             d.wind.direction = v;
         }
-        if let Some(v) = self.efficiency {
-            world.vessel.params.actuators.efficiency = v;
+        if let Some(v) = &self.efficiency {
+            world.vessel.params.actuators.efficiency = v.clone();
         }
     }
 }
@@ -181,6 +182,78 @@ pub fn toml_key_offset(src: &str, path: &[&str]) -> usize {
     offset
 }
 
+/// The most thrusters a scenario's vessel may have: far more than any surface
+/// vessel carries, few enough that a mistyped matrix stays small.
+pub const MAX_THRUSTERS: usize = 64;
+
+/// Checks `[vessel.thrusters]` and returns the thruster count K, or the key
+/// path to point at and what is wrong.
+fn check_thrusters(v: &VesselParams) -> Result<usize, (Vec<&'static str>, String)> {
+    let here = |key: &'static str| vec!["vessel", "thrusters", key];
+    let Some(t) = &v.thrusters else { return Ok(4) };
+    let paper = VesselParams::default();
+    for (key, value, default) in [("a", v.a, paper.a), ("b", v.b, paper.b)] {
+        if value != default {
+            return Err((
+                vec!["vessel", key],
+                format!(
+                    "vessel.{key} places the paper's four thrusters, but [vessel.thrusters] gives the layout; \
+                     remove vessel.{key} (or [vessel.thrusters])"
+                ),
+            ));
+        }
+    }
+    let nu = match (&t.matrix, &t.layout) {
+        (Some(m), None) => {
+            let k = m.first().map_or(0, Vec::len);
+            if m.len() != 3 || m.iter().any(|row| row.len() != k) {
+                let shape: Vec<String> = m.iter().map(|r| r.len().to_string()).collect();
+                return Err((
+                    here("matrix"),
+                    format!(
+                        "vessel.thrusters.matrix must be 3 rows (X, Y, N) of K numbers each (one column per \
+                         thruster), found {} rows of lengths [{}]",
+                        m.len(),
+                        shape.join(", ")
+                    ),
+                ));
+            }
+            if m.iter().flatten().any(|x| !x.is_finite()) {
+                return Err((here("matrix"), "vessel.thrusters.matrix must hold finite numbers".to_string()));
+            }
+            (k, "matrix")
+        }
+        (None, Some(l)) => {
+            if let Some(i) = l.iter().position(|p| ![p.x, p.y, p.angle_deg].iter().all(|x| x.is_finite())) {
+                return Err((
+                    here("layout"),
+                    format!("vessel.thrusters.layout[{i}] must have finite x, y (m) and angle_deg (degrees)"),
+                ));
+            }
+            (l.len(), "layout")
+        }
+        _ => {
+            return Err((
+                vec!["vessel", "thrusters"],
+                "[vessel.thrusters] needs exactly one of `matrix` (3 x K, rows X, Y, N) or `layout` \
+                 (a list of { x = .., y = .., angle_deg = .. })"
+                    .to_string(),
+            ))
+        }
+    };
+    let (k, key) = nu;
+    if !(1..=MAX_THRUSTERS).contains(&k) {
+        return Err((
+            here(key),
+            format!("vessel.thrusters.{key} needs between 1 and {MAX_THRUSTERS} thrusters, found {k}"),
+        ));
+    }
+    if crate::allocation::rank(&v.thrust_matrix()) == 0 {
+        return Err((here(key), format!("vessel.thrusters.{key} gives no force or moment at all (B has rank 0)")));
+    }
+    Ok(k)
+}
+
 impl Scenario {
     /// The paper's experiment.
     pub fn paper() -> Scenario {
@@ -198,9 +271,13 @@ impl Scenario {
         let s: Scenario =
             toml::from_str(src).map_err(|e| at(e.span().map_or(0, |r| r.start), e.message().to_string()))?;
         let sim = &s.simulation;
-        let actuators = &s.vessel.actuators;
+        let located = |path: &[&str], message: String| at(toml_key_offset(src, path), message);
+        let nu = check_thrusters(&s.vessel).map_err(|(path, message)| located(&path, message))?;
+        if let Err((key, message)) = s.vessel.actuators.check(nu) {
+            return Err(located(&["vessel", "actuators", key], message));
+        }
         // (holds, table, key the error points at, what was expected)
-        let checks: [(bool, &str, &str, &str); 13] = [
+        let checks: [(bool, &str, &str, &str); 10] = [
             (
                 sim.dt > 0.0 && sim.dt.is_finite(),
                 "simulation",
@@ -225,15 +302,8 @@ impl Scenario {
                 "mass",
                 "vessel.mass must be symmetric positive definite",
             ),
-            (actuators.lag >= 0.0, "vessel.actuators", "lag", "vessel.actuators.lag must be >= 0"),
-            (actuators.delay >= 0.0, "vessel.actuators", "delay", "vessel.actuators.delay must be >= 0"),
-            // The simulator clamps by these; a reversed or NaN range would panic there.
-            (
-                actuators.saturation >= 0.0,
-                "vessel.actuators",
-                "saturation",
-                "vessel.actuators.saturation must be >= 0 (inf for none)",
-            ),
+            // The simulator clamps by these; a reversed or NaN range would panic there
+            // (the actuators' own ranges are checked by `Actuators::check` above).
             (
                 s.current.limits[0] <= s.current.limits[1],
                 "current",
@@ -273,14 +343,17 @@ impl Scenario {
                 .iter()
                 .flatten()
                 .chain(c.current_limits.iter().flatten())
-                .chain(c.efficiency.iter().flatten())
-                .all(|v| v.is_finite());
+                .all(|v| v.is_finite())
+                && c.efficiency.as_ref().is_none_or(|e| e.all(f64::is_finite));
+            let efficiency_fits = c.efficiency.as_ref().is_none_or(|e| e.fits(nu));
             let problem = if !(c.at >= previous && c.at.is_finite()) {
-                Some("must come in time order, at a finite time >= 0")
+                Some("must come in time order, at a finite time >= 0".to_string())
             } else if !finite {
-                Some("has a value that is not a finite number")
+                Some("has a value that is not a finite number".to_string())
+            } else if !efficiency_fits {
+                Some(format!("efficiency needs one number for all thrusters, or {nu} (the vessel's thrusters)"))
             } else if c.current_limits.is_some_and(|l| !(l[0] <= l[1])) {
-                Some("current_limits must be [low, high] with low <= high")
+                Some("current_limits must be [low, high] with low <= high".to_string())
             } else {
                 None
             };
@@ -383,8 +456,12 @@ impl Simulator {
         self.disturbances.environment(&self.vessel.q)
     }
 
-    /// One control period with `command` held.
-    pub fn step(&mut self, command: &[f64; 4]) {
+    /// One control period with `command` (one number per thruster) held.
+    ///
+    /// # Panics
+    ///
+    /// If `command` does not hold one number per thruster (see [`Vessel::substep`]).
+    pub fn step(&mut self, command: &[f64]) {
         // Changes due by now act from this period on (a change is due at the
         // first period that starts at or after its time, within rounding).
         while let Some(c) = self.changes.get(self.applied).filter(|c| c.at <= self.t + 1e-9).cloned() {
@@ -413,7 +490,7 @@ mod tests {
         assert_eq!(s.wind.speed, 4.1);
         let s = Scenario::parse("[wind]\nenabled = false\n[vessel.actuators]\nlag = 0.2\n", "x.toml").unwrap();
         assert!(!s.wind.enabled);
-        assert_eq!(s.vessel.actuators.lag, 0.2);
+        assert_eq!(s.vessel.actuators.lag, PerThruster::All(0.2));
     }
 
     /// The documented scenario file is the built-in default, key for key.

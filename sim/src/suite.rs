@@ -205,7 +205,7 @@ fn draw_one(i: usize, seed: u64) -> Scenario {
     if specials.loss {
         let mut efficiency = [1.0; 4];
         efficiency[thruster] = LOSS_EFFICIENCY;
-        s.changes.push(Change { at, efficiency: Some(efficiency), ..Default::default() });
+        s.changes.push(Change { at, efficiency: Some(efficiency.into()), ..Default::default() });
     }
     s
 }
@@ -250,8 +250,8 @@ fn describe(s: &Scenario) -> Vec<String> {
         ));
     }
     for ch in &s.changes {
-        if let Some(e) = ch.efficiency {
-            let k = e.iter().position(|&x| x != 1.0).map_or(0, |k| k + 1);
+        if let Some(e) = &ch.efficiency {
+            let k = e.values(s.vessel.nu()).iter().position(|&x| x != 1.0).map_or(0, |k| k + 1);
             lines.push(format!("thruster {k} loses 40 % of its thrust at {:?} s", ch.at));
         }
     }
@@ -331,8 +331,8 @@ pub fn render(i: usize, n: usize, seed: u64, name: &str, s: &Scenario) -> String
     for ch in &s.changes {
         t += "\n[[change]]\n";
         t += &format!("at = {:<24?} # s (drawn 60-120)\n", ch.at);
-        if let Some(e) = ch.efficiency {
-            let e = format!("[{:?}, {:?}, {:?}, {:?}]", e[0], e[1], e[2], e[3]);
+        if let Some(e) = &ch.efficiency {
+            let e = format!("[{:?}, {:?}, {:?}, {:?}]", e.get(0), e.get(1), e.get(2), e.get(3));
             t += &format!("efficiency = {e:<16} # one thruster keeps 60 % of its thrust (thruster drawn 1-4)\n");
         }
     }

@@ -28,112 +28,33 @@
 //! the model code every controller and the diagnosis evaluate (`codegen::physics`):
 //! see the crate documentation.
 
+use crate::allocation::{layout_matrix, ThrustMatrix};
 use serde::Deserialize;
 
-/// Shape of the dead-zone.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum DeadzoneForm {
-    /// `|f| < z -> 0, else f`: thrust jumps in at the threshold.
-    #[default]
-    Cut,
-    /// `|f| < z -> 0, else f - z sign f`: continuous, the threshold is subtracted.
-    Band,
-}
+pub use crate::actuators::{Actuators, DeadzoneForm, PerThruster, Response, SaturationForm};
 
-/// Shape of the saturation.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum SaturationForm {
-    /// `clamp(f, -s, s)`.
-    #[default]
-    Hard,
-    /// `s tanh(f / s)`: thrust falls off gradually towards the limit.
-    Smooth,
-}
-
-/// Order of the thrust response.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Response {
-    /// `lag f_dot = f_target - f`.
-    #[default]
-    FirstOrder,
-    /// `f_ddot = w^2 (f_target - f) - 2 zeta w f_dot` with `w = 1 / lag`, `zeta = damping_ratio`.
-    SecondOrder,
-}
-
-/// Actuator imperfections, each off by default.
+/// One thruster of a `[vessel.thrusters] layout`: where it sits and where it pushes.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct Actuators {
-    /// Fraction of the commanded thrust each thruster delivers (1 = healthy).
-    pub efficiency: [f64; 4],
-    /// Commands with `|f|` below this give no thrust, N (0 = none).
-    pub deadzone: f64,
-    /// Largest thrust a thruster delivers, N (infinite = none; below the
-    /// controller's bound it is a hidden saturation).
-    pub saturation: f64,
-    /// Time constant of the first-order thrust response, s (0 = instantaneous).
-    pub lag: f64,
-    /// Transport delay of the commands, s (0 = none; rounded to substeps).
-    pub delay: f64,
-    /// Shape of the dead-zone (`cut` or `band`).
-    pub deadzone_form: DeadzoneForm,
-    /// Shape of the saturation (`hard` or `smooth`).
-    pub saturation_form: SaturationForm,
-    /// Reverse over forward thrust for the same command magnitude, per thruster (1 = symmetric).
-    pub reverse_ratio: [f64; 4],
-    /// Order of the thrust response (`first_order` or `second_order`); `lag` is its time constant.
-    pub response: Response,
-    /// Damping ratio of the second-order response.
-    pub damping_ratio: f64,
+#[serde(deny_unknown_fields)]
+pub struct Placement {
+    /// Position forward of the origin, m.
+    pub x: f64,
+    /// Position to starboard of the origin, m.
+    pub y: f64,
+    /// Direction of positive thrust, degrees from the x axis towards y (fixed).
+    pub angle_deg: f64,
 }
 
-impl Default for Actuators {
-    fn default() -> Self {
-        Self {
-            efficiency: [1.0; 4],
-            deadzone: 0.0,
-            saturation: f64::INFINITY,
-            lag: 0.0,
-            delay: 0.0,
-            deadzone_form: DeadzoneForm::Cut,
-            saturation_form: SaturationForm::Hard,
-            reverse_ratio: [1.0; 4],
-            response: Response::FirstOrder,
-            damping_ratio: 1.0,
-        }
-    }
-}
-
-impl Actuators {
-    /// The thrust thruster `k` is driven towards for command `f` (the static map).
-    pub fn static_map(&self, k: usize, f: f64) -> f64 {
-        let f = match self.saturation_form {
-            SaturationForm::Hard => f.clamp(-self.saturation, self.saturation),
-            SaturationForm::Smooth if self.saturation.is_finite() => self.saturation * (f / self.saturation).tanh(),
-            SaturationForm::Smooth => f,
-        };
-        let f = if f.abs() < self.deadzone {
-            0.0
-        } else {
-            match self.deadzone_form {
-                DeadzoneForm::Cut => f,
-                DeadzoneForm::Band => f - self.deadzone * f.signum(),
-            }
-        };
-        let f = self.efficiency[k] * f;
-        if f < 0.0 {
-            self.reverse_ratio[k] * f
-        } else {
-            f
-        }
-    }
-
-    fn second_order(&self) -> bool {
-        self.lag > 0.0 && self.response == Response::SecondOrder
-    }
+/// `[vessel.thrusters]`: any thruster layout, instead of the paper's `a` and
+/// `b`. Exactly one of the two keys (checked by `Scenario::parse`).
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Thrusters {
+    /// `B` itself, 3 rows (X, Y, N) of K columns.
+    pub matrix: Option<Vec<Vec<f64>>>,
+    /// Each thruster's position and angle; column k of `B` is
+    /// `[cos a, sin a, x sin a - y cos a]` ([`crate::allocation::layout_column`]).
+    pub layout: Option<Vec<Placement>>,
 }
 
 /// The simulated hull: Table I "Sim" rows by default.
@@ -146,10 +67,13 @@ pub struct VesselParams {
     pub damping: [f64; 3],
     /// Quadratic damping on `|u|u, |v|v, |r|r` (0 = none).
     pub damping_quadratic: [f64; 3],
-    /// True distance between the transverse thrusters, m (the model's is 0.45).
+    /// True distance between the transverse thrusters, m (the model's is 0.45):
+    /// the paper's layout, eq. 2, used when `thrusters` is not given.
     pub a: f64,
     /// True distance between the longitudinal thrusters, m (the model's is 0.90).
     pub b: f64,
+    /// Any other thruster layout (`[vessel.thrusters]`), replacing `a` and `b`.
+    pub thrusters: Option<Thrusters>,
     /// Actuator effects.
     pub actuators: Actuators,
 }
@@ -162,6 +86,7 @@ impl Default for VesselParams {
             damping_quadratic: [0.0; 3],
             a: 0.45,
             b: 0.90,
+            thrusters: None,
             actuators: Actuators::default(),
         }
     }
@@ -177,6 +102,38 @@ impl VesselParams {
             mass: [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]],
             damping: [4.0, 5.33, 0.90],
             ..VesselParams::default()
+        }
+    }
+
+    /// The true thrust matrix `B` (3 x K): the layout's, else the paper's eq. 2
+    /// with this `a` and `b`. A `matrix` of the wrong shape gives its rows as they
+    /// are; `Scenario::parse` refuses it first.
+    pub fn thrust_matrix(&self) -> ThrustMatrix {
+        match &self.thrusters {
+            Some(Thrusters { matrix: Some(m), .. }) => std::array::from_fn(|i| m.get(i).cloned().unwrap_or_default()),
+            Some(Thrusters { layout: Some(l), .. }) => {
+                layout_matrix(&l.iter().map(|p| (p.x, p.y, p.angle_deg)).collect::<Vec<_>>())
+            }
+            _ => thrust_matrix(self.a, self.b).map(|row| row.to_vec()),
+        }
+    }
+
+    /// The number of thrusters K.
+    pub fn nu(&self) -> usize {
+        self.thrust_matrix()[0].len()
+    }
+
+    /// The thrust matrix an experimenter who knows only the nominal layout
+    /// allocates through: eq. 2 with the model's a = 0.45 m and b = 0.90 m for
+    /// the paper's vessel (whatever its true `a` and `b`, which a geometry error
+    /// changes), a `[vessel.thrusters]` layout's own `B` otherwise.
+    pub fn nominal_thrust_matrix(&self) -> ThrustMatrix {
+        match self.thrusters {
+            None => {
+                let model = VesselParams::table_i_model();
+                thrust_matrix(model.a, model.b).map(|row| row.to_vec())
+            }
+            Some(_) => self.thrust_matrix(),
         }
     }
 }
@@ -197,14 +154,29 @@ pub struct Vessel {
     pub params: VesselParams,
     /// `q = [x, y, psi, u, v, r]`.
     pub q: [f64; 6],
-    /// Thrust the propellers deliver now (the lag's state).
-    pub thrust: [f64; 4],
+    /// Thrust the propellers deliver now (the lag's state), one per thruster.
+    pub thrust: Vec<f64>,
     /// Its rate of change (the second-order response's second state).
-    thrust_rate: [f64; 4],
-    /// Commands waiting out the delay, oldest first, one per substep.
-    delay_line: std::collections::VecDeque<[f64; 4]>,
+    thrust_rate: Vec<f64>,
+    /// The commands of the last substeps, oldest first, K numbers each: as
+    /// many as the longest delay needs.
+    delay_line: std::collections::VecDeque<f64>,
     minv: [[f64; 3]; 3],
-    b_true: [[f64; 4]; 3],
+    b_true: ThrustMatrix,
+    /// Working space of [`Vessel::substep`], sized once so a step does not allocate.
+    scratch: Scratch,
+}
+
+/// The per-thruster buffers of one RK4 substep: the delayed command, the
+/// target thrust, and the actuator state `[thrust, thrust_rate]` (2K) at each
+/// stage with its rates.
+#[derive(Clone, Debug, Default, PartialEq)]
+struct Scratch {
+    delayed: Vec<f64>,
+    target: Vec<f64>,
+    start: Vec<f64>,
+    stage: Vec<f64>,
+    rates: [Vec<f64>; 4],
 }
 
 /// Inverse of a symmetric positive-definite 3x3 matrix by cofactors.
@@ -233,97 +205,160 @@ pub fn thrust_matrix(a: f64, b: f64) -> [[f64; 4]; 3] {
 }
 
 impl Vessel {
-    /// A vessel at `q0`, thrusters idle. `None` if the mass matrix is not positive definite.
+    /// A vessel at `q0`, thrusters idle. `None` if the mass matrix is not
+    /// positive definite, the layout has no thruster or rows of different
+    /// lengths, or a per-thruster actuator array does not fit the layout
+    /// (`Scenario::parse` reports each of these as a located error first).
     pub fn new(params: VesselParams, q0: [f64; 6]) -> Option<Vessel> {
         let minv = inverse3(&params.mass)?;
-        let b_true = thrust_matrix(params.a, params.b);
+        let b_true = params.thrust_matrix();
+        let nu = b_true[0].len();
+        if nu == 0 || b_true.iter().any(|row| row.len() != nu) || params.actuators.check(nu).is_err() {
+            return None;
+        }
+        let scratch = Scratch {
+            delayed: vec![0.0; nu],
+            target: vec![0.0; nu],
+            start: vec![0.0; 2 * nu],
+            stage: vec![0.0; 2 * nu],
+            rates: std::array::from_fn(|_| vec![0.0; 2 * nu]),
+        };
         Some(Vessel {
             params,
             q: q0,
-            thrust: [0.0; 4],
-            thrust_rate: [0.0; 4],
+            thrust: vec![0.0; nu],
+            thrust_rate: vec![0.0; nu],
             delay_line: Default::default(),
             minv,
             b_true,
+            scratch,
         })
     }
 
-    /// The thrust each propeller is driven towards for a (delayed) command.
-    fn target_thrust(&self, command: &[f64; 4]) -> [f64; 4] {
-        std::array::from_fn(|i| self.params.actuators.static_map(i, command[i]))
+    /// The number of thrusters K.
+    pub fn nu(&self) -> usize {
+        self.thrust.len()
     }
 
-    /// `[q_dot, actuator_dot]` for the state `(q, actuator)`, with the
-    /// actuator state `[thrust, thrust_rate]`.
+    /// The true thrust matrix `B` the vessel is driven through.
+    pub fn thrust_matrix(&self) -> &ThrustMatrix {
+        &self.b_true
+    }
+
+    /// The thrust each propeller is driven towards for a (delayed) command.
+    pub fn target_thrust(&self, command: &[f64]) -> Vec<f64> {
+        (0..self.nu()).map(|k| self.params.actuators.static_map(k, command[k])).collect()
+    }
+
+    /// `q_dot` for the state `(q, actuator)`, with the actuator state
+    /// `[thrust, thrust_rate]` (2K numbers); writes the actuator's rate into `adot`.
     fn derivative(
         &self,
         q: &[f64; 6],
-        actuator: &[f64; 8],
-        target: &[f64; 4],
+        actuator: &[f64],
+        target: &[f64],
         env: &Environment,
-    ) -> ([f64; 6], [f64; 8]) {
-        let thrust: [f64; 4] = std::array::from_fn(|k| actuator[k]);
+        adot: &mut [f64],
+    ) -> [f64; 6] {
+        let nu = self.nu();
         let p = &self.params;
-        let (psi, nu) = (q[2], [q[3], q[4], q[5]]);
+        let act = &p.actuators;
+        let (psi, v) = (q[2], [q[3], q[4], q[5]]);
         let (s, c) = psi.sin_cos();
-        let nr = [nu[0] - env.current[0], nu[1] - env.current[1], nu[2]];
+        let nr = [v[0] - env.current[0], v[1] - env.current[1], v[2]];
         let m = &p.mass;
         let mu = m[0][0] * nr[0] + m[0][1] * nr[1] + m[0][2] * nr[2];
         let mv = m[1][0] * nr[0] + m[1][1] * nr[1] + m[1][2] * nr[2];
         let coriolis = [-mv * nr[2], mu * nr[2], mv * nr[0] - mu * nr[1]];
-        let f_act = if p.actuators.lag > 0.0 { thrust } else { *target };
+        // A lagged thruster delivers its state, an instantaneous one its target.
+        let f_act = |k: usize| if act.lagged(k) { actuator[k] } else { target[k] };
         let mut rhs = [0.0; 3];
         for i in 0..3 {
-            let tau: f64 = (0..4).map(|k| self.b_true[i][k] * f_act[k]).sum();
+            let tau: f64 = (0..nu).map(|k| self.b_true[i][k] * f_act(k)).sum();
             let damping = p.damping[i] * nr[i] + p.damping_quadratic[i] * nr[i].abs() * nr[i];
             rhs[i] = tau + env.tau[i] - coriolis[i] - damping;
         }
         let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.minv[i][j] * rhs[j]).sum());
-        let qdot = [c * nu[0] - s * nu[1], s * nu[0] + c * nu[1], nu[2], acc[0], acc[1], acc[2]];
-        let lag = p.actuators.lag;
-        let mut adot = [0.0; 8];
-        if p.actuators.second_order() {
-            let (w, zeta) = (1.0 / lag, p.actuators.damping_ratio);
-            for k in 0..4 {
-                adot[k] = actuator[4 + k];
-                adot[4 + k] = w * w * (target[k] - thrust[k]) - 2.0 * zeta * w * actuator[4 + k];
-            }
-        } else if lag > 0.0 {
-            for k in 0..4 {
-                adot[k] = (target[k] - thrust[k]) / lag;
-            }
+        for k in 0..nu {
+            let (thrust, rate) = (actuator[k], actuator[nu + k]);
+            let lag = act.lag.get(k);
+            (adot[k], adot[nu + k]) = if act.second_order(k) {
+                let (w, zeta) = (1.0 / lag, act.damping_ratio);
+                (rate, w * w * (target[k] - thrust) - 2.0 * zeta * w * rate)
+            } else if lag > 0.0 {
+                ((target[k] - thrust) / lag, 0.0)
+            } else {
+                (0.0, 0.0)
+            };
         }
-        (qdot, adot)
+        [c * v[0] - s * v[1], s * v[0] + c * v[1], v[2], acc[0], acc[1], acc[2]]
+    }
+
+    /// Fills `delayed` with each thruster's command as its own delay has it:
+    /// the command given `round(delay_k / h)` substeps ago, and 0 until the
+    /// line holds that many (the thrusters see no command before).
+    fn delay(&mut self, command: &[f64], h: f64, delayed: &mut [f64]) {
+        let nu = self.nu();
+        let steps = |k: usize| (self.params.actuators.delay.get(k) / h).round() as usize;
+        let longest = (0..nu).map(steps).max().unwrap_or(0);
+        self.delay_line.extend(command.iter().copied());
+        // Only the commands the longest delay still needs are kept.
+        while self.delay_line.len() > (longest + 1) * nu {
+            self.delay_line.drain(..nu);
+        }
+        let held = self.delay_line.len() / nu;
+        for k in 0..nu {
+            let d = steps(k);
+            delayed[k] = if d < held { self.delay_line[(held - 1 - d) * nu + k] } else { 0.0 };
+        }
     }
 
     /// Advances one substep of `h` seconds by RK4 with the command held and the
     /// environment constant over the substep.
-    pub fn substep(&mut self, command: &[f64; 4], env: &Environment, h: f64) {
-        let delay_steps = (self.params.actuators.delay / h).round() as usize;
-        self.delay_line.push_back(*command);
-        let delayed = if self.delay_line.len() > delay_steps {
-            self.delay_line.pop_front().unwrap_or(*command)
-        } else {
-            // Until the line fills the thrusters see no command.
-            [0.0; 4]
-        };
-        let target = self.target_thrust(&delayed);
-        let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
-        let add8 = |a: &[f64; 8], k: &[f64; 8], s: f64| -> [f64; 8] { std::array::from_fn(|i| a[i] + s * k[i]) };
-        let q = self.q;
-        let t: [f64; 8] = std::array::from_fn(|i| if i < 4 { self.thrust[i] } else { self.thrust_rate[i - 4] });
-        let (k1, l1) = self.derivative(&q, &t, &target, env);
-        let (k2, l2) = self.derivative(&add(&q, &k1, h / 2.0), &add8(&t, &l1, h / 2.0), &target, env);
-        let (k3, l3) = self.derivative(&add(&q, &k2, h / 2.0), &add8(&t, &l2, h / 2.0), &target, env);
-        let (k4, l4) = self.derivative(&add(&q, &k3, h), &add8(&t, &l3, h), &target, env);
-        self.q = std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
-        if self.params.actuators.lag > 0.0 {
-            let next: [f64; 8] = std::array::from_fn(|i| t[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]));
-            self.thrust = std::array::from_fn(|i| next[i]);
-            self.thrust_rate = std::array::from_fn(|i| next[4 + i]);
-        } else {
-            self.thrust = target;
+    ///
+    /// # Panics
+    ///
+    /// If `command` does not hold one number per thruster ([`Vessel::nu`]); the
+    /// closed loop checks the controller's thruster count against the vessel's
+    /// before it starts.
+    pub fn substep(&mut self, command: &[f64], env: &Environment, h: f64) {
+        let nu = self.nu();
+        assert_eq!(command.len(), nu, "one command per thruster of the vessel");
+        let mut w = std::mem::take(&mut self.scratch);
+        self.delay(command, h, &mut w.delayed);
+        for k in 0..nu {
+            w.target[k] = self.params.actuators.static_map(k, w.delayed[k]);
         }
+        let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
+        let q = self.q;
+        w.start[..nu].copy_from_slice(&self.thrust);
+        w.start[nu..].copy_from_slice(&self.thrust_rate);
+        let [l1, l2, l3, l4] = &mut w.rates;
+        let k1 = self.derivative(&q, &w.start, &w.target, env, l1);
+        stage(&mut w.stage, &w.start, l1, h / 2.0);
+        let k2 = self.derivative(&add(&q, &k1, h / 2.0), &w.stage, &w.target, env, l2);
+        stage(&mut w.stage, &w.start, l2, h / 2.0);
+        let k3 = self.derivative(&add(&q, &k2, h / 2.0), &w.stage, &w.target, env, l3);
+        stage(&mut w.stage, &w.start, l3, h);
+        let k4 = self.derivative(&add(&q, &k3, h), &w.stage, &w.target, env, l4);
+        self.q = std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
+        let next = |i: usize| w.start[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]);
+        for k in 0..nu {
+            if self.params.actuators.lagged(k) {
+                self.thrust[k] = next(k);
+                self.thrust_rate[k] = next(nu + k);
+            } else {
+                self.thrust[k] = w.target[k];
+            }
+        }
+        self.scratch = w;
+    }
+}
+
+/// `out = a + s k`, elementwise: an RK4 stage of the actuator state.
+fn stage(out: &mut [f64], a: &[f64], k: &[f64], s: f64) {
+    for ((o, a), k) in out.iter_mut().zip(a).zip(k) {
+        *o = a + s * k;
     }
 }
 
@@ -355,7 +390,7 @@ mod tests {
     #[test]
     fn lag_and_delay_shape_the_delivered_thrust() {
         let mut p = VesselParams::default();
-        p.actuators.lag = 0.2;
+        p.actuators.lag = 0.2.into();
         let mut v = Vessel::new(p, [0.0; 6]).unwrap();
         for _ in 0..20 {
             v.substep(&[2.0; 4], &Environment::default(), 0.01);
@@ -363,7 +398,7 @@ mod tests {
         // RK4 with h = tau / 20 is accurate to about (h / tau)^4 / 120 ~ 5e-8 relative.
         assert!((v.thrust[0] - 2.0 * (1.0 - (-1.0f64).exp())).abs() < 1e-6, "{}", v.thrust[0]);
         let mut p = VesselParams::default();
-        p.actuators.delay = 0.3;
+        p.actuators.delay = 0.3.into();
         let mut v = Vessel::new(p, [0.0; 6]).unwrap();
         for _ in 0..30 {
             v.substep(&[2.0; 4], &Environment::default(), 0.01);
@@ -377,11 +412,9 @@ mod tests {
     fn saturation_deadzone_and_efficiency() {
         let mut p = VesselParams::default();
         p.actuators = Actuators {
-            efficiency: [0.5, 1.0, 1.0, 1.0],
-            deadzone: 0.3,
-            saturation: 4.0,
-            lag: 0.0,
-            delay: 0.0,
+            efficiency: [0.5, 1.0, 1.0, 1.0].into(),
+            deadzone: 0.3.into(),
+            saturation: 4.0.into(),
             ..Default::default()
         };
         let v = Vessel::new(p.clone(), [0.0; 6]).unwrap();
@@ -390,7 +423,7 @@ mod tests {
         // saturation is s tanh(f / s), reverse thrust is a fraction of forward.
         p.actuators.deadzone_form = DeadzoneForm::Band;
         p.actuators.saturation_form = SaturationForm::Smooth;
-        p.actuators.reverse_ratio = [1.0, 1.0, 0.7, 1.0];
+        p.actuators.reverse_ratio = [1.0, 1.0, 0.7, 1.0].into();
         let v = Vessel::new(p, [0.0; 6]).unwrap();
         let t = v.target_thrust(&[6.0, 0.2, -5.0, 1.0]);
         let smooth = |f: f64| 4.0 * (f / 4.0f64).tanh();
@@ -406,7 +439,7 @@ mod tests {
     #[test]
     fn second_order_response_is_the_analytic_one() {
         let mut p = VesselParams::default();
-        p.actuators.lag = 0.2;
+        p.actuators.lag = 0.2.into();
         p.actuators.response = Response::SecondOrder;
         p.actuators.damping_ratio = 1.0;
         let mut v = Vessel::new(p, [0.0; 6]).unwrap();

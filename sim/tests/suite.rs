@@ -181,7 +181,7 @@ fn draws_lie_in_the_documented_ranges() {
             if sp.loss {
                 assert_eq!(s.changes.len(), 1);
                 let c = &s.changes[0];
-                let e = c.efficiency.unwrap();
+                let e = c.efficiency.as_ref().unwrap().values(4);
                 assert!(inside(c.at, 60.0, 120.0), "{name}: at {}", c.at);
                 assert_eq!(e.iter().filter(|&&x| x == 0.6).count(), 1, "{name}: {e:?}");
                 assert_eq!(e.iter().filter(|&&x| x == 1.0).count(), 3, "{name}: {e:?}");
@@ -202,7 +202,10 @@ fn draws_lie_in_the_documented_ranges() {
     let failing: BTreeSet<usize> = drawn
         .iter()
         .flat_map(|d| {
-            d.1.changes.iter().filter_map(|c| c.efficiency).map(|e| e.iter().position(|&x| x == 0.6).unwrap())
+            d.1.changes
+                .iter()
+                .filter_map(|c| c.efficiency.as_ref())
+                .map(|e| e.values(4).iter().position(|&x| x == 0.6).unwrap())
         })
         .collect();
     assert_eq!(failing.len(), 4);
@@ -229,8 +232,8 @@ fn the_specials_act_as_their_files_say() {
             let t = k as f64 * s.simulation.dt;
             let expected = match s.changes.first() {
                 Some(c) if t >= c.at - 1e-9 => {
-                    let eff = c.efficiency.unwrap();
-                    std::array::from_fn(|i| eff[i] * command[i])
+                    let eff = c.efficiency.as_ref().unwrap();
+                    std::array::from_fn(|i| eff.get(i) * command[i])
                 }
                 _ => command,
             };

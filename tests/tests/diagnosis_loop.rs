@@ -90,14 +90,14 @@ macro_rules! families {
 
 families! {
     quadratic_damping_patched_tracks_better: "quadratic_damping", |s| s.vessel.damping_quadratic = [4.0, 6.0, 0.4];
-    thruster_efficiency_patched_tracks_better: "thruster_efficiency", |s| s.vessel.actuators.efficiency = [0.7, 1.0, 1.0, 1.0];
+    thruster_efficiency_patched_tracks_better: "thruster_efficiency", |s| s.vessel.actuators.efficiency = [0.7, 1.0, 1.0, 1.0].into();
     current_patched_tracks_better: "current", |s| {
         s.current.enabled = true;
         s.current.mean = 0.08;
         s.current.noise = 0.01;
     };
-    input_delay_patched_tracks_better: "input_delay", |s| s.vessel.actuators.delay = 0.27;
+    input_delay_patched_tracks_better: "input_delay", |s| s.vessel.actuators.delay = 0.27.into();
     inertia_error_patched_tracks_better: "inertia_error", |s| s.vessel.mass = [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]];
-    actuator_lag_patched_tracks_better: "actuator_lag", |s| s.vessel.actuators.lag = 0.23;
+    actuator_lag_patched_tracks_better: "actuator_lag", |s| s.vessel.actuators.lag = 0.23.into();
     wind_patched_tracks_better: "wind", |s| s.wind.enabled = true;
 }

@@ -180,7 +180,7 @@ fn a_biased_surge_sensor_with_aggressive_adam_is_rolled_back() {
 #[test]
 fn a_stuck_thruster_with_aggressive_adam_is_rolled_back() {
     let mut sc = Scenario::paper();
-    sc.vessel.actuators.efficiency[1] = 0.0;
+    sc.vessel.actuators.efficiency.set(1, 0.0, 4);
     guard_rails_hold_the_pretrained_controller("thruster 2 stuck", &sc, [0.0; 6]);
 }
 

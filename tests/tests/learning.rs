@@ -28,7 +28,8 @@ fn spec(path: &str) -> codegen::Spec {
 /// A random-walk excitation recording of `scenario` (eq. 32).
 fn excitation(scenario: &Scenario, seconds: f64, seed: u64) -> Recording {
     let kind = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
-    sim::excitation::record(scenario, kind, 6.0, seconds, seed).unwrap()
+    let b = sim::vessel::thrust_matrix(0.45, 0.9).map(|row| row.to_vec());
+    sim::excitation::record(scenario, &b, kind, 6.0, seconds, seed).unwrap()
 }
 
 fn quick_trained() -> WeightsFile {
@@ -334,7 +335,7 @@ fn a_trained_residual_learns_the_known_hull_difference() {
     let (w, _) = learn::train(&ds, &cfg, &Default::default(), &mut |_| {}).unwrap();
 
     // Held-out states from the hand-written Sim hull, from rest.
-    let b = sim::vessel::thrust_matrix(0.45, 0.9);
+    let b = sim::vessel::thrust_matrix(0.45, 0.9).map(|row| row.to_vec());
     let pinv = sim::excitation::pseudo_inverse(&b);
     let kind = sim::excitation::Kind::RandomWalk { intensity: [3.0, 3.0, 0.6], decay: 0.3 };
     let mut ex = sim::excitation::Excitation::new(kind, &b, 6.0, 9_001);
@@ -342,11 +343,11 @@ fn a_trained_residual_learns_the_known_hull_difference() {
     for _ in 0..400 {
         let f = ex.next(dt);
         states.push(q);
-        inputs.push(f);
         q = sim_hull.rk4(&q, &f, &[], None);
+        inputs.push(f);
     }
     // The residual of eq. 19 the hull difference gives at (q, f).
-    let analytic = |q: &[f64; 6], f: &[f64; 4]| -> [f64; 3] {
+    let analytic = |q: &[f64; 6], f: &[f64]| -> [f64; 3] {
         let (s, m) = (sim_hull.rk4(q, f, &[], None), model_hull.rk4(q, f, &[], None));
         std::array::from_fn(|o| (s[3 + o] - m[3 + o]) / dt)
     };

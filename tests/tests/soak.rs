@@ -251,11 +251,10 @@ fn check(mode: &str, run: &Run, watch: &Watch, seconds: f64) -> String {
         "{mode}: live small-allocation heap grew from {small_first} to {small_last} bytes"
     );
     // Tracking: the first ten minutes after convergence against the last ten.
-    // The truth simulator's commands are its four thrusters'.
-    let commands: Vec<[f64; 4]> = run.command_rows().map(|c| std::array::from_fn(|i| c[i])).collect();
+    let nu = run.nu;
     let window = |from: usize, to: usize| {
         let conv = run.t[from];
-        sim::metrics::tracking(&run.t[..to], &run.states[..to], &run.reference[..to], &commands[..to], conv)
+        sim::metrics::tracking(&run.t[..to], &run.states[..to], &run.reference[..to], &run.commands[..to * nu], nu, conv)
     };
     let conv = (run.metrics.convergence_time / 0.1).round() as usize;
     let (first, last) = (window(conv, conv + WINDOW), window(STEPS - WINDOW, STEPS));

@@ -392,6 +392,6 @@ impl Sinusoid {
 
     /// Feedforward thrust of a vessel with diagonal-or-coupled `mass`, linear `damping`, allocation `b`.
     pub fn thrust(&self, t: f64, mass: &[[f64; 3]; 3], damping: &[f64; 3], b: &[Vec<f64>]) -> Vec<f64> {
-        self.0.feedforward(t, mass, damping, &[0.0; 3], b)
+        self.0.feedforward(t, mass, damping, &[0.0; 3], &std::array::from_fn(|i| b[i].clone()))
     }
 }
