@@ -105,7 +105,13 @@ pub fn symmetric_eigen3(a: &[[f64; 3]; 3]) -> ([f64; 3], [[f64; 3]; 3]) {
 }
 
 /// The relative size below which a singular value of `B` counts as zero.
-const RANK_TOLERANCE: f64 = 1e-9;
+///
+/// The singular values come from the eigenvalues of `B B'`, whose rounding
+/// error is about `1e-16` of the largest: a singular value a rank-deficient
+/// `B` should have as zero comes out near `1e-8` of the largest. `1e-6` keeps
+/// a margin above that and is far below anything a real layout has (a
+/// thruster layout with directions `1e-6` apart is as good as singular).
+const RANK_TOLERANCE: f64 = 1e-6;
 
 /// The directions of force space `B` reaches: the eigenpairs of `B B'` whose
 /// singular value `sqrt(lambda)` is above [`RANK_TOLERANCE`] times the largest.
