@@ -68,7 +68,7 @@
 //! all segments.
 //!
 //! **Errors** are located and never panics: a bad map is `MAP.toml:LINE: key K: expected
-//! ..., found ...`; a bad log `RAW.csv:LINE: column 'X': expected a number, found '...'`;
+//! ..., found ...`; a bad log `RAW.csv:LINE: column 'X': expected a number, found "..."`;
 //! a mapped column the log lacks names the map's line, the closest header name, and the
 //! names found. What the reader accepts is in [`raw`].
 
