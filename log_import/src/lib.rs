@@ -56,7 +56,7 @@
 //! `convention = "enu"` (psi = pi/2 - yaw), and `scale = -1.0` on `v` and `r`.
 //!
 //! **Latitude/longitude** become north/east in the WGS-84 local tangent plane at the
-//! origin, exactly (see [`geo`] for the method and its error: under 4 mm within 10 km of
+//! origin, exactly (see [`geo`] for the method and its error: about 4 mm at 10 km from
 //! the origin), and compass headings are corrected for meridian convergence.
 //!
 //! **Resampling, gaps, derived velocities**: see [`resample`]. In short, states are
