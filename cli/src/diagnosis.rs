@@ -52,8 +52,14 @@ pub fn run(req: &Request) -> Result<(Analysis, Vec<PathBuf>), Failure> {
         other => user(other.to_string()),
     })?;
     let train = load(req.recording, "training")?;
+    // One command column per thruster of the model, whatever K is.
+    train.check_thrusters(&req.recording.display().to_string(), &model).map_err(|e| user(e.to_string()))?;
     let heldout = match req.heldout {
-        Some(p) => Some((load(p, "held-out")?, p.display().to_string())),
+        Some(p) => {
+            let d = load(p, "held-out")?;
+            d.check_thrusters(&p.display().to_string(), &model).map_err(|e| user(e.to_string()))?;
+            Some((d, p.display().to_string()))
+        }
         None => None,
     };
     let bar = if req.progress {
