@@ -107,6 +107,15 @@ fn the_c_abi_of_a_twin_propeller_spec_builds_outside_the_workspace_and_runs_from
     }
     let err = report["feedforward_velocity_error"].as_f64().unwrap();
     assert!(err < 1e-9, "the model's step under the feedforward misses the reference velocities by {err}");
+    // A turn with sway the propellers cannot make: the feedforward misses the
+    // velocities (by more than a mm/s) and is least squares (the gradient of the
+    // miss, from the model's own sensitivities, vanishes).
+    let (stationarity, miss) = (report["turn_stationarity"].as_f64().unwrap(), report["turn_miss"].as_f64().unwrap());
+    assert!(miss > 1e-3, "the turn is reachable after all: miss {miss}");
+    assert!(
+        stationarity < 1e-8,
+        "the feedforward is not the least-squares thrust: |S' r| / (|S| |r|) = {stationarity:e}"
+    );
     // The closed loop on the model (30 s from 0.3 m beside the line, turned
     // 0.1 rad towards it) is on the line at its speed: the twin propellers
     // steer the sway error away through the heading alone.

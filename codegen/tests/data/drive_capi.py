@@ -40,6 +40,7 @@ initialize = fn("initialize", ctypes.c_int, ctypes.c_void_p, PD)
 step = fn("step", ctypes.c_int, ctypes.c_void_p, PD, PD, PD, PD)
 applied = fn("applied", ctypes.c_int, ctypes.c_void_p, PD, PD)
 model_step = fn("model_step", ctypes.c_int, ctypes.c_void_p, PD, PD, PD)
+model_step_jac = fn("model_step_jac", ctypes.c_int, ctypes.c_void_p, PD, PD, PD, PD, PD)
 feedforward = fn("feedforward", ctypes.c_int, ctypes.c_void_p, PD, SZ, PD, SZ)
 set_weights = fn("set_weights", ctypes.c_int, ctypes.c_void_p, PD, SZ)
 set_compensation = fn("set_compensation", ctypes.c_int, ctypes.c_void_p, D, D)
@@ -140,6 +141,22 @@ for i in range(n + 1):
 u_turn = zeros(n * nu)
 assert feedforward(s, arr(turn), len(turn), u_turn, len(u_turn)) == 0
 assert all(math.isfinite(v) and lower[k % nu] <= v <= upper[k % nu] for k, v in enumerate(u_turn)), list(u_turn)
+# Least squares is stationary: with r the velocity miss of the model's step and
+# S = B[3..6] its sensitivity (both from model_step_jac, not the feedforward),
+# S' r = 0 wherever no bound is active, while r itself is not zero.
+stationarity, miss = 0.0, 0.0
+for j in range(n):
+    f = u_turn[j * nu:(j + 1) * nu]
+    if any(v <= lower[k] or v >= upper[k] for k, v in enumerate(f)):
+        continue
+    q_next, a, b = zeros(nx), zeros(nx * nx), zeros(nx * nu)
+    assert model_step_jac(s, arr(turn[j * nx:(j + 1) * nx]), arr(f), q_next, a, b) == 0
+    r = [q_next[3 + i] - turn[(j + 1) * nx + 3 + i] for i in range(3)]
+    g = [sum(b[(3 + i) * nu + k] * r[i] for i in range(3)) for k in range(nu)]
+    scale = max(abs(v) for v in b[3 * nu:]) * max(abs(v) for v in r)
+    stationarity = max(stationarity, max(abs(v) for v in g) / scale)
+    miss = max(miss, max(abs(v) for v in r))
+report["turn_stationarity"], report["turn_miss"] = stationarity, miss
 
 # A closed loop on the model itself, 30 s: every step solves, commands within bounds.
 x = list(x0)
