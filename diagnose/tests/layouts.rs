@@ -379,3 +379,101 @@ fn per_thruster_families_written_into_a_k_thruster_model_are_the_ones_fitted() {
         }
     }
 }
+
+/// The recording as a user's file: written in the CSV format (header
+/// `t,x,y,psi,u,v,r,f1..fK`) and read back.
+fn through_csv(rec: &sim::recording::Recording, name: &str, role: &'static str) -> Data {
+    let mut bytes = Vec::new();
+    rec.write_csv(&mut bytes).expect("writing to memory");
+    let header = String::from_utf8_lossy(&bytes).lines().next().unwrap_or_default().to_string();
+    let nu = rec.samples[0].f.len();
+    assert!(header.ends_with(&format!(",f{nu}")), "{header}");
+    let back = sim::recording::Recording::read_csv(bytes.as_slice(), name).expect("a written recording reads back");
+    Data::from_samples(
+        back.samples.iter().map(|s| s.t).collect(),
+        back.samples.iter().map(|s| s.q).collect(),
+        back.samples.iter().map(|s| s.f.to_vec()).collect(),
+        back.dt,
+        name,
+        role,
+    )
+    .expect("a campaign is long enough")
+}
+
+/// The same three effects with the truth simulator `sim` instead (its own
+/// force balance, its campaign: random walk with per-thruster dither, then
+/// tracking through the nominal layout's pseudo-inverse), the recordings
+/// crossing over as CSV files: the right family on the right thruster, its
+/// value within the tolerances above.
+#[test]
+fn sim_truths_for_two_and_six_thrusters_are_named_on_their_thruster() {
+    use sim::campaign::{record, Campaign};
+    use sim::vessel::{Placement, Thrusters};
+    for (src, nu) in [(TWIN, 2), (SIX, 6)] {
+        let model = VesselModel::parse(src, "model.toml").unwrap();
+        for (case, kind) in [Effect::Efficiency, Effect::Reverse, Effect::Angle].into_iter().enumerate() {
+            let seed = 11 + case as u64;
+            let mut rng = Rng(seed * 7919 + nu as u64);
+            let k = rng.index(nu);
+            let mut s = sim::scenario::Scenario::paper();
+            s.simulation.seed = seed;
+            s.waves.enabled = false;
+            s.wind.enabled = false;
+            s.current.enabled = false;
+            s.noise.enabled = true;
+            let mut placements: Vec<Placement> =
+                mounts(nu).iter().map(|&(x, y, a)| Placement { x, y, angle_deg: a.to_degrees() }).collect();
+            let nominal = {
+                let b = &model.spec.thrust_matrix;
+                std::array::from_fn(|i| b[i].clone())
+            };
+            let (parameter, value, tolerance) = match kind {
+                Effect::Efficiency => {
+                    let e = rng.uniform(0.5, 0.8);
+                    s.vessel.actuators.efficiency.set(k, e, nu);
+                    (format!("f{}", k + 1), e, 0.03)
+                }
+                Effect::Reverse => {
+                    let r = rng.uniform(0.55, 0.8);
+                    s.vessel.actuators.reverse_ratio.set(k, r, nu);
+                    (format!("r{}", k + 1), r, 0.05)
+                }
+                Effect::Angle => {
+                    let da = if rng.uniform(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 } * rng.uniform(0.06, 0.15);
+                    placements[k].angle_deg += da.to_degrees();
+                    (format!("angle{}", k + 1), da, 0.015)
+                }
+            };
+            s.vessel.thrusters = Some(Thrusters { matrix: None, layout: Some(placements) });
+            // The crew allocates through the layout it believes in, the model's.
+            let campaign = Campaign { seed, thrust_matrix: Some(nominal), ..Default::default() };
+            let train = through_csv(&record(&s, &campaign), "train.csv", "training");
+            let mut other = s.clone();
+            other.simulation.seed = seed + 1000;
+            let held_campaign = Campaign { seed: seed + 1000, excitation: 60.0, tracking: 60.0, ..campaign };
+            let heldout = through_csv(&record(&other, &held_campaign), "heldout.csv", "held-out");
+            let a = diagnose::diagnose(&model, &train, "train.csv", Some((&heldout, "heldout.csv")), &|_| {})
+                .expect("the diagnosis runs");
+            let d = &a.diagnosis;
+            let named: Vec<&str> = d.findings.iter().map(|f| f.effect).collect();
+            let fitted = d.findings.first().and_then(|f| f.parameters.get(&parameter)).copied().unwrap_or(f64::NAN);
+            let report = format!(
+                "sim, K = {nu}, {kind:?} on thruster {} (seed {seed}): truth {parameter} = {value:.4}, fitted {fitted:.4}; named {named:?} {:?}",
+                k + 1,
+                d.findings.iter().map(|f| &f.parameters).collect::<Vec<_>>()
+            );
+            eprintln!("{report}");
+            let family = match kind {
+                Effect::Efficiency => "thruster_efficiency",
+                Effect::Reverse => "thruster_asymmetry",
+                Effect::Angle => "thruster_geometry",
+            };
+            assert_eq!(named, vec![family], "{report}");
+            assert!((fitted - value).abs() <= tolerance, "{report}");
+            for name in d.findings[0].parameters.keys() {
+                let digits: String = name.chars().filter(|c| c.is_ascii_digit()).collect();
+                assert_eq!(digits, (k + 1).to_string(), "parameter {name} of another thruster: {report}");
+            }
+        }
+    }
+}
