@@ -60,16 +60,18 @@ fn random_layouts_give_the_force_and_its_moment() {
     let mut rng = Draws(0x1a7e);
     for _ in 0..20 {
         let k = 1 + (rng.uniform(0.0, 8.0) as usize).min(7);
-        let places: Vec<[f64; 3]> = (0..k)
-            .map(|_| [rng.uniform(-3.0, 3.0), rng.uniform(-2.0, 2.0), rng.uniform(-180.0, 180.0)])
-            .collect();
+        let places: Vec<[f64; 3]> =
+            (0..k).map(|_| [rng.uniform(-3.0, 3.0), rng.uniform(-2.0, 2.0), rng.uniform(-180.0, 180.0)]).collect();
         let entries: Vec<String> =
             places.iter().map(|p| format!("{{ x = {:e}, y = {:e}, angle_deg = {:e} }}", p[0], p[1], p[2])).collect();
         let src = with_thrusters(&format!("layout = [{}]\n", entries.join(", ")))
             .replace("input = [1.0, 1.0, 1.0, 1.0]", &format!("input = [{}]", vec!["1.0"; k].join(", ")))
             .replace("lower = [-6.0, -6.0, -6.0, -6.0]", &format!("lower = [{}]", vec!["-6.0"; k].join(", ")))
             .replace("upper = [6.0, 6.0, 6.0, 6.0]", &format!("upper = [{}]", vec!["6.0"; k].join(", ")))
-            .replace("features = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\", \"f4\"]", "features = [\"u\", \"v\", \"r\"]");
+            .replace(
+                "features = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\", \"f4\"]",
+                "features = [\"u\", \"v\", \"r\"]",
+            );
         let spec = Spec::parse(&src, "random.toml").unwrap_or_else(|e| panic!("{}\n{src}", e.render()));
         assert_eq!(spec.nu(), k);
         for (j, p) in places.iter().enumerate() {
@@ -97,11 +99,7 @@ fn layout_errors_are_located() {
         ("layout = [{ x = 0.0, y = nan, angle_deg = 0.0 }]\n", "nan", "thrusters.layout[0].y must be finite"),
         ("layout = [{ x = 0.0, y = 0.0 }]\n", "{ x", "missing key `angle_deg`"),
         ("layout = [{ x = 0.0, y = 0.0, angle = 0.0 }]\n", "angle =", "unknown key `angle`"),
-        (
-            "a = 0.45\nlayout = [{ x = 0.0, y = 0.0, angle_deg = 0.0 }]\n",
-            "[vehicle.thrusters]",
-            "needs exactly one of",
-        ),
+        ("a = 0.45\nlayout = [{ x = 0.0, y = 0.0, angle_deg = 0.0 }]\n", "[vehicle.thrusters]", "needs exactly one of"),
     ];
     for (table, marker, expect) in cases {
         let src = with_thrusters(table);
@@ -121,10 +119,7 @@ fn layout_errors_are_located() {
 /// with ranges drawn at random.
 #[test]
 fn omitted_input_weights_scale_with_the_thrust_range() {
-    let without = BASE.replace(
-        "input = [1.0, 1.0, 1.0, 1.0]                         # W_R on f1..f4 (eq. 21)\n",
-        "",
-    );
+    let without = BASE.replace("input = [1.0, 1.0, 1.0, 1.0]                         # W_R on f1..f4 (eq. 21)\n", "");
     assert_ne!(without, BASE);
     let spec = Spec::parse(&without, "asv.toml").unwrap();
     assert_eq!(spec.weight_input, vec![1.0; 4]);

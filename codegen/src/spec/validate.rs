@@ -350,16 +350,10 @@ impl Validator<'_> {
     }
 
     /// `[vehicle.thrusters] layout`: each thruster's place and direction, B from them.
-    fn placed_thrusters(
-        &mut self,
-        layout: &Spanned<Vec<Spanned<RawPlacement>>>,
-    ) -> ([Vec<f64>; 3], ThrusterLayout) {
+    fn placed_thrusters(&mut self, layout: &Spanned<Vec<Spanned<RawPlacement>>>) -> ([Vec<f64>; 3], ThrusterLayout) {
         let k = layout.get_ref().len();
         if k == 0 || k > 16 {
-            self.err(
-                layout.span(),
-                format!("thrusters.layout needs between 1 and 16 thrusters, found {k}"),
-            );
+            self.err(layout.span(), format!("thrusters.layout needs between 1 and 16 thrusters, found {k}"));
         }
         let mut placed = Vec::with_capacity(k);
         for (i, p) in layout.get_ref().iter().enumerate() {
