@@ -133,6 +133,11 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             if residual && req.weights.exists() { Some(crate::learning::load_weights(req.weights)?) } else { None };
         let mut scenario = sim::scenario::Scenario::paper();
         scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
+        // Timing only: a spec of another layout runs the paper's world with its own thrusters.
+        if spec.nu() != scenario.vessel.nu() {
+            let matrix = Some(spec.thrust_matrix.to_vec());
+            scenario.vessel.thrusters = Some(sim::vessel::Thrusters { matrix, layout: None });
+        }
         let mut choices = vec![
             (SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"),
             (SolverChoice::Generated, QpChoice::Clarabel, "generated", "clarabel"),

@@ -94,6 +94,18 @@ fn bar(len: u64, template: &str, show: bool) -> indicatif::ProgressBar {
     b
 }
 
+/// The spec's thruster count against the scenario vessel's (`closed_loop::check_thrusters`),
+/// before anything runs, with both files named.
+pub fn check_thrusters(
+    spec: &codegen::Spec,
+    spec_path: &Path,
+    scenario: &sim::scenario::Scenario,
+    scenario_name: &str,
+) -> Result<(), Failure> {
+    closed_loop::check_thrusters(spec, scenario)
+        .map_err(|e| bad(format!("{} against {scenario_name}: {e}", spec_path.display())))
+}
+
 /// `asv dataset`: records the runs of a dataset recipe; returns the manifest and
 /// the period the runs were recorded at (the spec's, checked against the scenario's).
 pub fn dataset(
@@ -110,8 +122,10 @@ pub fn dataset(
             DatasetConfig::parse(&text, &p.display().to_string())?
         }
     };
+    let spec_path = spec;
     let spec = load_spec(spec)?;
-    let (base, _) = load_scenario(scenario)?;
+    let (base, sc_name) = load_scenario(scenario)?;
+    check_thrusters(&spec, spec_path, &base, &sc_name)?;
     if (spec.dt - base.simulation.dt).abs() > 1e-12 {
         return Err(bad(format!(
             "the spec's dt ({} s) differs from the scenario's ({} s)",
@@ -463,6 +477,7 @@ pub fn suite_table(c: &closed_loop::experiment::SuiteComparison) -> String {
 pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), Failure> {
     let (spec, lineup) = prepare(req)?;
     let (mut base, sc_name) = load_scenario(req.scenario)?;
+    check_thrusters(&spec, req.spec, &base, &sc_name)?;
     if req.noise {
         base.noise.enabled = true;
     }

@@ -38,7 +38,7 @@ pub const THRUST_BAND_EDGES_HZ: [f64; 2] = [0.2, 0.5];
 /// bins below the top edge are transformed (a tenth of them at 10 Hz); the top
 /// band is the rest of the mean square.
 pub fn thrust_bands(f: &[f64], nu: usize, dt: f64) -> [f64; 3] {
-    let n = if nu == 0 { 0 } else { f.len() / nu };
+    let n = f.len().checked_div(nu).unwrap_or(0);
     if n == 0 || !(dt > 0.0) {
         return [f64::NAN; 3];
     }
