@@ -386,3 +386,19 @@ fn the_reference_heads_along_the_path_and_its_feedforward_fits_any_layout() {
         assert!(got.iter().zip(&tau).all(|(g, w)| (g - w).abs() < 1e-9), "{got:?} vs {tau:?}");
     }
 }
+
+/// The identification campaign on the twin: its crew allocates through the
+/// twin's own B, so the log has two command columns, within the bound, and the
+/// excitation and the tracking both move the boat.
+#[test]
+fn a_campaign_records_any_layout() {
+    let s = twin("");
+    let c = sim::campaign::Campaign { excitation: 20.0, tracking: 20.0, ..Default::default() };
+    let rec = sim::campaign::record(&s, &c);
+    assert_eq!((rec.nu(), rec.samples.len()), (2, 400));
+    assert!(rec.samples.iter().all(|x| x.f.iter().all(|f| f.abs() <= 6.0)));
+    let fastest = rec.samples.iter().map(|x| x.q[3].abs()).fold(0.0, f64::max);
+    assert!(fastest > 0.1, "max |u| = {fastest}");
+    // Differential thrust (a yaw moment) is in the log, not only a common surge.
+    assert!(rec.samples.iter().any(|x| (x.f[0] - x.f[1]).abs() > 0.5));
+}
