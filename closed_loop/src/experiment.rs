@@ -131,7 +131,12 @@ pub fn build(
     factory: &Factory<'_>,
 ) -> Result<Box<dyn Controller>, Error> {
     let mut c = factory(spec)?;
-    let zero = zero_weights(&lineup.weights);
+    // The classical controllers need no trained net, only zeros of the spec's
+    // own residual shape: the lineup's weights may be another vessel's.
+    let zero = match learn::dataset::layout_of(spec) {
+        Some(layout) if lineup.weights.check(&layout, &lineup.weights_name).is_err() => WeightsFile::zeros(layout),
+        _ => zero_weights(&lineup.weights),
+    };
     let weights = if kind.uses_network() { &lineup.weights } else { &zero };
     // The plain MPC keeps the solver's own zero weights (its label stays the
     // solver's), and so do the classical controllers of a spec without a residual.
