@@ -254,7 +254,14 @@ fn check(mode: &str, run: &Run, watch: &Watch, seconds: f64) -> String {
     let nu = run.nu;
     let window = |from: usize, to: usize| {
         let conv = run.t[from];
-        sim::metrics::tracking(&run.t[..to], &run.states[..to], &run.reference[..to], &run.commands[..to * nu], nu, conv)
+        sim::metrics::tracking(
+            &run.t[..to],
+            &run.states[..to],
+            &run.reference[..to],
+            &run.commands[..to * nu],
+            nu,
+            conv,
+        )
     };
     let conv = (run.metrics.convergence_time / 0.1).round() as usize;
     let (first, last) = (window(conv, conv + WINDOW), window(STEPS - WINDOW, STEPS));
