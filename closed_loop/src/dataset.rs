@@ -98,6 +98,13 @@ pub struct DatasetConfig {
     pub kinds: Vec<RunKind>,
     /// Standard deviation of the per-thruster dither of tracking runs, N (correlation time 2 s).
     pub dither: f64,
+    /// Intensity of the walk runs' body-force random walk (eq. 32), surge and
+    /// sway N/sqrt(s), yaw N m/sqrt(s). The default is the paper vessel's
+    /// ([`Kind::WALK`]); scale it with the vessel's thrust, or the walk is lost
+    /// under a large vessel's bounds or clipped by a small one's.
+    pub walk_intensity: [f64; 3],
+    /// Decay of that walk, 1/s (its time scale is `1 / walk_decay`).
+    pub walk_decay: f64,
     /// Disturbance and reference ranges.
     pub ranges: Ranges,
 }
@@ -110,10 +117,24 @@ impl Default for DatasetConfig {
             seed: 1000,
             kinds: vec![RunKind::Track, RunKind::Track, RunKind::Walk, RunKind::Track, RunKind::Track, RunKind::Random],
             dither: 0.5,
+            walk_intensity: WALK_INTENSITY,
+            walk_decay: WALK_DECAY,
             ranges: Ranges::default(),
         }
     }
 }
+
+/// [`Kind::WALK`]'s intensity, the default of `walk_intensity`.
+const WALK_INTENSITY: [f64; 3] = match Kind::WALK {
+    Kind::RandomWalk { intensity, .. } => intensity,
+    Kind::Random => [0.0; 3],
+};
+
+/// [`Kind::WALK`]'s decay, the default of `walk_decay`.
+const WALK_DECAY: f64 = match Kind::WALK {
+    Kind::RandomWalk { decay, .. } => decay,
+    Kind::Random => 1.0,
+};
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -141,6 +162,18 @@ impl DatasetConfig {
         }
         if !(self.dither >= 0.0 && self.dither.is_finite()) {
             return Err(Error::setting("dataset.dither", format!("must be >= 0, found {}", self.dither)));
+        }
+        if !self.walk_intensity.iter().all(|v| v.is_finite() && *v >= 0.0) {
+            return Err(Error::setting(
+                "dataset.walk_intensity",
+                format!(
+                    "must be three numbers >= 0 (surge, sway N/sqrt(s), yaw N m/sqrt(s)), found {:?}",
+                    self.walk_intensity
+                ),
+            ));
+        }
+        if !(self.walk_decay > 0.0 && self.walk_decay.is_finite()) {
+            return Err(Error::setting("dataset.walk_decay", format!("must be > 0 (1/s), found {}", self.walk_decay)));
         }
         let r = &self.ranges;
         for (name, [lo, hi]) in [
@@ -340,7 +373,11 @@ pub fn record_run(
             run(spec, &scenario, &mut c, RunOptions::default())?.recording
         }
         RunKind::Walk | RunKind::Random => {
-            let ex_kind = if kind == RunKind::Walk { Kind::WALK } else { Kind::Random };
+            let ex_kind = if kind == RunKind::Walk {
+                Kind::RandomWalk { intensity: cfg.walk_intensity, decay: cfg.walk_decay }
+            } else {
+                Kind::Random
+            };
             // The experimenter allocates through the spec's B, on the scenario's vessel.
             crate::check_thrusters(spec, &scenario)?;
             sim::excitation::record(&scenario, &spec.thrust_matrix, ex_kind, bound, cfg.duration, seed)?

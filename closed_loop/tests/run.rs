@@ -129,3 +129,50 @@ fn dataset_runs_draw_their_conditions_from_the_ranges_and_keep_the_vessel() {
     // Directions cover the circle (50 uniform draws leave no half-plane empty).
     assert!(seen_dirs.iter().any(|d| *d > 1.5) && seen_dirs.iter().any(|d| *d < -1.5));
 }
+
+/// The walk runs take `[dataset] walk_intensity`: the walk is linear in its
+/// intensity (the same seeded draws), so with the bounds out of reach doubling
+/// the intensity doubles every command exactly, and the default is eq. 32's walk
+/// of `Kind::WALK`.
+#[test]
+fn dataset_walk_intensity_scales_the_walk() {
+    use closed_loop::dataset::{record_run, DatasetConfig, RunKind};
+    let spec = codegen::Spec::parse(
+        &std::fs::read_to_string(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../specs/nominal.toml"))
+            .unwrap(),
+        "nominal.toml",
+    )
+    .unwrap();
+    let base = sim::scenario::Scenario::paper();
+    let never = || -> Result<Box<dyn closed_loop::Controller>, closed_loop::Error> {
+        unreachable!("walk runs need no controller")
+    };
+    let record = |intensity: [f64; 3]| {
+        let cfg = DatasetConfig {
+            kinds: vec![RunKind::Walk],
+            walk_intensity: intensity,
+            duration: 20.0,
+            ..Default::default()
+        };
+        record_run(&spec, &base, &cfg, 0, &never).unwrap().0
+    };
+    let (small, double) = (record([0.1, 0.1, 0.02]), record([0.2, 0.2, 0.04]));
+    let mut largest: f64 = 0.0;
+    for (a, b) in small.samples.iter().zip(&double.samples) {
+        for (fa, fb) in a.f.iter().zip(&b.f) {
+            assert!((fb - 2.0 * fa).abs() <= 1e-12 * fa.abs().max(1.0), "{fb} vs 2 x {fa}");
+            largest = largest.max(fb.abs());
+        }
+    }
+    assert!(largest > 0.05 && largest < 6.0, "the walk moved ({largest} N) and stayed inside the bounds");
+    assert_eq!(
+        sim::excitation::Kind::WALK,
+        sim::excitation::Kind::RandomWalk {
+            intensity: DatasetConfig::default().walk_intensity,
+            decay: DatasetConfig::default().walk_decay
+        }
+    );
+    let bad = "[dataset]\nwalk_intensity = [1.0, -1.0, 0.0]\n";
+    let e = DatasetConfig::parse(bad, "bad.toml").unwrap_err().to_string();
+    assert!(e.contains("walk_intensity") && e.contains("bad.toml"), "{e}");
+}

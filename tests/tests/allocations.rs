@@ -319,16 +319,19 @@ fn compensated_generated_steps_allocate_nothing() {
 /// fresh thread as the difference between a 40 s and a 20 s run, with the
 /// generated controller, whose own steps make none (above).
 ///
-/// FOUND: 440 allocations and 440 frees per step, every one of them
-/// in the Table I reference inputs: `closed_loop::feedforward` is called for
+/// FOUND: 441 allocations and 441 frees per step. 440 are in the Table I
+/// reference inputs: `closed_loop::feedforward` is called for
 /// each of the 40 stages every step and makes 11 allocations per call
 /// (`codegen::physics::inverse_dynamics` 8: its `vec!` of zero thrust and the
 /// `Vec`s of `body_force_at`/`coriolis`; `codegen::physics::allocate` 2; the
-/// returned `Vec` 1). The loop's logs (`t`, states, references, commands) grow
-/// without reserved capacity: a few amortised reallocations per run. This
-/// checks that nothing else in the loop touches the heap per step.
+/// returned `Vec` 1). Since recordings hold any number of thrusters, each
+/// recorded sample owns its command row (`Sample::f`, a `Vec` of K): one
+/// allocation per step, freed with the run. The other logs (`t`, states,
+/// references, commands) grow without reserved capacity: a few amortised
+/// reallocations per run. This checks that nothing else in the loop touches
+/// the heap per step.
 #[test]
-fn closed_loop_run_heap_use_per_step_is_the_feedforwards() {
+fn closed_loop_run_heap_use_per_step_is_the_feedforwards_and_the_recorded_row() {
     use closed_loop::{Generated, PredictionModel};
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let spec = codegen::Spec::parse(&std::fs::read_to_string(root.join("asv.toml")).unwrap(), "asv.toml").unwrap();
@@ -353,13 +356,15 @@ fn closed_loop_run_heap_use_per_step_is_the_feedforwards() {
     eprintln!(
         "closed_loop::run: {per_run:?} in {steps} steps; closed_loop::feedforward {per_call:?} per call, {n} calls per step"
     );
+    // The recorded sample's command row: one allocation per step.
+    let sample_row = 1;
     assert!(
-        per_run.allocs <= steps * n * per_call.allocs,
-        "{per_run:?} beyond {n} feedforward calls {per_call:?} per step"
+        per_run.allocs <= steps * (n * per_call.allocs + sample_row),
+        "{per_run:?} beyond {n} feedforward calls {per_call:?} and one recorded row per step"
     );
     assert!(
-        per_run.frees <= steps * n * per_call.frees,
-        "{per_run:?} beyond {n} feedforward calls {per_call:?} per step"
+        per_run.frees <= steps * (n * per_call.frees + sample_row),
+        "{per_run:?} beyond {n} feedforward calls {per_call:?} and one recorded row per step"
     );
     assert!(per_run.reallocs <= 20, "{per_run:?}: the loop reallocates every step");
 }
