@@ -246,9 +246,14 @@ fn check(mode: &str, run: &Run, watch: &Watch, seconds: f64) -> String {
         mib(rss_last),
         mib(logs)
     );
+    // The run's recording keeps each sample's command row (`Sample::f`, K
+    // numbers in a small allocation of its own since recordings hold any K):
+    // log data that grows with the steps, like the logs allowed for above.
+    let recorded_rows = (STEPS - WINDOW) as i64 * (run.nu * std::mem::size_of::<f64>()) as i64;
     assert!(
-        small_last - small_first <= SMALL_HEAP_SLACK,
-        "{mode}: live small-allocation heap grew from {small_first} to {small_last} bytes"
+        small_last - small_first <= SMALL_HEAP_SLACK + recorded_rows,
+        "{mode}: live small-allocation heap grew from {small_first} to {small_last} bytes \
+         (recorded command rows allowed for: {recorded_rows} bytes)"
     );
     // Tracking: the first ten minutes after convergence against the last ten.
     let nu = run.nu;
