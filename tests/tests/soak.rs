@@ -20,7 +20,8 @@
 //!   a growing vector); and the live heap in allocations under [`SMALL`] bytes,
 //!   where a per-step leak would land (the run's logs are larger than that after
 //!   the first 2048 steps), at most [`SMALL_HEAP_SLACK`] above its first-ten-minute
-//!   peak in the last ten minutes (a counting global allocator);
+//!   peak in the last ten minutes, plus the recording's command rows (K numbers
+//!   per step, each a small allocation of its own) (a counting global allocator);
 //! - **the learner keeps up** (learner thread): no sample dropped, every sample
 //!   sent received, and weight sets still being published and applied in the last
 //!   ten minutes;
