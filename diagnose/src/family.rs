@@ -349,8 +349,9 @@ pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
         },
         Effect::Waves => (-1e3, 1e3),
         Effect::ThrusterEfficiency => (0.02, 3.0),
-        Effect::ThrusterDeadzone => (0.0, 20.0),
-        Effect::ThrusterSaturation => (0.05, 1e3),
+        // The paper's 20 N and 0.05-1000 N at its 6 N bound, scaled to the vessel's.
+        Effect::ThrusterDeadzone => (0.0, 20.0 * model.thrust_scale()),
+        Effect::ThrusterSaturation => (0.05 * model.thrust_scale(), 1e3 * model.thrust_scale()),
         Effect::ActuatorLag => (0.0, 3.0),
         Effect::InputDelay => (0.0, 3.0),
         Effect::ThrusterGeometry => (0.0, 10.0),

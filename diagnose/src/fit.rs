@@ -76,9 +76,11 @@ pub struct Fitted {
     pub criterion: f64,
 }
 
-/// Prior scale of an environmental force (wind coefficients, wave drift), N.
+/// Prior scale of an environmental force (wind coefficients, wave drift), N,
+/// on the paper's vessel; times [`crate::model::VesselModel::thrust_scale`] on another.
 pub const PRIOR_FORCE: f64 = 3.0;
-/// Prior scale of an environmental yaw moment, N m.
+/// Prior scale of an environmental yaw moment, N m, on the paper's vessel;
+/// times [`crate::model::VesselModel::yaw_scale`] on another.
 pub const PRIOR_MOMENT: f64 = 0.5;
 
 /// Prior scale of the change of a slowly varying current from one knot to the
@@ -91,15 +93,15 @@ pub const PRIOR_CURRENT_STEP: f64 = 0.03;
 /// terms (`theta / scale`). Wind at high speed and wave drift both push with a
 /// heading-dependent force; with both in the model, two large opposite forces
 /// fit as well as the true small ones, and the prior picks the small ones. A
-/// force of one newton costs 0.1 of one residual sample's variance.
-fn prior(terms: &[Term]) -> Vec<f64> {
+/// force of one newton costs 0.1 of one residual sample's variance (on the
+/// paper's vessel; the scales follow the vessel's thrust and yaw authority).
+fn prior(terms: &[Term], model: &crate::model::VesselModel) -> Vec<f64> {
+    let (force, moment) = (PRIOR_FORCE * model.thrust_scale(), PRIOR_MOMENT * model.yaw_scale());
     let mut out = Vec::new();
     for t in terms {
         match t.effect {
-            Effect::Wind => out.extend([t.theta[2] / PRIOR_FORCE, t.theta[3] / PRIOR_FORCE, t.theta[4] / PRIOR_MOMENT]),
-            Effect::Waves => {
-                out.extend([t.theta[0] / PRIOR_FORCE, t.theta[1] / PRIOR_FORCE, t.theta[2] / PRIOR_MOMENT])
-            }
+            Effect::Wind => out.extend([t.theta[2] / force, t.theta[3] / force, t.theta[4] / moment]),
+            Effect::Waves => out.extend([t.theta[0] / force, t.theta[1] / force, t.theta[2] / moment]),
             Effect::Current if t.form == 1 => {
                 let k = crate::family::CURRENT_KNOTS;
                 for c in 0..2 {
@@ -138,10 +140,11 @@ fn free(terms: &[Term]) -> Vec<(usize, usize)> {
     out
 }
 
-fn fd_step(effect: Effect, i: usize, value: f64) -> f64 {
+fn fd_step(effect: Effect, i: usize, value: f64, model: &crate::model::VesselModel) -> f64 {
     match (effect, i) {
         (Effect::ActuatorLag, 1) => 0.02,
-        (Effect::ThrusterDeadzone, _) | (Effect::ThrusterSaturation, _) => 0.05,
+        // 0.05 N at the paper's 6 N bound.
+        (Effect::ThrusterDeadzone, _) | (Effect::ThrusterSaturation, _) => 0.05 * model.thrust_scale(),
         (Effect::ActuatorLag, _) | (Effect::InputDelay, _) => 0.01,
         (Effect::Wind, 1) => 1e-3,
         (Effect::Wind, 0) => 1e-2,
@@ -197,7 +200,7 @@ impl<'a> Problem<'a> {
     /// The fit's objective: the weighted residuals and the prior's terms.
     fn objective(&self, terms: &[Term], subset: &[usize]) -> Vec<f64> {
         let mut r = self.residuals(terms, subset);
-        r.extend(prior(terms));
+        r.extend(prior(terms, self.ctx.model));
         r
     }
 
@@ -209,7 +212,7 @@ impl<'a> Problem<'a> {
                 let mut moved = terms.to_vec();
                 let x = moved[t].theta[i];
                 let (lo, hi) = term_bounds(&moved[t], i, model);
-                let mut h = fd_step(moved[t].effect, i, x);
+                let mut h = fd_step(moved[t].effect, i, x, model);
                 if x + h > hi {
                     h = -h;
                 }
@@ -433,11 +436,16 @@ impl<'a> Problem<'a> {
         let grid: Vec<f64> = match effect {
             Effect::ActuatorLag => vec![0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.7, 1.0],
             Effect::InputDelay => (1..=20).map(|k| 0.05 * k as f64).collect(),
-            Effect::ThrusterDeadzone => (1..=30).map(|k| 0.1 * k as f64).collect(),
+            // 0.1-3 N at the paper's 6 N bound.
+            Effect::ThrusterDeadzone => {
+                let scale = self.ctx.model.thrust_scale();
+                (1..=30).map(|k| 0.1 * k as f64 * scale).collect()
+            }
             Effect::ThrusterAsymmetry => (1..=12).map(|k| 0.2 * k as f64).collect(),
             Effect::ThrusterSaturation => {
                 let fmax = self.ctx.data.f.iter().flatten().fold(0.0f64, |m, f| m.max(f.abs()));
-                (1..).map(|k| 0.25 * k as f64).take_while(|s| *s < fmax).collect()
+                let scale = self.ctx.model.thrust_scale();
+                (1..).map(|k| 0.25 * k as f64 * scale).take_while(|s| *s < fmax).collect()
             }
             _ => Vec::new(),
         };

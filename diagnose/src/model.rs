@@ -186,6 +186,25 @@ pub struct VesselModel {
 /// as a thruster at an angle (the written matrix has four to six digits).
 pub const UNIT_COLUMN_TOLERANCE: f64 = 1e-6;
 
+/// The paper's thrust bound, N (Table I's vessel: `±6 N` on each thruster):
+/// the scale the diagnosis's thrust-level constants were set at.
+pub const PAPER_BOUND: f64 = 6.0;
+
+/// The yaw row of the paper's thrust matrix (eq. 2, `a = 0.45 m`, `b = 0.9 m`).
+const PAPER_YAW_ROW: [f64; 4] = [0.225, -0.225, 0.45, -0.45];
+
+/// The largest yaw moment commands within `lower..upper` give through the yaw
+/// row `yaw`: `max |sum_k yaw_k f_k|` over the box, N m.
+fn yaw_authority(yaw: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+    let (mut hi, mut lo) = (0.0, 0.0);
+    for k in 0..yaw.len() {
+        let (a, c) = (yaw[k] * lower[k], yaw[k] * upper[k]);
+        hi += a.max(c);
+        lo += a.min(c);
+    }
+    f64::max(hi, -lo)
+}
+
 /// A thruster as the model places it.
 ///
 /// A thruster at `(x, y)` pushing at angle `a` contributes the column
@@ -373,6 +392,37 @@ impl VesselModel {
         match self.spec.thruster_layout {
             codegen::spec::ThrusterLayout::Paper { a, b } => Some((a, b)),
             _ => None,
+        }
+    }
+
+    /// The scale of this vessel's thrust against the paper's: its largest
+    /// command magnitude (the spec's `[bounds.input]`) over [`PAPER_BOUND`];
+    /// exactly 1 for the paper's vessel, 1 when the bounds are not finite.
+    /// The dead band's and saturation's starting grids, bounds and
+    /// difference steps and the environmental force prior scale with it.
+    pub fn thrust_scale(&self) -> f64 {
+        let spec = &self.spec;
+        let widest = spec.input_lower.iter().chain(spec.input_upper.iter()).fold(0.0f64, |m, x| m.max(x.abs()));
+        if widest.is_finite() && widest > 0.0 {
+            widest / PAPER_BOUND
+        } else {
+            1.0
+        }
+    }
+
+    /// The scale of this vessel's yaw authority against the paper's (8.1 N m,
+    /// eq. 2's yaw row at `±6 N`): the largest yaw moment the spec's thrust
+    /// matrix gives within its bounds, over the paper's; exactly 1 for the
+    /// paper's vessel, 1 when it is not finite or zero. The environmental
+    /// moment prior scales with it.
+    pub fn yaw_scale(&self) -> f64 {
+        let spec = &self.spec;
+        let paper = yaw_authority(&PAPER_YAW_ROW, &[-PAPER_BOUND; 4], &[PAPER_BOUND; 4]);
+        let own = yaw_authority(&spec.thrust_matrix[2], &spec.input_lower, &spec.input_upper);
+        if own.is_finite() && own > 0.0 {
+            own / paper
+        } else {
+            1.0
         }
     }
 

@@ -47,32 +47,78 @@ impl Default for Campaign {
     }
 }
 
-/// The tracking stretch's controller: feedforward of the nominal hull plus a
+/// How the crew drives a vessel other than the paper's, beyond what
+/// [`Campaign`] says: per-thruster command limits, the hull its tracking
+/// feedforward and gains assume, and the scale of its excitation.
+/// [`Crew::paper`] is what [`record`] uses.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Crew {
+    /// Lowest command of each thruster, N.
+    pub lower: Vec<f64>,
+    /// Highest command of each thruster, N.
+    pub upper: Vec<f64>,
+    /// The hull the tracker's feedforward uses; its PD gains scale with this
+    /// hull's inertia against Table I's "Model" (the paper's gains at 1).
+    pub hull: VesselParams,
+    /// The excitation's random walk (eq. 32).
+    pub walk: Kind,
+    /// Stationary standard deviation of the per-thruster dither, N.
+    pub dither: f64,
+    /// Line-of-sight distance of the tracker, m: on a layout without sway
+    /// authority (a twin-propeller boat) the sway error is steered out, the
+    /// heading aiming at the path with the angle `atan(e_y / L)`. `None`: no
+    /// line of sight (the paper's crew; a sway error the layout cannot push
+    /// out is left to the damping).
+    pub lookahead: Option<f64>,
+}
+
+impl Crew {
+    /// The paper's crew: `±bound` on each of `nu` thrusters, Table I's "Model"
+    /// hull, the walk [`Kind::WALK`] and a 1 N dither.
+    pub fn paper(bound: f64, nu: usize) -> Crew {
+        Crew {
+            lower: vec![-bound; nu],
+            upper: vec![bound; nu],
+            hull: VesselParams::table_i_model(),
+            walk: Kind::WALK,
+            dither: 1.0,
+            lookahead: None,
+        }
+    }
+}
+
+/// The tracking stretch's controller: feedforward of the crew's hull plus a
 /// body-frame PD on pose errors, allocated through `B+`. It needs no model
-/// beyond Table I's "Model" rows; its only job is to follow the path roughly.
+/// beyond the crew's hull; its only job is to follow the path roughly.
 struct Tracker {
     path: Sinusoid,
-    /// Table I's "Model" hull.
     hull: VesselParams,
     b: ThrustMatrix,
     pinv: Vec<[f64; 3]>,
+    /// The PD gains' scale per axis (the crew's hull against Table I's "Model").
+    scale: [f64; 3],
+    /// Line-of-sight distance, m (`None` with sway authority).
+    lookahead: Option<f64>,
 }
 
 impl Tracker {
-    fn command(&self, t: f64, q: &[f64; 6], bound: f64) -> Vec<f64> {
+    fn command(&self, t: f64, q: &[f64; 6], lower: &[f64], upper: &[f64]) -> Vec<f64> {
         let r = self.path.state(t);
         let hull = &self.hull;
         let ff = self.path.feedforward(t, &hull.mass, &hull.damping, &hull.damping_quadratic, &self.b);
         let (s, c) = q[2].sin_cos();
         let (ex, ey) = (r[0] - q[0], r[1] - q[1]);
-        let e_body = [c * ex + s * ey, -s * ex + c * ey, wrap(r[2] - q[2])];
-        let gains_p = [8.0, 8.0, 3.0];
-        let gains_d = [10.0, 10.0, 1.5];
+        let mut e_body = [c * ex + s * ey, -s * ex + c * ey, wrap(r[2] - q[2])];
+        if let Some(l) = self.lookahead {
+            e_body[2] = wrap(e_body[2] + (e_body[1] / l).atan());
+        }
+        let gains_p = [8.0 * self.scale[0], 8.0 * self.scale[1], 3.0 * self.scale[2]];
+        let gains_d = [10.0 * self.scale[0], 10.0 * self.scale[1], 1.5 * self.scale[2]];
         let tau: [f64; 3] = std::array::from_fn(|i| gains_p[i] * e_body[i] + gains_d[i] * (r[3 + i] - q[3 + i]));
         (0..self.pinv.len())
             .map(|k| {
                 let fb: f64 = (0..3).map(|j| self.pinv[k][j] * tau[j]).sum();
-                (ff[k] + fb).clamp(-bound, bound)
+                (ff[k] + fb).clamp(lower[k], upper[k])
             })
             .collect()
     }
@@ -85,17 +131,44 @@ impl Tracker {
 ///
 /// If `campaign.thrust_matrix` has another thruster count than the scenario's vessel.
 pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
+    let nu = campaign
+        .thrust_matrix
+        .as_ref()
+        .map_or_else(|| scenario.vessel.nominal_thrust_matrix()[0].len(), |b| b[0].len());
+    record_by(scenario, campaign, &Crew::paper(campaign.bound, nu))
+}
+
+/// [`record`] by the crew `crew`: its limits (`campaign.bound` is not used),
+/// hull and excitation scale.
+///
+/// # Panics
+///
+/// If `campaign.thrust_matrix` has another thruster count than the scenario's
+/// vessel, or `crew`'s limits another count than the thrust matrix.
+pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recording {
     let dt = scenario.simulation.dt;
-    let hull = VesselParams::table_i_model();
     let b = campaign.thrust_matrix.clone().unwrap_or_else(|| scenario.vessel.nominal_thrust_matrix());
-    let mut excitation = Excitation::new(Kind::WALK, &b, campaign.bound, campaign.seed);
-    // Per-thruster Ornstein-Uhlenbeck dither, standard deviation 1 N, correlation time 2 s.
+    assert!(crew.lower.len() == b[0].len() && crew.upper.len() == b[0].len(), "one limit per thruster");
+    let (lower, upper) = (&crew.lower, &crew.upper);
+    // The walk is clipped to the widest limit, then each command to its own.
+    let bound = lower.iter().chain(upper.iter()).fold(0.0f64, |m, x| m.max(x.abs()));
+    let mut excitation = Excitation::new(crew.walk, &b, bound, campaign.seed);
+    // Per-thruster Ornstein-Uhlenbeck dither, standard deviation `crew.dither`, correlation time 2 s.
     let mut rng = StdRng::seed_from_u64(campaign.seed.wrapping_add(0x5eed));
     let mut dither = vec![0.0; b[0].len()];
     let steps_excite = (campaign.excitation / dt).round() as usize;
     let steps_track = (campaign.tracking / dt).round() as usize;
     let path = Sinusoid::new(scenario.reference.clone(), campaign.tracking + 1.0);
-    let tracker = Tracker { path, hull, pinv: crate::excitation::pseudo_inverse(&b), b };
+    let model = VesselParams::table_i_model();
+    let scale = std::array::from_fn(|i| crew.hull.mass[i][i] / model.mass[i][i]);
+    let tracker = Tracker {
+        path,
+        hull: crew.hull.clone(),
+        pinv: crate::excitation::pseudo_inverse(&b),
+        b,
+        scale,
+        lookahead: crew.lookahead,
+    };
     let mut world = Simulator::new(scenario, [0.0; 6]);
     let mut samples = Vec::with_capacity(steps_excite + steps_track);
     // The path is laid out from wherever the excitation left the vessel.
@@ -106,10 +179,11 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
             let base = excitation.next(dt);
             base.iter()
                 .zip(dither.iter_mut())
-                .map(|(&base, dither)| {
+                .enumerate()
+                .map(|(k, (&base, dither))| {
                     let w: f64 = StandardNormal.sample(&mut rng);
-                    *dither += -0.5 * *dither * dt + dt.sqrt() * w;
-                    (base + *dither).clamp(-campaign.bound, campaign.bound)
+                    *dither += -0.5 * *dither * dt + crew.dither * dt.sqrt() * w;
+                    (base + *dither).clamp(lower[k], upper[k])
                 })
                 .collect()
         } else {
@@ -120,7 +194,7 @@ pub fn record(scenario: &Scenario, campaign: &Campaign) -> Recording {
             let mut local = q;
             local[0] -= origin[0];
             local[1] -= origin[1];
-            tracker.command(t, &local, campaign.bound)
+            tracker.command(t, &local, lower, upper)
         };
         world.step(&f);
         samples.push(Sample { t: i as f64 * dt, q, f });

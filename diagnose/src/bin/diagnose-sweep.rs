@@ -1,7 +1,7 @@
 //! `diagnose-sweep`: the concealed-data proof of `asv diagnose` over many seeds.
 //!
 //! ```text
-//! cargo run --release -p diagnose --bin diagnose-sweep -- [--seeds N] [--first S] [--only NAME] [--threads T]
+//! cargo run --release -p diagnose --bin diagnose-sweep -- [--vessel paper|catamaran|x4] [--seeds N] [--first S] [--only NAME] [--threads T]
 //! ```
 //!
 //! Runs every family in every form (truths drawn from the ranges of
@@ -15,8 +15,15 @@
 //! (waves at full intensity: the one-step residual falls on every axis).
 //! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
 //! family id (all its forms).
+//!
+//! `--vessel` runs the cases on another vessel (default `paper`): its spec as
+//! the model, its truth scenario's hull and thrusters as the base truth, the
+//! truths drawn from ranges scaled to it ([`diagnose::cases::draw_scaled`]) and
+//! its own crew's campaign ([`diagnose::cases::Setup::crew`]). The paper's case
+//! is replaced by the vessel's `truth` case ([`diagnose::cases::Case::truth`]);
+//! cases that cannot run on the vessel are listed as skipped, with the reason.
 
-use diagnose::cases::{run, Case, Concealed, Outcome, PAIRS};
+use diagnose::cases::{run, Case, Concealed, Outcome, Vessel, PAIRS};
 
 fn line(name: &str, seed: u64, o: &Outcome, ok: bool) -> String {
     let params: Vec<String> = o
@@ -54,6 +61,16 @@ fn main() {
     let first: u64 = value("--first").and_then(|v| v.parse().ok()).unwrap_or(1);
     let threads: usize = value("--threads").and_then(|v| v.parse().ok()).unwrap_or(2).max(1);
     let only = value("--only");
+    let vessel = match value("--vessel") {
+        None => Vessel::Paper,
+        Some(v) => match Vessel::from_id(&v) {
+            Some(v) => v,
+            None => {
+                eprintln!("diagnose-sweep: --vessel {v}: expected paper, catamaran or x4");
+                std::process::exit(2);
+            }
+        },
+    };
     let mut cases: Vec<Case> = Concealed::all().into_iter().map(Case::concealed).collect();
     cases.push(Case::waves_full());
     // Truths in forms the library before issue 14 lacked, left out of it again.
@@ -65,12 +82,17 @@ fn main() {
     }
     cases.push(Case::clean());
     cases.push(Case::paper());
+    if vessel != Vessel::Paper {
+        cases.push(Case::truth(vessel));
+    }
+    let cases: Vec<Case> = cases.into_iter().map(|c| c.on(vessel)).collect();
     let selected = |c: &Case| {
         only.as_deref().is_none_or(|o| {
             c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+') && !c.name.contains(' ')
         })
     };
-    let cases: Vec<Case> = cases.into_iter().filter(selected).collect();
+    let (cases, skipped): (Vec<Case>, Vec<Case>) =
+        cases.into_iter().filter(selected).partition(|c| c.skip_reason().is_none());
     let jobs: Vec<(usize, u64)> = (0..cases.len()).flat_map(|c| (first..first + seeds).map(move |s| (c, s))).collect();
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results = std::sync::Mutex::new(Vec::new());
@@ -111,4 +133,7 @@ fn main() {
         total.1 += n;
     }
     println!("\ntotal: {}/{} runs passed", total.0, total.1);
+    for c in &skipped {
+        println!("skipped `{}` on {}: {}", c.name, vessel.id(), c.skip_reason().unwrap_or_default());
+    }
 }
