@@ -291,9 +291,22 @@ impl Actuators {
     }
 
     /// The thrust thruster `k` is driven towards for command `f` (the static
-    /// map): saturation, dead-zone, efficiency, reverse ratio, then the hard
-    /// limits `thrust_min`/`thrust_max`.
+    /// map): saturation, dead-zone, efficiency, reverse ratio ([`Actuators::set_point`]),
+    /// then the hard limits `thrust_min`/`thrust_max` ([`Actuators::limit`]).
     pub fn static_map(&self, k: usize, f: f64) -> f64 {
+        self.limit(k, self.set_point(k, f))
+    }
+
+    /// Thruster `k`'s delivered thrust `f` clamped to its hard limits.
+    pub fn limit(&self, k: usize, f: f64) -> f64 {
+        // Clamping by infinite limits returns `f` unchanged, bit for bit.
+        f.clamp(self.thrust_min.get(k), self.thrust_max.get(k))
+    }
+
+    /// The static map of command `f` before the hard limits: saturation,
+    /// dead-zone, efficiency, reverse ratio, in the command's own units (a thrust,
+    /// or with `[vessel.propellers] input = "shaft_speed"` a shaft speed).
+    pub fn set_point(&self, k: usize, f: f64) -> f64 {
         let saturation = self.saturation.get(k);
         let f = match self.saturation_form {
             SaturationForm::Hard => f.clamp(-saturation, saturation),
@@ -310,9 +323,11 @@ impl Actuators {
             }
         };
         let f = self.efficiency.get(k) * f;
-        let f = if f < 0.0 { self.reverse_ratio.get(k) * f } else { f };
-        // Clamping by infinite limits returns `f` unchanged, bit for bit.
-        f.clamp(self.thrust_min.get(k), self.thrust_max.get(k))
+        if f < 0.0 {
+            self.reverse_ratio.get(k) * f
+        } else {
+            f
+        }
     }
 
     /// Whether thruster `k` responds with a lag (and so carries a thrust state).
@@ -323,5 +338,83 @@ impl Actuators {
     /// Whether thruster `k`'s lag is the second-order response.
     pub fn second_order(&self, k: usize) -> bool {
         self.lagged(k) && self.response == Response::SecondOrder
+    }
+}
+
+/// What a mapped thruster's command is.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PropellerInput {
+    /// A thrust, N, as the controller plans it. The drive turns it into a shaft
+    /// speed set point on the forward curve, `n = sign(f) sqrt(|f| / k_forward)`
+    /// (a drive calibrated ahead, as bollard-pull tests calibrate it), so astern
+    /// the propeller delivers `k_reverse / k_forward` of the command.
+    #[default]
+    Thrust,
+    /// The shaft speed set point itself, rev/s (a vessel commanded in rpm; the
+    /// controller's spec must then model `k n |n|` itself, e.g. in `[[vehicle.force]]`).
+    ShaftSpeed,
+}
+
+/// `[vessel.propellers]`: fixed-pitch propellers, whose thrust is `k n |n|` of
+/// the shaft speed `n` (rev/s), with one `k` ahead and another astern. With it
+/// the lag of `[vessel.actuators]` acts on the shaft speed, as a motor's inertia
+/// does, so the thrust rises as the square of a first-order response (slower to
+/// start than a thrust lag of the same time constant, and quicker to drop).
+/// Absent, the thrust itself responds.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Propellers {
+    /// Thrust coefficient ahead, N / (rev/s)^2 (`K_T rho D^4`); one number, or one per thruster.
+    pub k_forward: PerThruster,
+    /// Thrust coefficient astern, N / (rev/s)^2 (default: `k_forward`; a fixed-pitch
+    /// propeller's is typically 0.6-0.8 of it).
+    #[serde(default)]
+    pub k_reverse: Option<PerThruster>,
+    /// What the commands are (`thrust`, the default, or `shaft_speed`).
+    #[serde(default)]
+    pub input: PropellerInput,
+}
+
+impl Propellers {
+    /// Thruster `k`'s coefficient astern.
+    fn reverse(&self, k: usize) -> f64 {
+        self.k_reverse.as_ref().unwrap_or(&self.k_forward).get(k)
+    }
+
+    /// The first key that does not fit `nu` thrusters or is not a positive,
+    /// finite coefficient, with what was expected.
+    pub fn check(&self, nu: usize) -> Result<(), ActuatorProblem> {
+        for (key, v) in [("k_forward", Some(&self.k_forward)), ("k_reverse", self.k_reverse.as_ref())] {
+            let Some(v) = v else { continue };
+            if !v.fits(nu) {
+                return Err((
+                    key,
+                    format!(
+                        "vessel.propellers.{key} does not have one value per thruster (the vessel has {nu}); \
+                         give one number for all, or {nu}"
+                    ),
+                ));
+            }
+            if !v.all(|c| c > 0.0 && c.is_finite()) {
+                return Err((key, format!("vessel.propellers.{key} must be a positive, finite N/(rev/s)^2")));
+            }
+        }
+        Ok(())
+    }
+
+    /// The shaft speed thruster `k` is driven towards for its set point (a thrust
+    /// or a shaft speed, by [`Propellers::input`]).
+    pub fn shaft_target(&self, k: usize, set_point: f64) -> f64 {
+        match self.input {
+            PropellerInput::Thrust => set_point.signum() * (set_point.abs() / self.k_forward.get(k)).sqrt(),
+            PropellerInput::ShaftSpeed => set_point,
+        }
+    }
+
+    /// The thrust of thruster `k` at shaft speed `n`: `k n |n|`.
+    pub fn thrust(&self, k: usize, n: f64) -> f64 {
+        let c = if n >= 0.0 { self.k_forward.get(k) } else { self.reverse(k) };
+        c * n * n.abs()
     }
 }

@@ -31,7 +31,7 @@
 use crate::allocation::{layout_matrix, ThrustMatrix};
 use serde::Deserialize;
 
-pub use crate::actuators::{Actuators, DeadzoneForm, PerThruster, Response, SaturationForm};
+pub use crate::actuators::{Actuators, DeadzoneForm, PerThruster, PropellerInput, Propellers, Response, SaturationForm};
 
 /// One thruster of a `[vessel.thrusters] layout`: where it sits and where it pushes.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -76,6 +76,9 @@ pub struct VesselParams {
     pub thrusters: Option<Thrusters>,
     /// Actuator effects.
     pub actuators: Actuators,
+    /// `[vessel.propellers]`: thrust from shaft speed (`k n |n|`); none = the
+    /// thrust responds directly.
+    pub propellers: Option<Propellers>,
 }
 
 impl Default for VesselParams {
@@ -88,6 +91,7 @@ impl Default for VesselParams {
             b: 0.90,
             thrusters: None,
             actuators: Actuators::default(),
+            propellers: None,
         }
     }
 }
@@ -154,8 +158,11 @@ pub struct Vessel {
     pub params: VesselParams,
     /// `q = [x, y, psi, u, v, r]`.
     pub q: [f64; 6],
-    /// Thrust the propellers deliver now (the lag's state), one per thruster.
+    /// Thrust the propellers deliver now, one per thruster (the lag's state
+    /// unless `[vessel.propellers]` is given, whose lag acts on the shaft speed).
     pub thrust: Vec<f64>,
+    /// The shaft speeds, rev/s (the lag's state with `[vessel.propellers]`; zero without).
+    pub shaft_speed: Vec<f64>,
     /// Its rate of change (the second-order response's second state).
     thrust_rate: Vec<f64>,
     /// The commands of the last substeps, oldest first, K numbers each: as
@@ -213,7 +220,11 @@ impl Vessel {
         let minv = inverse3(&params.mass)?;
         let b_true = params.thrust_matrix();
         let nu = b_true[0].len();
-        if nu == 0 || b_true.iter().any(|row| row.len() != nu) || params.actuators.check(nu).is_err() {
+        if nu == 0
+            || b_true.iter().any(|row| row.len() != nu)
+            || params.actuators.check(nu).is_err()
+            || params.propellers.as_ref().is_some_and(|p| p.check(nu).is_err())
+        {
             return None;
         }
         let scratch = Scratch {
@@ -227,6 +238,7 @@ impl Vessel {
             params,
             q: q0,
             thrust: vec![0.0; nu],
+            shaft_speed: vec![0.0; nu],
             thrust_rate: vec![0.0; nu],
             delay_line: Default::default(),
             minv,
@@ -245,13 +257,34 @@ impl Vessel {
         &self.b_true
     }
 
-    /// The thrust each propeller is driven towards for a (delayed) command.
+    /// The thrust each propeller is driven towards for a (delayed) command, and
+    /// delivers once it has settled.
     pub fn target_thrust(&self, command: &[f64]) -> Vec<f64> {
-        (0..self.nu()).map(|k| self.params.actuators.static_map(k, command[k])).collect()
+        (0..self.nu()).map(|k| self.delivered(k, self.target(k, command[k]))).collect()
+    }
+
+    /// What thruster `k`'s response is driven towards for its (delayed) command:
+    /// its thrust, or with `[vessel.propellers]` its shaft speed.
+    fn target(&self, k: usize, command: f64) -> f64 {
+        let act = &self.params.actuators;
+        match &self.params.propellers {
+            None => act.static_map(k, command),
+            Some(p) => p.shaft_target(k, act.set_point(k, command)),
+        }
+    }
+
+    /// The thrust thruster `k` delivers at response state `state` (a thrust,
+    /// or with `[vessel.propellers]` a shaft speed).
+    fn delivered(&self, k: usize, state: f64) -> f64 {
+        match &self.params.propellers {
+            None => state,
+            Some(p) => self.params.actuators.limit(k, p.thrust(k, state)),
+        }
     }
 
     /// `q_dot` for the state `(q, actuator)`, with the actuator state
-    /// `[thrust, thrust_rate]` (2K numbers); writes the actuator's rate into `adot`.
+    /// `[response, response_rate]` (2K numbers: thrusts, or shaft speeds with
+    /// `[vessel.propellers]`); writes the actuator's rate into `adot`.
     fn derivative(
         &self,
         q: &[f64; 6],
@@ -270,8 +303,8 @@ impl Vessel {
         let mu = m[0][0] * nr[0] + m[0][1] * nr[1] + m[0][2] * nr[2];
         let mv = m[1][0] * nr[0] + m[1][1] * nr[1] + m[1][2] * nr[2];
         let coriolis = [-mv * nr[2], mu * nr[2], mv * nr[0] - mu * nr[1]];
-        // A lagged thruster delivers its state, an instantaneous one its target.
-        let f_act = |k: usize| if act.lagged(k) { actuator[k] } else { target[k] };
+        // A lagged thruster delivers (the thrust of) its state, an instantaneous one its target's.
+        let f_act = |k: usize| self.delivered(k, if act.lagged(k) { actuator[k] } else { target[k] });
         let mut rhs = [0.0; 3];
         for i in 0..3 {
             let tau: f64 = (0..nu).map(|k| self.b_true[i][k] * f_act(k)).sum();
@@ -327,11 +360,12 @@ impl Vessel {
         let mut w = std::mem::take(&mut self.scratch);
         self.delay(command, h, &mut w.delayed);
         for k in 0..nu {
-            w.target[k] = self.params.actuators.static_map(k, w.delayed[k]);
+            w.target[k] = self.target(k, w.delayed[k]);
         }
         let add = |a: &[f64; 6], k: &[f64; 6], s: f64| -> [f64; 6] { std::array::from_fn(|i| a[i] + s * k[i]) };
         let q = self.q;
-        w.start[..nu].copy_from_slice(&self.thrust);
+        let mapped = self.params.propellers.is_some();
+        w.start[..nu].copy_from_slice(if mapped { &self.shaft_speed } else { &self.thrust });
         w.start[nu..].copy_from_slice(&self.thrust_rate);
         let [l1, l2, l3, l4] = &mut w.rates;
         let k1 = self.derivative(&q, &w.start, &w.target, env, l1);
@@ -344,11 +378,17 @@ impl Vessel {
         self.q = std::array::from_fn(|i| q[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]));
         let next = |i: usize| w.start[i] + h / 6.0 * (l1[i] + 2.0 * l2[i] + 2.0 * l3[i] + l4[i]);
         for k in 0..nu {
-            if self.params.actuators.lagged(k) {
-                self.thrust[k] = next(k);
+            let state = if self.params.actuators.lagged(k) {
                 self.thrust_rate[k] = next(nu + k);
+                next(k)
             } else {
-                self.thrust[k] = w.target[k];
+                w.target[k]
+            };
+            if mapped {
+                self.shaft_speed[k] = state;
+                self.thrust[k] = self.delivered(k, state);
+            } else {
+                self.thrust[k] = state;
             }
         }
         self.scratch = w;
@@ -449,5 +489,55 @@ mod tests {
         let x: f64 = 0.3 / 0.2;
         let expected = 2.0 * (1.0 - (1.0 + x) * (-x).exp());
         assert!((v.thrust[0] - expected).abs() < 1e-5, "{} vs {expected}", v.thrust[0]);
+    }
+
+    /// Propellers driven by thrust commands deliver the command ahead (the
+    /// drive inverts the forward curve) and `k_reverse / k_forward` of it astern;
+    /// commanded in shaft speed they deliver `k n |n|`; the hard limits clamp the
+    /// delivered thrust. Coefficients drawn at random, not on a grid.
+    #[test]
+    fn propeller_maps_deliver_k_n_abs_n() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+        for _ in 0..20 {
+            let (kf, kr): (f64, f64) = (rng.random_range(0.5..30.0), rng.random_range(0.2..20.0));
+            let mut p = VesselParams::default();
+            p.propellers = Some(Propellers { k_forward: kf.into(), k_reverse: Some(kr.into()), input: PropellerInput::Thrust });
+            let v = Vessel::new(p.clone(), [0.0; 6]).unwrap();
+            let c: [f64; 4] = std::array::from_fn(|_| rng.random_range(-6.0..6.0));
+            let t = v.target_thrust(&c);
+            for k in 0..4 {
+                let want = if c[k] >= 0.0 { c[k] } else { c[k] * kr / kf };
+                assert!((t[k] - want).abs() <= 1e-12 * (1.0 + want.abs()), "{k}: {} vs {want}", t[k]);
+            }
+            p.propellers.as_mut().unwrap().input = PropellerInput::ShaftSpeed;
+            p.actuators.thrust_max = 4.0.into();
+            let v = Vessel::new(p, [0.0; 6]).unwrap();
+            let t = v.target_thrust(&c);
+            for k in 0..4 {
+                let want = (if c[k] >= 0.0 { kf } else { kr } * c[k] * c[k].abs()).min(4.0);
+                assert!((t[k] - want).abs() <= 1e-12 * (1.0 + want.abs()), "{k}: {} vs {want}", t[k]);
+            }
+        }
+    }
+
+    /// With a propeller map the lag acts on the shaft speed: after a step of the
+    /// shaft-speed set point `n_c`, `n(t) = n_c (1 - e^(-t/T))` and the thrust is
+    /// `k n(t)^2`, below the thrust lag's `k n_c^2 (1 - e^(-t/T))` at every t.
+    #[test]
+    fn the_lag_of_a_propeller_acts_on_its_shaft_speed() {
+        let (k, tau, nc) = (0.8, 0.3, 2.5);
+        let mut p = VesselParams::default();
+        p.actuators.lag = tau.into();
+        p.propellers = Some(Propellers { k_forward: k.into(), k_reverse: None, input: PropellerInput::ShaftSpeed });
+        let mut v = Vessel::new(p, [0.0; 6]).unwrap();
+        for step in 1..=60 {
+            v.substep(&[nc; 4], &Environment::default(), 0.01);
+            let t = step as f64 * 0.01;
+            let n = nc * (1.0 - (-t / tau).exp());
+            assert!((v.shaft_speed[0] - n).abs() < 1e-7, "t = {t}: n {} vs {n}", v.shaft_speed[0]);
+            assert!((v.thrust[0] - k * n * n).abs() < 1e-6, "t = {t}: thrust {} vs {}", v.thrust[0], k * n * n);
+            assert!(v.thrust[0] < k * nc * nc * (1.0 - (-t / tau).exp()));
+        }
     }
 }
