@@ -63,7 +63,7 @@ impl Default for NoiseParams {
 pub struct Scenario {
     /// `[simulation]`.
     pub simulation: SimulationParams,
-    /// `[vessel]`, with `[vessel.actuators]`.
+    /// `[vessel]`, with `[vessel.thrusters]`, `[vessel.actuators]` and `[vessel.propellers]`.
     pub vessel: VesselParams,
     /// `[waves]`.
     pub waves: WaveParams,
@@ -275,6 +275,9 @@ impl Scenario {
         let nu = check_thrusters(&s.vessel).map_err(|(path, message)| located(&path, message))?;
         if let Err((key, message)) = s.vessel.actuators.check(nu) {
             return Err(located(&["vessel", "actuators", key], message));
+        }
+        if let Some(Err((key, message))) = s.vessel.propellers.as_ref().map(|p| p.check(nu)) {
+            return Err(located(&["vessel", "propellers", key], message));
         }
         // (holds, table, key the error points at, what was expected)
         let checks: [(bool, &str, &str, &str); 10] = [
@@ -527,6 +530,10 @@ mod tests {
             ("[wind]\ngust_time_constant = inf\n", "wind.gust_time_constant must be"),
             ("[current]\nturn_rate = nan\n", "current.turn_rate must be"),
             ("[current]\nturn_rate = -inf\n", "current.turn_rate must be"),
+            // Propeller maps.
+            ("[vessel.propellers]\nk_forward = 0.0\n", "vessel.propellers.k_forward must be a positive"),
+            ("[vessel.propellers]\nk_forward = [1.0, 1.0]\n", "vessel.propellers.k_forward does not have one value"),
+            ("[vessel.propellers]\nk_reverse = -0.5\nk_forward = 1.0\n", "vessel.propellers.k_reverse must be"),
         ] {
             let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
             assert!(e.starts_with("s.toml:2:1:") && e.contains(what), "{e}");
