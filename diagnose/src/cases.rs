@@ -165,25 +165,33 @@ impl Setup {
     /// bounds and allocates through the spec's thrust matrix (least squares,
     /// `B^+`, for the catamaran's rank-2 layout); its tracker's feedforward is
     /// the spec's hull. The random walk (eq. 32, the paper's 3, 3 N/sqrt(s)
-    /// and 0.6 N m/sqrt(s)) is scaled per axis by the smaller of the vessel's
-    /// authority against the paper's (`thrust_scale` in surge and sway,
-    /// `yaw_scale` in yaw) and its linear damping against Table I's "Sim"
-    /// (6, 8, 1.35), so that it spans the thrust range without driving the
-    /// hull faster than the paper's walk drives the paper's; the
-    /// per-thruster dither is the paper's 1 N times `thrust_scale`. A layout
-    /// without sway authority is steered onto the path by line of sight (4 s
-    /// of the reference's speed). `None` for the paper's vessel ([`record`]'s crew).
+    /// and 0.6 N m/sqrt(s) decaying at `gamma` = 0.3/s) is scaled per axis by
+    /// the smaller of the vessel's authority against the paper's
+    /// (`thrust_scale` in surge and sway, `yaw_scale` in yaw) and the factor
+    /// that gives the paper's velocity spread on this hull: a force of that
+    /// spectrum drives a hull of inertia `m` and damping `d` to a speed of
+    /// standard deviation `sd(F) / sqrt(d (d + gamma m))`, so the factor is
+    /// that root's ratio to Table I "Sim"'s (12, 24, 1.5 and 6, 8, 1.35). The
+    /// walk spans the thrust range without driving the hull faster than the
+    /// paper's walk drives the paper's. The per-thruster dither is the paper's
+    /// 1 N times `thrust_scale`. A layout without sway authority is steered
+    /// onto the path by line of sight (4 s of the reference's speed). `None`
+    /// for the paper's vessel ([`record`]'s crew).
     pub fn crew(&self) -> Option<Crew> {
         if self.vessel == Vessel::Paper {
             return None;
         }
         let spec = &self.model.spec;
-        let paper_damping = [6.0, 8.0, 1.35];
-        let authority = [self.thrust_scale, self.thrust_scale, self.yaw_scale];
-        let k: [f64; 3] = std::array::from_fn(|i| authority[i].min(spec.damping[i] / paper_damping[i]));
         let sim::excitation::Kind::RandomWalk { intensity, decay } = sim::excitation::Kind::WALK else {
             unreachable!("the campaign's walk is a random walk")
         };
+        let (paper_mass, paper_damping) = ([12.0, 24.0, 1.5], [6.0, 8.0, 1.35]);
+        let admittance = |m: f64, d: f64| (d * (d + decay * m)).sqrt();
+        let authority = [self.thrust_scale, self.thrust_scale, self.yaw_scale];
+        let k: [f64; 3] = std::array::from_fn(|i| {
+            let speed = admittance(spec.mass[i][i], spec.damping[i]) / admittance(paper_mass[i], paper_damping[i]);
+            authority[i].min(speed)
+        });
         let b = &spec.thrust_matrix;
         let lookahead = (!sim::allocation::has_sway_authority(&[b[0].clone(), b[1].clone(), b[2].clone()]))
             .then(|| 4.0 * self.truth.reference.speed.abs().max(0.1));
