@@ -38,6 +38,39 @@ pub fn model_feedforward(
     path: &Sinusoid,
     count: usize,
 ) -> Result<Vec<f64>, Error> {
+    // The first guess: the Table I form's inverse dynamics at the period's midpoint.
+    let guess = crate::table_i_feedforward(spec, path, 0.5 * spec.dt);
+    along(controller, spec, &|t| path.state(t), 0.0, count, guess)
+}
+
+/// [`model_feedforward`] of the course-based reference with the crab angle
+/// `beta` held ([`Sinusoid::crabbed_state`]), for `count` periods from `t0`:
+/// [`crate::run`] computes it at every step over the horizon, as `beta` is
+/// estimated from the measurements as the loop runs. The residual's window
+/// starts at `t0` (padded with the first sample there), so it holds the
+/// reference's past within the horizon only.
+pub(crate) fn course_model_feedforward(
+    controller: &mut dyn Controller,
+    spec: &codegen::Spec,
+    path: &Sinusoid,
+    beta: f64,
+    t0: f64,
+    count: usize,
+) -> Result<Vec<f64>, Error> {
+    let guess = crate::course_table_i_feedforward(spec, path, t0 + 0.5 * spec.dt, beta);
+    along(controller, spec, &|t| path.crabbed_state(t, beta), t0, count, guess)
+}
+
+/// The equilibrium thrusts along the reference states `reference(t)` at
+/// `t0 + j dt`, `j < count`, from the first guess `u`.
+fn along(
+    controller: &mut dyn Controller,
+    spec: &codegen::Spec,
+    reference: &dyn Fn(f64) -> [f64; 6],
+    t0: f64,
+    count: usize,
+    mut u: Vec<f64>,
+) -> Result<Vec<f64>, Error> {
     let (nu, dt) = (spec.nu(), spec.dt);
     let mut window = match learn::layout_of(spec) {
         Some(l) => Some(runtime::HistoryWindow::new(&l.features, l.history)?),
@@ -47,11 +80,9 @@ pub fn model_feedforward(
     let r_inv: Vec<f64> = spec.weight_input.iter().map(|w| if *w > 0.0 { 1.0 / w } else { 1.0 }).collect();
     let (mut next, mut a, mut b) = (vec![0.0; NX], vec![0.0; NX * NX], vec![0.0; NX * nu]);
     let mut out = Vec::with_capacity(count * nu);
-    // The first guess: the Table I form's inverse dynamics at the period's midpoint.
-    let mut u: Vec<f64> = crate::table_i_feedforward(spec, path, 0.5 * dt);
     for j in 0..count {
-        let t = j as f64 * dt;
-        let (x, target) = (path.state(t), path.state(t + dt));
+        let t = t0 + j as f64 * dt;
+        let (x, target) = (reference(t), reference(t + dt));
         if let Some(w) = &mut window {
             if w.filled() == 0 {
                 w.push(&x, &u);

@@ -18,6 +18,7 @@ pub mod experiment;
 pub mod loaded;
 pub mod observer;
 pub mod online;
+pub mod reference;
 pub mod switching;
 
 pub use compensation::Compensated;
@@ -478,11 +479,35 @@ pub fn feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
     f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
 }
 
+/// [`feedforward`] of the course-based reference with the crab angle `beta`
+/// held ([`Sinusoid::crabbed_state`], [`reference`]): the Table I form's
+/// inverse dynamics of the body velocities over ground `[U cos beta, U sin
+/// beta, r]`. The model knows no current, so it takes them for velocities
+/// through the water: for a boat without sway force the sway force they need
+/// is dropped by the least-squares allocation, and the yaw moment includes the
+/// Munk moment of that sway; what the current really does is left to the
+/// feedback and the disturbance estimates.
+pub fn course_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64, beta: f64) -> Vec<f64> {
+    let f = course_table_i_feedforward(spec, path, t, beta);
+    f.iter().enumerate().map(|(c, v)| v.clamp(spec.input_lower[c], spec.input_upper[c])).collect()
+}
+
 /// [`feedforward`] before clipping to the input bounds.
 /// (`codegen::physics`' inverse dynamics and allocation: the model's own force balance).
 pub(crate) fn table_i_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64) -> Vec<f64> {
     let (nu, nu_dot) = path.body_motion(t);
-    let tau = codegen::physics::inverse_dynamics(&codegen::physics::Hull::of(spec), &nu, &nu_dot);
+    inverse_allocation(spec, &nu, &nu_dot)
+}
+
+/// [`course_feedforward`] before clipping to the input bounds.
+pub(crate) fn course_table_i_feedforward(spec: &codegen::Spec, path: &Sinusoid, t: f64, beta: f64) -> Vec<f64> {
+    let (nu, nu_dot) = path.crabbed_body_motion(t, beta);
+    inverse_allocation(spec, &nu, &nu_dot)
+}
+
+/// The Table I form's thrust for the body motion `nu`, `nu_dot`.
+fn inverse_allocation(spec: &codegen::Spec, nu: &[f64; 3], nu_dot: &[f64; 3]) -> Vec<f64> {
+    let tau = codegen::physics::inverse_dynamics(&codegen::physics::Hull::of(spec), nu, nu_dot);
     codegen::physics::allocate(&spec.thrust_matrix, &tau)
         .unwrap_or_else(|| least_squares_allocation(&spec.thrust_matrix, &tau))
 }
@@ -543,7 +568,8 @@ pub struct Run {
     pub t: Vec<f64>,
     /// The simulator's true state at `t` (before the step's command), `[x, y, psi, u, v, r]`.
     pub states: Vec<[f64; 6]>,
-    /// The reference state at `t`.
+    /// The reference state at `t` (on the course-based reference, with the
+    /// crab angle of the step at `t`: its heading is `chi - beta`).
     pub reference: Vec<[f64; 6]>,
     /// The commands applied from `t` to `t + dt`, N: [`Run::nu`] numbers per
     /// step, step after step (one flat row each; [`Run::command_rows`]).
@@ -601,6 +627,11 @@ pub fn check_thrusters(spec: &codegen::Spec, scenario: &Scenario) -> Result<(), 
 /// `scenario.simulation.duration`, following the scenario's sinusoid from its start
 /// offset, with the feedforward of `options.feedforward` as the reference inputs
 /// (both from [`Controller::reference_lead`] periods later than the measurement).
+/// The heading of the reference is the scenario's `[reference] heading`
+/// ([`reference::heading_mode`]): the path's tangent, or the course-based
+/// reference with the crab angle estimated from each step's measurement and
+/// held over the horizon; the feedforward follows the same reference, and the
+/// errors are measured against it ([`Run::reference`]).
 ///
 /// The controller runs once per simulation period, so the spec's `dt` must equal
 /// the scenario's, and it must drive as many thrusters as the scenario's vessel
@@ -635,9 +666,17 @@ pub fn run(
     let q0 = Simulator::start(scenario, path.state(0.0));
     let mut world = Simulator::new(scenario, q0);
     controller.initialize(&q0)?;
+    // The course-based reference: the heading crabs by the estimated crab angle,
+    // held over the horizon ([`reference`]); `None` is the path's reference.
+    let mut crab = match reference::heading_mode(spec, &scenario.reference) {
+        sim::reference::Heading::Course => Some(reference::CrabEstimator::new(&scenario.reference, dt)),
+        _ => None,
+    };
+    // The model's feedforward along the path, once; along the course reference
+    // it follows the crab angle, so it is computed at every step instead.
     let table = match options.feedforward {
-        Feedforward::TableI => None,
-        Feedforward::Model => Some(model_feedforward(controller, spec, &path, steps + lead + n)?),
+        Feedforward::Model if crab.is_none() => Some(model_feedforward(controller, spec, &path, steps + lead + n)?),
+        _ => None,
     };
     let (nx, nu) = (codegen::model::NX, spec.nu());
     let (mut t_log, mut q_true, mut q_ref_log) = (vec![], vec![], vec![]);
@@ -656,17 +695,32 @@ pub fn run(
                 std::thread::sleep(wait);
             }
         }
+        let measured = world.measure();
+        let beta = crab.as_mut().map(|c| c.update(&measured));
         for k in 0..=n {
-            x_ref[k * nx..(k + 1) * nx].copy_from_slice(&path.state(t + (lead + k) as f64 * dt));
+            let tk = t + (lead + k) as f64 * dt;
+            let q = match beta {
+                Some(beta) => path.crabbed_state(tk, beta),
+                None => path.state(tk),
+            };
+            x_ref[k * nx..(k + 1) * nx].copy_from_slice(&q);
         }
+        let course_model = match (beta, options.feedforward) {
+            (Some(beta), Feedforward::Model) => {
+                Some(equilibrium::course_model_feedforward(controller, spec, &path, beta, t + lead as f64 * dt, n)?)
+            }
+            _ => None,
+        };
         for k in 0..n {
             let u = &mut u_ref[k * nu..(k + 1) * nu];
-            match &table {
-                Some(table) => u.copy_from_slice(&table[(step + lead + k) * nu..(step + lead + k + 1) * nu]),
-                None => u.copy_from_slice(&feedforward(spec, &path, t + (lead + k) as f64 * dt)),
+            let tk = t + (lead + k) as f64 * dt;
+            match (&table, &course_model, beta) {
+                (Some(table), _, _) => u.copy_from_slice(&table[(step + lead + k) * nu..(step + lead + k + 1) * nu]),
+                (_, Some(course), _) => u.copy_from_slice(&course[k * nu..(k + 1) * nu]),
+                (_, _, Some(beta)) => u.copy_from_slice(&course_feedforward(spec, &path, tk, beta)),
+                _ => u.copy_from_slice(&feedforward(spec, &path, tk)),
             }
         }
-        let measured = world.measure();
         let start = std::time::Instant::now();
         controller.step(&x_ref, &u_ref, &measured, &mut f)?;
         times.push(start.elapsed().as_secs_f64() * 1e6);
@@ -678,7 +732,12 @@ pub fn run(
         samples.push(Sample { t, q: measured, f: f.clone() });
         t_log.push(t);
         q_true.push(world.state());
-        q_ref_log.push(path.state(t));
+        // The reference the errors are measured against: the controller's own
+        // (with the crab angle of this step on the course reference).
+        q_ref_log.push(match beta {
+            Some(beta) => path.crabbed_state(t, beta),
+            None => path.state(t),
+        });
         f_log.extend_from_slice(&f);
         world.step(&f);
         if let Some(progress) = options.progress {

@@ -280,7 +280,7 @@ impl Scenario {
             return Err(located(&["vessel", "propellers", key], message));
         }
         // (holds, table, key the error points at, what was expected)
-        let checks: [(bool, &str, &str, &str); 10] = [
+        let checks: [(bool, &str, &str, &str); 12] = [
             (
                 sim.dt > 0.0 && sim.dt.is_finite(),
                 "simulation",
@@ -333,6 +333,18 @@ impl Scenario {
             ),
             (s.reference.speed > 0.0, "reference", "speed", "reference.speed must be positive"),
             (s.reference.wavelength > 0.0, "reference", "wavelength", "reference.wavelength must be positive"),
+            (
+                s.reference.crab_time_constant > 0.0 && s.reference.crab_time_constant.is_finite(),
+                "reference",
+                "crab_time_constant",
+                "reference.crab_time_constant must be a positive, finite number of seconds",
+            ),
+            (
+                s.reference.crab_limit > 0.0 && s.reference.crab_limit < std::f64::consts::FRAC_PI_2,
+                "reference",
+                "crab_limit",
+                "reference.crab_limit must be between 0 and pi/2 rad",
+            ),
         ];
         for (ok, table, key, message) in checks {
             if !ok {
@@ -530,6 +542,11 @@ mod tests {
             ("[wind]\ngust_time_constant = inf\n", "wind.gust_time_constant must be"),
             ("[current]\nturn_rate = nan\n", "current.turn_rate must be"),
             ("[current]\nturn_rate = -inf\n", "current.turn_rate must be"),
+            // The course reference's keys.
+            ("[reference]\ncrab_time_constant = 0.0\n", "reference.crab_time_constant must be"),
+            ("[reference]\ncrab_time_constant = nan\n", "reference.crab_time_constant must be"),
+            ("[reference]\ncrab_limit = 1.6\n", "reference.crab_limit must be"),
+            ("[reference]\ncrab_limit = -0.1\n", "reference.crab_limit must be"),
             // Propeller maps.
             ("[vessel.propellers]\nk_forward = 0.0\n", "vessel.propellers.k_forward must be a positive"),
             ("[vessel.propellers]\nk_forward = [1.0, 1.0]\n", "vessel.propellers.k_forward does not have one value"),
@@ -537,6 +554,17 @@ mod tests {
         ] {
             let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
             assert!(e.starts_with("s.toml:2:1:") && e.contains(what), "{e}");
+        }
+        // A heading mode that does not exist: serde's error at the value, with the choices.
+        for (src, what) in [
+            (
+                "[reference]\nheading = \"sideways\"\n",
+                "unknown variant `sideways`, expected one of `auto`, `path`, `course`",
+            ),
+            ("[reference]\nheading = 1\n", "invalid type: integer `1`"),
+        ] {
+            let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
+            assert!(e.starts_with("s.toml:2:11:") && e.contains(what), "{e}");
         }
         // The offending key's own line, in its own table (`speed` is also a wind key).
         let src = "[wind]\nspeed = 3.0\n\n[reference]\namplitude = 1.0\nspeed = -0.2\n";

@@ -47,6 +47,7 @@ fn the_c_feedforward_equals_the_closed_loop_model_feedforward_on_random_paths() 
             amplitude: rng.random_range(0.2..1.5),
             wavelength: rng.random_range(6.0..20.0),
             speed: rng.random_range(0.1..0.5),
+            ..Default::default()
         };
         let path = Sinusoid::new(params.clone(), (count + 2) as f64 * asv::DT);
         let mut generated =

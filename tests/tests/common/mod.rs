@@ -380,7 +380,7 @@ pub struct Sinusoid(pub sim::reference::Sinusoid);
 impl Sinusoid {
     pub fn new(amplitude: f64, wavelength: f64, speed: f64, duration: f64) -> Sinusoid {
         Sinusoid(sim::reference::Sinusoid::new(
-            sim::reference::SinusoidParams { amplitude, wavelength, speed },
+            sim::reference::SinusoidParams { amplitude, wavelength, speed, ..Default::default() },
             duration,
         ))
     }
