@@ -113,6 +113,7 @@ pub fn dataset(
     spec: &Path,
     scenario: Option<&Path>,
     out: &Path,
+    solver: SolverChoice,
     progress: bool,
 ) -> Result<(Manifest, f64), Failure> {
     let cfg = match config {
@@ -132,10 +133,10 @@ pub fn dataset(
             spec.dt, base.simulation.dt
         )));
     }
-    // Fail on a spec without a compiled-in solver before starting the threads.
-    controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
+    // Fail on a solver that cannot be had (or built) before starting the threads.
+    controller::for_spec(&spec, solver, QpChoice::Spec)?;
     let pb = bar(cfg.runs as u64, "asv dataset [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", progress);
-    let make = || controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec);
+    let make = || controller::for_spec(&spec, solver, QpChoice::Spec);
     let tick = || pb.inc(1);
     let m = closed_loop::dataset::generate(&spec, &base, &cfg, out, &make, &tick)?;
     pb.finish_and_clear();
@@ -328,6 +329,9 @@ pub struct CompareRequest<'a> {
     pub effort_sweep: Vec<f64>,
     /// F_RMS levels to read the sweep at (empty: a 0.1 N grid).
     pub levels: Vec<f64>,
+    /// The solver every controller runs on (`Generic`: no compilation, slower,
+    /// and no observer: it has no stage offsets for the forecast).
+    pub solver: SolverChoice,
 }
 
 /// The spec and the controllers' shared settings of a comparison, checked.
@@ -354,7 +358,7 @@ fn prepare(req: &CompareRequest<'_>) -> Result<(codegen::Spec, closed_loop::expe
         online: req.online.clone(),
         observer: req.observer.clone(),
     };
-    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    let factory = |s: &codegen::Spec| controller::for_spec(s, req.solver, QpChoice::Spec);
     // Build each controller once first, so bad weights or a missing solver fail before the runs.
     for &k in &req.kinds {
         closed_loop::experiment::build(k, &spec, &lineup, &factory)?;
@@ -405,7 +409,7 @@ pub fn compare_suite(
         let seeds: Vec<u64> = (sc.simulation.seed..sc.simulation.seed + req.seeds).collect();
         check_seeds(&lineup, &seeds)?;
     }
-    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    let factory = |s: &codegen::Spec| controller::for_spec(s, req.solver, QpChoice::Spec);
     let total = entries.len() * req.kinds.len() * req.seeds as usize * (1 + req.effort_sweep.len());
     let pb = bar(total as u64, "asv compare --suite [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);
     let tick = || pb.inc(1);
@@ -483,7 +487,7 @@ pub fn compare(req: &CompareRequest<'_>) -> Result<(Comparison, Vec<PathBuf>), F
     }
     let seeds: Vec<u64> = (req.first_seed..req.first_seed + req.seeds).collect();
     check_seeds(&lineup, &seeds)?;
-    let factory = |s: &codegen::Spec| controller::for_spec(s, SolverChoice::Generated, QpChoice::Spec);
+    let factory = |s: &codegen::Spec| controller::for_spec(s, req.solver, QpChoice::Spec);
     let runs_per_scale = req.kinds.len() * seeds.len();
     let total = runs_per_scale * (1 + req.effort_sweep.len());
     let pb = bar(total as u64, "asv compare [{bar:40}] {pos}/{len} runs, {elapsed} (eta {eta})", req.progress);

@@ -130,6 +130,11 @@ struct DatasetArgs {
     /// Output folder: run_NNNN.csv and dataset.json.
     #[arg(long, default_value = "out/dataset")]
     pub out: PathBuf,
+    /// The tracking runs' solver: `generated` (compiled in, else built into the
+    /// solver cache on first use, about a minute), `cached`, or `generic` (no
+    /// compilation, several times slower per step).
+    #[arg(long, value_enum, default_value_t = SolverChoice::Generated)]
+    pub solver: SolverChoice,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -329,6 +334,12 @@ struct CompareArgs {
     /// closed_loop::observer::ObserverConfig).
     #[arg(long, value_name = "FILE")]
     pub observer_config: Option<PathBuf>,
+    /// The solver of every controller: `generated` (compiled in, else built into
+    /// the solver cache on first use, about a minute per spec and effort scale),
+    /// `cached`, or `generic` (no compilation, several times slower per step; not
+    /// for `observer` and `net+observer`, whose forecast needs a generated solver).
+    #[arg(long, value_enum, default_value_t = SolverChoice::Generated)]
+    pub solver: SolverChoice,
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
@@ -431,9 +442,9 @@ fn bench(args: BenchArgs) -> ExitCode {
 
 /// Runs `asv dataset`.
 fn dataset(args: DatasetArgs) -> ExitCode {
-    let DatasetArgs { config, spec, scenario, out, quiet } = args;
+    let DatasetArgs { config, spec, scenario, out, solver, quiet } = args;
     let t0 = std::time::Instant::now();
-    match learning::dataset(config.as_deref(), &spec, scenario.as_deref(), &out, !quiet) {
+    match learning::dataset(config.as_deref(), &spec, scenario.as_deref(), &out, solver, !quiet) {
         Ok((m, dt)) => {
             // Every run is recorded at the spec's period (checked against the scenario's).
             let samples: f64 = (m.config.duration / dt).round() * m.runs.len() as f64;
@@ -671,6 +682,7 @@ fn compare(args: CompareArgs) -> ExitCode {
         suite,
         suite_set,
         observer_config,
+        solver,
         quiet,
     } = args;
     let cfg = match learning::online_config(online_preset == OnlinePreset::Paper, online_config.as_deref(), online_lr) {
@@ -709,6 +721,7 @@ fn compare(args: CompareArgs) -> ExitCode {
         observer,
         effort_sweep,
         levels,
+        solver,
     };
     if let Some(dir) = &suite {
         let set = match suite_set {
