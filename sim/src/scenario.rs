@@ -561,7 +561,7 @@ mod tests {
                 "[reference]\nheading = \"sideways\"\n",
                 "unknown variant `sideways`, expected one of `auto`, `path`, `course`",
             ),
-            ("[reference]\nheading = 1\n", "invalid type: integer `1`"),
+            ("[reference]\nheading = 1\n", "wanted string or table"),
         ] {
             let e = Scenario::parse(src, "s.toml").unwrap_err().to_string();
             assert!(e.starts_with("s.toml:2:11:") && e.contains(what), "{e}");
