@@ -13,7 +13,7 @@ use crate::failure::{bad, Failure};
 use closed_loop::{Controller, RunOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 /// Allocations made by this thread so far (the binary's counting allocator).
@@ -69,8 +69,9 @@ pub struct BenchRequest<'a> {
     pub specs: &'a [PathBuf],
     /// Closed-loop steps per run.
     pub steps: usize,
-    /// Residual weights for specs with a residual, when the file exists.
-    pub weights: &'a Path,
+    /// Residual weights for specs with a residual, when the file exists: one
+    /// file for every spec, or one per spec.
+    pub weights: &'a [PathBuf],
     /// Also run compiled-in specs through the solver cache's library.
     pub cached: bool,
     /// Allocations of the current thread.
@@ -125,12 +126,20 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
     if req.steps < 10 {
         return Err(bad("--steps must be at least 10"));
     }
+    if !(req.weights.len() == 1 || req.weights.len() == req.specs.len()) {
+        return Err(bad(format!(
+            "--weights was given {} times for {} specs: give one file for every spec, or one per --spec in order",
+            req.weights.len(),
+            req.specs.len()
+        )));
+    }
     let mut runs = Vec::new();
-    for spec_path in req.specs {
+    for (i, spec_path) in req.specs.iter().enumerate() {
         let spec = crate::learning::load_spec(spec_path)?;
         let residual = spec.residual.is_some();
+        let weights_path = &req.weights[if req.weights.len() == 1 { 0 } else { i }];
         let weights =
-            if residual && req.weights.exists() { Some(crate::learning::load_weights(req.weights)?) } else { None };
+            if residual && weights_path.exists() { Some(crate::learning::load_weights(weights_path)?) } else { None };
         let mut scenario = sim::scenario::Scenario::paper();
         scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
         // Timing only: a spec of another layout runs the paper's world with its own thrusters.
@@ -149,7 +158,7 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
         for (solver, qp, solver_name, qp_name) in choices {
             let mut ctl = controller::for_spec(&spec, solver, qp)?;
             if let Some(w) = &weights {
-                ctl.set_weights(w, &req.weights.display().to_string())?;
+                ctl.set_weights(w, &weights_path.display().to_string())?;
             }
             if req.progress {
                 eprintln!("asv bench: {} on {} ({} steps)", ctl.name(), spec_path.display(), req.steps);
@@ -173,7 +182,7 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             runs.push(BenchRun {
                 spec: spec_path.display().to_string(),
                 residual,
-                weights: weights.as_ref().map(|_| req.weights.display().to_string()),
+                weights: weights.as_ref().map(|_| weights_path.display().to_string()),
                 solver: solver_name,
                 qp: qp_name,
                 steps: times.len(),

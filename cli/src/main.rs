@@ -100,9 +100,10 @@ struct BenchArgs {
     /// Closed-loop steps per solver (of the paper's scenario, 10 Hz).
     #[arg(long, default_value_t = 300)]
     pub steps: usize,
-    /// Residual weights for specs with a residual (used when the file exists).
+    /// Residual weights for specs with a residual (used when the file exists):
+    /// one file for every spec, or one per --spec, in the same order.
     #[arg(long, default_value = "weights/paper.safetensors")]
-    pub weights: PathBuf,
+    pub weights: Vec<PathBuf>,
     /// Also run each compiled-in spec's generated solver from the solver
     /// cache (the shared library `asv` builds for other specs), to compare.
     #[arg(long)]

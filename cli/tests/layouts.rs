@@ -313,3 +313,17 @@ fn learning_and_diagnosis_run_for_two_and_six_thrusters() {
         assert_eq!(patched.nu(), k, "{name}");
     }
 }
+
+/// `asv bench --weights` is one file for every spec or one per `--spec`;
+/// another count is refused before anything is built.
+#[test]
+fn bench_weights_are_one_or_one_per_spec() {
+    let o = asv()
+        .args(["bench", "-q", "--steps", "10", "--spec", "specs/catamaran.toml", "--spec", "specs/x4.toml"])
+        .args(["--weights", "weights/catamaran.safetensors", "--weights", "weights/x4.safetensors"])
+        .args(["--weights", "weights/paper.safetensors"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    assert!(text(&o).contains("--weights was given 3 times for 2 specs"), "{}", text(&o));
+}
