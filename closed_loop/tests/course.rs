@@ -91,12 +91,13 @@ fn settled(r: &closed_loop::Run, from: f64) -> (f64, f64, f64) {
 /// the Table I feedforward): for the plain MPC and the offset-free MPC
 /// with the Table I feedforward, and the offset-free MPC with the model's
 /// (recomputed at every step along the crabbed reference). The crab filter's
-/// time constant is 5 s here, so that 25 s are five of them.
+/// time constant is 4 s here, so that the 20 s before the errors count are
+/// five of them.
 #[test]
 fn the_course_reference_crabs_by_the_analytic_angle_and_holds_the_path() {
     let spec = twin_spec();
     let crab = (CURRENT / SPEED).atan();
-    let (duration, from) = (40.0, 25.0);
+    let (duration, from) = (35.0, 20.0);
     let path_sc =
         scenario(duration, from, Some(CURRENT), &format!("amplitude = 0.0\nspeed = {SPEED}\nheading = \"path\"\n"));
     // "auto" is the course reference on this boat (no sway force).
@@ -104,7 +105,7 @@ fn the_course_reference_crabs_by_the_analytic_angle_and_holds_the_path() {
         duration,
         from,
         Some(CURRENT),
-        &format!("amplitude = 0.0\nspeed = {SPEED}\ncrab_time_constant = 5.0\n"),
+        &format!("amplitude = 0.0\nspeed = {SPEED}\ncrab_time_constant = 4.0\n"),
     );
     let lineup = lineup();
     let factory = |s: &codegen::Spec| -> Result<Box<dyn closed_loop::Controller>, closed_loop::Error> {
@@ -140,8 +141,8 @@ fn the_course_reference_crabs_by_the_analytic_angle_and_holds_the_path() {
             // no current: it predicts the crabbed heading to carry it off the path
             // (its sway decays through the water it thinks is still), so it holds a
             // steady offset either way, smaller on the course reference.
-            // (Measured when written: 0.72 against 0.88 m plain, 0.041 against 0.091 m
-            // offset-free with the Table I feedforward, 0.082 against 0.091 m with the
+            // (Measured when written: 0.72 against 0.88 m plain, 0.030 against 0.111 m
+            // offset-free with the Table I feedforward, 0.100 against 0.111 m with the
             // model's. The model's feedforward is a least-squares fit in velocity
             // space: it spends some yaw moment chasing the crab's sway velocity, which
             // the model, knowing no current, cannot reach; the Table I form drops the
@@ -172,10 +173,10 @@ fn without_a_current_the_course_reference_tracks_as_the_path_reference_does() {
     let sinusoid = "amplitude = 3.0\nwavelength = 40.0\nspeed = 1.0\n";
     let mut distance = vec![];
     for heading in ["path", "course"] {
-        let sc = scenario(30.0, 5.0, None, &format!("{sinusoid}heading = \"{heading}\"\n"));
+        let sc = scenario(20.0, 5.0, None, &format!("{sinusoid}heading = \"{heading}\"\n"));
         let mut c = GenericController::new(&spec).unwrap();
         let r = run(&spec, &sc, &mut c, RunOptions::default()).unwrap();
-        let path = sim::reference::Sinusoid::new(sc.reference.clone(), 31.0);
+        let path = sim::reference::Sinusoid::new(sc.reference.clone(), 21.0);
         let r_max = r.t.iter().map(|t| path.state(*t)[5].abs()).fold(0.0f64, f64::max);
         let slip = (85.3 * r_max / 162.5).atan();
         let largest =

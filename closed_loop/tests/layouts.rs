@@ -35,12 +35,15 @@ fn spec(name: &str, layout: &str, k: usize, state: &str) -> codegen::Spec {
 }
 
 /// Calm water, no noise, the controller's own hull as the truth, the same
-/// layout; errors counted from 5 s on, the start `offset` m off the path.
+/// layout; errors counted from 5 s on, the start `offset` m off the path; the
+/// heading along the path (`heading = "path"`: the course reference, the
+/// default for the twin, is `tests/course.rs`').
 fn scenario(layout: &str, duration: f64, offset: f64) -> Scenario {
     let src = format!(
         "[simulation]\nduration = {duration}\nconvergence_time = 5.0\nstart_offset = {offset}\n\
          [vessel]\nmass = [[18.0, 0.0, 0.0], [0.0, 36.0, 0.0], [0.0, 0.0, 2.25]]\ndamping = [4.0, 5.33, 0.90]\n\
-         [vessel.thrusters]\n{layout}[waves]\nenabled = false\n[wind]\nenabled = false\n[current]\nenabled = false\n"
+         [vessel.thrusters]\n{layout}[waves]\nenabled = false\n[wind]\nenabled = false\n[current]\nenabled = false\n\
+         [reference]\nheading = \"path\"\n"
     );
     Scenario::parse(&src, "layout.toml").unwrap_or_else(|e| panic!("{e}"))
 }
