@@ -233,6 +233,9 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     }
     let t0 = std::time::Instant::now();
     let mut nominal = learn::NominalModel::new(&spec).map_err(|e| failed(e.to_string()))?;
+    if let Some(lag) = cfg.actuator_lag {
+        nominal = nominal.with_lag(lag);
+    }
     let mut ds = learn::Dataset::new(layout);
     let mut seeds = Vec::new();
     let mut count = 0;

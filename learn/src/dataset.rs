@@ -5,7 +5,9 @@
 //! command `f` held over the period):
 //!
 //! - `v_k^-` is the *nominal* model's one-step prediction from `q_hat_{k-1}`
-//!   under `f_{k-1}` (the spec's RK4 with its substeps, no residual);
+//!   under `f_{k-1}` (the spec's RK4 with its substeps, no residual; with an
+//!   `actuator_lag` in the spec, under the thrust the lag makes of the
+//!   commands, [`ActingThrust`]);
 //! - `eps_{k-1} = (v_hat_k - v_k^-) / dt`, in the rows the residual feeds;
 //! - `h_{k-1} = [x_{k-1}, x_{k-2}, ..., x_{k-1-T}]` with `x_j` the features of
 //!   `(q_hat_j, f_j)`, newest first: exactly the MLP input the controller builds.
@@ -38,18 +40,35 @@ pub fn layout_of(spec: &codegen::Spec) -> Option<ResidualLayout> {
 pub struct NominalModel {
     solver: generic::GenericSolver,
     nu: usize,
+    lag: f64,
 }
 
 impl NominalModel {
     /// The nominal model of `spec` (its residual, if any, contributes zero).
     pub fn new(spec: &codegen::Spec) -> Result<Self, NominalError> {
         let solver = generic::GenericSolver::new(spec, Default::default())?;
-        Ok(Self { solver, nu: spec.nu() })
+        let lag = spec.parameters.iter().find(|p| p.name == runtime::LAG_PARAMETER).map_or(0.0, |p| p.default);
+        Ok(Self { solver, nu: spec.nu(), lag })
     }
 
     /// Inputs per sample.
     pub fn nu(&self) -> usize {
         self.nu
+    }
+
+    /// The model with thrust lag `lag` (s) instead of the spec's
+    /// (`TrainConfig::actuator_lag`).
+    pub fn with_lag(mut self, lag: f64) -> Self {
+        self.lag = lag;
+        self
+    }
+
+    /// The lag the targets are measured with: the spec's `actuator_lag` (s; 0 without)
+    /// unless [`Self::with_lag`] set another: the training targets are
+    /// measured against the thrust this lag makes of the commands
+    /// ([`ActingThrust`]), since the controller compensates it.
+    pub fn lag(&self) -> f64 {
+        self.lag
     }
 
     /// The state one period after `q` under the held command `f`.
@@ -58,6 +77,57 @@ impl NominalModel {
         let mut out = [0.0; 6];
         out.copy_from_slice(&next[..6]);
         out
+    }
+}
+
+/// The thrust acting on the vessel under a first-order lag `T f_dot = f_c -
+/// f` of the commands `f_c` (each held over its period): what the nominal
+/// prediction of a training target is fed when the spec carries an
+/// `actuator_lag`. Without a lag it is the command itself.
+///
+/// The controller compensates the spec's lag (`closed_loop::Compensated`), so
+/// the residual must learn what the model leaves out *besides* it. Measured
+/// against the command instead, a lag of 0.3 s at `dt` 0.1 s puts 85 % of
+/// every command change into the target (`-(1 - w) B / M` per newton with
+/// `w = 1 - (T / dt)(1 - exp(-dt / T))` the share of the command a period
+/// delivers), the net learns to cancel the model's thrust gain, and the plan
+/// is left without authority.
+#[derive(Clone, Debug)]
+pub struct ActingThrust {
+    lag: f64,
+    dt: f64,
+    thrust: Option<Vec<f64>>,
+    mean: Vec<f64>,
+}
+
+impl ActingThrust {
+    /// Lag `lag` (s, 0 for none) at period `dt`, nothing commanded yet.
+    pub fn new(lag: f64, dt: f64) -> Self {
+        Self { lag, dt, thrust: None, mean: Vec::new() }
+    }
+
+    /// Forgets the thrust (the next command is taken as held before it).
+    pub fn reset(&mut self) {
+        self.thrust = None;
+    }
+
+    /// The mean thrust of the period over which `f` is held; the thrust moves
+    /// on to the period's end. Before the first command the thrust is taken
+    /// as that command held (a recording may start mid-run).
+    pub fn period(&mut self, f: &[f64]) -> &[f64] {
+        let thrust = self.thrust.get_or_insert_with(|| f.to_vec());
+        self.mean.clear();
+        if self.lag > 0.0 {
+            let e = (-self.dt / self.lag).exp();
+            for (t, &c) in thrust.iter_mut().zip(f) {
+                self.mean.push(c + (*t - c) * self.lag / self.dt * (1.0 - e));
+                *t = c + (*t - c) * e;
+            }
+        } else {
+            thrust.copy_from_slice(f);
+            self.mean.extend_from_slice(f);
+        }
+        &self.mean
     }
 }
 
@@ -173,8 +243,12 @@ impl Dataset {
         let group = self.sources.len();
         self.sources.push(name.to_string());
         let mut added = 0;
+        let mut acting = ActingThrust::new(nominal.lag(), l.dt);
+        for smp in &s[..t] {
+            acting.period(&smp.f);
+        }
         for k in (t + 1)..s.len() {
-            let pred = nominal.predict(&s[k - 1].q, &s[k - 1].f);
+            let pred = nominal.predict(&s[k - 1].q, acting.period(&s[k - 1].f));
             for &row in &rows {
                 self.targets.push((s[k].q[row] - pred[row]) / l.dt);
             }

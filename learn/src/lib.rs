@@ -20,5 +20,5 @@ pub mod net;
 pub mod online;
 pub mod train;
 
-pub use dataset::{layout_of, Dataset, DatasetError, NominalError, NominalModel};
+pub use dataset::{layout_of, ActingThrust, Dataset, DatasetError, NominalError, NominalModel};
 pub use train::{train, EpochStats, InvalidSetting, TrainConfig, TrainError, TrainReport, WindowMode};

@@ -63,6 +63,31 @@ pub struct TrainConfig {
     /// loss), which a real sensor's noise would do anyway. A fresh draw per
     /// batch; the targets and the validation stay clean.
     pub input_noise: BTreeMap<String, f64>,
+    /// Features of the window's newest (own) sample the net does not read:
+    /// their first-layer weights are zero and get no gradient. `None` (the
+    /// default): the state features in `held` mode, nothing in `rolling`.
+    ///
+    /// Why a thrust may be masked too: with a thruster lag in the vessel, the
+    /// command of a period hardly acts within it, so a net that reads it
+    /// learns to cancel most of the model's thrust gain (`d eps / d f` near
+    /// `-B / M`), and with the window held inside the horizon the plan's
+    /// model is left with almost no authority at any stage. A net that
+    /// reads only the measured past adds the same offset at every stage, the
+    /// model's thrust gain stays the spec's, and the lag is left to the spec
+    /// (`actuator_lag`). Only `held` nets may mask thrusts.
+    pub masked_own: Option<Vec<String>>,
+    /// The vessel's first-order thrust lag (s), when the spec does not carry
+    /// it (`[parameters] actuator_lag`): the targets are then measured against
+    /// the thrust this lag makes of the commands ([`crate::ActingThrust`]), so
+    /// the net learns what the model leaves out besides the lag. `None`: the
+    /// spec's `actuator_lag` (0 without). `asv train` applies it when it
+    /// builds the pairs.
+    ///
+    /// Why: measured against the commands, a lag puts most of every command
+    /// change into the target, the net learns to cancel the model's thrust
+    /// gain (`d eps / d f` of the own sample near `-B / M`), and with the
+    /// window held inside the horizon the plan is left without authority.
+    pub actuator_lag: Option<f64>,
 }
 
 /// How the residual's window is built inside the horizon.
@@ -96,6 +121,8 @@ impl Default for TrainConfig {
             seed: 1,
             window: WindowMode::Held,
             input_noise: BTreeMap::new(),
+            masked_own: None,
+            actuator_lag: None,
         }
     }
 }
@@ -149,8 +176,61 @@ impl TrainConfig {
                 );
             }
         }
+        if let Some(lag) = self.actuator_lag.filter(|l| !(l.is_finite() && *l >= 0.0)) {
+            return bad(
+                &["actuator_lag"],
+                format!("actuator_lag must be a time constant (finite, at least 0 s), found {lag}"),
+            );
+        }
+        if let Some(masked) = &self.masked_own {
+            if let Some(name) = masked.iter().find(|n| !layout.features.contains(n)) {
+                let features = layout.features.join(", ");
+                return bad(
+                    &["masked_own"],
+                    format!("masked_own: `{name}` is not one of the residual's features ({features})"),
+                );
+            }
+            let held = self.window == WindowMode::Held;
+            if held && !state_masked(masked, layout) {
+                return bad(
+                    &["masked_own"],
+                    "masked_own: a `held` net must mask every state feature of its own sample (the plan's velocity \
+                     would meet a stale history)"
+                        .to_string(),
+                );
+            }
+            if let Some(name) = masked.iter().find(|n| !held && !STATE_FEATURES.contains(&n.as_str())) {
+                return bad(
+                    &["masked_own"],
+                    format!("masked_own: `{name}`: a `rolling` net reads the plan's own thrust; only `held` nets mask thrusts"),
+                );
+            }
+        }
         Ok(())
     }
+
+    /// The columns of the window's newest sample the net does not read.
+    pub fn masked_columns(&self, layout: &runtime::weights::ResidualLayout) -> Vec<usize> {
+        let default = |f: &str| self.window == WindowMode::Held && STATE_FEATURES.contains(&f);
+        layout
+            .features
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| match &self.masked_own {
+                Some(m) => m.contains(f),
+                None => default(f),
+            })
+            .map(|(j, _)| j)
+            .collect()
+    }
+}
+
+/// The feature names that are states (the rest are thrusts).
+const STATE_FEATURES: [&str; 6] = ["x", "y", "psi", "u", "v", "r"];
+
+/// Whether `masked` names every state feature of `layout`.
+fn state_masked(masked: &[String], layout: &runtime::weights::ResidualLayout) -> bool {
+    layout.features.iter().filter(|f| STATE_FEATURES.contains(&f.as_str())).all(|f| masked.contains(f))
 }
 
 /// A training setting that cannot be used.
@@ -374,17 +454,7 @@ pub fn train(
     }
     let (mut mean, mut std) = column_stats(&ds.inputs, ni, &train_rows);
     let (_, tstd) = column_stats(&ds.targets, no, &train_rows);
-    let frozen: Vec<usize> = if cfg.window == WindowMode::Held {
-        layout
-            .features
-            .iter()
-            .enumerate()
-            .filter(|(_, f)| ["x", "y", "psi", "u", "v", "r"].contains(&f.as_str()))
-            .map(|(j, _)| j)
-            .collect()
-    } else {
-        vec![]
-    };
+    let frozen = cfg.masked_columns(&layout);
     for &j in &frozen {
         mean[j] = 0.0;
         std[j] = 1.0;
@@ -462,6 +532,9 @@ pub fn train(
     if !cfg.input_noise.is_empty() {
         let noise = serde_json::to_string(&cfg.input_noise).expect("numbers serialise");
         file.extra.insert("train_input_noise".into(), noise);
+    }
+    if let Some(lag) = cfg.actuator_lag {
+        file.extra.insert("train_actuator_lag".into(), lag.to_string());
     }
     let masked: Vec<&String> = frozen.iter().map(|&j| &file.layout.features[j]).collect();
     file.extra.insert("masked_own_features".into(), serde_json::to_string(&masked).expect("strings serialise"));

@@ -21,6 +21,10 @@ pub enum PairError {
 /// thread and the step-locked loop learn from exactly the same pairs.
 pub struct PairBuilder {
     nominal: crate::NominalModel,
+    /// The thrust the spec's `actuator_lag` makes of the commands, and its
+    /// mean over the period of the last command observed.
+    acting: crate::dataset::ActingThrust,
+    acting_mean: Vec<f64>,
     window: runtime::HistoryWindow,
     dt: f64,
     /// State rows of the residual's outputs.
@@ -43,8 +47,11 @@ impl PairBuilder {
                 axis.map(|i| 3 + i).ok_or_else(|| PairError::UnknownOutput(o.clone()))
             })
             .collect::<Result<Vec<_>, _>>()?;
+        let nominal = crate::NominalModel::new(spec)?;
         Ok(Self {
-            nominal: crate::NominalModel::new(spec)?,
+            acting: crate::dataset::ActingThrust::new(nominal.lag(), spec.dt),
+            acting_mean: Vec::with_capacity(spec.nu()),
+            nominal,
             window,
             dt: spec.dt,
             eps: vec![0.0; rows.len()],
@@ -58,6 +65,7 @@ impl PairBuilder {
     pub fn reset(&mut self) {
         self.window.clear();
         self.last = None;
+        self.acting.reset();
     }
 
     /// Takes the sample of the next step (measured state `x`, command `f`
@@ -67,7 +75,10 @@ impl PairBuilder {
         let previous = self.last.take();
         let mut pair = None;
         if let Some((q, fp, h)) = &previous {
-            let pred = self.nominal.predict(q, fp);
+            // The thrust acting over the previous step (its command `fp`
+            // when the spec has no lag).
+            debug_assert_eq!(self.acting_mean.len(), fp.len());
+            let pred = self.nominal.predict(q, &self.acting_mean);
             for (e, &r) in self.eps.iter_mut().zip(&self.rows) {
                 *e = (x[r] - pred[r]) / self.dt;
             }
@@ -85,6 +96,9 @@ impl PairBuilder {
         self.window.features_of(x, f, &mut h);
         h.extend_from_slice(self.window.as_slice());
         self.window.push(x, f);
+        let mean = self.acting.period(f);
+        self.acting_mean.clear();
+        self.acting_mean.extend_from_slice(mean);
         if self.window.filled() >= self.window.as_slice().len() / nf.max(1) {
             self.last = Some((*x, f.to_vec(), h));
         }
