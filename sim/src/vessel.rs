@@ -31,7 +31,9 @@
 use crate::allocation::{layout_matrix, ThrustMatrix};
 use serde::Deserialize;
 
-pub use crate::actuators::{Actuators, DeadzoneForm, PerThruster, PropellerInput, Propellers, Response, SaturationForm};
+pub use crate::actuators::{
+    Actuators, DeadzoneForm, PerThruster, PropellerInput, Propellers, Response, SaturationForm,
+};
 
 /// One thruster of a `[vessel.thrusters] layout`: where it sits and where it pushes.
 #[derive(Clone, Debug, PartialEq, Deserialize)]
@@ -502,7 +504,8 @@ mod tests {
         for _ in 0..20 {
             let (kf, kr): (f64, f64) = (rng.random_range(0.5..30.0), rng.random_range(0.2..20.0));
             let mut p = VesselParams::default();
-            p.propellers = Some(Propellers { k_forward: kf.into(), k_reverse: Some(kr.into()), input: PropellerInput::Thrust });
+            p.propellers =
+                Some(Propellers { k_forward: kf.into(), k_reverse: Some(kr.into()), input: PropellerInput::Thrust });
             let v = Vessel::new(p.clone(), [0.0; 6]).unwrap();
             let c: [f64; 4] = std::array::from_fn(|_| rng.random_range(-6.0..6.0));
             let t = v.target_thrust(&c);
