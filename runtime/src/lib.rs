@@ -45,7 +45,7 @@ pub mod window;
 pub use delay::{ActuatorError, ActuatorPredictor, DelayCompensator, DELAY_PARAMETER, LAG_PARAMETER};
 pub use feedforward::{model_feedforward, FeedforwardError};
 pub use hot_swap::{LearnerLink, LinkCounters};
-pub use model::{CondensedQp, Model, WeightsLenError};
+pub use model::{CondensedQp, CostHessian, Horizon, Model, SoftStateBounds, WeightsLenError};
 pub use mpc::Mpc;
 pub use qp::active_set::ActiveSetSettings;
 pub use qp::clarabel::ClarabelSettings;

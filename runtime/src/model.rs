@@ -100,6 +100,20 @@ pub trait Model {
     /// The last condensed QP.
     fn qp(&self) -> CondensedQp<'_>;
 
+    /// The linearised horizon in its multiple-shooting form (the last
+    /// [`Model::linearize`], with any stage offsets in the defects): what the
+    /// sparse QP is built from, without condensing.
+    fn horizon(&self) -> Horizon<'_>;
+    /// The Gauss-Newton cost gradients at the guess: `grad_x` (`(N + 1) * NX`,
+    /// `2 W_Q r_k` for stages `0..N`, `2 W_NQ r_N` at `N`, the heading
+    /// difference wrapped) and `grad_u` (`N * NU`, `2 W_R (u_k - u_ref_k)`).
+    fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), crate::InputError>;
+    /// The constant diagonal Gauss-Newton Hessian blocks `2 W_Q`, `2 W_R`, `2 W_NQ`.
+    fn cost_hessian() -> CostHessian;
+    /// The soft state bounds (`[bounds.state]`): the bounded components and
+    /// every component's bounds (`NX` each, infinite where unbounded).
+    fn soft_state_bounds() -> SoftStateBounds;
+
     /// The active set used by [`Model::riccati_factor`]: `NV` entries, -1 at the
     /// lower bound, +1 at the upper, 0 free.
     fn active_mut(&mut self) -> &mut [i8];
@@ -162,6 +176,45 @@ pub struct CondensedQp<'a> {
     pub state_upper: &'a [f64],
     /// The Gauss-Newton cost at `du = 0, dx0 = 0`.
     pub cost0: f64,
+}
+
+/// The linearised horizon as the generated `ocp::Linearization` holds it,
+/// row-major and flattened: `x_{k+1} + dx_{k+1} = x_{k+1} + A_k dx_k + B_k du_k + d_k`.
+#[derive(Clone, Copy, Debug)]
+pub struct Horizon<'a> {
+    /// The state guess `x_0 .. x_N`, `(N + 1) * NX`.
+    pub x: &'a [f64],
+    /// The input guess `u_0 .. u_{N-1}`, `N * NU`.
+    pub u: &'a [f64],
+    /// `A_k = d Phi / d x` at `(x_k, u_k)`, `N * NX * NX`.
+    pub a: &'a [f64],
+    /// `B_k = d Phi / d u` at `(x_k, u_k)`, `N * NX * NU`.
+    pub b: &'a [f64],
+    /// The defects `d_k = Phi(x_k, u_k) - x_{k+1}`, `N * NX`.
+    pub defect: &'a [f64],
+}
+
+/// The diagonal Gauss-Newton Hessian blocks of eq. 11 (the generated
+/// `ocp::HESSIAN_STATE`, `HESSIAN_INPUT`, `HESSIAN_TERMINAL`).
+#[derive(Clone, Copy, Debug)]
+pub struct CostHessian {
+    /// `2 W_Q`, `NX`.
+    pub state: &'static [f64],
+    /// `2 W_R`, `NU`.
+    pub input: &'static [f64],
+    /// `2 W_NQ`, `NX`.
+    pub terminal: &'static [f64],
+}
+
+/// The soft state bounds of a spec (`[bounds.state]`), on stages `1..=N`.
+#[derive(Clone, Copy, Debug)]
+pub struct SoftStateBounds {
+    /// The bounded components (the generated `ocp::STATE_BOUND_INDEX`), `NSB / N` of them.
+    pub index: &'static [usize],
+    /// Lower bound of every component, `NX` (may be -inf).
+    pub lower: &'static [f64],
+    /// Upper bound of every component, `NX` (may be +inf).
+    pub upper: &'static [f64],
 }
 
 /// For the runtime's own calls, whose buffers are sized from the model's
@@ -401,6 +454,44 @@ macro_rules! generated_model {
                     state_lower: &qp.state_lower,
                     state_upper: &qp.state_upper,
                     cost0: qp.cost0,
+                }
+            }
+            fn horizon(&self) -> $crate::model::Horizon<'_> {
+                $crate::model::Horizon {
+                    x: self.lin.x.as_flattened(),
+                    u: self.lin.u.as_flattened(),
+                    a: self.lin.a.as_flattened().as_flattened(),
+                    b: self.lin.b.as_flattened().as_flattened(),
+                    defect: self.lin.defect.as_flattened(),
+                }
+            }
+            fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), $crate::InputError> {
+                $crate::model::fixed_mut::<{ ($krate::N + 1) * $krate::NX }>("grad_x", grad_x)?;
+                $crate::model::fixed_mut::<{ $krate::N * $krate::NU }>("grad_u", grad_u)?;
+                let (gx, gu) = (grad_x.chunks_exact_mut($krate::NX), grad_u.chunks_exact_mut($krate::NU));
+                for (k, (gx, gu)) in gx.zip(gu).enumerate() {
+                    let (mut q, mut f) = ([0.0; $krate::NX], [0.0; $krate::NU]);
+                    $krate::ocp::cost_stage_gn(&self.lin.x[k], &self.lin.u[k], &self.x_ref[k], &self.u_ref[k], &mut q, &mut f);
+                    gx.copy_from_slice(&q);
+                    gu.copy_from_slice(&f);
+                }
+                let mut q = [0.0; $krate::NX];
+                $krate::ocp::cost_terminal_gn(&self.lin.x[$krate::N], &self.x_ref[$krate::N], &mut q);
+                grad_x[$krate::N * $krate::NX..].copy_from_slice(&q);
+                Ok(())
+            }
+            fn cost_hessian() -> $crate::model::CostHessian {
+                $crate::model::CostHessian {
+                    state: &$krate::ocp::HESSIAN_STATE,
+                    input: &$krate::ocp::HESSIAN_INPUT,
+                    terminal: &$krate::ocp::HESSIAN_TERMINAL,
+                }
+            }
+            fn soft_state_bounds() -> $crate::model::SoftStateBounds {
+                $crate::model::SoftStateBounds {
+                    index: &$krate::ocp::STATE_BOUND_INDEX,
+                    lower: &$krate::STATE_LOWER,
+                    upper: &$krate::STATE_UPPER,
                 }
             }
             fn active_mut(&mut self) -> &mut [i8] {

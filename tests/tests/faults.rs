@@ -26,8 +26,8 @@ runtime::generated_model!(Paper = asv, residual);
 thread_local! {
     /// Whether the injected model's Riccati factorisation fails (per test thread).
     static FAIL_RICCATI: Cell<bool> = const { Cell::new(false) };
-    /// Whether the injected model's condensed QP is poisoned (NaN Hessian), so
-    /// that Clarabel's update fails.
+    /// Whether the injected model's QP is poisoned (NaN condensed Hessian and
+    /// NaN sensitivities), so that Clarabel's update fails in either form.
     static POISON_QP: Cell<bool> = const { Cell::new(false) };
 }
 
@@ -124,6 +124,22 @@ impl Model for Faulty {
             qp.h = &self.poisoned_h;
         }
         qp
+    }
+    fn horizon(&self) -> runtime::model::Horizon<'_> {
+        let mut h = self.inner.horizon();
+        if POISON_QP.get() {
+            h.a = &self.poisoned_h[..h.a.len()];
+        }
+        h
+    }
+    fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), InputError> {
+        self.inner.cost_gradients(grad_x, grad_u)
+    }
+    fn cost_hessian() -> runtime::model::CostHessian {
+        Paper::cost_hessian()
+    }
+    fn soft_state_bounds() -> runtime::model::SoftStateBounds {
+        Paper::soft_state_bounds()
     }
     fn active_mut(&mut self) -> &mut [i8] {
         self.inner.active_mut()
