@@ -48,7 +48,7 @@ pub use hot_swap::{LearnerLink, LinkCounters};
 pub use model::{CondensedQp, CostHessian, Horizon, Model, SoftStateBounds, WeightsLenError};
 pub use mpc::Mpc;
 pub use qp::active_set::ActiveSetSettings;
-pub use qp::clarabel::ClarabelSettings;
+pub use qp::clarabel::{ClarabelForm, ClarabelSettings};
 pub use qp::QpStatus;
 pub use rti::{wrap_angle, InputError, QpBackend, Rti, Settings, SetupError, Status, StepReport};
 pub use weights::{ResidualLayout, WeightsError, WeightsFile};

@@ -16,7 +16,8 @@
 
 use crate::model::ExpectSized;
 use crate::qp::active_set::{ActiveSet, ActiveSetSettings};
-use crate::qp::clarabel::{ClarabelQp, ClarabelSettings, ClarabelSetupError};
+use crate::qp::clarabel::{ClarabelForm, ClarabelQp, ClarabelSettings, ClarabelSetupError};
+use crate::qp::sparse::SparseClarabelQp;
 use crate::qp::QpStatus;
 use crate::weights::{WeightsError, WeightsFile};
 use crate::Model;
@@ -27,7 +28,8 @@ use std::time::{Duration, Instant};
 pub enum QpBackend {
     /// The active-set method on the generated Riccati recursion (input bounds only).
     ActiveSet,
-    /// Clarabel on the dense condensed QP (input and soft state bounds).
+    /// Clarabel (input and soft state bounds), on the dense condensed QP or the
+    /// sparse multiple-shooting one ([`ClarabelSettings::form`]).
     Clarabel,
 }
 
@@ -159,6 +161,7 @@ pub enum SetupError {
 enum Backend {
     ActiveSet(ActiveSet),
     Clarabel(Box<ClarabelQp>),
+    ClarabelSparse(Box<SparseClarabelQp>),
 }
 
 /// The real-time iteration over a model `M`.
@@ -223,9 +226,14 @@ impl<M: Model> Rti<M> {
                 Backend::ActiveSet(ActiveSet::new::<M>(settings.active_set))
             }
             QpBackend::Clarabel => {
+                settings.clarabel.validate()?;
                 model.linearize();
-                model.condense();
-                Backend::Clarabel(Box::new(ClarabelQp::new::<M>(&model.qp(), settings.clarabel)?))
+                if settings.clarabel.form.resolve(M::N) == ClarabelForm::Sparse {
+                    Backend::ClarabelSparse(Box::new(SparseClarabelQp::new(&model, settings.clarabel)?))
+                } else {
+                    model.condense();
+                    Backend::Clarabel(Box::new(ClarabelQp::new::<M>(&model.qp(), settings.clarabel)?))
+                }
             }
         };
         Ok(Self {
@@ -395,6 +403,8 @@ impl<M: Model> Rti<M> {
                 // A failed update is the next feedback's status: it does not solve a stale QP.
                 solver.prepare(&self.model.qp()).err()
             }
+            // No condensing: the sparse QP takes the sensitivities as they are.
+            Backend::ClarabelSparse(solver) => solver.prepare(&self.model).err(),
         };
         self.prepared = true;
         self.prepare_time = start.elapsed();
@@ -439,8 +449,16 @@ impl<M: Model> Rti<M> {
                     report.active_bounds = r.active;
                     r.status.into()
                 }
-                Backend::Clarabel(_) if self.prepare_failed.is_some() => {
+                Backend::Clarabel(_) | Backend::ClarabelSparse(_) if self.prepare_failed.is_some() => {
                     self.prepare_failed.take().map_or(Status::NumericalError, Status::from)
+                }
+                Backend::ClarabelSparse(solver) => {
+                    let (s, it) = solver.solve(&self.dx0, &mut self.du);
+                    report.qp_iterations = it;
+                    if s == QpStatus::Solved {
+                        self.model.rollout(&self.dx0, &self.du).expect_sized();
+                    }
+                    s.into()
                 }
                 Backend::Clarabel(solver) => {
                     let (s, it) = solver.solve(&self.model.qp(), &self.dx0, &mut self.du);
@@ -526,6 +544,16 @@ impl<M: Model> Rti<M> {
         let report = self.feedback(x_hat);
         self.shift_pending = false;
         report
+    }
+
+    /// The Clarabel form in use (`None` on the active-set backend): the
+    /// settings' [`ClarabelForm::Auto`] resolved for the horizon.
+    pub fn clarabel_form(&self) -> Option<ClarabelForm> {
+        match self.backend {
+            Backend::ActiveSet(_) => None,
+            Backend::Clarabel(_) => Some(ClarabelForm::Dense),
+            Backend::ClarabelSparse(_) => Some(ClarabelForm::Sparse),
+        }
     }
 
     /// The input to apply now (the plan's first, within the bounds).

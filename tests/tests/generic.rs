@@ -20,7 +20,7 @@ fn spec(path: &str) -> codegen::Spec {
 }
 
 fn tight() -> ClarabelSettings {
-    ClarabelSettings { tolerance: 1e-11, max_iterations: 200 }
+    ClarabelSettings { tolerance: 1e-11, max_iterations: 200, ..Default::default() }
 }
 
 /// A tracking problem: the sinusoid from `t0`, the vessel displaced from it.

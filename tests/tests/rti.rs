@@ -83,7 +83,7 @@ fn active_set_matches_clarabel<M: Model>(seed: u64, setup: impl Fn(&mut M)) {
         assert_eq!(report.status, QpStatus::Solved, "trial {trial}: {report:?}");
         saw_active += (report.active > 0) as usize;
 
-        let tight = ClarabelSettings { tolerance: 1e-11, max_iterations: 500 };
+        let tight = ClarabelSettings { tolerance: 1e-11, max_iterations: 500, ..Default::default() };
         let mut oracle = ClarabelQp::new::<M>(&m.qp(), tight).unwrap();
         oracle.prepare(&m.qp()).unwrap();
         let mut du_ref = vec![0.0; M::NV];

@@ -1,4 +1,6 @@
-//! Clarabel on the dense condensed QP, set up once and updated in place.
+//! Clarabel on the dense condensed QP, set up once and updated in place, and
+//! the settings both Clarabel forms share ([`ClarabelForm`]; the sparse form is
+//! [`super::sparse`]).
 //!
 //! Variables `z = [du; s]`, one slack `s_i >= 0` per soft state-bound row,
 //! penalised by `rho (s_i^2 + s_i)`. Constraints, all in the nonnegative cone:
@@ -22,6 +24,58 @@ use clarabel::solver::{
     SolverError, SolverStatus,
 };
 
+/// Which QP Clarabel gets.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ClarabelForm {
+    /// The dense condensed QP over the `N * NU` input corrections ([`ClarabelQp`]).
+    Dense,
+    /// The sparse multiple-shooting QP, states as variables and the dynamics as
+    /// equality constraints ([`super::sparse::SparseClarabelQp`]).
+    Sparse,
+    /// The form that measured faster for the horizon: sparse from
+    /// [`ClarabelForm::SPARSE_FROM`] stages on, dense below.
+    Auto,
+}
+
+impl ClarabelForm {
+    /// The horizon from which [`ClarabelForm::Auto`] picks the sparse form.
+    pub const SPARSE_FROM: usize = 10;
+
+    /// The form used for a horizon of `n` stages ([`ClarabelForm::Auto`] resolved).
+    pub fn resolve(self, n: usize) -> ClarabelForm {
+        match self {
+            ClarabelForm::Auto if n >= Self::SPARSE_FROM => ClarabelForm::Sparse,
+            ClarabelForm::Auto => ClarabelForm::Dense,
+            form => form,
+        }
+    }
+
+    /// The name used by `asv bench` and the CLI: `dense`, `sparse` or `auto`.
+    pub fn name(self) -> &'static str {
+        match self {
+            ClarabelForm::Dense => "dense",
+            ClarabelForm::Sparse => "sparse",
+            ClarabelForm::Auto => "auto",
+        }
+    }
+}
+
+impl std::str::FromStr for ClarabelForm {
+    type Err = ClarabelSetupError;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "dense" => Ok(ClarabelForm::Dense),
+            "sparse" => Ok(ClarabelForm::Sparse),
+            "auto" => Ok(ClarabelForm::Auto),
+            _ => Err(ClarabelSetupError::Invalid {
+                field: "form",
+                value: s.to_string(),
+                expected: "`dense`, `sparse` or `auto`",
+            }),
+        }
+    }
+}
+
 /// Settings of the Clarabel backend.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ClarabelSettings {
@@ -30,11 +84,35 @@ pub struct ClarabelSettings {
     pub tolerance: f64,
     /// Iteration limit (default 100).
     pub max_iterations: u32,
+    /// Which QP Clarabel solves (default [`ClarabelForm::Auto`]: the one that
+    /// measured faster for the horizon).
+    pub form: ClarabelForm,
 }
 
 impl Default for ClarabelSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-9, max_iterations: 100 }
+        Self { tolerance: 1e-9, max_iterations: 100, form: ClarabelForm::Auto }
+    }
+}
+
+impl ClarabelSettings {
+    /// Checks the settings: a finite positive tolerance, at least one iteration.
+    pub fn validate(&self) -> Result<(), ClarabelSetupError> {
+        if !(self.tolerance.is_finite() && self.tolerance > 0.0) {
+            return Err(ClarabelSetupError::Invalid {
+                field: "tolerance",
+                value: self.tolerance.to_string(),
+                expected: "a finite number above 0",
+            });
+        }
+        if self.max_iterations == 0 {
+            return Err(ClarabelSetupError::Invalid {
+                field: "max_iterations",
+                value: "0".to_string(),
+                expected: "at least 1",
+            });
+        }
+        Ok(())
     }
 }
 
@@ -70,9 +148,21 @@ pub enum ClarabelSetupError {
     /// which names the field).
     #[error("Clarabel setup failed: {0}")]
     Solver(#[from] SolverError),
+    /// A setting of [`ClarabelSettings`] is out of its range.
+    #[error("Clarabel setting `{field}` is {value}; it must be {expected}")]
+    Invalid {
+        /// The field.
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What it must be.
+        expected: &'static str,
+    },
 }
 
-fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, ClarabelSetupError> {
+/// Clarabel's settings for ours (both forms use the same).
+pub(super) fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, ClarabelSetupError> {
+    s.validate()?;
     // Below the default tolerances, the static regularisation and the refinement
     // stop are what limit accuracy: tighten them with the tolerance.
     let precise = s.tolerance < 1e-9;
