@@ -1,10 +1,10 @@
 //! Does the step's speed depend on where the process's memory landed? Runs the
 //! closed-loop RTI step in fresh processes (this binary re-executed, each with
-//! its own address-space randomisation) and reports each start's median and the
-//! spread. `cargo bench -p asv-tests --bench process_starts [-- STARTS [STEPS]]`.
+//! its own address-space randomisation) and reports each start's tenth-percentile
+//! step time and the spread. `cargo bench -p asv-tests --bench process_starts [-- STARTS [STEPS]]`.
 //!
 //! A child (`ASV_PROCESS_STARTS_CHILD=1`) prints one line per model: the name
-//! and its median step time in microseconds.
+//! and its tenth-percentile step time in microseconds.
 
 mod common;
 
@@ -15,7 +15,7 @@ use std::time::Instant;
 
 const CHILD: &str = "ASV_PROCESS_STARTS_CHILD";
 
-fn median<M: Model>(residual: bool, steps: usize) -> f64 {
+fn p10<M: Model>(residual: bool, steps: usize) -> f64 {
     let mut l = Loop::<M>::new(QpBackend::ActiveSet, residual);
     let mut t: Vec<f64> = (0..steps)
         .map(|_| {
@@ -36,8 +36,8 @@ fn main() {
     let starts = numbers.first().copied().unwrap_or(20);
     let steps = numbers.get(1).copied().unwrap_or(3000);
     if std::env::var_os(CHILD).is_some() {
-        println!("nominal {:.3}", median::<Nominal>(false, steps));
-        println!("mlp {:.3}", median::<Paper>(true, steps / 10));
+        println!("nominal {:.3}", p10::<Nominal>(false, steps));
+        println!("mlp {:.3}", p10::<Paper>(true, steps / 10));
         return;
     }
     let exe = std::env::current_exe().expect("own path");
@@ -58,6 +58,6 @@ fn main() {
         let v: Vec<f64> = runs.iter().map(|r| if pick == 0 { r.0 } else { r.1 }).collect();
         let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
         let hi = v.iter().copied().fold(0.0, f64::max);
-        println!("{name}: {starts} starts, fastest median {lo:.2} us, slowest {hi:.2} us, slowest/fastest {:.3}", hi / lo);
+        println!("{name}: {starts} starts, fastest p10 {lo:.2} us, slowest {hi:.2} us, slowest/fastest {:.3}", hi / lo);
     }
 }
