@@ -576,6 +576,12 @@ pub struct Outcome {
     pub extra_parameters: Vec<String>,
     /// Held-out 5 s open-loop position error before and after.
     pub open_loop: (f64, f64),
+    /// The model's held-out 5 s open-loop error on the same vessel, seed, crew
+    /// and environment without the concealed effects: what noise and the
+    /// disturbances leave, which no patch removes. NaN where the base truth is
+    /// not the model's own hull (Table I's "Model" against "Sim", a vessel's
+    /// whole truth) or the case is scored on the one-step residual.
+    pub open_loop_floor: f64,
     /// Held-out one-step residual RMS per axis before and after.
     pub one_step: ([f64; 3], [f64; 3]),
     /// The mismatch flag.
@@ -596,6 +602,20 @@ impl Outcome {
             }
     }
 
+    /// [`Outcome::improves`] with the noise floor taken off: the open-loop error
+    /// the effects add over [`Outcome::open_loop_floor`] at most halves,
+    /// `after - floor <= (before - floor) / 2`. Where the floor is NaN, the
+    /// plain criterion. On a hull whose clean 5 s error is already most of the
+    /// error with the effect (X4's 36 s surge time constant), halving the whole
+    /// error asks for more than any model can predict.
+    pub fn improves_over_floor(&self, case: &Case) -> bool {
+        let (before, after, floor) = (self.open_loop.0, self.open_loop.1, self.open_loop_floor);
+        if case.effects.is_empty() || case.score != Score::OpenLoop || floor.is_nan() {
+            return self.improves(case);
+        }
+        after - floor <= 0.5 * (before - floor)
+    }
+
     /// Whether a hull family (inertia, damping) was named that the truth does not have.
     pub fn hull_extra(&self, case: &Case) -> bool {
         self.named.iter().any(|n| {
@@ -608,6 +628,15 @@ impl Outcome {
     /// (with findings) the fit improving. For a truth outside the library:
     /// its family named and no hull change with it.
     pub fn passed(&self, case: &Case) -> bool {
+        self.passed_by(case, self.improves(case))
+    }
+
+    /// [`Outcome::passed`] with [`Outcome::improves_over_floor`] as the fit criterion.
+    pub fn passed_over_floor(&self, case: &Case) -> bool {
+        self.passed_by(case, self.improves_over_floor(case))
+    }
+
+    fn passed_by(&self, case: &Case, improves: bool) -> bool {
         if !case.excluded_forms.is_empty() {
             return case.effects.iter().all(|e| self.named.contains(&e.id())) && !self.hull_extra(case);
         }
@@ -616,7 +645,7 @@ impl Outcome {
             && self.forms_correct
             && self.parameters.iter().all(|p| p.4)
             && self.extra_parameters.is_empty()
-            && self.improves(case)
+            && improves
             && flag
     }
 }
@@ -695,6 +724,22 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         d.findings.iter().filter_map(|f| f.form.map(|form| (f.effect, form))).collect();
     let forms_correct = case.forms().iter().all(|f| forms.contains(f));
     let one = |f: &crate::replay::FitStats| f.one_step_rmse.to_array();
+    let open_loop_floor = if case.score == Score::OpenLoop && !case.whole_truth && !case.table_i_model {
+        // The same case without its effects: the commands and the noise draw from
+        // their own sequences, so only what the effects change differs.
+        let mut clean = Case::clean().on(case.vessel);
+        clean.full_waves = case.full_waves;
+        let (s, _) = scenario(&clean, seed);
+        let held = match case.vessel {
+            Vessel::Paper => recordings(&s, seed).1,
+            other => vessel_recordings(&Setup::of(other), &s, seed).1,
+        };
+        let held = crate::data::Data::new(&through_csv(&held, "clean.csv"), "clean.csv", "held-out")
+            .expect("a campaign is long enough");
+        five(&crate::replay::fit_stats(&model, &held))
+    } else {
+        f64::NAN
+    };
     Outcome {
         named,
         forms,
@@ -706,6 +751,7 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         parameters,
         extra_parameters,
         open_loop: (five(&d.fit.before), five(&d.fit.after)),
+        open_loop_floor,
         mismatch: d.mismatch,
         seconds,
     }

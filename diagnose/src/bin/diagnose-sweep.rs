@@ -13,6 +13,10 @@
 //! findings), the named form is the true one, every parameter is within its
 //! tolerance, and the held-out 5 s open-loop position error at least halves
 //! (waves at full intensity: the one-step residual falls on every axis).
+//! The table also counts the runs that pass with the open-loop criterion taken
+//! over the noise floor ([`Outcome::passed_over_floor`]: the error the effects add
+//! to the clean recording's at least halves), which matters on a hull whose
+//! clean 5 s error is already most of the total (X4).
 //! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
 //! family id (all its forms).
 //!
@@ -25,7 +29,7 @@
 
 use diagnose::cases::{run, Case, Concealed, Outcome, Vessel, PAIRS};
 
-fn line(name: &str, seed: u64, o: &Outcome, ok: bool) -> String {
+fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String {
     let params: Vec<String> = o
         .parameters
         .iter()
@@ -33,8 +37,9 @@ fn line(name: &str, seed: u64, o: &Outcome, ok: bool) -> String {
         .collect();
     let forms: Vec<String> = o.forms.iter().map(|(e, f)| format!("{e}/{f}")).collect();
     format!(
-        "{} {name} seed {seed}: named [{}]{}{}{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %); one-step {:.4?} -> {:.4?}; {}; {:.1} s",
+        "{}{} {name} seed {seed}: named [{}]{}{}{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %; clean {:.3} m); one-step {:.4?} -> {:.4?}; {}; {:.1} s",
         if ok { "PASS" } else { "FAIL" },
+        if ok == ok_floor { "" } else if ok_floor { " (passes over the floor)" } else { " (fails over the floor)" },
         o.named.join(", "),
         if forms.is_empty() { String::new() } else { format!(" forms [{}]", forms.join(", ")) },
         if o.set_correct && o.forms_correct { "" } else { " (wrong set or form)" },
@@ -47,6 +52,7 @@ fn line(name: &str, seed: u64, o: &Outcome, ok: bool) -> String {
         o.open_loop.0,
         o.open_loop.1,
         100.0 * (1.0 - o.open_loop.1 / o.open_loop.0),
+        o.open_loop_floor,
         o.one_step.0,
         o.one_step.1,
         params.join(", "),
@@ -103,15 +109,15 @@ fn main() {
                 let Some(&(c, seed)) = jobs.get(j) else { break };
                 let o = run(&cases[c], seed);
                 let ok = o.passed(&cases[c]);
-                println!("{}", line(&cases[c].name, seed, &o, ok));
+                println!("{}", line(&cases[c].name, seed, &o, ok, o.passed_over_floor(&cases[c])));
                 results.lock().expect("no thread panicked holding it").push((c, seed, o, ok));
             });
         }
     });
     let results = results.into_inner().expect("no thread panicked holding it");
-    println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | no hull change | median 5 s open-loop change |");
-    println!("|---|---|---|---|---|---|---|---|");
-    let mut total = (0, 0);
+    println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | no hull change | median 5 s open-loop change | passed, fit over the floor |");
+    println!("|---|---|---|---|---|---|---|---|---|");
+    let mut total = (0, 0, 0);
     for (c, case) in cases.iter().enumerate() {
         let mine: Vec<&(usize, u64, Outcome, bool)> = results.iter().filter(|r| r.0 == c).collect();
         let n = mine.len();
@@ -120,8 +126,9 @@ fn main() {
         let mut changes: Vec<f64> = mine.iter().map(|r| 100.0 * (r.2.open_loop.1 / r.2.open_loop.0 - 1.0)).collect();
         changes.sort_by(f64::total_cmp);
         let median = changes.get(n / 2).map_or("-".to_string(), |m| format!("{m:+.0} %"));
+        let passed_floor = mine.iter().filter(|r| r.2.passed_over_floor(case)).count();
         println!(
-            "| `{}` | **{passed}/{n}** | {}/{n} | {} | {}/{n} | {}/{n} | {}/{n} | {median} |",
+            "| `{}` | **{passed}/{n}** | {}/{n} | {} | {}/{n} | {}/{n} | {}/{n} | {median} | {passed_floor}/{n} |",
             case.name,
             count(&|o| o.set_correct && o.extra_parameters.is_empty()),
             if case.forms().is_empty() { "-".to_string() } else { format!("{}/{n}", count(&|o| o.forms_correct)) },
@@ -131,8 +138,12 @@ fn main() {
         );
         total.0 += passed;
         total.1 += n;
+        total.2 += passed_floor;
     }
-    println!("\ntotal: {}/{} runs passed", total.0, total.1);
+    println!(
+        "\ntotal: {}/{} runs passed; {}/{} with the fit criterion over the noise floor",
+        total.0, total.1, total.2, total.1
+    );
     for c in &skipped {
         println!("skipped `{}` on {}: {}", c.name, vessel.id(), c.skip_reason().unwrap_or_default());
     }
