@@ -2,7 +2,8 @@
 //!
 //! - [`dataset`]: training pairs from recordings, the window of eq. 17 and the
 //!   residual acceleration of eq. 19 against the spec's nominal model;
-//! - [`net`]: the batched forward and backward passes (faer matrix products) and Adam;
+//! - [`net`]: the batched forward and backward passes (register-tiled products, AVX2
+//!   with FMA where the processor has them) and Adam;
 //! - [`train`]: the training run: standardisation, split by recording, learning-rate
 //!   decay, the kept weights as a [`runtime::WeightsFile`];
 //! - [`online`]: Algorithm 1 (section IV-C): the replay buffer, the guard rails and

@@ -209,11 +209,10 @@ fn count(f: impl FnOnce()) -> usize {
     ALLOCATIONS.with(Cell::get) - before
 }
 
-/// Pushing a pair allocates nothing, and a step allocates only inside the
-/// matrix products of the network's batched passes (faer's gemm allocates its
-/// packing buffers per call): each step's count is exactly that of its Adam
-/// passes and of one or two guard-window forward passes (the previous weights'
-/// only when the rule needs them), measured here on their own. So the
+/// Pushing a pair allocates nothing, and neither does a step: the network's
+/// batched passes allocate nothing (measured here on their own), and each
+/// step's count is that of its Adam passes and of one or two guard-window
+/// forward passes (the previous weights' only when the rule needs them). So the
 /// learner's own bookkeeping (rings, batch, the copies it rolls back to, Adam's
 /// moments) allocates nothing, for every method, with updates kept and rolled
 /// back (a learning rate of 0.05 makes many Adam updates fail), holding out
@@ -235,6 +234,7 @@ fn a_learner_step_allocates_only_in_its_matrix_products() {
         learn::net::loss_and_grad(&w.layers, &mut s, batch, &t, &mut g, &[]);
     });
     eprintln!("a guard-window forward pass allocates {forward} times, an Adam pass {adam}");
+    assert_eq!((forward, adam), (0, 0), "the batched passes allocate");
     let norm = w.normalization.clone().unwrap();
     let mut rng = rand::rngs::StdRng::seed_from_u64(3);
     let pairs: Vec<_> = (0..800)

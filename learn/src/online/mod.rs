@@ -62,10 +62,9 @@
 //! (`tests/tests/guard_rails.rs`), because in the closed loop the thrust
 //! features correlate with the disturbance the controller pushes against.
 //!
-//! A step allocates nothing of its own: the rings, the batch and the copies of
-//! the state it may roll back to are all sized at construction. The batched
-//! passes' matrix products (faer's gemm) allocate their packing buffers per
-//! call, on the learner's thread (`tests/tests/guard_rails.rs` counts both).
+//! A step allocates nothing: the rings, the batch, the copies of the state it
+//! may roll back to and the batched passes' scratch are all sized at
+//! construction (`tests/tests/guard_rails.rs` counts).
 //!
 //! **Layout.** [`OnlineLearner`] holds what every method shares (the weights, the copy it rolls back to,
 //! the pairs and the guard rails) and one update per method: `adam` (Algorithm 1), `rls` (last-layer
