@@ -478,7 +478,6 @@ pub fn train(
     let mut adam = Adam::new(&layers);
     let mut grads = net::zero_grads(&layers);
     let mut scratch = Scratch::new(&sizes, cfg.batch);
-    let mut x = vec![0.0; ni * cfg.batch];
     let mut t = vec![0.0; no * cfg.batch];
     let mut order = train_rows.clone();
     let mut stats = Vec::with_capacity(cfg.epochs);
@@ -491,14 +490,14 @@ pub fn train(
         let (mut sum, mut batches) = (0.0, 0);
         for rows in order.chunks(cfg.batch) {
             let b = rows.len();
-            batcher.fill(rows, &mut x[..ni * b], &mut t[..no * b]);
+            let x = scratch.input_mut(b);
+            batcher.fill(rows, x, &mut t[..no * b]);
             for c in 0..b {
                 for &(j, sigma) in &noise {
                     let w: f64 = StandardNormal.sample(&mut noise_rng);
                     x[c * ni + j] += sigma * w;
                 }
             }
-            scratch.input_mut(b).copy_from_slice(&x[..ni * b]);
             sum += net::loss_and_grad(&layers, &mut scratch, b, &t[..no * b], &mut grads, &frozen);
             adam.step(&mut layers, &grads, lr);
             batches += 1;
