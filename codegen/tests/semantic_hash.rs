@@ -60,3 +60,13 @@ fn every_computed_value_changes_it() {
     let nominal = hash(include_str!("../../specs/nominal.toml"));
     assert!(base != nominal && base != hash(COUPLED) && nominal != hash(COUPLED));
 }
+
+#[test]
+fn residual_newest_changes_it_only_when_it_masks_something() {
+    let newest = "newest = [\"f1\", \"f2\", \"f3\", \"f4\"]";
+    assert!(ASV.contains(newest));
+    let all = hash(&ASV.replacen(newest, "", 1));
+    assert_eq!(hash(&ASV.replacen(newest, "newest = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\", \"f4\"]", 1)), all);
+    assert_ne!(hash(ASV), all);
+    assert_ne!(hash(&ASV.replacen(newest, "newest = [\"f1\", \"f2\", \"f3\"]", 1)), hash(ASV));
+}

@@ -296,3 +296,40 @@ fn input_weights_that_make_the_qp_singular_are_rejected() {
         Spec::parse(&src, "asv.toml").unwrap_or_else(|e| panic!("{ok}: {}", e.render()));
     }
 }
+
+#[test]
+fn residual_newest_names_some_of_the_features() {
+    let newest = "newest = [\"f1\", \"f2\", \"f3\", \"f4\"]";
+    assert_error(
+        newest,
+        "newest = [\"f1\", \"f5\"]",
+        "\"f5\"",
+        &["`f5` is not one of residual.features", "did you mean `f1`?", "`u`, `v`, `r`, `f1`, `f2`, `f3`, `f4`"],
+    );
+    assert_error(newest, "newest = [\"f1\", \"psi\"]", "\"psi\"", &["`psi` is not one of residual.features"]);
+    assert_error(newest, "newest = [\"f2\", \"f2\"]", "\"f2\"]", &["newest feature `f2` is listed twice"]);
+}
+
+#[test]
+fn residual_newest_sets_the_structure() {
+    let parse = |newest: &str| {
+        let src = BASE.replacen("newest = [\"f1\", \"f2\", \"f3\", \"f4\"]", newest, 1);
+        Spec::parse(&src, "asv.toml").unwrap_or_else(|e| panic!("{}", e.render())).residual.unwrap()
+    };
+    // The shipped spec: the thrusts only, so the residual is held over the RK4 stages.
+    let r = parse("newest = [\"f1\", \"f2\", \"f3\", \"f4\"]");
+    assert_eq!((r.newest.clone(), r.masked_newest()), (vec![3, 4, 5, 6], vec![0, 1, 2]));
+    assert!(!r.sees_all_newest() && r.held_over_stages());
+    // Written in any order, kept in the features' order.
+    assert_eq!(parse("newest = [\"f4\", \"f1\"]").newest, vec![3, 6]);
+    // A state among them: masked columns, but no hold over the stages.
+    let r = parse("newest = [\"u\", \"f1\"]");
+    assert!(!r.sees_all_newest() && !r.held_over_stages());
+    // Nothing of the newest sample: held, the history alone.
+    let r = parse("newest = []");
+    assert!(r.newest.is_empty() && r.held_over_stages());
+    // Without the key, or listing every feature: the general residual.
+    for r in [parse(""), parse("newest = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\", \"f4\"]")] {
+        assert!(r.sees_all_newest() && !r.held_over_stages() && r.masked_newest().is_empty());
+    }
+}

@@ -22,16 +22,14 @@ use sim::recording::Recording;
 pub fn layout_of(spec: &codegen::Spec) -> Option<ResidualLayout> {
     const STATES: [&str; 6] = ["x", "y", "psi", "u", "v", "r"];
     let r = spec.residual.as_ref()?;
+    let name = |i: usize| if i < 6 { STATES[i].to_string() } else { format!("f{}", i - 5) };
     Some(ResidualLayout {
-        features: r
-            .features
-            .iter()
-            .map(|&i| if i < 6 { STATES[i].to_string() } else { format!("f{}", i - 5) })
-            .collect(),
+        features: r.features.iter().map(|&i| name(i)).collect(),
         history: r.history_samples,
         dt: spec.dt,
         hidden: r.hidden.clone(),
         outputs: r.outputs.iter().map(|a| a.name().to_string()).collect(),
+        newest: r.newest.iter().map(|&j| name(r.features[j])).collect(),
     })
 }
 

@@ -19,6 +19,7 @@ fn layout() -> ResidualLayout {
         dt: 0.1,
         hidden: vec![8],
         outputs: vec!["surge".into()],
+        newest: vec!["u".into(), "f1".into()],
     }
 }
 

@@ -12,6 +12,7 @@ fn start() -> WeightsFile {
         dt: 0.1,
         hidden: vec![16, 16],
         outputs: vec!["surge".into(), "yaw".into()],
+        newest: vec!["u".into(), "f1".into()],
     };
     let mut w = WeightsFile::zeros(layout.clone());
     let mut rng = rand::rngs::StdRng::seed_from_u64(4);
@@ -228,6 +229,7 @@ fn the_world_frame_bias_recovers_a_force_fixed_in_the_world() {
         dt: 0.1,
         hidden: vec![4],
         outputs: vec!["surge".into(), "sway".into(), "yaw".into()],
+        newest: vec!["u".into()],
     };
     let mut w0 = WeightsFile::zeros(layout.clone());
     let mut rng = rand::rngs::StdRng::seed_from_u64(8);

@@ -23,6 +23,7 @@ fn paper_layout() -> ResidualLayout {
         dt: 0.1,
         hidden: vec![64, 64],
         outputs: vec!["surge".into(), "sway".into(), "yaw".into()],
+        newest: ["u", "v", "r", "f1", "f2", "f3", "f4"].iter().map(|s| s.to_string()).collect(),
     }
 }
 
@@ -208,4 +209,52 @@ fn a_network_for_another_model_is_a_named_mismatch() {
     let mut other = paper_layout();
     other.outputs.pop();
     assert!(w.check(&other, "w").unwrap_err().to_string().contains("outputs"));
+}
+
+/// Weights that see a feature of the newest sample which the model's `[residual]
+/// newest` leaves out are refused, naming the file, the feature and the largest
+/// magnitude in its column; the shipped weights fit every spec that sets the key.
+#[test]
+fn weights_that_see_a_masked_feature_are_refused() {
+    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let layout_of = |spec: &str| {
+        let src = std::fs::read_to_string(root.join(spec)).unwrap();
+        learn::layout_of(&codegen::Spec::parse(&src, spec).unwrap()).unwrap()
+    };
+    let layout = layout_of("asv.toml");
+    assert_eq!(layout.newest, ["f1", "f2", "f3", "f4"]);
+    for (spec, weights) in [
+        ("asv.toml", "weights/paper.safetensors"),
+        ("asv.toml", "weights/sensor_noise.safetensors"),
+        ("specs/catamaran.toml", "weights/catamaran.safetensors"),
+        ("specs/x4.toml", "weights/x4.safetensors"),
+    ] {
+        let w = WeightsFile::load(&root.join(weights)).unwrap();
+        w.check(&layout_of(spec), weights).unwrap_or_else(|e| panic!("{e}"));
+    }
+    let w = WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap();
+    let n_in = w.layers[0].n_in;
+    // Units 5 and 7 see the newest `v` (feature 1).
+    let mut bad = w.clone();
+    bad.layers[0].w[5 * n_in + 1] = -0.25;
+    bad.layers[0].w[7 * n_in + 1] = 0.125;
+    // Also after a round trip through a file.
+    let bad = WeightsFile::from_bytes(&bad.to_bytes(Precision::F64), "bad.safetensors").unwrap();
+    let e = bad.check(&layout, "bad.safetensors").unwrap_err();
+    assert!(
+        matches!(&e, WeightsError::MaskedColumn { file, feature, magnitude }
+            if file == "bad.safetensors" && feature == "v" && *magnitude == 0.25),
+        "{e:?}"
+    );
+    let text = e.to_string();
+    for part in ["bad.safetensors", "newest sample's `v`", "2.5e-1", "newest leaves `v` out"] {
+        assert!(text.contains(part), "`{part}` not in: {text}");
+    }
+    // The general structure (every feature seen) takes them.
+    let general = ResidualLayout { newest: layout.features.clone(), ..layout.clone() };
+    bad.check(&general, "bad.safetensors").unwrap();
+    // A past sample's `v` is not masked.
+    let mut past = w.clone();
+    past.layers[0].w[5 * n_in + 7 + 1] = 0.3;
+    past.check(&layout, "past.safetensors").unwrap();
 }

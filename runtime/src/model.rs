@@ -323,6 +323,7 @@ macro_rules! generated_model {
                     dt: $krate::DT,
                     hidden: $krate::RESIDUAL_HIDDEN.to_vec(),
                     outputs: $krate::RESIDUAL_OUTPUT_NAMES.iter().map(|s| s.to_string()).collect(),
+                    newest: $krate::RESIDUAL_NEWEST_NAMES.iter().map(|s| s.to_string()).collect(),
                 })
             }
         );

@@ -44,6 +44,11 @@ pub struct ResidualLayout {
     pub hidden: Vec<usize>,
     /// Output axes (`surge`, `sway`, `yaw`), in output order.
     pub outputs: Vec<String>,
+    /// The newest sample's features the network sees (`[residual] newest`), in
+    /// `features`' order: in a model's layout, the first-layer columns of the
+    /// newest sample's other features must be zero ([`WeightsFile::check`]). A
+    /// file's own layout lists all its features.
+    pub newest: Vec<String>,
 }
 
 impl ResidualLayout {
@@ -214,6 +219,21 @@ pub enum WeightsError {
         file: String,
         /// The model's refusal.
         source: crate::InputError,
+    },
+    /// The network sees a feature of the newest sample that the model's structure
+    /// masks (`[residual] newest` leaves it out): its first-layer column is not zero.
+    #[error(
+        "{file}: the first layer's column of the newest sample's `{feature}` is not zero (largest |weight| {magnitude:e}), \
+         but the model's [residual] newest leaves `{feature}` out: these weights do not fit the structure \
+         (train them with `{feature}` masked, or list it in newest)"
+    )]
+    MaskedColumn {
+        /// The file.
+        file: String,
+        /// The masked feature whose column is not zero (the first such, in feature order).
+        feature: String,
+        /// The largest magnitude in that column.
+        magnitude: f64,
     },
     /// The network was trained for another window, period or output set than the model's.
     #[error("{file}: trained for {what} {found}, but the model has {expected}")]
@@ -393,7 +413,7 @@ impl WeightsFile {
         };
         let hidden = layers[..layers.len() - 1].iter().map(|l| l.n_out).collect();
         Ok(Self {
-            layout: ResidualLayout { features, history, dt, hidden, outputs },
+            layout: ResidualLayout { newest: features.clone(), features, history, dt, hidden, outputs },
             layers,
             normalization,
             extra: meta,
@@ -483,7 +503,9 @@ impl WeightsFile {
         std::fs::rename(&tmp, path).map_err(io)
     }
 
-    /// Checks that the network was trained for the model's window, period, sizes and outputs.
+    /// Checks that the network was trained for the model's window, period, sizes and
+    /// outputs, and that it fits the model's structure: the first-layer columns of
+    /// the newest sample's features outside `expected.newest` are zero.
     pub fn check(&self, expected: &ResidualLayout, file: &str) -> Result<(), WeightsError> {
         let mismatch = |what, found: String, exp: String| {
             Err(WeightsError::Mismatch { file: file.to_string(), what, found, expected: exp })
@@ -503,6 +525,15 @@ impl WeightsFile {
         }
         if f.hidden != e.hidden {
             return mismatch("hidden layers", format!("{:?}", f.hidden), format!("{:?}", e.hidden));
+        }
+        // The newest sample's features come first in the input (a folded
+        // normalisation only scales a column, so zero stays zero).
+        let first = &self.layers[0];
+        for (j, feature) in e.features.iter().enumerate().filter(|(_, n)| !e.newest.contains(n)) {
+            let magnitude = (0..first.n_out).map(|o| first.w[o * first.n_in + j].abs()).fold(0.0, f64::max);
+            if magnitude != 0.0 {
+                return Err(WeightsError::MaskedColumn { file: file.to_string(), feature: feature.clone(), magnitude });
+            }
         }
         Ok(())
     }
@@ -592,6 +623,7 @@ mod tests {
             dt: 0.1,
             hidden: vec![2],
             outputs: vec!["surge".into()],
+            newest: vec!["u".into()],
         };
         WeightsFile::zeros(layout)
     }

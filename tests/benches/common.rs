@@ -13,8 +13,15 @@ runtime::generated_model!(pub Nominal = asv_nominal);
 runtime::generated_model!(pub Paper = asv, residual);
 
 /// Deterministic residual weights of PyTorch's init scale and a history window.
+/// They fit asv.toml's `[residual] newest`: the newest sample's masked columns are zero.
 pub fn residual_data() -> (Vec<f64>, Vec<f64>) {
-    let flat = (0..asv::RESIDUAL_WEIGHTS).map(|i| (((i * 7919) % 1000) as f64 / 1000.0 - 0.5) * 0.02).collect();
+    let mut flat: Vec<f64> =
+        (0..asv::RESIDUAL_WEIGHTS).map(|i| (((i * 7919) % 1000) as f64 / 1000.0 - 0.5) * 0.02).collect();
+    for o in 0..asv::RESIDUAL_HIDDEN[0] {
+        for j in (0..asv::RESIDUAL_FEATURES).filter(|j| !asv::RESIDUAL_NEWEST_COLUMNS.contains(j)) {
+            flat[o * asv::RESIDUAL_INPUTS + j] = 0.0;
+        }
+    }
     let history = (0..asv::RESIDUAL_FEATURES * asv::RESIDUAL_HISTORY).map(|i| ((i % 7) as f64 - 3.0) * 0.05).collect();
     (flat, history)
 }

@@ -1,6 +1,7 @@
 //! The MLP of one RK4 stage for all 40 intervals: the generated batch kernel
-//! (forward pass and the 3-row reverse sweep, what `ocp::linearize` runs four
-//! times per step), its portable path, 40 per-sample `forward_jac` calls, and
+//! (forward pass and the 3-row reverse sweep, what `ocp::linearize` runs once per
+//! step for `asv.toml`, whose `[residual] newest` holds the residual over the RK4
+//! stages, and once per stage for a general residual), its portable path, 40 per-sample `forward_jac` calls, and
 //! faer's matrix multiply on the four 64x64 by 64x40 products the kernel's work
 //! is dominated by (a lower bound for a faer version: no tanh, no small
 //! products). `cargo bench -p asv-tests --bench mlp_batch`.

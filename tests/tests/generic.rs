@@ -82,7 +82,13 @@ fn nominal_generated_active_set_equals_generic() {
 #[test]
 fn mlp_residual_generated_equals_generic() {
     let mut r = rng(32);
-    let flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.02..0.02)).collect();
+    let mut flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.02..0.02)).collect();
+    // Weights that fit asv.toml's `[residual] newest`: the newest sample's u, v, r masked.
+    for o in 0..asv::RESIDUAL_HIDDEN[0] {
+        for j in (0..asv::RESIDUAL_FEATURES).filter(|j| !asv::RESIDUAL_NEWEST_COLUMNS.contains(j)) {
+            flat[o * asv::RESIDUAL_INPUTS + j] = 0.0;
+        }
+    }
     let history: Vec<f64> = (0..Paper::HISTORY_LEN).map(|_| r.random_range(-0.5..0.5)).collect();
     compare::<Paper>(
         "asv.toml",

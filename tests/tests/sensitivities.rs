@@ -175,7 +175,11 @@ fn paper_model_with_mlp_residual() {
     use asv as g;
     let vessel = Vessel::paper_model();
     let mut r = rng(2);
-    let mlp = Mlp::random(&mut r, vec![3, 4, 5, 6, 7, 8, 9], g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, vec![3, 4, 5]);
+    let mut mlp =
+        Mlp::random(&mut r, vec![3, 4, 5, 6, 7, 8, 9], g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, vec![3, 4, 5]);
+    // Weights that fit asv.toml's `[residual] newest` (its `rk4_step` holds the residual
+    // over the stages); the dynamics and the per-stage sensitivities are the general ones.
+    mlp.mask_newest(&g::RESIDUAL_NEWEST_COLUMNS);
     let mut weights = Box::new(g::ResidualWeights::ZERO);
     weights.copy_from_flat(&mlp.flat).expect("reference and generated weight counts agree");
     let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
@@ -239,9 +243,11 @@ fn flat_weights_round_trip() {
 }
 
 /// The batched RK4 step (every interval's stage at once, the MLP as products over
-/// the batch) against the per-interval step and against forward AD of the
-/// reference, at random points in batches; and the batched horizon linearisation
-/// against the per-interval one on random guesses.
+/// the batch; for `asv`, whose `[residual] newest` names thrusts only, the MLP once
+/// per interval and held over the stages) against the general per-interval step and
+/// against forward AD of the reference, at random points in batches, with weights
+/// that fit the crate's structure; and the batched horizon linearisation against
+/// the per-interval one on random guesses.
 macro_rules! batched_equals_per_interval {
     ($g:ident, $vessel:expr, $features:expr, $rows:expr, $seed:expr, $params:expr) => {{
         use $g as g;
@@ -249,7 +255,9 @@ macro_rules! batched_equals_per_interval {
         const B: usize = 11;
         let vessel = $vessel;
         let mut r = rng($seed);
-        let mlp = Mlp::random(&mut r, $features, g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, $rows);
+        let mut mlp = Mlp::random(&mut r, $features, g::RESIDUAL_HISTORY, &g::RESIDUAL_HIDDEN, $rows);
+        // Weights that fit the crate's `[residual] newest` (the loader refuses others).
+        mlp.mask_newest(&g::RESIDUAL_NEWEST_COLUMNS);
         let mut weights = Box::new(g::ResidualWeights::ZERO);
         weights.copy_from_flat(&mlp.flat).unwrap();
         let history: g::History = std::array::from_fn(|k| std::array::from_fn(|j| mlp.history[k][j]));
@@ -327,9 +335,9 @@ macro_rules! batched_equals_per_interval {
             "{}: batched against per-interval {per:e}, against forward AD {ad:e}, horizon {horizon:e}",
             stringify!($g)
         );
-        assert!(per < 1e-12, "batched step differs from the per-interval one by {per:e}");
+        assert!(per < 1e-14, "batched step differs from the per-interval one by {per:e}");
         assert!(ad < 1e-10, "batched sensitivities differ from forward AD by {ad:e}");
-        assert!(horizon < 1e-12, "batched linearisation differs from the per-interval one by {horizon:e}");
+        assert!(horizon < 1e-14, "batched linearisation differs from the per-interval one by {horizon:e}");
     }};
 }
 

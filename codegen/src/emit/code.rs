@@ -180,3 +180,11 @@ fn children(n: Node) -> Vec<NodeId> {
         Node::Binary(_, a, b) => vec![a, b],
     }
 }
+
+/// Doc attributes for a text of several lines, one `#[doc]` per line, so that
+/// prettyplease prints them as `///` lines (a single attribute with newlines
+/// would become a `/** */` block). Each line should start with a space.
+pub fn doc_lines(text: &str) -> proc_macro2::TokenStream {
+    let lines = text.lines();
+    quote::quote!(#(#[doc = #lines])*)
+}

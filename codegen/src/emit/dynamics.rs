@@ -56,13 +56,26 @@ fn args(ctx: &Context, vars: &BTreeSet<u32>) -> (Ident, Ident, Ident) {
 
 /// The Jacobian patterns of the full model: `d q_dot / d q` (`[row][column]`)
 /// and `d q_dot / d f` (`[input][row]`).
-type Patterns = ([[Entry; NX]; NX], Vec<[Entry; NX]>);
+pub type Patterns = ([[Entry; NX]; NX], Vec<[Entry; NX]>);
+
+/// What [`emit`] returns: the module, the Jacobian patterns of the full model, and
+/// (for a residual held over the RK4 stages) those of the dynamics with the
+/// residual held, `model::dynamics_jac_held`.
+pub struct Emitted {
+    /// The module.
+    pub tokens: TokenStream,
+    /// `d q_dot / d q` of the full model, `[row][column]`.
+    pub pattern_q: [[Entry; NX]; NX],
+    /// `d q_dot / d f` of the full model, `[input][row]`.
+    pub pattern_f: Vec<[Entry; NX]>,
+    /// The patterns of `dynamics_jac_held`: the nominal `d q_dot / d q` (a held
+    /// residual does not depend on the state) and `d q_dot / d f` with the
+    /// thrusts of `residual.newest`.
+    pub held: Option<Patterns>,
+}
 
 /// Emits the module and returns the Jacobian patterns of the full model.
-pub fn emit(
-    ctx: &Context,
-    all_math: &mut MathUse,
-) -> Result<(TokenStream, [[Entry; NX]; NX], Vec<[Entry; NX]>), NanConstant> {
+pub fn emit(ctx: &Context, all_math: &mut MathUse) -> Result<Emitted, NanConstant> {
     let mut local = MathUse::new();
     let math = &mut local;
     let nominal = nominal(ctx, math)?;
@@ -71,6 +84,15 @@ pub fn emit(
         None => without_residual(),
         Some(res) => with_residual(res),
     };
+    let held = ctx.spec.residual.as_ref().filter(|r| r.held_over_stages()).map(|res| {
+        let mut held_f = pattern_f.clone();
+        for axis in &res.outputs {
+            for &j in &res.newest {
+                held_f[res.features[j] - NX][3 + axis.index()] = Entry::Variable;
+            }
+        }
+        (pattern_q, held_f)
+    });
 
     // The residual adds variable entries where its outputs meet its features.
     if let Some(res) = &ctx.spec.residual {
@@ -106,7 +128,7 @@ pub fn emit(
         #nominal_jac
         #augmented
     };
-    Ok((tokens, pattern_q, pattern_f))
+    Ok(Emitted { tokens, pattern_q, pattern_f, held })
 }
 
 /// `nominal_dynamics`: the spec's model as straight-line code.
@@ -242,6 +264,7 @@ fn with_residual(res: &Residual) -> TokenStream {
             }
         }
     }
+    let held = if res.held_over_stages() { held_dynamics(res) } else { quote!() };
     quote! {
         /// The residual's per-sample features at `(q, f)`: the newest sample of the
         /// MLP input window (`[residual] features`).
@@ -336,7 +359,89 @@ fn with_residual(res: &Residual) -> TokenStream {
             residual::history_term(weights, history, &mut term);
             dynamics_jac_with_term(q, f, p, weights, &term, qdot, jac_q, jac_f);
         }
+
+        #held
     }
+}
+
+/// `dynamics_jac_held`: the dynamics with the residual's output held, for a
+/// `residual.newest` without states: the nominal Jacobians plus the residual's
+/// with respect to the thrusts it sees (with respect to the state it has none).
+fn held_dynamics(res: &Residual) -> TokenStream {
+    let mut add_y = Vec::new();
+    let mut add_jac = Vec::new();
+    for (o, axis) in res.outputs.iter().enumerate() {
+        let row = 3 + axis.index();
+        add_y.push(quote!(qdot[#row] += y[#o];));
+        for &k in &res.newest {
+            let c = res.features[k] - NX;
+            add_jac.push(quote!(jac_f[#row][#c] += dy[#o][#k];));
+        }
+    }
+    let held_value = quote! {
+        /// The dynamics with the residual held at its output `y`: the nominal ones plus
+        /// `y` on the acceleration rows. With a `residual.newest` of thrusts only (or
+        /// none) the residual is the same at every RK4 stage of a step, so a step needs
+        /// the network once.
+        #[inline]
+        pub fn dynamics_held(
+            q: &[f64; NX],
+            f: &[f64; NU],
+            p: &[f64; NP],
+            y: &[f64; RESIDUAL_OUTPUTS],
+            qdot: &mut [f64; NX],
+        ) {
+            nominal_dynamics(q, f, p, qdot);
+            #(#add_y)*
+        }
+    };
+    let held_jac = if res.newest.is_empty() {
+        quote! {
+            /// The dynamics with the residual held at its output `y`, and their exact
+            /// Jacobians. `residual.newest` is empty: the network sees only the history,
+            /// so within the horizon its output is a constant acceleration and adds
+            /// nothing to the Jacobians, which are the nominal ones.
+            #[inline]
+            pub fn dynamics_jac_held(
+                q: &[f64; NX],
+                f: &[f64; NU],
+                p: &[f64; NP],
+                y: &[f64; RESIDUAL_OUTPUTS],
+                qdot: &mut [f64; NX],
+                jac_q: &mut [[f64; NX]; NX],
+                jac_f: &mut [[f64; NU]; NX],
+            ) {
+                nominal_dynamics_jac(q, f, p, qdot, jac_q, jac_f);
+                #(#add_y)*
+            }
+        }
+    } else {
+        quote! {
+            /// The dynamics with the residual held at its output `y`, and their exact
+            /// Jacobians, given the network's Jacobian `dy` with respect to the newest
+            /// sample's features. `residual.newest` names thrusts only, so the residual
+            /// depends on the state through none of them: `jac_q` is the nominal one
+            /// and `jac_f` gains the columns of `dy` of the thrusts in `residual.newest`
+            /// (the others are zero for weights that fit the structure). What an RK4
+            /// stage needs when the residual is held over an interval.
+            #[inline]
+            pub fn dynamics_jac_held(
+                q: &[f64; NX],
+                f: &[f64; NU],
+                p: &[f64; NP],
+                y: &[f64; RESIDUAL_OUTPUTS],
+                dy: &[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS],
+                qdot: &mut [f64; NX],
+                jac_q: &mut [[f64; NX]; NX],
+                jac_f: &mut [[f64; NU]; NX],
+            ) {
+                nominal_dynamics_jac(q, f, p, qdot, jac_q, jac_f);
+                #(#add_y)*
+                #(#add_jac)*
+            }
+        }
+    };
+    quote!(#held_value #held_jac)
 }
 
 fn entry(n: Node) -> Entry {

@@ -102,8 +102,8 @@ pub fn generate(spec: &Spec) -> Result<Vec<GeneratedFile>, GenerateError> {
     let ctx = Context { spec, model, nu: spec.nu(), var_idents };
     let mut math = MathUse::new();
 
-    let (model_tokens, pattern_q, pattern_f) = dynamics::emit(&ctx, &mut math)?;
-    let rk4_tokens = rk4::emit(spec.residual.is_some(), ctx.nu, &pattern_q, &pattern_f)?;
+    let dynamics::Emitted { tokens: model_tokens, pattern_q, pattern_f, held } = dynamics::emit(&ctx, &mut math)?;
+    let rk4_tokens = rk4::emit(spec.residual.as_ref(), ctx.nu, &pattern_q, &pattern_f, held.as_ref())?;
     let residual_tokens = spec.residual.as_ref().map(|r| residual::emit(r, &mut math));
     let math_tokens = math_module(&math);
 
@@ -371,6 +371,11 @@ struct ResidualCtx {
     weights: usize,
     activation: String,
     shape: String,
+    newest: usize,
+    newest_columns: String,
+    newest_names: String,
+    masked: bool,
+    held: bool,
 }
 
 #[derive(Serialize)]
@@ -456,6 +461,11 @@ fn template_context(ctx: &Context) -> Result<TemplateCtx, numfmt::NanConstant> {
                     .map(|n| n.to_string())
                     .collect::<Vec<_>>()
                     .join("-"),
+                newest: r.newest.len(),
+                newest_columns: format!("[{}]", r.newest.iter().map(|j| j.to_string()).collect::<Vec<_>>().join(", ")),
+                newest_names: quoted_list(r.newest.iter().map(|&j| names_all[r.features[j]].as_str())),
+                masked: !r.sees_all_newest(),
+                held: r.held_over_stages(),
             })
         }
     };

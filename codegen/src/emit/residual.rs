@@ -90,6 +90,13 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
         )
     };
     let (weights, single, batch) = (weights_layout(res), single_sample(res), batch(res));
+    let newest_use = if res.sees_all_newest() {
+        quote!()
+    } else {
+        quote!(
+            use crate::{RESIDUAL_NEWEST, RESIDUAL_NEWEST_COLUMNS};
+        )
+    };
     quote! {
         //! The MLP residual (section IV-A): layout of the runtime weights, the history term
         //! of the first layer, and the forward pass with its Jacobian, as loops over
@@ -97,6 +104,7 @@ pub fn emit(res: &Residual, math: &mut MathUse) -> TokenStream {
         #kernels_use
         use crate::math::tanh;
         use crate::{RESIDUAL_FEATURES, RESIDUAL_HIDDEN, RESIDUAL_HISTORY, RESIDUAL_INPUTS, RESIDUAL_OUTPUTS, RESIDUAL_WEIGHTS};
+        #newest_use
         pub use crate::kernels::{forward_jac_batch, forward_jac_batch_portable};
 
         /// Past samples of the MLP input window, newest first: row 0 is the sample one
@@ -349,11 +357,47 @@ fn reverse_sweep(res: &Residual) -> Vec<TokenStream> {
 /// reads by column are transposed once per call.
 fn batch(res: &Residual) -> TokenStream {
     let (scratch, batch_fwd, batch_back) = (batch_scratch(res), batch_forward(res), batch_reverse(res));
+    let (body_doc, clear_masked) = if res.sees_all_newest() {
+        (
+            " The batch's forward pass and reverse sweep, inlined into each entry point\n so that it is compiled for that entry point's instruction set.",
+            quote!(),
+        )
+    } else {
+        (
+            " The batch's forward pass and reverse sweep, inlined into each entry point\n so that it is compiled for that entry point's instruction set.\n\n The first layer reads only the newest sample's features in `residual.newest`\n ([`crate::RESIDUAL_NEWEST_COLUMNS`]) and `dy` is differentiated with respect to\n them only; the other columns of `dy` are zero. For weights that fit the\n structure (those columns of `w0` zero, as a weights file is checked on load)\n this is the network and its Jacobian exactly.",
+            quote! {
+                for sample in dy.iter_mut() {
+                    *sample = [[0.0; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS];
+                }
+            },
+        )
+    };
+    let body_doc = super::code::doc_lines(body_doc);
+    let (shared_fn, shared_call, weights_param, weights_arg) = if res.hidden.len() >= 2 {
+        let shared = batch_reverse_shared(res);
+        (
+            quote! {
+                /// The adjoints of the layer before the last, for every output at once: the
+                /// product of `v` with the last hidden layer's slopes (the output layer's
+                /// weights are folded into `v`, so no adjoint of the last layer is stored).
+                #[inline(always)]
+                fn batch_reverse_shared<K: Kernel, const B: usize>(s: &mut BatchScratch<B>) {
+                    #shared
+                }
+            },
+            quote!(batch_reverse_shared::<K, B>(s);),
+            quote!(),
+            quote!(),
+        )
+    } else {
+        (quote!(), quote!(), quote!(weights: &ResidualWeights,), quote!(weights,))
+    };
     quote! {
         #scratch
 
-        /// The batch's forward pass and reverse sweep, inlined into each entry point
-        /// so that it is compiled for that entry point's instruction set.
+        #shared_fn
+
+        #body_doc
         #[inline(always)]
         pub(crate) fn batch_body<K: Kernel, const B: usize>(
             weights: &ResidualWeights,
@@ -364,8 +408,10 @@ fn batch(res: &Residual) -> TokenStream {
             s: &mut BatchScratch<B>,
         ) {
             batch_forward::<K, B>(weights, term, features, y, s);
+            #clear_masked
+            #shared_call
             for o in 0..RESIDUAL_OUTPUTS {
-                batch_reverse::<K, B>(weights, o, dy, s);
+                batch_reverse::<K, B>(#weights_arg o, dy, s);
             }
         }
 
@@ -386,7 +432,7 @@ fn batch(res: &Residual) -> TokenStream {
         /// hidden layers and row `o` of every sample's Jacobian `dy`.
         #[inline(always)]
         fn batch_reverse<K: Kernel, const B: usize>(
-            weights: &ResidualWeights,
+            #weights_param
             o: usize,
             dy: &mut [[[f64; RESIDUAL_FEATURES]; RESIDUAL_OUTPUTS]; B],
             s: &mut BatchScratch<B>,
@@ -413,12 +459,31 @@ fn batch_scratch(res: &Residual) -> TokenStream {
             #a: [[f64; B]; #rows],
             /// Their slopes `1 - a^2`.
             #d: [[f64; B]; #rows],
-            #[doc = #gdoc]
-            #g: [[[f64; B]; #rows]; RESIDUAL_OUTPUTS],
         });
-        scratch_zero
-            .push(quote!(#a: [[0.0; B]; #rows], #d: [[0.0; B]; #rows], #g: [[[0.0; B]; #rows]; RESIDUAL_OUTPUTS],));
-        if l > 0 {
+        scratch_zero.push(quote!(#a: [[0.0; B]; #rows], #d: [[0.0; B]; #rows],));
+        // With two or more hidden layers, the last one's adjoints are never stored:
+        // the layer before it gets its adjoints from `v` and the last layer's slopes.
+        if out == 1 || l + 1 < out {
+            scratch_fields.push(quote! {
+                #[doc = #gdoc]
+                #g: [[[f64; B]; #rows]; RESIDUAL_OUTPUTS],
+            });
+            scratch_zero.push(quote!(#g: [[[0.0; B]; #rows]; RESIDUAL_OUTPUTS],));
+        }
+        if l > 0 && l + 1 == out {
+            let prev_rows = width(res, l - 1);
+            let doc = format!(
+                " The output layer's weights times hidden layer {}'s, `v[o * n + i][m] = w{out}[o][m] w{l}[m][i]` \
+                 (`n` units in layer {l}): one product with layer {}'s slopes gives every output's adjoints of layer {l}.",
+                l + 1,
+                l + 1,
+            );
+            scratch_fields.push(quote! {
+                #[doc = #doc]
+                v: [[f64; #rows]; RESIDUAL_OUTPUTS * #prev_rows],
+            });
+            scratch_zero.push(quote!(v: [[0.0; #rows]; RESIDUAL_OUTPUTS * #prev_rows],));
+        } else if l > 0 {
             let wt = format_ident!("w{}t", l);
             let prev_rows = width(res, l - 1);
             let doc = format!(" Layer {}'s weights transposed, `[in][out]`.", l + 1);
@@ -429,26 +494,54 @@ fn batch_scratch(res: &Residual) -> TokenStream {
             scratch_zero.push(quote!(#wt: [[0.0; #rows]; #prev_rows],));
         }
     }
-    quote! {
-        /// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
-        /// activations and slopes, and the adjoints of the reverse sweep, a column per
-        /// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
-        #[derive(Clone, Debug, PartialEq)]
-        pub struct BatchScratch<const B: usize> {
-            /// The newest samples' features, `[feature][column]`.
-            features: [[f64; B]; RESIDUAL_FEATURES],
-            /// The first layer's feature columns transposed, `[feature][unit]`.
-            w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
-            #(#scratch_fields)*
-        }
+    if res.sees_all_newest() {
+        quote! {
+            /// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
+            /// activations and slopes, and the adjoints of the reverse sweep, a column per
+            /// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
+            #[derive(Clone, Debug, PartialEq)]
+            pub struct BatchScratch<const B: usize> {
+                /// The newest samples' features, `[feature][column]`.
+                features: [[f64; B]; RESIDUAL_FEATURES],
+                /// The first layer's feature columns transposed, `[feature][unit]`.
+                w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+                #(#scratch_fields)*
+            }
 
-        impl<const B: usize> BatchScratch<B> {
-            /// All zeros.
-            pub const ZERO: Self = Self {
-                features: [[0.0; B]; RESIDUAL_FEATURES],
-                w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
-                #(#scratch_zero)*
-            };
+            impl<const B: usize> BatchScratch<B> {
+                /// All zeros.
+                pub const ZERO: Self = Self {
+                    features: [[0.0; B]; RESIDUAL_FEATURES],
+                    w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_FEATURES],
+                    #(#scratch_zero)*
+                };
+            }
+        }
+    } else {
+        quote! {
+            /// Working storage of [`forward_jac_batch`] for `B` samples: each hidden layer's
+            /// activations and slopes, and the adjoints of the reverse sweep, a column per
+            /// sample. About `8 B (2 + RESIDUAL_OUTPUTS)` bytes per hidden unit: box it.
+            #[derive(Clone, Debug, PartialEq)]
+            pub struct BatchScratch<const B: usize> {
+                /// The newest samples' features in `residual.newest`, `[feature][column]`.
+                features: [[f64; B]; RESIDUAL_NEWEST],
+                /// The first layer's columns of those features, `[unit][feature]`.
+                w0n: [[f64; RESIDUAL_NEWEST]; RESIDUAL_HIDDEN[0]],
+                /// The same transposed, `[feature][unit]`.
+                w0t: [[f64; RESIDUAL_HIDDEN[0]]; RESIDUAL_NEWEST],
+                #(#scratch_fields)*
+            }
+
+            impl<const B: usize> BatchScratch<B> {
+                /// All zeros.
+                pub const ZERO: Self = Self {
+                    features: [[0.0; B]; RESIDUAL_NEWEST],
+                    w0n: [[0.0; RESIDUAL_NEWEST]; RESIDUAL_HIDDEN[0]],
+                    w0t: [[0.0; RESIDUAL_HIDDEN[0]]; RESIDUAL_NEWEST],
+                    #(#scratch_zero)*
+                };
+            }
         }
     }
 }
@@ -471,26 +564,51 @@ fn batch_forward(res: &Residual) -> Vec<TokenStream> {
             }
         }
     };
-    let layer0 = paired_rows(
-        quote!(RESIDUAL_HIDDEN[0]),
-        quote!(&s.features),
-        |i| quote!(&weights.w0[#i][..RESIDUAL_FEATURES]),
-        |i| quote!(term[#i]),
-        tanh_store(&format_ident!("a0"), &format_ident!("d0")),
-    );
-    batch_fwd.push(quote! {
-        for (j, row) in weights.w0.iter().enumerate() {
-            for k in 0..RESIDUAL_FEATURES {
-                s.w0t[k][j] = row[k];
+    if res.sees_all_newest() {
+        let layer0 = paired_rows(
+            quote!(RESIDUAL_HIDDEN[0]),
+            quote!(&s.features),
+            |i| quote!(&weights.w0[#i][..RESIDUAL_FEATURES]),
+            |i| quote!(term[#i]),
+            tanh_store(&format_ident!("a0"), &format_ident!("d0")),
+        );
+        batch_fwd.push(quote! {
+            for (j, row) in weights.w0.iter().enumerate() {
+                for k in 0..RESIDUAL_FEATURES {
+                    s.w0t[k][j] = row[k];
+                }
             }
-        }
-        for c in 0..B {
-            for k in 0..RESIDUAL_FEATURES {
-                s.features[k][c] = features[c][k];
+            for c in 0..B {
+                for k in 0..RESIDUAL_FEATURES {
+                    s.features[k][c] = features[c][k];
+                }
             }
-        }
-        #layer0
-    });
+            #layer0
+        });
+    } else {
+        let layer0 = paired_rows(
+            quote!(RESIDUAL_HIDDEN[0]),
+            quote!(&s.features),
+            |i| quote!(&s.w0n[#i]),
+            |i| quote!(term[#i]),
+            tanh_store(&format_ident!("a0"), &format_ident!("d0")),
+        );
+        batch_fwd.push(quote! {
+            // Only the columns of `residual.newest`: the others are zero.
+            for (j, row) in weights.w0.iter().enumerate() {
+                for (k, &m) in RESIDUAL_NEWEST_COLUMNS.iter().enumerate() {
+                    s.w0n[j][k] = row[m];
+                    s.w0t[k][j] = row[m];
+                }
+            }
+            for c in 0..B {
+                for (k, &m) in RESIDUAL_NEWEST_COLUMNS.iter().enumerate() {
+                    s.features[k][c] = features[c][m];
+                }
+            }
+            #layer0
+        });
+    }
     for l in 1..out {
         let (w, b, a, d) = names(l);
         let wt = format_ident!("w{}t", l);
@@ -503,12 +621,30 @@ fn batch_forward(res: &Residual) -> Vec<TokenStream> {
             |i| quote!(weights.#b[#i]),
             tanh_store(&a, &d),
         );
-        batch_fwd.push(quote! {
-            for (i, row) in weights.#w.iter().enumerate() {
-                for (m, &v) in row.iter().enumerate() {
-                    s.#wt[m][i] = v;
+        let prepare = if l + 1 == out {
+            let prev_rows = width(res, l - 1);
+            let w_out = names(out).0;
+            quote! {
+                for o in 0..RESIDUAL_OUTPUTS {
+                    for (m, row) in weights.#w.iter().enumerate() {
+                        let c = weights.#w_out[o][m];
+                        for (i, &x) in row.iter().enumerate() {
+                            s.v[o * #prev_rows + i][m] = c * x;
+                        }
+                    }
                 }
             }
+        } else {
+            quote! {
+                for (i, row) in weights.#w.iter().enumerate() {
+                    for (m, &v) in row.iter().enumerate() {
+                        s.#wt[m][i] = v;
+                    }
+                }
+            }
+        };
+        batch_fwd.push(quote! {
+            #prepare
             #body
         });
     }
@@ -532,25 +668,50 @@ fn batch_forward(res: &Residual) -> Vec<TokenStream> {
     batch_fwd
 }
 
+/// With two or more hidden layers, the adjoints of the layer before the last for
+/// every output at once: `g[o][i] = d[i] * sum_m v[o n + i][m] d_last[m]`, one
+/// product of `RESIDUAL_OUTPUTS * n` rows with the last layer's slopes.
+fn batch_reverse_shared(res: &Residual) -> TokenStream {
+    let out = res.hidden.len();
+    let d_last = names(out - 1).3;
+    let d = names(out - 2).3;
+    let g = format_ident!("g{}", out - 2);
+    let n = width(res, out - 2);
+    paired_rows(
+        quote!(RESIDUAL_OUTPUTS * #n),
+        quote!(&s.#d_last),
+        |i| quote!(&s.v[#i]),
+        |_| quote!(0.0),
+        |i, z| {
+            quote! {
+                let r = #i;
+                let (o, u) = (r / #n, r % #n);
+                for c in 0..n {
+                    s.#g[o][u][c0 + c] = #z[c] * s.#d[u][c0 + c];
+                }
+            }
+        },
+    )
+}
+
 /// The batch's reverse sweep for output `o`, by the same paired-row products
 /// over the transposed weights.
 fn batch_reverse(res: &Residual) -> Vec<TokenStream> {
     let out = res.hidden.len();
     let mut batch_back = Vec::new();
     {
-        let w_out = names(out).0;
-        let d_last = names(out - 1).3;
-        let g_last = format_ident!("g{}", out - 1);
-        let rows = width(res, out - 1);
-        batch_back.push(quote! {
-            for m in 0..#rows {
-                let w = weights.#w_out[o][m];
-                for c in 0..B {
-                    s.#g_last[o][m][c] = w * s.#d_last[m][c];
+        if out == 1 {
+            let w_out = names(out).0;
+            batch_back.push(quote! {
+                for m in 0..RESIDUAL_HIDDEN[0] {
+                    let w = weights.#w_out[o][m];
+                    for c in 0..B {
+                        s.g0[o][m][c] = w * s.d0[m][c];
+                    }
                 }
-            }
-        });
-        for l in (0..out - 1).rev() {
+            });
+        }
+        for l in (0..out.saturating_sub(2)).rev() {
             let g = format_ident!("g{}", l);
             let g_next = format_ident!("g{}", l + 1);
             let d = names(l).3;
@@ -570,15 +731,21 @@ fn batch_reverse(res: &Residual) -> Vec<TokenStream> {
                 },
             ));
         }
+        let (seen, column): (TokenStream, fn(&TokenStream) -> TokenStream) = if res.sees_all_newest() {
+            (quote!(RESIDUAL_FEATURES), |i| quote!(#i))
+        } else {
+            (quote!(RESIDUAL_NEWEST), |i| quote!(RESIDUAL_NEWEST_COLUMNS[#i]))
+        };
         batch_back.push(paired_rows(
-            quote!(RESIDUAL_FEATURES),
+            seen,
             quote!(&s.g0[o]),
             |i| quote!(&s.w0t[#i]),
             |_| quote!(0.0),
             |i, z| {
+                let col = column(i);
                 quote! {
                     for c in 0..n {
-                        dy[c0 + c][o][#i] = #z[c];
+                        dy[c0 + c][o][#col] = #z[c];
                     }
                 }
             },

@@ -12,19 +12,23 @@
 //! `K_i = J_q S_i` is emitted unrolled over the Jacobian's structural nonzeros
 //! (known symbolically), with constant entries folded in.
 
-use super::dynamics::Entry;
+use super::dynamics::{Entry, Patterns};
 use super::numfmt::{self, NanConstant};
 use crate::model::NX;
-use proc_macro2::TokenStream;
-use quote::quote;
+use crate::spec::Residual;
+use proc_macro2::{Ident, TokenStream};
+use quote::{format_ident, quote};
 
-/// Emits the module from the Jacobian patterns of the full model.
+/// Emits the module from the Jacobian patterns of the full model and, for a
+/// residual held over the RK4 stages, those of the held dynamics.
 pub fn emit(
-    has_residual: bool,
+    residual: Option<&Residual>,
     nu: usize,
     pattern_q: &[[Entry; NX]; NX],
     pattern_f: &[[Entry; NX]],
+    held: Option<&Patterns>,
 ) -> Result<TokenStream, NanConstant> {
+    let has_residual = residual.is_some();
     let residual_use = if has_residual {
         quote!(
             use crate::residual::{self, History, HistoryTerm, ResidualWeights};
@@ -35,8 +39,20 @@ pub fn emit(
     };
     let helpers = stage_helpers(nu, pattern_q, pattern_f)?;
     let calls = Calls::new(has_residual);
-    let (step, step_jac) = (step(has_residual, &calls), step_jac(has_residual, &calls));
-    let batch = if has_residual { step_batch() } else { quote!() };
+    let held_step = residual.is_some_and(|r| r.held_over_stages());
+    let step = if held_step { step_held(&calls) } else { step(has_residual, &calls) };
+    let step_jac = step_jac(has_residual, &calls);
+    let batch = match (residual, held) {
+        (Some(res), Some((held_q, held_f))) => {
+            let doc = " [`stage_sensitivity`] for the dynamics with the residual held\n ([`model::dynamics_jac_held`]): over their structural nonzeros, the nominal\n ones in `jac_q` (a held residual does not depend on the state).";
+            let sens = stage_sensitivity(&format_ident!("stage_sensitivity_held"), doc, nu, held_q, held_f)?;
+            let held_step = step_jac_held(res);
+            let batch = step_batch_held(res);
+            quote!(#sens #held_step #batch)
+        }
+        (Some(_), None) => step_batch(),
+        (None, _) => quote!(),
+    };
     Ok(quote! {
         //! The RK4 discretisation `q+ = Phi(q, f)` over one control period and its exact
         //! forward sensitivities `A = d q+ / d q`, `B = d q+ / d f`, propagated through
@@ -102,6 +118,44 @@ fn stage_helpers(
     pattern_q: &[[Entry; NX]; NX],
     pattern_f: &[[Entry; NX]],
 ) -> Result<TokenStream, NanConstant> {
+    let doc = " A stage slope's sensitivity `K = J_q S + [0 | J_f]`, over the structural\n nonzeros of the model's Jacobians only.";
+    let sens = stage_sensitivity(&format_ident!("stage_sensitivity"), doc, nu, pattern_q, pattern_f)?;
+    Ok(quote! {
+    /// `q + c k`.
+    #[inline(always)]
+    fn offset(q: &[f64; NX], c: f64, k: &[f64; NX]) -> [f64; NX] {
+        let mut out = *q;
+        for i in 0..NX {
+            out[i] += c * k[i];
+        }
+        out
+    }
+
+    /// `S + c K` for sensitivity matrices.
+    #[inline(always)]
+    fn offset_sensitivity(s: &[[f64; NZ]; NX], c: f64, k: &[[f64; NZ]; NX]) -> [[f64; NZ]; NX] {
+        let mut out = *s;
+        for i in 0..NX {
+            for j in 0..NZ {
+                out[i][j] += c * k[i][j];
+            }
+        }
+        out
+    }
+
+    #sens
+    })
+}
+
+/// A stage-sensitivity function `name`: `K = J_q S + [0 | J_f]` unrolled over
+/// the given Jacobian patterns.
+fn stage_sensitivity(
+    name: &Ident,
+    doc: &str,
+    nu: usize,
+    pattern_q: &[[Entry; NX]; NX],
+    pattern_f: &[[Entry; NX]],
+) -> Result<TokenStream, NanConstant> {
     // K = J_q S + [0 | J_f], unrolled over the pattern.
     let mut rows = Vec::new();
     for i in 0..NX {
@@ -139,34 +193,11 @@ fn stage_helpers(
     let uses_jac_q = pattern_q.iter().any(|r| r.contains(&Entry::Variable));
     let jf = if uses_jac_f { quote!(jac_f) } else { quote!(_jac_f) };
     let jq = if uses_jac_q { quote!(jac_q) } else { quote!(_jac_q) };
-
+    let doc = super::code::doc_lines(doc);
     Ok(quote! {
-    /// `q + c k`.
+    #doc
     #[inline(always)]
-    fn offset(q: &[f64; NX], c: f64, k: &[f64; NX]) -> [f64; NX] {
-        let mut out = *q;
-        for i in 0..NX {
-            out[i] += c * k[i];
-        }
-        out
-    }
-
-    /// `S + c K` for sensitivity matrices.
-    #[inline(always)]
-    fn offset_sensitivity(s: &[[f64; NZ]; NX], c: f64, k: &[[f64; NZ]; NX]) -> [[f64; NZ]; NX] {
-        let mut out = *s;
-        for i in 0..NX {
-            for j in 0..NZ {
-                out[i][j] += c * k[i][j];
-            }
-        }
-        out
-    }
-
-    /// A stage slope's sensitivity `K = J_q S + [0 | J_f]`, over the structural
-    /// nonzeros of the model's Jacobians only.
-    #[inline(always)]
-    fn stage_sensitivity(
+    fn #name(
         #jq: &[[f64; NX]; NX],
         #jf: &[[f64; NU]; NX],
         s: &[[f64; NZ]; NX],
@@ -203,6 +234,38 @@ fn step(has_residual: bool, calls: &Calls) -> TokenStream {
             #eval(&offset(&qs, 0.5 * H, &k1), f, p, #extra_args &mut k2);
             #eval(&offset(&qs, 0.5 * H, &k2), f, p, #extra_args &mut k3);
             #eval(&offset(&qs, H, &k3), f, p, #extra_args &mut k4);
+            for i in 0..NX {
+                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+            }
+        }
+        *q_next = qs;
+    }
+    }
+}
+
+/// `rk4_step` for a residual held over the RK4 stages: the network once per step.
+fn step_held(calls: &Calls) -> TokenStream {
+    let Calls { extra_params, term_setup, .. } = calls;
+    quote! {
+    /// One RK4 step of `DT` (in `SUBSTEPS` substeps) of [`model::dynamics`], the dynamics
+    /// with the MLP residual, with thrust `f` held. `residual.newest` names no state, so
+    /// the network's input is the same at every stage and substep: it is evaluated once
+    /// and held ([`model::dynamics_held`]). For weights that fit the structure this is
+    /// the step of [`model::dynamics`] up to rounding.
+    pub fn rk4_step(q: &[f64; NX], f: &[f64; NU], p: &[f64; NP], #extra_params q_next: &mut [f64; NX]) {
+        #term_setup
+        let mut y = [0.0; crate::RESIDUAL_OUTPUTS];
+        residual::forward(weights, &term, &model::residual_features(q, f), &mut y);
+        let mut qs = *q;
+        for _ in 0..SUBSTEPS {
+            let mut k1 = [0.0; NX];
+            let mut k2 = [0.0; NX];
+            let mut k3 = [0.0; NX];
+            let mut k4 = [0.0; NX];
+            model::dynamics_held(&qs, f, p, &y, &mut k1);
+            model::dynamics_held(&offset(&qs, 0.5 * H, &k1), f, p, &y, &mut k2);
+            model::dynamics_held(&offset(&qs, 0.5 * H, &k2), f, p, &y, &mut k3);
+            model::dynamics_held(&offset(&qs, H, &k3), f, p, &y, &mut k4);
             for i in 0..NX {
                 qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
             }
@@ -419,6 +482,175 @@ fn step_batch() -> TokenStream {
                     a[c][i].copy_from_slice(&w.s[c][i][..NX]);
                     b[c][i].copy_from_slice(&w.s[c][i][NX..]);
                 }
+            }
+        }
+    }
+}
+
+/// `rk4_step_jac_held`: [`step_jac`]'s recursion on the dynamics with the
+/// residual held at `y` (its thrust Jacobian `dy`), for one interval.
+fn step_jac_held(res: &Residual) -> TokenStream {
+    let (dy_param, dy_arg) = if res.newest.is_empty() {
+        (quote!(), quote!())
+    } else {
+        (quote!(dy: &[[f64; crate::RESIDUAL_FEATURES]; crate::RESIDUAL_OUTPUTS],), quote!(dy,))
+    };
+    let doc = if res.newest.is_empty() {
+        " [`rk4_step_jac_with_term`] with the residual held at its output `y`: the nominal\n dynamics plus a constant acceleration. `residual.newest` is empty, so the network\n sees only the history and this is exact; the residual adds nothing to `a` and `b`."
+    } else {
+        " [`rk4_step_jac_with_term`] with the residual held at its output `y` over the\n stages, with its thrust Jacobian `dy`. `residual.newest` names thrusts only, so\n within an interval (thrust held) the network's input is the same at every stage:\n for weights that fit the structure this is the same step, and the residual's\n state Jacobian is exactly zero."
+    };
+    let doc = super::code::doc_lines(doc);
+    quote! {
+    #doc
+    pub fn rk4_step_jac_held(
+        q: &[f64; NX],
+        f: &[f64; NU],
+        p: &[f64; NP],
+        y: &[f64; crate::RESIDUAL_OUTPUTS],
+        #dy_param
+        q_next: &mut [f64; NX],
+        a: &mut [[f64; NX]; NX],
+        b: &mut [[f64; NU]; NX],
+    ) {
+        let mut qs = *q;
+        let mut s = [[0.0; NZ]; NX];
+        for (i, row) in s.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let mut jac_q = [[0.0; NX]; NX];
+        let mut jac_f = [[0.0; NU]; NX];
+        for _ in 0..SUBSTEPS {
+            let mut k1 = [0.0; NX];
+            let mut k2 = [0.0; NX];
+            let mut k3 = [0.0; NX];
+            let mut k4 = [0.0; NX];
+
+            model::dynamics_jac_held(&qs, f, p, y, #dy_arg &mut k1, &mut jac_q, &mut jac_f);
+            let ks1 = stage_sensitivity_held(&jac_q, &jac_f, &s);
+
+            let q2 = offset(&qs, 0.5 * H, &k1);
+            model::dynamics_jac_held(&q2, f, p, y, #dy_arg &mut k2, &mut jac_q, &mut jac_f);
+            let ks2 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks1));
+
+            let q3 = offset(&qs, 0.5 * H, &k2);
+            model::dynamics_jac_held(&q3, f, p, y, #dy_arg &mut k3, &mut jac_q, &mut jac_f);
+            let ks3 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks2));
+
+            let q4 = offset(&qs, H, &k3);
+            model::dynamics_jac_held(&q4, f, p, y, #dy_arg &mut k4, &mut jac_q, &mut jac_f);
+            let ks4 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, H, &ks3));
+
+            for i in 0..NX {
+                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                for j in 0..NZ {
+                    s[i][j] += H / 6.0 * (ks1[i][j] + 2.0 * ks2[i][j] + 2.0 * ks3[i][j] + ks4[i][j]);
+                }
+            }
+        }
+        *q_next = qs;
+        for i in 0..NX {
+            a[i].copy_from_slice(&s[i][..NX]);
+            b[i].copy_from_slice(&s[i][NX..]);
+        }
+    }
+    }
+}
+
+/// `StepBatch` and `rk4_step_jac_batch` for a residual held over the RK4 stages:
+/// the MLP once per interval (all intervals in one batch), then each interval's
+/// step with it held.
+fn step_batch_held(res: &Residual) -> TokenStream {
+    if res.newest.is_empty() {
+        return quote! {
+            /// Working storage of [`rk4_step_jac_batch`]: the residual's output of each
+            /// of the `B` intervals (with an empty `residual.newest`, the same for all).
+            #[derive(Clone, Debug, PartialEq)]
+            pub struct StepBatch<const B: usize> {
+                /// The residual's output, held over each interval.
+                y: [[f64; crate::RESIDUAL_OUTPUTS]; B],
+            }
+
+            impl<const B: usize> StepBatch<B> {
+                /// All zeros.
+                pub const ZERO: Self = Self { y: [[0.0; crate::RESIDUAL_OUTPUTS]; B] };
+            }
+
+            /// [`rk4_step_jac_with_term`] for `B` intervals that share the history term.
+            /// `residual.newest` is empty: the network sees only the history, so its output
+            /// is one constant acceleration for the whole horizon, computed once
+            /// ([`residual::forward`]; the newest sample's columns are zero, so its
+            /// features do not matter), and each interval's step holds it
+            /// ([`rk4_step_jac_held`]). For weights that fit the structure the same numbers
+            /// as the per-stage path up to rounding.
+            pub fn rk4_step_jac_batch<const B: usize>(
+                q: &[[f64; NX]; B],
+                f: &[[f64; NU]; B],
+                p: &[f64; NP],
+                weights: &ResidualWeights,
+                term: &HistoryTerm,
+                q_next: &mut [[f64; NX]; B],
+                a: &mut [[[f64; NX]; NX]; B],
+                b: &mut [[[f64; NU]; NX]; B],
+                w: &mut StepBatch<B>,
+            ) {
+                let mut y = [0.0; crate::RESIDUAL_OUTPUTS];
+                residual::forward(weights, term, &[0.0; crate::RESIDUAL_FEATURES], &mut y);
+                for c in 0..B {
+                    w.y[c] = y;
+                    rk4_step_jac_held(&q[c], &f[c], p, &w.y[c], &mut q_next[c], &mut a[c], &mut b[c]);
+                }
+            }
+        };
+    }
+    quote! {
+        /// Working storage of [`rk4_step_jac_batch`] for `B` intervals: the MLP's
+        /// inputs, outputs and Jacobians, one per interval, and its batch scratch (box it).
+        #[derive(Clone, Debug, PartialEq)]
+        pub struct StepBatch<const B: usize> {
+            /// Each interval's newest sample, at its start (only the thrusts are read).
+            features: [[f64; crate::RESIDUAL_FEATURES]; B],
+            /// The MLP's outputs and their Jacobians, held over the interval's stages.
+            y: [[f64; crate::RESIDUAL_OUTPUTS]; B],
+            dy: [[[f64; crate::RESIDUAL_FEATURES]; crate::RESIDUAL_OUTPUTS]; B],
+            mlp: residual::BatchScratch<B>,
+        }
+
+        impl<const B: usize> StepBatch<B> {
+            /// All zeros.
+            pub const ZERO: Self = Self {
+                features: [[0.0; crate::RESIDUAL_FEATURES]; B],
+                y: [[0.0; crate::RESIDUAL_OUTPUTS]; B],
+                dy: [[[0.0; crate::RESIDUAL_FEATURES]; crate::RESIDUAL_OUTPUTS]; B],
+                mlp: residual::BatchScratch::ZERO,
+            };
+        }
+
+        /// [`rk4_step_jac_with_term`] for `B` intervals that share the history term, with
+        /// the residual held over each interval's RK4 stages. `residual.newest` names
+        /// thrusts only, and an interval's thrust is held, so its network input is the
+        /// same at every stage and substep: the MLP runs once per interval, all intervals
+        /// in one batch ([`residual::forward_jac_batch`], differentiated with respect to
+        /// the thrusts in `residual.newest` only), and each interval's step holds its
+        /// output ([`rk4_step_jac_held`]). For weights that fit the structure the same
+        /// numbers as the per-stage path up to rounding.
+        pub fn rk4_step_jac_batch<const B: usize>(
+            q: &[[f64; NX]; B],
+            f: &[[f64; NU]; B],
+            p: &[f64; NP],
+            weights: &ResidualWeights,
+            term: &HistoryTerm,
+            q_next: &mut [[f64; NX]; B],
+            a: &mut [[[f64; NX]; NX]; B],
+            b: &mut [[[f64; NU]; NX]; B],
+            w: &mut StepBatch<B>,
+        ) {
+            for c in 0..B {
+                w.features[c] = model::residual_features(&q[c], &f[c]);
+            }
+            residual::forward_jac_batch(weights, term, &w.features, &mut w.y, &mut w.dy, &mut w.mlp);
+            for c in 0..B {
+                rk4_step_jac_held(&q[c], &f[c], p, &w.y[c], &w.dy[c], &mut q_next[c], &mut a[c], &mut b[c]);
             }
         }
     }

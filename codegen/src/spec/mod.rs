@@ -145,6 +145,10 @@ pub struct Residual {
     pub activation: Activation,
     /// Per-sample features, as indices into `[q; u]` (states 0..6, inputs 6..).
     pub features: Vec<usize>,
+    /// The newest sample's features the network sees (`[residual] newest`), as
+    /// positions in [`Residual::features`], ascending: the first layer's columns of
+    /// the others are zero. All of them unless the spec says otherwise.
+    pub newest: Vec<usize>,
     /// The acceleration rows the outputs are added to, in output order.
     pub outputs: Vec<Axis>,
 }
@@ -153,6 +157,27 @@ impl Residual {
     /// Number of MLP inputs: features times (newest sample + history).
     pub fn inputs(&self) -> usize {
         self.features.len() * (self.history_samples + 1)
+    }
+
+    /// Whether the network sees every feature of the newest sample (no `newest`
+    /// key, or one that lists them all): the general path, nothing masked.
+    pub fn sees_all_newest(&self) -> bool {
+        self.newest.len() == self.features.len()
+    }
+
+    /// Positions in [`Residual::features`] of the newest sample's masked features
+    /// (those not in `newest`), ascending.
+    pub fn masked_newest(&self) -> Vec<usize> {
+        (0..self.features.len()).filter(|j| !self.newest.contains(j)).collect()
+    }
+
+    /// Whether the residual is held over an interval's RK4 stages: no state feature
+    /// of the newest sample is seen, so with the held window the network's input is
+    /// fixed by the interval's thrust and the history, and it is exactly constant
+    /// over the stages (its Jacobian with respect to the state is zero). Only for a
+    /// structure that masks something: a general residual keeps its per-stage path.
+    pub fn held_over_stages(&self) -> bool {
+        !self.sees_all_newest() && self.newest.iter().all(|&j| self.features[j] >= 6)
     }
 }
 
@@ -337,6 +362,12 @@ impl Spec {
                 feats,
                 outs
             );
+            // Only a structure that masks something changes the generated code, so a
+            // spec without the key keeps its hash.
+            if !r.sees_all_newest() {
+                let newest = r.newest.iter().map(|f| f.to_string()).collect::<Vec<_>>().join(",");
+                let _ = write!(c, "newest={newest};");
+            }
         }
         c
     }

@@ -111,6 +111,7 @@ pub struct RawResidual {
     pub hidden: Spanned<Vec<Spanned<i64>>>,
     pub activation: Option<Spanned<String>>,
     pub features: Option<Spanned<Vec<Spanned<String>>>>,
+    pub newest: Option<Spanned<Vec<Spanned<String>>>>,
     pub outputs: Option<Spanned<Vec<Spanned<String>>>>,
 }
 

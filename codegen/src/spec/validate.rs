@@ -582,6 +582,33 @@ impl Validator<'_> {
         out
     }
 
+    /// `residual.newest`: the newest sample's features the network sees, each one of
+    /// `features` (checked against the names), as positions in `features` in its
+    /// order. Without the key, all of them.
+    fn newest(&mut self, r: &RawResidual, features: &[usize], names: &[String]) -> Vec<usize> {
+        let Some(list) = &r.newest else { return (0..features.len()).collect() };
+        let listed: Vec<&str> = features.iter().map(|&i| names[i].as_str()).collect();
+        let mut out = Vec::new();
+        for n in list.get_ref() {
+            match listed.iter().position(|f| *f == n.get_ref()) {
+                Some(j) if out.contains(&j) => {
+                    self.err(n.span(), format!("newest feature `{}` is listed twice", n.get_ref()))
+                }
+                Some(j) => out.push(j),
+                None => {
+                    let list = listed.iter().map(|f| format!("`{f}`")).collect::<Vec<_>>().join(", ");
+                    let help = match expr::closest(n.get_ref(), listed.iter().copied()) {
+                        Some(c) => format!("did you mean `{c}`? `newest` names some of residual.features: {list}"),
+                        None => format!("`newest` names some of residual.features: {list}"),
+                    };
+                    self.err_help(n.span(), format!("`{}` is not one of residual.features", n.get_ref()), help);
+                }
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
     fn residual(&mut self, r: &RawResidual, dt: f64, nu: usize) -> Residual {
         let history_seconds = *r.history.get_ref();
         let mut history_samples = 0;
@@ -665,6 +692,7 @@ impl Validator<'_> {
                 out
             }
         };
+        let newest = self.newest(r, &features, &names);
         let outputs = match &r.outputs {
             None => Axis::ALL.to_vec(),
             Some(list) => {
@@ -688,7 +716,7 @@ impl Validator<'_> {
                 out
             }
         };
-        let residual = Residual { history_seconds, history_samples, hidden, activation, features, outputs };
+        let residual = Residual { history_seconds, history_samples, hidden, activation, features, newest, outputs };
         let weights = residual_weight_count(&residual);
         if weights > MAX_RESIDUAL_WEIGHTS {
             self.err_help(

@@ -131,6 +131,17 @@ pub const RESIDUAL_FEATURES: usize = 3;
 /// Names of the per-sample features, in input order.
 pub const RESIDUAL_FEATURE_NAMES: [&str; RESIDUAL_FEATURES] = ["u", "r", "f3"];
 
+/// Features of the newest sample the network sees (`residual.newest`; all of them
+/// without the key). The first layer's columns of the others are zero: weights with
+/// a non-zero one do not fit the structure and are refused on load.
+pub const RESIDUAL_NEWEST: usize = 3;
+
+/// Their positions in the sample, ascending (indices into [`RESIDUAL_FEATURE_NAMES`]).
+pub const RESIDUAL_NEWEST_COLUMNS: [usize; RESIDUAL_NEWEST] = [0, 1, 2];
+
+/// Their names.
+pub const RESIDUAL_NEWEST_NAMES: [&str; RESIDUAL_NEWEST] = ["u", "r", "f3"];
+
 /// MLP inputs: the newest sample and `RESIDUAL_HISTORY` past ones.
 pub const RESIDUAL_INPUTS: usize = RESIDUAL_FEATURES * (RESIDUAL_HISTORY + 1);
 

@@ -93,6 +93,7 @@ fn batched_forward_equals_the_reference_loop() {
         dt: 0.1,
         hidden: vec![8, 8],
         outputs: vec!["surge".into(), "sway".into(), "yaw".into()],
+        newest: vec!["u".into(), "f1".into()],
     });
     wf.layers = layers.clone();
     let b = 5;

@@ -13,6 +13,7 @@ fn start() -> WeightsFile {
         dt: 0.1,
         hidden: vec![16, 16],
         outputs: vec!["surge".into(), "yaw".into()],
+        newest: vec!["u".into(), "f1".into()],
     };
     let mut w = WeightsFile::zeros(layout.clone());
     w.layers = crate::train::init_layers(&layout.sizes(), &mut rand::rngs::StdRng::seed_from_u64(4));
@@ -181,4 +182,35 @@ fn a_start_worse_than_both_references_can_still_improve() {
     assert!(learner.stats().updates > 300, "{:?}", learner.stats());
     assert!(e.pretrained > 0.5 && e.pretrained > 5.0 * e.nominal, "{e:?}");
     assert!(e.weights < 0.05 * e.pretrained, "{e:?}");
+}
+
+/// Adam on all layers keeps a masked input masked: with the newest `u`'s column
+/// of the first layer zero (a net for `[residual] newest = ["f1"]`), every update
+/// leaves that column zero while the others learn, so what the learner publishes
+/// still fits the structure ([`WeightsFile::check`] would refuse it otherwise).
+#[test]
+fn updates_keep_a_masked_column_zero() {
+    let mut w = start();
+    let first = &mut w.layers[0];
+    let n_in = first.n_in;
+    for o in 0..first.n_out {
+        first.w[o * n_in] = 0.0;
+    }
+    let structured = ResidualLayout { newest: vec!["f1".into()], ..w.layout.clone() };
+    w.check(&structured, "start").unwrap();
+    let cfg = OnlineConfig { lr: 3e-3, buffer: 300, warmup: 32, guard_rails: false, ..OnlineConfig::adam() };
+    let mut learner = OnlineLearner::new(&w, cfg).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    for _ in 0..200 {
+        let h = window(&mut rng);
+        learner.push(&h, &truth(&h));
+        learner.step();
+    }
+    assert!(learner.stats().updates > 100, "{:?}", learner.stats());
+    let (before, after) = (&w.layers[0], &learner.layers[0]);
+    assert!((0..after.n_out).all(|o| after.w[o * n_in] == 0.0), "a masked column learned");
+    assert!((0..after.n_out).any(|o| after.w[o * n_in + 1] != before.w[o * n_in + 1]), "nothing learned");
+    let mut published = w.clone();
+    published.layers = learner.layers.clone();
+    published.check(&structured, "published").unwrap();
 }

@@ -143,6 +143,18 @@ impl Mlp {
         Mlp { sizes, flat, history, features, rows }
     }
 
+    /// Zeroes the first layer's columns of the newest sample's features that are not
+    /// in `seen` (positions in `features`): weights that fit a `[residual] newest`.
+    #[allow(dead_code)]
+    pub fn mask_newest(&mut self, seen: &[usize]) {
+        let (nin, hidden) = (self.sizes[0], self.sizes[1]);
+        for j in (0..self.features.len()).filter(|j| !seen.contains(j)) {
+            for o in 0..hidden {
+                self.flat[o * nin + j] = 0.0;
+            }
+        }
+    }
+
     /// The MLP output at `(q, f)`.
     pub fn eval<T: Scalar>(&self, q: &[T; 6], f: &[T]) -> Vec<T> {
         let mut x: Vec<T> = self.features.iter().map(|&z| if z < 6 { q[z] } else { f[z - 6] }).collect();
