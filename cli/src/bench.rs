@@ -1,7 +1,9 @@
-//! `asv bench`: the paper's closed loop on the generated solver (active-set and
-//! Clarabel QP) and on the generic solver, for the nominal and the MLP spec, in
-//! one run: step time median, p99 and max, the preparation/feedback split,
-//! heap allocations per step, and the ratios between the solvers.
+//! `asv bench`: the paper's closed loop on the generated solver (active-set QP,
+//! and Clarabel on the dense condensed and on the sparse multiple-shooting QP)
+//! and on the generic solver, for the nominal and the MLP spec, optionally at
+//! other horizons, in one run: step time median, p99 and max, the
+//! preparation/feedback split, heap allocations per step, and the ratios
+//! between the solvers.
 //!
 //! Every solver runs the same loop (`closed_loop::run` on the paper's scenario,
 //! seed 1). The step is timed, and its allocations counted, around
@@ -11,6 +13,7 @@
 use crate::controller::{self, QpChoice, SolverChoice};
 use crate::failure::{bad, Failure};
 use closed_loop::{Controller, RunOptions};
+use runtime::ClarabelForm;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -24,6 +27,8 @@ pub type AllocationCounter = fn() -> u64;
 pub struct BenchRun {
     /// The spec file.
     pub spec: String,
+    /// The horizon N (the spec's own, or a `--horizon` variant of it).
+    pub horizon: usize,
     /// Whether the spec has the MLP residual.
     pub residual: bool,
     /// The weights file the residual ran with (`None`: zero weights, or no residual).
@@ -31,7 +36,8 @@ pub struct BenchRun {
     /// `"generated"` (compiled in, or from the solver cache for other specs),
     /// `"cached"` (the solver cache's library for a compiled-in spec) or `"generic"`.
     pub solver: &'static str,
-    /// `"active_set"` or `"clarabel"`.
+    /// `"active_set"`, `"clarabel_dense"` (the condensed QP) or
+    /// `"clarabel_sparse"` (the multiple-shooting QP).
     pub qp: &'static str,
     /// Steps measured.
     pub steps: usize,
@@ -74,6 +80,9 @@ pub struct BenchRequest<'a> {
     pub weights: &'a [PathBuf],
     /// Also run compiled-in specs through the solver cache's library.
     pub cached: bool,
+    /// Horizons to bench each spec at (empty: the spec's own). A horizon other
+    /// than the spec's runs a variant of it built into the solver cache.
+    pub horizons: &'a [usize],
     /// Allocations of the current thread.
     pub allocations: AllocationCounter,
     /// Progress lines on standard error.
@@ -133,102 +142,169 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
             req.specs.len()
         )));
     }
+    if let Some(n) = req.horizons.iter().find(|&&n| n < 2) {
+        return Err(bad(format!("--horizon {n}: the horizon must be at least 2")));
+    }
     let mut runs = Vec::new();
     for (i, spec_path) in req.specs.iter().enumerate() {
-        let spec = crate::learning::load_spec(spec_path)?;
-        let residual = spec.residual.is_some();
+        let base = crate::learning::load_spec(spec_path)?;
+        let residual = base.residual.is_some();
         let weights_path = &req.weights[if req.weights.len() == 1 { 0 } else { i }];
         let weights =
             if residual && weights_path.exists() { Some(crate::learning::load_weights(weights_path)?) } else { None };
-        let mut scenario = sim::scenario::Scenario::paper();
-        scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
-        // Timing only: a spec of another layout runs the paper's world with its own thrusters.
-        if spec.nu() != scenario.vessel.nu() {
-            let matrix = Some(spec.thrust_matrix.to_vec());
-            scenario.vessel.thrusters = Some(sim::vessel::Thrusters { matrix, layout: None });
-        }
-        let mut choices = vec![
-            (SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"),
-            (SolverChoice::Generated, QpChoice::Clarabel, "generated", "clarabel"),
-            (SolverChoice::Generic, QpChoice::Spec, "generic", "clarabel"),
-        ];
-        if req.cached && controller::is_compiled_in(&spec) {
-            choices.insert(1, (SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
-        }
-        for (solver, qp, solver_name, qp_name) in choices {
-            let mut ctl = controller::for_spec(&spec, solver, qp)?;
-            if let Some(w) = &weights {
-                ctl.set_weights(w, &weights_path.display().to_string())?;
+        let own = [base.horizon];
+        let horizons = if req.horizons.is_empty() { &own[..] } else { req.horizons };
+        for &horizon in horizons {
+            let spec = with_horizon(&base, horizon);
+            let mut scenario = sim::scenario::Scenario::paper();
+            // Timing only: the world steps at the spec's period (specs/coupled.toml's is 0.05 s).
+            scenario.simulation.dt = spec.dt;
+            scenario.simulation.duration = req.steps as f64 * scenario.simulation.dt;
+            // Timing only: a spec of another layout runs the paper's world with its own thrusters.
+            if spec.nu() != scenario.vessel.nu() {
+                let matrix = Some(spec.thrust_matrix.to_vec());
+                scenario.vessel.thrusters = Some(sim::vessel::Thrusters { matrix, layout: None });
             }
-            if req.progress {
-                eprintln!("asv bench: {} on {} ({} steps)", ctl.name(), spec_path.display(), req.steps);
+            for (solver, qp, solver_name, qp_name) in choices(&spec, horizon == base.horizon, req.cached) {
+                let mut ctl = controller::for_spec(&spec, solver, qp)?;
+                if let Some(w) = &weights {
+                    ctl.set_weights(w, &weights_path.display().to_string())?;
+                }
+                if req.progress {
+                    eprintln!(
+                        "asv bench: {} on {} at N = {horizon} ({} steps)",
+                        ctl.name(),
+                        spec_path.display(),
+                        req.steps
+                    );
+                }
+                let (mut times, mut splits, mut allocations) =
+                    (Vec::with_capacity(req.steps), Vec::with_capacity(req.steps), 0u64);
+                let mut measured = Measured {
+                    inner: ctl,
+                    count: req.allocations,
+                    times: &mut times,
+                    splits: &mut splits,
+                    allocations: &mut allocations,
+                };
+                let run = closed_loop::run(&spec, &scenario, &mut measured, RunOptions::default())?;
+                let fallbacks = measured.status().fallbacks;
+                times.sort_by(f64::total_cmp);
+                let median_of = |mut v: Vec<f64>| {
+                    v.sort_by(f64::total_cmp);
+                    (!v.is_empty()).then(|| percentile(&v, 0.5))
+                };
+                runs.push(BenchRun {
+                    spec: spec_path.display().to_string(),
+                    horizon,
+                    residual,
+                    weights: weights.as_ref().map(|_| weights_path.display().to_string()),
+                    solver: solver_name,
+                    qp: qp_name,
+                    steps: times.len(),
+                    median_us: percentile(&times, 0.5),
+                    p99_us: percentile(&times, 0.99),
+                    max_us: *times.last().unwrap_or(&0.0),
+                    prepare_us: median_of(splits.iter().map(|s| s.0).collect()),
+                    feedback_us: median_of(splits.iter().map(|s| s.1).collect()),
+                    allocs_per_step: (solver == SolverChoice::Generated && controller::is_compiled_in(&spec)
+                        || solver == SolverChoice::Generic)
+                        .then(|| allocations as f64 / run.t.len().max(1) as f64),
+                    fallbacks,
+                });
             }
-            let (mut times, mut splits, mut allocations) =
-                (Vec::with_capacity(req.steps), Vec::with_capacity(req.steps), 0u64);
-            let mut measured = Measured {
-                inner: ctl,
-                count: req.allocations,
-                times: &mut times,
-                splits: &mut splits,
-                allocations: &mut allocations,
-            };
-            let run = closed_loop::run(&spec, &scenario, &mut measured, RunOptions::default())?;
-            let fallbacks = measured.status().fallbacks;
-            times.sort_by(f64::total_cmp);
-            let median_of = |mut v: Vec<f64>| {
-                v.sort_by(f64::total_cmp);
-                (!v.is_empty()).then(|| percentile(&v, 0.5))
-            };
-            runs.push(BenchRun {
-                spec: spec_path.display().to_string(),
-                residual,
-                weights: weights.as_ref().map(|_| weights_path.display().to_string()),
-                solver: solver_name,
-                qp: qp_name,
-                steps: times.len(),
-                median_us: percentile(&times, 0.5),
-                p99_us: percentile(&times, 0.99),
-                max_us: *times.last().unwrap_or(&0.0),
-                prepare_us: median_of(splits.iter().map(|s| s.0).collect()),
-                feedback_us: median_of(splits.iter().map(|s| s.1).collect()),
-                allocs_per_step: (solver != SolverChoice::Cached)
-                    .then(|| allocations as f64 / run.t.len().max(1) as f64),
-                fallbacks,
-            });
         }
     }
     let mut ratios = BTreeMap::new();
-    for spec in req.specs {
-        let spec = spec.display().to_string();
+    let mut keys: Vec<(String, usize)> = runs.iter().map(|r| (r.spec.clone(), r.horizon)).collect();
+    keys.dedup();
+    for (spec, horizon) in keys {
         let median = |solver: &str, qp: &str| {
-            runs.iter().find(|r| r.spec == spec && r.solver == solver && r.qp == qp).map(|r| r.median_us)
+            runs.iter()
+                .find(|r| r.spec == spec && r.horizon == horizon && r.solver == solver && r.qp == qp)
+                .map(|r| r.median_us)
         };
-        if let (Some(fast), Some(clarabel), Some(generic)) =
-            (median("generated", "active_set"), median("generated", "clarabel"), median("generic", "clarabel"))
-        {
-            ratios.insert(format!("{spec}: generic / generated active_set"), generic / fast);
-            ratios.insert(format!("{spec}: generic / generated clarabel"), generic / clarabel);
-            ratios.insert(format!("{spec}: generated clarabel / generated active_set"), clarabel / fast);
+        let at = format!("{spec} N={horizon}");
+        let fast = median("generated", "active_set");
+        let (dense, sparse) = (median("generated", "clarabel_dense"), median("generated", "clarabel_sparse"));
+        if let (Some(fast), Some(generic)) = (fast, median("generic", "clarabel_dense")) {
+            ratios.insert(format!("{at}: generic / generated active_set"), generic / fast);
         }
-        if let (Some(fast), Some(cached)) = (median("generated", "active_set"), median("cached", "active_set")) {
-            ratios.insert(format!("{spec}: cached / generated active_set"), cached / fast);
+        if let (Some(fast), Some(dense)) = (fast, dense) {
+            ratios.insert(format!("{at}: generated clarabel_dense / generated active_set"), dense / fast);
+        }
+        if let (Some(fast), Some(sparse)) = (fast, sparse) {
+            ratios.insert(format!("{at}: generated clarabel_sparse / generated active_set"), sparse / fast);
+        }
+        if let (Some(dense), Some(sparse)) = (dense, sparse) {
+            ratios.insert(format!("{at}: generated clarabel_dense / generated clarabel_sparse"), dense / sparse);
+        }
+        if let (Some(fast), Some(cached)) = (fast, median("cached", "active_set")) {
+            ratios.insert(format!("{at}: cached / generated active_set"), cached / fast);
         }
     }
     Ok(Bench { runs, ratios })
 }
 
+/// `spec` with the horizon `n` (itself when that is its own): its own name and
+/// hash, so the solver cache builds it as a solver of its own.
+pub fn with_horizon(spec: &codegen::Spec, n: usize) -> codegen::Spec {
+    let mut s = spec.clone();
+    if n != spec.horizon {
+        s.horizon = n;
+        s.name = format!("{}_n{n}", spec.name);
+        s.semantic_hash = s.semantic_hash();
+    }
+    s
+}
+
+/// The runs of one spec at one horizon: (solver, QP, the JSON's names).
+/// - A compiled-in spec runs the active set (not for a spec with soft state
+///   bounds) and both Clarabel forms, then the generic solver (with `cached`,
+///   also the active set from the solver cache).
+/// - Any other spec runs from the solver cache: the active set and Clarabel on
+///   the form its library picks (the C ABI selects no form, see
+///   [`controller::loaded_qp`]), named after that form; the generic solver only
+///   at the spec's own horizon (`own`).
+fn choices(spec: &codegen::Spec, own: bool, cached: bool) -> Vec<(SolverChoice, QpChoice, &'static str, &'static str)> {
+    // The active set handles input bounds only.
+    let active_set = spec.state_bounds.is_none();
+    let mut c = Vec::new();
+    if active_set {
+        c.push((SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"));
+    }
+    if controller::is_compiled_in(spec) {
+        if cached && active_set {
+            c.push((SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
+        }
+        c.push((SolverChoice::Generated, QpChoice::ClarabelDense, "generated", "clarabel_dense"));
+        c.push((SolverChoice::Generated, QpChoice::ClarabelSparse, "generated", "clarabel_sparse"));
+    } else {
+        let name = match ClarabelForm::Auto.resolve(spec.horizon) {
+            ClarabelForm::Dense => "clarabel_dense",
+            _ => "clarabel_sparse",
+        };
+        c.push((SolverChoice::Generated, QpChoice::Clarabel, "generated", name));
+    }
+    if own {
+        c.push((SolverChoice::Generic, QpChoice::Spec, "generic", "clarabel_dense"));
+    }
+    c
+}
+
 /// The bench as a table.
 pub fn table(b: &Bench) -> String {
     let mut s = format!(
-        "  {:<20} {:<9} {:<10} {:>10} {:>10} {:>10} {:>11} {:>11} {:>12}\n",
-        "spec", "solver", "qp", "median us", "p99 us", "max us", "prepare us", "feedback us", "allocs/step"
+        "  {:<20} {:>4} {:<9} {:<15} {:>10} {:>10} {:>10} {:>11} {:>11} {:>12}\n",
+        "spec", "N", "solver", "qp", "median us", "p99 us", "max us", "prepare us", "feedback us", "allocs/step"
     );
     let opt = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.1}"));
     for r in &b.runs {
         let spec = if r.weights.is_some() { format!("{} (weights)", r.spec) } else { r.spec.clone() };
         s.push_str(&format!(
-            "  {:<20} {:<9} {:<10} {:>10.1} {:>10.1} {:>10.1} {:>11} {:>11} {:>12}\n",
+            "  {:<20} {:>4} {:<9} {:<15} {:>10.1} {:>10.1} {:>10.1} {:>11} {:>11} {:>12}\n",
             spec,
+            r.horizon,
             r.solver,
             r.qp,
             r.median_us,

@@ -5,7 +5,7 @@
 //! among them, which needs the generated crates compiled in here.
 
 use closed_loop::{Controller, Error, Generated, GenericController};
-use runtime::{Model, QpBackend, Settings};
+use runtime::{ClarabelForm, Model, QpBackend, Settings};
 
 runtime::generated_model!(pub Paper = asv, residual);
 runtime::generated_model!(pub Nominal = asv_nominal);
@@ -31,18 +31,48 @@ pub enum QpChoice {
     Spec,
     /// The active-set method on the Riccati recursion.
     ActiveSet,
-    /// Clarabel on the dense condensed QP.
+    /// Clarabel, on the form that measured faster for the horizon
+    /// (`runtime::ClarabelForm::Auto`: sparse from N = 20 on).
     Clarabel,
+    /// Clarabel on the dense condensed QP.
+    ClarabelDense,
+    /// Clarabel on the sparse multiple-shooting QP.
+    ClarabelSparse,
+}
+
+impl QpChoice {
+    /// Sets the QP backend (and Clarabel's form) of `settings`.
+    pub fn apply(self, settings: &mut Settings) {
+        match self {
+            QpChoice::Spec => {}
+            QpChoice::ActiveSet => settings.qp = QpBackend::ActiveSet,
+            QpChoice::Clarabel => settings.qp = QpBackend::Clarabel,
+            QpChoice::ClarabelDense => {
+                settings.qp = QpBackend::Clarabel;
+                settings.clarabel.form = ClarabelForm::Dense;
+            }
+            QpChoice::ClarabelSparse => {
+                settings.qp = QpBackend::Clarabel;
+                settings.clarabel.form = ClarabelForm::Sparse;
+            }
+        }
+    }
+}
+
+/// A generated controller's label: the crate, the QP and Clarabel's form.
+pub fn label<M: Model>(name: &str, settings: &Settings) -> String {
+    match settings.qp {
+        QpBackend::ActiveSet => format!("generated {name} (ActiveSet QP)"),
+        QpBackend::Clarabel => {
+            format!("generated {name} (Clarabel QP, {} form)", settings.clarabel.form.resolve(M::N).name())
+        }
+    }
 }
 
 fn generated<M: Model + 'static>(qp: QpChoice, name: &str) -> Result<Box<dyn Controller>, Error> {
     let mut settings = Settings::for_model::<M>();
-    match qp {
-        QpChoice::Spec => {}
-        QpChoice::ActiveSet => settings.qp = QpBackend::ActiveSet,
-        QpChoice::Clarabel => settings.qp = QpBackend::Clarabel,
-    }
-    let label = format!("generated {name} ({:?} QP)", settings.qp);
+    qp.apply(&mut settings);
+    let label = label::<M>(name, &settings);
     Ok(Box::new(Generated::<M>::new(settings, label)?))
 }
 
@@ -100,19 +130,28 @@ pub fn for_spec(spec: &codegen::Spec, solver: SolverChoice, qp: QpChoice) -> Res
             with_generated(spec, Build(qp)).map_err(|e| Error::Mismatch(e.to_string()))?
         }
         SolverChoice::Generated | SolverChoice::Cached => {
+            let loaded = loaded_qp(qp)?;
             let library = cached_library(spec)?;
             let label = format!("generated {} (cached library, {qp:?} QP)", spec.name);
-            Ok(Box::new(closed_loop::Loaded::new(&library, spec, loaded_qp(qp), label)?))
+            Ok(Box::new(closed_loop::Loaded::new(&library, spec, loaded, label)?))
         }
     }
 }
 
-/// The loaded solver's QP of a QP choice.
-pub fn loaded_qp(qp: QpChoice) -> solver_cache::Qp {
+/// The loaded solver's QP of a QP choice. The C ABI (`<name>_new`) selects
+/// the QP, not Clarabel's form: a library runs `clarabel` on the form
+/// `runtime::ClarabelForm::Auto` picks for its horizon, and refuses a form
+/// given explicitly rather than run another.
+pub fn loaded_qp(qp: QpChoice) -> Result<solver_cache::Qp, Error> {
     match qp {
-        QpChoice::Spec => solver_cache::Qp::Spec,
-        QpChoice::ActiveSet => solver_cache::Qp::ActiveSet,
-        QpChoice::Clarabel => solver_cache::Qp::Clarabel,
+        QpChoice::Spec => Ok(solver_cache::Qp::Spec),
+        QpChoice::ActiveSet => Ok(solver_cache::Qp::ActiveSet),
+        QpChoice::Clarabel => Ok(solver_cache::Qp::Clarabel),
+        QpChoice::ClarabelDense | QpChoice::ClarabelSparse => Err(Error::setting(
+            "--qp",
+            "a solver from the solver cache runs Clarabel on the form that measured faster for its horizon \
+             (the C ABI selects no form); use `--qp clarabel`, or a spec compiled into asv",
+        )),
     }
 }
 

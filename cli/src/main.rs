@@ -66,7 +66,7 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Benchmark the closed loop: generated solver (active set; Clarabel) against
+    /// Benchmark the closed loop: generated solver (active set; Clarabel dense and sparse) against
     /// the generic solver, on the nominal and the MLP spec, in one run.
     Bench(BenchArgs),
     /// Run the MPC of a spec against the simulator following the paper's sinusoid.
@@ -108,6 +108,12 @@ struct BenchArgs {
     /// cache (the shared library `asv` builds for other specs), to compare.
     #[arg(long)]
     pub cached: bool,
+    /// Bench each spec at this horizon N instead of its own (repeatable:
+    /// `--horizon 20 --horizon 40 --horizon 80`). A horizon other than the
+    /// spec's runs a variant of it from the solver cache (built on first use,
+    /// about a minute each).
+    #[arg(long)]
+    pub horizon: Vec<usize>,
     /// Also write the results as JSON.
     #[arg(long)]
     pub json: Option<PathBuf>,
@@ -421,7 +427,7 @@ pub(crate) fn write_json(path: Option<&std::path::Path>, value: &impl serde::Ser
 
 /// Runs `asv bench`.
 fn bench(args: BenchArgs) -> ExitCode {
-    let BenchArgs { spec, steps, weights, cached, json, quiet } = args;
+    let BenchArgs { spec, steps, weights, cached, horizon, json, quiet } = args;
     let specs =
         if spec.is_empty() { vec![PathBuf::from("asv.toml"), PathBuf::from("specs/nominal.toml")] } else { spec };
     let req = bench::BenchRequest {
@@ -429,6 +435,7 @@ fn bench(args: BenchArgs) -> ExitCode {
         steps,
         weights: &weights,
         cached,
+        horizons: &horizon,
         allocations: counting::allocations,
         progress: !quiet,
     };

@@ -11,7 +11,7 @@
 
 use crate::controller::{QpChoice, SolverChoice, WithModel};
 use runtime::converged::{self, Kkt, OcpSolver};
-use runtime::{Model, QpBackend, QpStatus, Rti, Settings};
+use runtime::{Model, QpStatus, Rti, Settings};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -354,20 +354,16 @@ fn generated<M: Model + 'static>(qp: QpChoice, name: &str, p: &[f64]) -> Result<
     let mut settings = Settings::for_model::<M>();
     settings.clarabel.tolerance = 1e-11;
     settings.clarabel.max_iterations = 200;
-    match qp {
-        QpChoice::Spec => {}
-        QpChoice::ActiveSet => settings.qp = QpBackend::ActiveSet,
-        QpChoice::Clarabel => settings.qp = QpBackend::Clarabel,
-    }
+    qp.apply(&mut settings);
     let mut rti = Rti::<M>::new(settings)?;
     rti.set_parameters(p)?;
-    Ok(Box::new(GeneratedOcp { rti, label: format!("generated {name} ({:?} QP)", settings.qp) }))
+    Ok(Box::new(GeneratedOcp { rti, label: crate::controller::label::<M>(name, &settings) }))
 }
 
 fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Box<dyn SolveSolver>, SolveError> {
     let mut s: Box<dyn SolveSolver> = match o.solver {
         SolverChoice::Generic => {
-            let settings = runtime::ClarabelSettings { tolerance: 1e-11, max_iterations: 200 };
+            let settings = runtime::ClarabelSettings { tolerance: 1e-11, max_iterations: 200, ..Default::default() };
             let mut solver = generic::GenericSolver::new(spec, settings)?;
             solver.set_parameters(&pr.p)?;
             Box::new(solver)
@@ -384,7 +380,8 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
         }
         SolverChoice::Generated | SolverChoice::Cached => {
             let library = crate::controller::cached_library(spec).map_err(SolveError::solver)?;
-            let mut solver = library.solver_with(crate::controller::loaded_qp(o.qp), 1e-11, 200)?;
+            let qp = crate::controller::loaded_qp(o.qp).map_err(SolveError::solver)?;
+            let mut solver = library.solver_with(qp, 1e-11, 200)?;
             solver.set_parameters(&pr.p)?;
             Box::new(LoadedOcp { solver, label: format!("generated {} (cached library, {:?} QP)", spec.name, o.qp) })
         }

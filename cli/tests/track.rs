@@ -150,9 +150,15 @@ fn bench_runs_every_solver_and_writes_the_json() {
     assert!(out.status.success(), "{text}");
     let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     let runs = b["runs"].as_array().unwrap();
-    assert_eq!(runs.len(), 6, "{b}");
+    assert_eq!(runs.len(), 8, "{b}");
+    for spec in ["asv.toml", "specs/nominal.toml"] {
+        let qps: Vec<&str> = runs.iter().filter(|r| r["spec"] == spec).map(|r| r["qp"].as_str().unwrap()).collect();
+        assert_eq!(qps, ["active_set", "clarabel_dense", "clarabel_sparse", "clarabel_dense"], "{spec}: {b}");
+    }
     for r in runs {
         assert_eq!(r["steps"], 12);
+        assert_eq!(r["horizon"], 40);
+        assert_eq!(r["fallbacks"], 0, "{r}");
         let (median, p99, max) =
             (r["median_us"].as_f64().unwrap(), r["p99_us"].as_f64().unwrap(), r["max_us"].as_f64().unwrap());
         assert!(0.0 < median && median <= p99 && p99 <= max, "{r}");
@@ -168,8 +174,9 @@ fn bench_runs_every_solver_and_writes_the_json() {
         assert_eq!(r["residual"].as_bool(), Some(r["spec"] == "asv.toml"));
         assert_eq!(r["weights"].is_string(), r["spec"] == "asv.toml");
     }
-    let ratio = b["ratios"]["asv.toml: generic / generated active_set"].as_f64().unwrap();
+    let ratio = b["ratios"]["asv.toml N=40: generic / generated active_set"].as_f64().unwrap();
     assert!(ratio > 1.0, "{ratio}");
+    assert!(b["ratios"]["asv.toml N=40: generated clarabel_dense / generated clarabel_sparse"].is_f64(), "{b}");
     // Bad input: a located message and exit 2.
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
         .current_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
@@ -178,6 +185,13 @@ fn bench_runs_every_solver_and_writes_the_json() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--steps must be at least 10"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+        .current_dir(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".."))
+        .args(["bench", "-q", "--horizon", "1"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--horizon 1: the horizon must be at least 2"));
 }
 
 /// A spec that differs from `asv.toml` only in comments and formatting still runs

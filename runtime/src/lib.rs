@@ -15,8 +15,8 @@
 //! - [`delay`]: input-delay compensation, the state when the next command acts;
 //! - [`feedforward`]: the model's equilibrium thrust along a reference trajectory;
 //! - [`qp`]: the QP solvers: an active-set method on the Riccati recursion (the
-//!   fast path) and Clarabel on the dense condensed QP (the oracle, and the one
-//!   for soft state bounds).
+//!   fast path) and Clarabel on the dense condensed QP or the sparse
+//!   multiple-shooting QP (the oracle, and the one for soft state bounds).
 //!
 //! ```ignore
 //! runtime::generated_model!(pub Paper = asv_nominal);

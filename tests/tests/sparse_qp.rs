@@ -18,7 +18,7 @@ runtime::generated_model!(Paper = asv, residual);
 runtime::generated_model!(Coupled = asv_coupled, residual);
 
 fn tight(form: ClarabelForm) -> ClarabelSettings {
-    ClarabelSettings { tolerance: 1e-11, max_iterations: 200, form }
+    ClarabelSettings { tolerance: 1e-11, max_iterations: 200, form, ..Default::default() }
 }
 
 fn max_diff(a: &[f64], b: &[f64]) -> f64 {
@@ -267,4 +267,41 @@ fn the_form_in_use_and_bad_settings() {
     assert_eq!("sparse".parse::<ClarabelForm>().unwrap(), ClarabelForm::Sparse);
     let e = "banded".parse::<ClarabelForm>().unwrap_err().to_string();
     assert!(e.contains("`form` is banded") && e.contains("`dense`, `sparse` or `auto`"), "{e}");
+}
+
+/// The Clarabel settings' cost and accuracy on the closed loop of [`lockstep`]
+/// (nominal model): each form with refinement and equilibration on and off,
+/// timed per step (median of 200) and compared with the tight dense solution.
+/// Slow and timing-only: `cargo test --release -p asv-tests --test sparse_qp -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn settings_timing() {
+    let reference = Settings { qp: QpBackend::ActiveSet, ..Default::default() };
+    for form in [ClarabelForm::Dense, ClarabelForm::Sparse] {
+        for (refinement, equilibrate) in [(true, true), (false, true), (true, false), (false, false)] {
+            let clarabel = ClarabelSettings { form, refinement, equilibrate, ..Default::default() };
+            let s = Settings { qp: QpBackend::Clarabel, clarabel, ..Default::default() };
+            let start = std::time::Instant::now();
+            let d = lockstep::<Nominal>(s, reference, 200, |_| {});
+            let mut c = Rti::<Nominal>::new(s).unwrap();
+            let mut times = Vec::new();
+            let x0 = [0.0, 0.5, 0.0, 0.2, 0.0, 0.0];
+            c.initialize(&x0).unwrap();
+            let path = Sinusoid::new(1.0, 10.0, 0.2, 100.0);
+            let u_ref = vec![0.2; Nominal::N * Nominal::NU];
+            for s in 0..200 {
+                let x_ref: Vec<f64> = (0..=Nominal::N).flat_map(|k| path.state((s + k) as f64 * Nominal::DT)).collect();
+                c.set_reference(&x_ref, &u_ref).unwrap();
+                let r = c.step(&x0);
+                times.push((r.prepare_time + r.feedback_time).as_secs_f64() * 1e6);
+            }
+            times.sort_by(f64::total_cmp);
+            eprintln!(
+                "{:?} refinement {refinement} equilibrate {equilibrate}: median step {:.0} us, largest command difference to the active set {d:.1e} ({:.1} s)",
+                form,
+                times[100],
+                start.elapsed().as_secs_f64()
+            );
+        }
+    }
 }

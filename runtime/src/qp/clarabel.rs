@@ -38,8 +38,10 @@ pub enum ClarabelForm {
 }
 
 impl ClarabelForm {
-    /// The horizon from which [`ClarabelForm::Auto`] picks the sparse form.
-    pub const SPARSE_FROM: usize = 10;
+    /// The horizon from which [`ClarabelForm::Auto`] picks the sparse form: it
+    /// measured faster than the dense one at N = 20 and 40 (README,
+    /// Benchmarks); below 20 nothing was measured, so the dense form stays.
+    pub const SPARSE_FROM: usize = 20;
 
     /// The form used for a horizon of `n` stages ([`ClarabelForm::Auto`] resolved).
     pub fn resolve(self, n: usize) -> ClarabelForm {
@@ -87,11 +89,21 @@ pub struct ClarabelSettings {
     /// Which QP Clarabel solves (default [`ClarabelForm::Auto`]: the one that
     /// measured faster for the horizon).
     pub form: ClarabelForm,
+    /// Iterative refinement of every KKT solve at tolerances of 1e-9 and above
+    /// (default off; below 1e-9 it is always on, with tightened stops). The
+    /// interior point's own stopping test uses the unregularised residuals, so
+    /// refinement only sharpens the search directions; on the sparse form it
+    /// was two thirds of the solve (its banded KKT is regularised, so every
+    /// solve ran out the refinement steps) and changed the commands by nothing
+    /// measurable (the `settings_timing` test in `tests/tests/sparse_qp.rs`).
+    pub refinement: bool,
+    /// Ruiz equilibration of the problem data at setup (default on, Clarabel's default).
+    pub equilibrate: bool,
 }
 
 impl Default for ClarabelSettings {
     fn default() -> Self {
-        Self { tolerance: 1e-9, max_iterations: 100, form: ClarabelForm::Auto }
+        Self { tolerance: 1e-9, max_iterations: 100, form: ClarabelForm::Auto, refinement: false, equilibrate: true }
     }
 }
 
@@ -173,6 +185,8 @@ pub(super) fn settings(s: &ClarabelSettings) -> Result<DefaultSettings<f64>, Cla
         .iterative_refinement_reltol(if precise { 1e-16 } else { 1e-13 })
         .iterative_refinement_abstol(if precise { 1e-16 } else { 1e-12 })
         .iterative_refinement_max_iter(if precise { 50 } else { 10 })
+        .iterative_refinement_enable(precise || s.refinement)
+        .equilibrate_enable(s.equilibrate)
         .presolve_enable(false)
         .input_sparse_dropzeros(false)
         .tol_gap_abs(s.tolerance)
