@@ -35,8 +35,9 @@ fn names(l: usize) -> (Ident, Ident, Ident, Ident) {
     (format_ident!("w{}", l), format_ident!("b{}", l), format_ident!("a{}", l), format_ident!("d{}", l))
 }
 
-/// A batch product `init(i) + W(i) x` over its rows two at a time (the pair
-/// shares the loads of `x`: `Kernel::block2`) and over the column blocks
+/// A batch product `init(i) + W(i) x` over its rows four at a time (they share
+/// the loads of `x`: `Kernel::block4`; the last one to three rows by `block2` and
+/// `block`) and over the column blocks
 /// `c0..c0 + n`; `store(i, z)` consumes row `i`'s block `z`.
 fn paired_rows(
     rows: TokenStream,
@@ -46,17 +47,25 @@ fn paired_rows(
     store: impl Fn(&TokenStream, &Ident) -> TokenStream,
 ) -> TokenStream {
     // Row indices only ever appear as indices, so `i + 1` needs no parentheses.
-    let (i, i1) = (quote!(i), quote!(i + 1));
-    let (wa, wb, ia, ib) = (w(&i), w(&i1), init(&i), init(&i1));
-    let (za, zb) = (format_ident!("za"), format_ident!("zb"));
-    let (sa, sb) = (store(&i, &za), store(&i1, &zb));
+    let (i, i1, i2, i3) = (quote!(i), quote!(i + 1), quote!(i + 2), quote!(i + 3));
+    let (wa, wb, wc, wd) = (w(&i), w(&i1), w(&i2), w(&i3));
+    let (ia, ib, ic, id) = (init(&i), init(&i1), init(&i2), init(&i3));
+    let (za, zb, zc, zd) = (format_ident!("za"), format_ident!("zb"), format_ident!("zc"), format_ident!("zd"));
+    let (sa, sb, sc, sd) = (store(&i, &za), store(&i1, &zb), store(&i2, &zc), store(&i3, &zd));
     quote! {
         let mut i = 0;
         while i < #rows {
+            let rows_here = if i + 3 < #rows { 4 } else if i + 1 < #rows { 2 } else { 1 };
             let mut c0 = 0;
             while c0 < B {
                 let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-                if i + 1 < #rows {
+                if rows_here == 4 {
+                    let [za, zb, zc, zd] = K::block4([#wa, #wb, #wc, #wd], #x, c0, n, [#ia, #ib, #ic, #id]);
+                    #sa
+                    #sb
+                    #sc
+                    #sd
+                } else if rows_here == 2 {
                     let (za, zb) = K::block2(#wa, #wb, #x, c0, n, #ia, #ib);
                     #sa
                     #sb
@@ -66,7 +75,7 @@ fn paired_rows(
                 }
                 c0 += n;
             }
-            i += 2;
+            i += rows_here;
         }
     }
 }
@@ -546,7 +555,7 @@ fn batch_scratch(res: &Residual) -> TokenStream {
     }
 }
 
-/// The batch's forward pass. Each product runs over its rows two at a time (they
+/// The batch's forward pass. Each product runs over its rows four at a time (they
 /// share the loads of `x`) and over the blocks `c0..c0 + n` of the batch, written
 /// out as plain loops (a closure would not be compiled for the AVX2 entry point).
 fn batch_forward(res: &Residual) -> Vec<TokenStream> {

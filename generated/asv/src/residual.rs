@@ -261,10 +261,45 @@ impl<const B: usize> BatchScratch<B> {
 fn batch_reverse_shared<K: Kernel, const B: usize>(s: &mut BatchScratch<B>) {
     let mut i = 0;
     while i < RESIDUAL_OUTPUTS * RESIDUAL_HIDDEN[0] {
+        let rows_here = if i + 3 < RESIDUAL_OUTPUTS * RESIDUAL_HIDDEN[0] {
+            4
+        } else if i + 1 < RESIDUAL_OUTPUTS * RESIDUAL_HIDDEN[0] {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_OUTPUTS * RESIDUAL_HIDDEN[0] {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [&s.v[i], &s.v[i + 1], &s.v[i + 2], &s.v[i + 3]],
+                    &s.d1,
+                    c0,
+                    n,
+                    [0.0, 0.0, 0.0, 0.0],
+                );
+                let r = i;
+                let (o, u) = (r / RESIDUAL_HIDDEN[0], r % RESIDUAL_HIDDEN[0]);
+                for c in 0..n {
+                    s.g0[o][u][c0 + c] = za[c] * s.d0[u][c0 + c];
+                }
+                let r = i + 1;
+                let (o, u) = (r / RESIDUAL_HIDDEN[0], r % RESIDUAL_HIDDEN[0]);
+                for c in 0..n {
+                    s.g0[o][u][c0 + c] = zb[c] * s.d0[u][c0 + c];
+                }
+                let r = i + 2;
+                let (o, u) = (r / RESIDUAL_HIDDEN[0], r % RESIDUAL_HIDDEN[0]);
+                for c in 0..n {
+                    s.g0[o][u][c0 + c] = zc[c] * s.d0[u][c0 + c];
+                }
+                let r = i + 3;
+                let (o, u) = (r / RESIDUAL_HIDDEN[0], r % RESIDUAL_HIDDEN[0]);
+                for c in 0..n {
+                    s.g0[o][u][c0 + c] = zd[c] * s.d0[u][c0 + c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(&s.v[i], &s.v[i + 1], &s.d1, c0, n, 0.0, 0.0);
                 let r = i;
                 let (o, u) = (r / RESIDUAL_HIDDEN[0], r % RESIDUAL_HIDDEN[0]);
@@ -286,7 +321,7 @@ fn batch_reverse_shared<K: Kernel, const B: usize>(s: &mut BatchScratch<B>) {
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
 }
 
@@ -340,10 +375,45 @@ fn batch_forward<K: Kernel, const B: usize>(
     }
     let mut i = 0;
     while i < RESIDUAL_HIDDEN[0] {
+        let rows_here = if i + 3 < RESIDUAL_HIDDEN[0] {
+            4
+        } else if i + 1 < RESIDUAL_HIDDEN[0] {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_HIDDEN[0] {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [&s.w0n[i], &s.w0n[i + 1], &s.w0n[i + 2], &s.w0n[i + 3]],
+                    &s.features,
+                    c0,
+                    n,
+                    [term[i], term[i + 1], term[i + 2], term[i + 3]],
+                );
+                let t = za.map(tanh);
+                for c in 0..n {
+                    s.a0[i][c0 + c] = t[c];
+                    s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zb.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 1][c0 + c] = t[c];
+                    s.d0[i + 1][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zc.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 2][c0 + c] = t[c];
+                    s.d0[i + 2][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zd.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 3][c0 + c] = t[c];
+                    s.d0[i + 3][c0 + c] = 1.0 - t[c] * t[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &s.w0n[i],
                     &s.w0n[i + 1],
@@ -373,7 +443,7 @@ fn batch_forward<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
     for o in 0..RESIDUAL_OUTPUTS {
         for (m, row) in weights.w1.iter().enumerate() {
@@ -385,10 +455,55 @@ fn batch_forward<K: Kernel, const B: usize>(
     }
     let mut i = 0;
     while i < RESIDUAL_HIDDEN[1] {
+        let rows_here = if i + 3 < RESIDUAL_HIDDEN[1] {
+            4
+        } else if i + 1 < RESIDUAL_HIDDEN[1] {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_HIDDEN[1] {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [
+                        &weights.w1[i],
+                        &weights.w1[i + 1],
+                        &weights.w1[i + 2],
+                        &weights.w1[i + 3],
+                    ],
+                    &s.a0,
+                    c0,
+                    n,
+                    [
+                        weights.b1[i],
+                        weights.b1[i + 1],
+                        weights.b1[i + 2],
+                        weights.b1[i + 3],
+                    ],
+                );
+                let t = za.map(tanh);
+                for c in 0..n {
+                    s.a1[i][c0 + c] = t[c];
+                    s.d1[i][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zb.map(tanh);
+                for c in 0..n {
+                    s.a1[i + 1][c0 + c] = t[c];
+                    s.d1[i + 1][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zc.map(tanh);
+                for c in 0..n {
+                    s.a1[i + 2][c0 + c] = t[c];
+                    s.d1[i + 2][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zd.map(tanh);
+                for c in 0..n {
+                    s.a1[i + 3][c0 + c] = t[c];
+                    s.d1[i + 3][c0 + c] = 1.0 - t[c] * t[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &weights.w1[i],
                     &weights.w1[i + 1],
@@ -418,14 +533,51 @@ fn batch_forward<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
     let mut i = 0;
     while i < RESIDUAL_OUTPUTS {
+        let rows_here = if i + 3 < RESIDUAL_OUTPUTS {
+            4
+        } else if i + 1 < RESIDUAL_OUTPUTS {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_OUTPUTS {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [
+                        &weights.w2[i],
+                        &weights.w2[i + 1],
+                        &weights.w2[i + 2],
+                        &weights.w2[i + 3],
+                    ],
+                    &s.a1,
+                    c0,
+                    n,
+                    [
+                        weights.b2[i],
+                        weights.b2[i + 1],
+                        weights.b2[i + 2],
+                        weights.b2[i + 3],
+                    ],
+                );
+                for c in 0..n {
+                    y[c0 + c][i] = za[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 1] = zb[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 2] = zc[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 3] = zd[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &weights.w2[i],
                     &weights.w2[i + 1],
@@ -449,7 +601,7 @@ fn batch_forward<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
 }
 
@@ -463,10 +615,37 @@ fn batch_reverse<K: Kernel, const B: usize>(
 ) {
     let mut i = 0;
     while i < RESIDUAL_NEWEST {
+        let rows_here = if i + 3 < RESIDUAL_NEWEST {
+            4
+        } else if i + 1 < RESIDUAL_NEWEST {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_NEWEST {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [&s.w0t[i], &s.w0t[i + 1], &s.w0t[i + 2], &s.w0t[i + 3]],
+                    &s.g0[o],
+                    c0,
+                    n,
+                    [0.0, 0.0, 0.0, 0.0],
+                );
+                for c in 0..n {
+                    dy[c0 + c][o][RESIDUAL_NEWEST_COLUMNS[i]] = za[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][RESIDUAL_NEWEST_COLUMNS[i + 1]] = zb[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][RESIDUAL_NEWEST_COLUMNS[i + 2]] = zc[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][RESIDUAL_NEWEST_COLUMNS[i + 3]] = zd[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &s.w0t[i],
                     &s.w0t[i + 1],
@@ -490,6 +669,6 @@ fn batch_reverse<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
 }

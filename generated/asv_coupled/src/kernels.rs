@@ -93,6 +93,15 @@ pub(crate) unsafe trait Kernel {
         ia: f64,
         ib: f64,
     ) -> ([f64; COLUMNS], [f64; COLUMNS]);
+    /// Four rows `w[r]` of [`Kernel::block`] at once, sharing the loads of `x`:
+    /// the products with many rows (a hidden layer, the reverse sweep's) run on it.
+    fn block4<const B: usize>(
+        w: [&[f64]; 4],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: [f64; 4],
+    ) -> [[f64; COLUMNS]; 4];
 }
 
 /// Plain loops, for any processor.
@@ -117,6 +126,17 @@ unsafe impl Kernel for Portable {
         ib: f64,
     ) -> ([f64; COLUMNS], [f64; COLUMNS]) {
         (column_block(wa, x, c0, n, ia), column_block(wb, x, c0, n, ib))
+    }
+
+    #[inline(always)]
+    fn block4<const B: usize>(
+        w: [&[f64]; 4],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: [f64; 4],
+    ) -> [[f64; COLUMNS]; 4] {
+        core::array::from_fn(|r| column_block(w[r], x, c0, n, init[r]))
     }
 }
 
@@ -158,6 +178,66 @@ unsafe impl Kernel for Avx2 {
         // SAFETY: as in `block`.
         unsafe { avx2_block2(wa, wb, x, c0, ia, ib) }
     }
+
+    #[inline(always)]
+    fn block4<const B: usize>(
+        w: [&[f64]; 4],
+        x: &[[f64; B]],
+        c0: usize,
+        n: usize,
+        init: [f64; 4],
+    ) -> [[f64; COLUMNS]; 4] {
+        if n < COLUMNS {
+            return core::array::from_fn(|r| column_block(w[r], x, c0, n, init[r]));
+        }
+        // SAFETY: as in `block`.
+        unsafe { avx2_block4(w, x, c0, init) }
+    }
+}
+
+/// Four rows of [`avx2_block`] at once: each load of `x` feeds eight fused
+/// multiply-adds, into eight independent accumulators.
+///
+/// # Safety
+/// The processor must support AVX2 and FMA, and `c0 + COLUMNS <= B`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[inline]
+unsafe fn avx2_block4<const B: usize>(
+    w: [&[f64]; 4],
+    x: &[[f64; B]],
+    c0: usize,
+    init: [f64; 4],
+) -> [[f64; COLUMNS]; 4] {
+    use core::arch::x86_64::{
+        _mm256_add_pd, _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+    };
+    let mut acc = [_mm256_setzero_pd(); 8];
+    let rows = w.iter().fold(x.len(), |m, r| m.min(r.len()));
+    // Cut to a common length so the indexing below needs no bounds checks.
+    let (w0, w1, w2, w3, x) = (&w[0][..rows], &w[1][..rows], &w[2][..rows], &w[3][..rows], &x[..rows]);
+    for m in 0..rows {
+        let xs = &x[m][c0..c0 + COLUMNS];
+        // SAFETY: `xs` holds COLUMNS = 8 numbers, so both unaligned loads of 4
+        // stay inside it; AVX is there (the function's contract).
+        let (lo, hi) = unsafe { (_mm256_loadu_pd(xs.as_ptr()), _mm256_loadu_pd(xs.as_ptr().add(4))) };
+        for (r, wr) in [w0[m], w1[m], w2[m], w3[m]].into_iter().enumerate() {
+            let v = _mm256_set1_pd(wr);
+            acc[2 * r] = _mm256_fmadd_pd(v, lo, acc[2 * r]);
+            acc[2 * r + 1] = _mm256_fmadd_pd(v, hi, acc[2 * r + 1]);
+        }
+    }
+    let mut out = [[0.0; COLUMNS]; 4];
+    for r in 0..4 {
+        let i = _mm256_set1_pd(init[r]);
+        // SAFETY: `out[r]` holds 8 numbers, so the unaligned stores of 4 at offsets
+        // 0 and 4 stay inside it.
+        unsafe {
+            _mm256_storeu_pd(out[r].as_mut_ptr(), _mm256_add_pd(acc[2 * r], i));
+            _mm256_storeu_pd(out[r].as_mut_ptr().add(4), _mm256_add_pd(acc[2 * r + 1], i));
+        }
+    }
+    out
 }
 
 /// Two rows of [`avx2_block`] at once: each load of `x` feeds four fused

@@ -243,10 +243,50 @@ fn batch_forward<K: Kernel, const B: usize>(
     }
     let mut i = 0;
     while i < RESIDUAL_HIDDEN[0] {
+        let rows_here = if i + 3 < RESIDUAL_HIDDEN[0] {
+            4
+        } else if i + 1 < RESIDUAL_HIDDEN[0] {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_HIDDEN[0] {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [
+                        &weights.w0[i][..RESIDUAL_FEATURES],
+                        &weights.w0[i + 1][..RESIDUAL_FEATURES],
+                        &weights.w0[i + 2][..RESIDUAL_FEATURES],
+                        &weights.w0[i + 3][..RESIDUAL_FEATURES],
+                    ],
+                    &s.features,
+                    c0,
+                    n,
+                    [term[i], term[i + 1], term[i + 2], term[i + 3]],
+                );
+                let t = za.map(tanh);
+                for c in 0..n {
+                    s.a0[i][c0 + c] = t[c];
+                    s.d0[i][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zb.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 1][c0 + c] = t[c];
+                    s.d0[i + 1][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zc.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 2][c0 + c] = t[c];
+                    s.d0[i + 2][c0 + c] = 1.0 - t[c] * t[c];
+                }
+                let t = zd.map(tanh);
+                for c in 0..n {
+                    s.a0[i + 3][c0 + c] = t[c];
+                    s.d0[i + 3][c0 + c] = 1.0 - t[c] * t[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &weights.w0[i][..RESIDUAL_FEATURES],
                     &weights.w0[i + 1][..RESIDUAL_FEATURES],
@@ -282,14 +322,51 @@ fn batch_forward<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
     let mut i = 0;
     while i < RESIDUAL_OUTPUTS {
+        let rows_here = if i + 3 < RESIDUAL_OUTPUTS {
+            4
+        } else if i + 1 < RESIDUAL_OUTPUTS {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_OUTPUTS {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [
+                        &weights.w1[i],
+                        &weights.w1[i + 1],
+                        &weights.w1[i + 2],
+                        &weights.w1[i + 3],
+                    ],
+                    &s.a0,
+                    c0,
+                    n,
+                    [
+                        weights.b1[i],
+                        weights.b1[i + 1],
+                        weights.b1[i + 2],
+                        weights.b1[i + 3],
+                    ],
+                );
+                for c in 0..n {
+                    y[c0 + c][i] = za[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 1] = zb[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 2] = zc[c];
+                }
+                for c in 0..n {
+                    y[c0 + c][i + 3] = zd[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &weights.w1[i],
                     &weights.w1[i + 1],
@@ -313,7 +390,7 @@ fn batch_forward<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
 }
 
@@ -334,10 +411,37 @@ fn batch_reverse<K: Kernel, const B: usize>(
     }
     let mut i = 0;
     while i < RESIDUAL_FEATURES {
+        let rows_here = if i + 3 < RESIDUAL_FEATURES {
+            4
+        } else if i + 1 < RESIDUAL_FEATURES {
+            2
+        } else {
+            1
+        };
         let mut c0 = 0;
         while c0 < B {
             let n = if B - c0 < COLUMNS { B - c0 } else { COLUMNS };
-            if i + 1 < RESIDUAL_FEATURES {
+            if rows_here == 4 {
+                let [za, zb, zc, zd] = K::block4(
+                    [&s.w0t[i], &s.w0t[i + 1], &s.w0t[i + 2], &s.w0t[i + 3]],
+                    &s.g0[o],
+                    c0,
+                    n,
+                    [0.0, 0.0, 0.0, 0.0],
+                );
+                for c in 0..n {
+                    dy[c0 + c][o][i] = za[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][i + 1] = zb[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][i + 2] = zc[c];
+                }
+                for c in 0..n {
+                    dy[c0 + c][o][i + 3] = zd[c];
+                }
+            } else if rows_here == 2 {
                 let (za, zb) = K::block2(
                     &s.w0t[i],
                     &s.w0t[i + 1],
@@ -361,6 +465,6 @@ fn batch_reverse<K: Kernel, const B: usize>(
             }
             c0 += n;
         }
-        i += 2;
+        i += rows_here;
     }
 }
