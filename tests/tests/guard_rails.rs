@@ -258,7 +258,8 @@ fn a_learner_step_allocates_only_in_its_matrix_products() {
             learner.push_at(h, eps, *psi);
             learner.step();
         }
-        let passes = if matches!(method, OnlineMethod::Adam | OnlineMethod::AdamAndBias) { adam } else { 0 };
+        let uses_adam = matches!(method, OnlineMethod::Adam | OnlineMethod::AdamAndBias);
+        let passes = if uses_adam { adam } else { 0 };
         let allowed = [passes + forward, passes + 2 * forward];
         let before = learner.stats();
         for (k, (h, eps, psi)) in pairs[500..].iter().enumerate() {
@@ -271,7 +272,7 @@ fn a_learner_step_allocates_only_in_its_matrix_products() {
         let s = learner.stats();
         eprintln!("{method:?}, holdout_every {holdout_every}, lr {lr:e}: {s:?}");
         assert_eq!(s.updates + s.rollbacks - before.updates - before.rollbacks, 300);
-        if passes > 0 {
+        if uses_adam {
             kept += s.updates - before.updates;
             rolled_back += s.rollbacks - before.rollbacks;
         }
