@@ -52,3 +52,27 @@ fn fast_tanh_is_within_1e15_relative_of_libm() {
     // The coupled crate emits the same function.
     assert_eq!(asv_coupled::tanh(0.3), asv::tanh(0.3));
 }
+
+/// `learn::net::tanh` is a copy of the generated crates' tanh (the training
+/// passes must not depend on a generated crate): the two must agree bit for
+/// bit, or a net trained with one would be run with another function.
+#[test]
+fn the_training_passes_tanh_is_the_generated_one_bit_for_bit() {
+    let mut rng = rand::rngs::StdRng::seed_from_u64(2);
+    let mut points: Vec<f64> = (0..200_000).map(|_| rng.random_range(-25.0..25.0)).collect();
+    points.extend((0..20_000).map(|_| {
+        let m = 10f64.powf(rng.random_range(-300.0..0.0));
+        if rng.random_bool(0.5) {
+            m
+        } else {
+            -m
+        }
+    }));
+    points.extend([0.0, -0.0, f64::INFINITY, f64::NEG_INFINITY, f64::MIN_POSITIVE, 19.0, -19.0, 1e300]);
+    for x in points {
+        let (a, b) = (learn::net::tanh::tanh(x), asv::tanh(x));
+        assert_eq!(a.to_bits(), b.to_bits(), "tanh({x:e}): learn {a:e}, generated {b:e}");
+    }
+    let nan = learn::net::tanh::tanh(f64::NAN);
+    assert!(nan.is_nan() && asv::tanh(f64::NAN).is_nan());
+}

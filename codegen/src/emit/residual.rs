@@ -365,7 +365,7 @@ fn reverse_sweep(res: &Residual) -> Vec<TokenStream> {
 /// block and no partial sum goes through memory; the weights the reverse sweep
 /// reads by column are transposed once per call.
 fn batch(res: &Residual) -> TokenStream {
-    let (scratch, batch_fwd, batch_back) = (batch_scratch(res), batch_forward(res), batch_reverse(res));
+    let (scratch, (fwd_calls, fwd_layers), batch_back) = (batch_scratch(res), batch_forward(res), batch_reverse(res));
     let (body_doc, clear_masked) = if res.sees_all_newest() {
         (
             " The batch's forward pass and reverse sweep, inlined into each entry point\n so that it is compiled for that entry point's instruction set.",
@@ -434,8 +434,10 @@ fn batch(res: &Residual) -> TokenStream {
             y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
             s: &mut BatchScratch<B>,
         ) {
-            #(#batch_fwd)*
+            #(#fwd_calls)*
         }
+
+        #(#fwd_layers)*
 
         /// The reverse sweep of [`batch_body`] for output `o`: the adjoints of the
         /// hidden layers and row `o` of every sample's Jacobian `dy`.
@@ -555,10 +557,13 @@ fn batch_scratch(res: &Residual) -> TokenStream {
     }
 }
 
-/// The batch's forward pass. Each product runs over its rows four at a time (they
-/// share the loads of `x`) and over the blocks `c0..c0 + n` of the batch, written
-/// out as plain loops (a closure would not be compiled for the AVX2 entry point).
-fn batch_forward(res: &Residual) -> Vec<TokenStream> {
+/// The batch's forward pass: the calls `batch_forward` makes, and the functions
+/// they call, one per layer (`batch_layer0`, ..., `batch_output`; inlined, so each
+/// is compiled for the entry point's instruction set). Each product runs over its
+/// rows four at a time (they share the loads of `x`) and over the blocks
+/// `c0..c0 + n` of the batch, written out as plain loops (a closure would not be
+/// compiled for the AVX2 entry point).
+fn batch_forward(res: &Residual) -> (Vec<TokenStream>, Vec<TokenStream>) {
     let out = res.hidden.len();
     let mut batch_fwd = Vec::new();
     let tanh_store = |a: &Ident, d: &Ident| {
@@ -674,7 +679,44 @@ fn batch_forward(res: &Residual) -> Vec<TokenStream> {
             },
         ));
     }
-    batch_fwd
+    let mut calls = Vec::new();
+    let mut layers = Vec::new();
+    for (l, body) in batch_fwd.into_iter().enumerate() {
+        let (name, doc, params, args) = if l == 0 {
+            (
+                format_ident!("batch_layer0"),
+                vec![
+                    " The first hidden layer of [`batch_forward`]: the history term plus the".to_string(),
+                    " newest samples' features, its activations `a0` and slopes `d0`.".to_string(),
+                ],
+                quote!(weights: &ResidualWeights, term: &HistoryTerm, features: &[[f64; RESIDUAL_FEATURES]; B], s: &mut BatchScratch<B>),
+                quote!(weights, term, features, s),
+            )
+        } else if l < out {
+            (
+                format_ident!("batch_layer{}", l),
+                vec![format!(" Hidden layer {l} of [`batch_forward`]: its activations `a{l}` and slopes `d{l}`.")],
+                quote!(weights: &ResidualWeights, s: &mut BatchScratch<B>),
+                quote!(weights, s),
+            )
+        } else {
+            (
+                format_ident!("batch_output"),
+                vec![" The output layer of [`batch_forward`]: the outputs `y`.".to_string()],
+                quote!(weights: &ResidualWeights, y: &mut [[f64; RESIDUAL_OUTPUTS]; B], s: &BatchScratch<B>),
+                quote!(weights, y, s),
+            )
+        };
+        calls.push(quote!(#name::<K, B>(#args);));
+        layers.push(quote! {
+            #(#[doc = #doc])*
+            #[inline(always)]
+            fn #name<K: Kernel, const B: usize>(#params) {
+                #body
+            }
+        });
+    }
+    (calls, layers)
 }
 
 /// With two or more hidden layers, the adjoints of the layer before the last for

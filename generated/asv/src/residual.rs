@@ -362,6 +362,20 @@ fn batch_forward<K: Kernel, const B: usize>(
     y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
     s: &mut BatchScratch<B>,
 ) {
+    batch_layer0::<K, B>(weights, term, features, s);
+    batch_layer1::<K, B>(weights, s);
+    batch_output::<K, B>(weights, y, s);
+}
+
+/// The first hidden layer of [`batch_forward`]: the history term plus the
+/// newest samples' features, its activations `a0` and slopes `d0`.
+#[inline(always)]
+fn batch_layer0<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    s: &mut BatchScratch<B>,
+) {
     for (j, row) in weights.w0.iter().enumerate() {
         for (k, &m) in RESIDUAL_NEWEST_COLUMNS.iter().enumerate() {
             s.w0n[j][k] = row[m];
@@ -445,6 +459,14 @@ fn batch_forward<K: Kernel, const B: usize>(
         }
         i += rows_here;
     }
+}
+
+/// Hidden layer 1 of [`batch_forward`]: its activations `a1` and slopes `d1`.
+#[inline(always)]
+fn batch_layer1<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    s: &mut BatchScratch<B>,
+) {
     for o in 0..RESIDUAL_OUTPUTS {
         for (m, row) in weights.w1.iter().enumerate() {
             let c = weights.w2[o][m];
@@ -535,6 +557,15 @@ fn batch_forward<K: Kernel, const B: usize>(
         }
         i += rows_here;
     }
+}
+
+/// The output layer of [`batch_forward`]: the outputs `y`.
+#[inline(always)]
+fn batch_output<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    s: &BatchScratch<B>,
+) {
     let mut i = 0;
     while i < RESIDUAL_OUTPUTS {
         let rows_here = if i + 3 < RESIDUAL_OUTPUTS {

@@ -231,6 +231,19 @@ fn batch_forward<K: Kernel, const B: usize>(
     y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
     s: &mut BatchScratch<B>,
 ) {
+    batch_layer0::<K, B>(weights, term, features, s);
+    batch_output::<K, B>(weights, y, s);
+}
+
+/// The first hidden layer of [`batch_forward`]: the history term plus the
+/// newest samples' features, its activations `a0` and slopes `d0`.
+#[inline(always)]
+fn batch_layer0<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    term: &HistoryTerm,
+    features: &[[f64; RESIDUAL_FEATURES]; B],
+    s: &mut BatchScratch<B>,
+) {
     for (j, row) in weights.w0.iter().enumerate() {
         for k in 0..RESIDUAL_FEATURES {
             s.w0t[k][j] = row[k];
@@ -324,6 +337,15 @@ fn batch_forward<K: Kernel, const B: usize>(
         }
         i += rows_here;
     }
+}
+
+/// The output layer of [`batch_forward`]: the outputs `y`.
+#[inline(always)]
+fn batch_output<K: Kernel, const B: usize>(
+    weights: &ResidualWeights,
+    y: &mut [[f64; RESIDUAL_OUTPUTS]; B],
+    s: &BatchScratch<B>,
+) {
     let mut i = 0;
     while i < RESIDUAL_OUTPUTS {
         let rows_here = if i + 3 < RESIDUAL_OUTPUTS {
