@@ -16,9 +16,20 @@ runtime::generated_model!(Paper = asv, residual);
 
 /// Set `version`: small random weights from a per-version seed, so that every
 /// set differs in every number (and a mix of two is neither).
+/// The first layer's columns of the newest sample's features that `asv.toml`'s
+/// `[residual] newest` masks are zero, as in every set the model may run (a
+/// learner keeps them zero; a weights file with them non-zero is refused).
 fn set(version: u64, len: usize) -> Vec<f64> {
     let mut rng = rand::rngs::StdRng::seed_from_u64(version);
-    (0..len).map(|_| rng.random_range(-0.02..0.02)).collect()
+    let mut flat: Vec<f64> = (0..len).map(|_| rng.random_range(-0.02..0.02)).collect();
+    for row in flat[..asv::RESIDUAL_HIDDEN[0] * asv::RESIDUAL_INPUTS].chunks_exact_mut(asv::RESIDUAL_INPUTS) {
+        for (c, w) in row[..asv::RESIDUAL_FEATURES].iter_mut().enumerate() {
+            if !asv::RESIDUAL_NEWEST_COLUMNS.contains(&c) {
+                *w = 0.0;
+            }
+        }
+    }
+    flat
 }
 
 /// The paper's residual (eq. 15-17) by hand: 161-64-64-3, per-sample features

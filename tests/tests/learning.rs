@@ -141,7 +141,9 @@ fn targets_vanish_where_the_model_is_exact() {
 
 #[test]
 fn a_bad_weights_file_leaves_the_controllers_weights_in_use() {
-    let good = root().join("learn/tests/fixtures/torch_residual.safetensors");
+    // The shipped weights: they fit `asv.toml`'s `[residual] newest` (the torch
+    // fixture sees u, v, r of the newest sample, which that structure masks).
+    let good = root().join("weights/paper.safetensors");
     let mut rti = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
     rti.load_weights(&good).unwrap();
     let q = [0.1, -0.2, 0.3, 0.2, 0.05, -0.1];
@@ -225,6 +227,15 @@ fn the_rolling_window_is_the_plan_then_the_measured_past() {
     let w = WeightsFile::load(&root().join("learn/tests/fixtures/torch_residual.safetensors")).unwrap();
     let mut weights = asv::ResidualWeights::ZERO;
     weights.copy_from_flat(&w.flat()).unwrap();
+    // Zero the first-layer columns `asv.toml`'s `[residual] newest` masks, as in
+    // every set the model may run: the held path does not read them.
+    for row in weights.w0.iter_mut() {
+        for (c, v) in row[..asv::RESIDUAL_FEATURES].iter_mut().enumerate() {
+            if !asv::RESIDUAL_NEWEST_COLUMNS.contains(&c) {
+                *v = 0.0;
+            }
+        }
+    }
     let mut rng = rand::rngs::StdRng::seed_from_u64(23);
     let mut history: asv::History = [[0.0; 7]; 22];
     for row in history.iter_mut() {
