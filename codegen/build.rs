@@ -10,6 +10,9 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 fn sources(dir: &Path, out: &mut Vec<PathBuf>) {
+    // A folder's modification time changes when a file is added or removed, so a
+    // new runtime module (runtime/src/qp/sparse.rs) reaches the bundle too.
+    println!("cargo:rerun-if-changed={}", dir.display());
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .map(|e| e.expect("a readable folder entry").path())

@@ -71,7 +71,9 @@ fn random_layouts_give_the_force_and_its_moment() {
             .replace(
                 "features = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\", \"f4\"]",
                 "features = [\"u\", \"v\", \"r\"]",
-            );
+            )
+            // asv.toml's `newest` names thrusts this spec's features no longer have.
+            .replace("newest = [\"f1\", \"f2\", \"f3\", \"f4\"]", "newest = [\"u\", \"v\", \"r\"]");
         let spec = Spec::parse(&src, "random.toml").unwrap_or_else(|e| panic!("{}\n{src}", e.render()));
         assert_eq!(spec.nu(), k);
         for (j, p) in places.iter().enumerate() {
