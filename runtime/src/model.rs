@@ -86,6 +86,12 @@ pub trait Model {
     fn residual_layout() -> Option<crate::weights::ResidualLayout> {
         None
     }
+    /// Where the residual's structure (`[residual] newest`) puts zeros in the
+    /// flat weights (`None` without a residual): what [`crate::Rti::set_weights`]
+    /// checks, without allocating, before it takes a set.
+    fn residual_structure() -> Option<ResidualStructure> {
+        None
+    }
 
     /// Linearises the horizon around the guess: sensitivities and defects.
     fn linearize(&mut self);
@@ -246,6 +252,38 @@ pub fn fixed_mut<'a, const L: usize>(
     s.try_into().map_err(|_| crate::InputError::Length { what, expected: L, found })
 }
 
+/// The first layer of a residual's flat weights, as far as its structure goes.
+///
+/// The flat layout starts with the first layer's weights, row-major
+/// `[hidden_0][inputs]`, and the newest sample's features are its first
+/// `features.len()` columns. The columns of the features `residual.newest` does
+/// not name are masked: a set that fits the structure has them zero, and the
+/// generated code does not read them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct ResidualStructure {
+    /// Network inputs, the first layer's row length.
+    pub inputs: usize,
+    /// The first hidden layer's width, its number of rows.
+    pub rows: usize,
+    /// Per-sample feature names, in input order.
+    pub features: &'static [&'static str],
+    /// The positions in `features` of the newest sample's features the network sees.
+    pub newest_columns: &'static [usize],
+}
+
+impl ResidualStructure {
+    /// The first masked column of `flat` that is not zero, as its feature name
+    /// and largest magnitude (`None` when the set fits). `flat` must hold at
+    /// least the first layer.
+    pub fn first_violation(&self, flat: &[f64]) -> Option<(&'static str, f64)> {
+        let w0 = flat.get(..self.inputs * self.rows)?;
+        self.features.iter().enumerate().filter(|(j, _)| !self.newest_columns.contains(j)).find_map(|(j, &name)| {
+            let magnitude = w0.chunks_exact(self.inputs).map(|row| row[j].abs()).fold(0.0, f64::max);
+            (magnitude != 0.0).then_some((name, magnitude))
+        })
+    }
+}
+
 /// A residual weight vector of the wrong length (or for a model without residual).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
 #[error("expected {expected} residual weights, found {found}")]
@@ -326,6 +364,14 @@ macro_rules! generated_model {
                     newest: $krate::RESIDUAL_NEWEST_NAMES.iter().map(|s| s.to_string()).collect(),
                 })
             }
+            fn residual_structure() -> Option<$crate::model::ResidualStructure> {
+                Some($crate::model::ResidualStructure {
+                    inputs: $krate::RESIDUAL_INPUTS,
+                    rows: $krate::RESIDUAL_HIDDEN[0],
+                    features: &$krate::RESIDUAL_FEATURE_NAMES,
+                    newest_columns: &$krate::RESIDUAL_NEWEST_COLUMNS,
+                })
+            }
         );
     };
     (@define $(#[$meta:meta])* $vis:vis $name:ident = $krate:ident, [$($field:ident: $ty:ty),*], [$($init:ident: $value:expr),*]) => {
@@ -358,9 +404,9 @@ macro_rules! generated_model {
             }
         }
     };
-    (@impl $name:ident = $krate:ident, $wlen:expr, $hlen:expr, ($($w:ident)?), ($($h:ident)?), $($layout:item)?) => {
+    (@impl $name:ident = $krate:ident, $wlen:expr, $hlen:expr, ($($w:ident)?), ($($h:ident)?), $($layout:item)*) => {
         impl $crate::Model for $name {
-            $($layout)?
+            $($layout)*
             const NX: usize = $krate::NX;
             const NU: usize = $krate::NU;
             const N: usize = $krate::N;

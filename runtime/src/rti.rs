@@ -135,6 +135,22 @@ pub enum InputError {
         /// Which input.
         what: &'static str,
     },
+    /// Residual weights that do not fit the model's structure: a first-layer
+    /// column of a newest-sample feature that `[residual] newest` masks is not
+    /// zero (the generated code would not read it, so the set is not the
+    /// network it claims to be).
+    #[error(
+        "{what}: the first-layer column of the newest sample's `{feature}` must be zero ([residual] newest masks it), \
+         its largest magnitude is {magnitude:e}"
+    )]
+    MaskedColumn {
+        /// Which input.
+        what: &'static str,
+        /// The masked feature.
+        feature: &'static str,
+        /// The largest magnitude in its column.
+        magnitude: f64,
+    },
     /// A value was NaN or infinite.
     #[error("{what}[{index}] is not finite")]
     NonFinite {
@@ -333,11 +349,17 @@ impl<M: Model> Rti<M> {
     }
 
     /// Swaps in new residual weights (flat layout); no regeneration, no recompilation.
+    /// A set with a wrong length, a NaN or infinity, or a non-zero column that the
+    /// residual's structure masks ([`InputError::MaskedColumn`]) is refused, and
+    /// the weights in use are kept. The check allocates nothing.
     pub fn set_weights(&mut self, flat: &[f64]) -> Result<(), InputError> {
         if M::WEIGHTS_LEN == 0 {
             return Err(InputError::NoResidual { what: "weights" });
         }
         check("weights", flat, M::WEIGHTS_LEN)?;
+        if let Some((feature, magnitude)) = M::residual_structure().and_then(|s| s.first_violation(flat)) {
+            return Err(InputError::MaskedColumn { what: "weights", feature, magnitude });
+        }
         self.model.set_weights(flat).map_err(|e| InputError::Length {
             what: "weights",
             expected: e.expected,

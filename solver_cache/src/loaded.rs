@@ -339,18 +339,26 @@ pub enum Qp {
     Spec,
     /// The active-set method on the Riccati recursion.
     ActiveSet,
-    /// Clarabel on the condensed QP.
+    /// Clarabel, on the form that measured faster for the horizon
+    /// (`runtime::ClarabelForm::Auto`).
     Clarabel,
+    /// Clarabel on the dense condensed QP.
+    ClarabelDense,
+    /// Clarabel on the sparse multiple-shooting QP.
+    ClarabelSparse,
 }
 
 impl Qp {
     /// The C ABI's code for `<name>_new`: the header's `<NAME>_QP_SPEC`,
-    /// `<NAME>_QP_ACTIVE_SET` and `<NAME>_QP_CLARABEL`.
+    /// `<NAME>_QP_ACTIVE_SET`, `<NAME>_QP_CLARABEL`, `<NAME>_QP_CLARABEL_DENSE`
+    /// and `<NAME>_QP_CLARABEL_SPARSE`.
     pub fn abi_code(self) -> c_int {
         match self {
             Qp::Spec => 0,
             Qp::ActiveSet => 1,
             Qp::Clarabel => 2,
+            Qp::ClarabelDense => 3,
+            Qp::ClarabelSparse => 4,
         }
     }
 }

@@ -137,6 +137,14 @@ fn the_c_abi_refuses_bad_calls_with_the_documented_statuses() {
         let missing = CString::new("/nonexistent/weights.safetensors").unwrap();
         assert_eq!(asv_load_weights(s, missing.as_ptr()), -4);
         assert!(CStr::from_ptr(asv_last_error(s)).to_str().unwrap().contains("/nonexistent/weights.safetensors"));
+        // A set whose first-layer columns for the newest u, v, r (which asv.toml's
+        // [residual] newest masks) are not zero does not fit the structure.
+        assert_eq!(asv_set_weights(s, w.as_ptr(), w.len()), -3);
+        assert!(CStr::from_ptr(asv_last_error(s)).to_str().unwrap().contains("`u`"));
+        let mut w = w;
+        for row in w[..asv::RESIDUAL_HIDDEN[0] * asv::RESIDUAL_INPUTS].chunks_exact_mut(asv::RESIDUAL_INPUTS) {
+            row[..3].fill(0.0);
+        }
         assert_eq!(asv_set_weights(s, w.as_ptr(), w.len()), 0);
 
         // A step with a NaN state: the fallback command, within the bounds, and its status.

@@ -750,6 +750,25 @@ fn expected(values: &[f64], len: usize) -> Result<(), runtime::InputError> {
     }
 }
 
+/// What `Rti::set_weights` must answer for `w`: [`expected`], then the
+/// structure of `[residual] newest` (a non-zero first-layer column of a masked
+/// newest-sample feature is refused), read from the model's layout (owned
+/// names, not the allocation-free check the runtime uses).
+fn expected_weights<M: runtime::Model>(w: &[f64]) -> Result<(), runtime::InputError> {
+    expected(w, M::WEIGHTS_LEN)?;
+    let Some(layout) = M::residual_layout() else { return Ok(()) };
+    let (inputs, rows) = (layout.inputs(), layout.hidden[0]);
+    for (j, name) in layout.features.iter().enumerate().filter(|(_, n)| !layout.newest.contains(n)) {
+        let magnitude = (0..rows).map(|o| w[o * inputs + j].abs()).fold(0.0, f64::max);
+        if magnitude != 0.0 {
+            let feature = M::residual_structure().unwrap().features[j];
+            assert_eq!(feature, name);
+            return Err(runtime::InputError::MaskedColumn { what: "", feature, magnitude });
+        }
+    }
+    Ok(())
+}
+
 /// The same error class and numbers, whatever the `what`.
 fn same(got: &Result<(), runtime::InputError>, want: &Result<(), runtime::InputError>) -> bool {
     use runtime::InputError as E;
@@ -759,6 +778,10 @@ fn same(got: &Result<(), runtime::InputError>, want: &Result<(), runtime::InputE
             a == c && b == d
         }
         (Err(E::NonFinite { index: a, .. }), Err(E::NonFinite { index: b, .. })) => a == b,
+        (
+            Err(E::MaskedColumn { feature: a, magnitude: m, .. }),
+            Err(E::MaskedColumn { feature: b, magnitude: n, .. }),
+        ) => a == b && m == n,
         _ => false,
     }
 }
@@ -806,7 +829,7 @@ fn drive<M: runtime::Model>(ops: &[Op], pretrained: &[f64]) -> Result<(), TestCa
                     let refused = matches!(got, Err(InputError::NoResidual { .. }));
                     prop_assert!(refused, "{:?}", got);
                 } else {
-                    prop_assert!(same(&got, &expected(&w, M::WEIGHTS_LEN)), "{:?}", got);
+                    prop_assert!(same(&got, &expected_weights::<M>(&w)), "{:?}", got);
                 }
             }
             Op::WeightsLength(k) => {

@@ -136,3 +136,41 @@ fn after_every_swap_the_model_computes_with_exactly_the_new_set() {
     // Each swap is visible: far above the agreement with the reference.
     assert!(smallest_change > 1e-6, "a swap moved the model step by only {smallest_change:e}");
 }
+
+/// A flat set that does not fit the structure (one masked first-layer column
+/// not zero) is refused by the raw `Rti::set_weights` path too, with the
+/// feature named, and the set in use is kept. The truth is the spec's own
+/// column names and the shipped file's set, read back unchanged.
+#[test]
+fn a_flat_set_with_a_masked_column_is_refused_and_the_set_in_use_kept() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).parent().unwrap();
+    let good = runtime::WeightsFile::load(&root.join("weights/paper.safetensors")).unwrap().flat();
+    let mut mpc = Rti::<Paper>::new(Settings::for_model::<Paper>()).unwrap();
+    mpc.set_weights(&good).unwrap();
+    let masked: Vec<usize> =
+        (0..asv::RESIDUAL_FEATURES).filter(|c| !asv::RESIDUAL_NEWEST_COLUMNS.contains(c)).collect();
+    assert!(!masked.is_empty(), "asv.toml's [residual] newest masks the newest u, v, r");
+    let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+    for _ in 0..20 {
+        let column = masked[rng.random_range(0..masked.len())];
+        let row = rng.random_range(0..asv::RESIDUAL_HIDDEN[0]);
+        let value = rng.random_range(1e-9..1.0) * if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+        let mut bad = good.clone();
+        bad[row * asv::RESIDUAL_INPUTS + column] = value;
+        match mpc.set_weights(&bad) {
+            Err(runtime::InputError::MaskedColumn { feature, magnitude, .. }) => {
+                assert_eq!(feature, asv::RESIDUAL_FEATURE_NAMES[column]);
+                assert_eq!(magnitude, value.abs());
+            }
+            other => panic!("a non-zero `{}` column was not refused: {other:?}", asv::RESIDUAL_FEATURE_NAMES[column]),
+        }
+        let mut in_use = vec![0.0; Paper::WEIGHTS_LEN];
+        mpc.model().weights(&mut in_use).unwrap();
+        assert_eq!(in_use, good, "the refused set replaced the one in use");
+    }
+    // The live columns and every later layer are the network's to learn: changed, they are taken.
+    let mut live = good.clone();
+    live[asv::RESIDUAL_NEWEST_COLUMNS[0]] += 0.25;
+    live[Paper::WEIGHTS_LEN - 1] -= 0.25;
+    mpc.set_weights(&live).unwrap();
+}

@@ -123,7 +123,8 @@ fn active_set_matches_clarabel_nominal() {
 fn active_set_matches_clarabel_with_residual() {
     let mut r = rng(22);
     // Random weights and history make the residual matter.
-    let flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.05..0.05)).collect();
+    let mut flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.05..0.05)).collect();
+    common::fit_asv_structure(&mut flat);
     let history: Vec<f64> = (0..Paper::HISTORY_LEN).map(|_| r.random_range(-0.5..0.5)).collect();
     active_set_matches_clarabel::<Paper>(23, |m| {
         m.set_weights(&flat).unwrap();

@@ -65,6 +65,48 @@ fn a_compiled_in_spec_through_the_cache_gives_the_compiled_in_commands() {
     assert!(worst <= 1e-12, "cached and compiled-in commands differ by up to {worst:e} N");
     assert_eq!(a.metrics.mean_distance_error, b.metrics.mean_distance_error);
     assert_eq!(windows_a, windows_b, "the windows the steps used differ");
+
+    // Through the C ABI, a flat set that does not fit `[residual] newest` is
+    // refused with the feature named, as `Rti::set_weights` refuses it.
+    let mut solver = lib.solver(solver_cache::Qp::Spec).unwrap();
+    let mut bad = weights.flat();
+    solver.set_weights(&bad).unwrap();
+    let masked = (0..asv::RESIDUAL_FEATURES).find(|c| !asv::RESIDUAL_NEWEST_COLUMNS.contains(c)).unwrap();
+    bad[5 * asv::RESIDUAL_INPUTS + masked] = 0.125;
+    match solver.set_weights(&bad) {
+        Err(solver_cache::CallError::Refused { reason, .. }) => {
+            assert!(reason.contains(&format!("`{}`", asv::RESIDUAL_FEATURE_NAMES[masked])), "{reason}")
+        }
+        other => panic!("the C ABI took a set with a masked column: {other:?}"),
+    }
+}
+
+/// The C ABI's QP codes select Clarabel's form: the dense and the sparse QP
+/// give the active set's command (a second and third solver of one problem).
+#[test]
+fn the_c_abi_selects_clarabels_form() {
+    let src = std::fs::read_to_string(root().join("asv.toml")).unwrap();
+    let spec = spec_from(&src, "asv.toml");
+    let lib = library(&spec);
+    let s = lib.sizes();
+    let x0 = [0.1, -0.2, 0.05, 0.4, 0.02, -0.01];
+    let x_ref: Vec<f64> = (0..=s.n).flat_map(|k| [0.06 * k as f64, 0.0, 0.0, 0.6, 0.0, 0.0]).collect();
+    let u_ref = vec![1.0; s.n * s.nu];
+    let command = |qp| {
+        let mut solver = lib.solver(qp).unwrap();
+        solver.initialize(&x0).unwrap();
+        let mut u = vec![0.0; s.nu];
+        for _ in 0..3 {
+            assert_eq!(solver.step(&x_ref, &u_ref, &x0, &mut u).unwrap(), 0, "{qp:?}");
+        }
+        u
+    };
+    let active = command(solver_cache::Qp::ActiveSet);
+    for qp in [solver_cache::Qp::ClarabelDense, solver_cache::Qp::ClarabelSparse] {
+        let u = command(qp);
+        let worst = u.iter().zip(&active).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        assert!(worst < 1e-6, "{qp:?}: {u:?} against the active set's {active:?}");
+    }
 }
 
 #[test]

@@ -127,7 +127,8 @@ fn sparse_equals_dense<M: Model>(seed: u64, speed: f64, setup: impl Fn(&mut M)) 
 fn sparse_equals_dense_on_random_linearisations() {
     sparse_equals_dense::<Nominal>(41, 1.0, |_| {});
     let mut r = rng(42);
-    let flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.05..0.05)).collect();
+    let mut flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.05..0.05)).collect();
+    common::fit_asv_structure(&mut flat);
     let history: Vec<f64> = (0..Paper::HISTORY_LEN).map(|_| r.random_range(-0.5..0.5)).collect();
     sparse_equals_dense::<Paper>(43, 1.0, |m| {
         m.set_weights(&flat).unwrap();

@@ -69,7 +69,9 @@ extern "C" {
 /* QP solver choice for asv_new. */
 #define ASV_QP_SPEC 0       /* the spec's solver.qp (active_set) */
 #define ASV_QP_ACTIVE_SET 1 /* active set on the Riccati recursion */
-#define ASV_QP_CLARABEL 2   /* Clarabel on the condensed QP */
+#define ASV_QP_CLARABEL 2   /* Clarabel, the form measured faster for the horizon (sparse from N = 20) */
+#define ASV_QP_CLARABEL_DENSE 3  /* Clarabel on the dense condensed QP */
+#define ASV_QP_CLARABEL_SPARSE 4 /* Clarabel on the sparse multiple-shooting QP */
 
 /* Step statuses: the command is always written; from 1 on it is the previous
  * plan's (the fallback). */
@@ -84,7 +86,7 @@ extern "C" {
 /* Refusals: nothing was changed. */
 #define ASV_ERR_NULL -1         /* a null pointer */
 #define ASV_ERR_INPUT -2        /* a NaN or infinity in the data */
-#define ASV_ERR_WEIGHTS -3      /* wrong weight count, or no residual */
+#define ASV_ERR_WEIGHTS -3      /* wrong weight count, no residual, or a set that does not fit [residual] newest */
 #define ASV_ERR_FILE -4         /* a weights file that does not load or fit */
 #define ASV_ERR_INTERNAL -5     /* a bug: please report it */
 #define ASV_ERR_SIZE -6         /* a length argument that does not fit */
@@ -129,7 +131,9 @@ int asv_initialize(asv_solver *s, const double *x0);
 int asv_set_parameters(asv_solver *s, const double *p);
 int asv_parameters(const asv_solver *s, double *p);
 /* Residual weights in the generated flat layout (len must be ASV_WEIGHTS_LEN),
- * or from a safetensors file with PyTorch names (as `asv train` writes). */
+ * or from a safetensors file with PyTorch names (as `asv train` writes). A flat set
+ * whose first-layer columns for the newest sample's features that [residual] newest
+ * masks are not zero is refused (ASV_ERR_WEIGHTS); the set in use is kept. */
 int asv_set_weights(asv_solver *s, const double *flat, size_t len);
 int asv_load_weights(asv_solver *s, const char *path);
 

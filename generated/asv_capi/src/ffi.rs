@@ -10,7 +10,10 @@
 //! count of `double`s. Null pointers are refused with `ERR_NULL` (or ignored by
 //! `asv_free`), and panics are caught and returned as `ERR_INTERNAL`.
 
-use runtime::{ActuatorPredictor, InputError, Model, Mpc, QpBackend, Settings, Status};
+use runtime::{
+    ActuatorPredictor, ClarabelForm, InputError, Model, Mpc, QpBackend, Settings, Status,
+};
+
 use std::ffi::{c_char, c_int, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Duration;
@@ -76,7 +79,9 @@ impl CSolver {
         code
     }
     pub(crate) fn input_error(&mut self, e: InputError) -> c_int {
-        let code = if matches!(e, InputError::NoResidual { .. }) {
+        let code = if matches!(
+            e, InputError::NoResidual { .. } | InputError::MaskedColumn { .. }
+        ) {
             ERR_WEIGHTS
         } else {
             ERR_INPUT
@@ -144,7 +149,8 @@ pub unsafe extern "C" fn asv_sizes(
     SOLVED
 }
 
-/// A solver (`qp`: 0 the spec's QP, 1 active set, 2 Clarabel), or null.
+/// A solver (`qp`: 0 the spec's QP, 1 active set, 2 Clarabel in the form measured
+/// faster for the horizon, 3 Clarabel dense, 4 Clarabel sparse), or null.
 #[no_mangle]
 pub extern "C" fn asv_new(qp: c_int) -> *mut CSolver {
     asv_new_with(qp, 0.0, 0)
@@ -164,6 +170,14 @@ pub extern "C" fn asv_new_with(
             0 => {}
             1 => settings.qp = QpBackend::ActiveSet,
             2 => settings.qp = QpBackend::Clarabel,
+            3 | 4 => {
+                settings.qp = QpBackend::Clarabel;
+                settings.clarabel.form = if qp == 3 {
+                    ClarabelForm::Dense
+                } else {
+                    ClarabelForm::Sparse
+                };
+            }
             _ => return None,
         }
         if clarabel_tolerance.is_finite() && clarabel_tolerance > 0.0 {
@@ -297,9 +311,11 @@ pub unsafe extern "C" fn asv_set_weights(
         };
         match s.mpc.rti_mut().set_weights(flat) {
             Ok(()) => SOLVED,
-            Err(e @ (InputError::Length { .. } | InputError::NoResidual { .. })) => {
-                s.refuse(ERR_WEIGHTS, e)
-            }
+            Err(
+                e @ (InputError::Length { .. }
+                | InputError::NoResidual { .. }
+                | InputError::MaskedColumn { .. }),
+            ) => s.refuse(ERR_WEIGHTS, e),
             Err(e) => s.input_error(e),
         }
     })

@@ -407,3 +407,17 @@ impl Sinusoid {
         self.0.feedforward(t, mass, damping, &[0.0; 3], &std::array::from_fn(|i| b[i].clone()))
     }
 }
+
+/// Zeroes the first-layer columns of the newest sample's features that
+/// `asv.toml`'s `[residual] newest` masks, so that a random flat set for the
+/// `asv` crate fits its structure (as every set the model may run does: a
+/// learner keeps them zero, and `Rti::set_weights` refuses a set without them).
+pub fn fit_asv_structure(flat: &mut [f64]) {
+    for row in flat[..asv::RESIDUAL_HIDDEN[0] * asv::RESIDUAL_INPUTS].chunks_exact_mut(asv::RESIDUAL_INPUTS) {
+        for (c, w) in row[..asv::RESIDUAL_FEATURES].iter_mut().enumerate() {
+            if !asv::RESIDUAL_NEWEST_COLUMNS.contains(&c) {
+                *w = 0.0;
+            }
+        }
+    }
+}
