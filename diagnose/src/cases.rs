@@ -125,6 +125,88 @@ pub struct Case {
     /// actuators and environment as shipped) rather than the base truth plus
     /// the concealed effects: the other vessels' analogue of [`Case::paper`].
     pub whole_truth: bool,
+    /// A truth in a form no family has ([`Beyond`]), drawn at random: no
+    /// family may be named, only the unexplained terms.
+    pub beyond: Option<Beyond>,
+}
+
+/// Truths in forms no family of the library has, each a force the simulator
+/// adds (`[[vessel.extra]]`), its coefficient drawn at random so that the term
+/// is 0.3-0.6 times the linear damping force of its axis at the reference
+/// speeds `u` 0.5 m/s, `v` 0.15 m/s, `r` 0.3 rad/s and thrust 3 N (times the
+/// vessel's thrust scale), with a random sign where the physics allows either.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Beyond {
+    /// Surge drag cubic in the speed, `-c u^3`.
+    CubicSurge,
+    /// Yaw damping cubic in the rate, `-c r^3`.
+    CubicYaw,
+    /// Dry friction in surge, `-c sign(u)`.
+    CoulombSurge,
+    /// A Munk-like yaw moment `c u v` with no change of the masses.
+    MunkYaw,
+    /// Surge drag growing with the drift, `-c |v| u`.
+    DriftDragSurge,
+    /// Thrust quadratic in the command for one thruster: `c f |f|` along its column.
+    ThrustQuadratic,
+    /// An asymmetric hull: a side force `c u^2`.
+    SwaySurgeSquared,
+}
+
+impl Beyond {
+    /// Every form.
+    pub const ALL: [Beyond; 7] = [
+        Beyond::CubicSurge,
+        Beyond::CubicYaw,
+        Beyond::CoulombSurge,
+        Beyond::MunkYaw,
+        Beyond::DriftDragSurge,
+        Beyond::ThrustQuadratic,
+        Beyond::SwaySurgeSquared,
+    ];
+
+    /// Its name in the sweep.
+    pub fn id(self) -> &'static str {
+        match self {
+            Beyond::CubicSurge => "cubic_surge",
+            Beyond::CubicYaw => "cubic_yaw",
+            Beyond::CoulombSurge => "coulomb_surge",
+            Beyond::MunkYaw => "munk_yaw",
+            Beyond::DriftDragSurge => "drift_drag_surge",
+            Beyond::ThrustQuadratic => "thrust_quadratic",
+            Beyond::SwaySurgeSquared => "sway_surge_squared",
+        }
+    }
+
+    /// Puts the term into `s` (a hull of linear damping `d`, thrust scale `ts`).
+    pub fn draw(self, s: &mut Scenario, r: &mut Draws, d: [f64; 3], ts: f64) {
+        use sim::vessel::{ExtraForce, Factor::*};
+        let (u, v, rr, f) = (0.5, 0.15, 0.3, 3.0 * ts);
+        let b = s.vessel.thrust_matrix();
+        let k = r.uniform(0.3, 0.6);
+        let sign = if r.uniform(0.0, 1.0) < 0.5 { -1.0 } else { 1.0 };
+        let mut push = |axis: usize, coefficient: f64, factors: Vec<sim::vessel::Factor>| {
+            s.vessel.extra.push(ExtraForce { axis, coefficient, factors })
+        };
+        match self {
+            Beyond::CubicSurge => push(0, -k * d[0] / (u * u), vec![U, U, U]),
+            Beyond::CubicYaw => push(2, -k * d[2] / (rr * rr), vec![R, R, R]),
+            Beyond::CoulombSurge => push(0, -k * d[0] * u, vec![SignU]),
+            Beyond::MunkYaw => push(2, sign * k * d[2] * rr / (u * v), vec![U, V]),
+            Beyond::DriftDragSurge => push(0, -k * d[0] / v, vec![AbsV, U]),
+            Beyond::SwaySurgeSquared => push(1, sign * k * d[1] * v / (u * u), vec![U, U]),
+            Beyond::ThrustQuadratic => {
+                let j = r.index(b[0].len());
+                let c = sign * k / f;
+                let b: Vec<f64> = (0..3).map(|i| b[i][j]).collect();
+                for (i, bi) in b.into_iter().enumerate() {
+                    if bi != 0.0 {
+                        push(i, bi * c, vec![Thrust(j), AbsThrust(j)]);
+                    }
+                }
+            }
+        }
+    }
 }
 
 fn t(effect: Effect, parameter: &'static str, value: f64, tolerance: f64) -> Truth {
@@ -197,6 +279,9 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
     use sim::vessel::{DeadzoneForm, Response, SaturationForm};
     use Effect::*;
     let e = c.effect;
+    if let Some(truths) = draw_new(c, s, r, [6.0, 8.0, 1.35], 4, 1.0) {
+        return truths;
+    }
     let a = &mut s.vessel.actuators;
     match e {
         QuadraticDamping => {
@@ -331,18 +416,103 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
             a.reverse_ratio = [ratio; 4].into();
             vec![t(e, "reverse_ratio", ratio, 0.05)]
         }
+        CrossDamping | CrossQuadraticDamping | ThrustSpeedLoss | Unexplained => {
+            unreachable!("drawn by draw_new")
+        }
     }
+}
+
+/// The truths of issue 24 on a hull of linear damping `d` with `nu`
+/// thrusters at `thrust_scale` times the paper's thrust (`None` for the
+/// others), drawn alike on every vessel:
+///
+/// | truth | drawn from |
+/// |---|---|
+/// | `cross_damping` | `Y_r`, `N_v` each 0.3-0.6 `sqrt(D_22 D_33)`, either sign |
+/// | `cross_quadratic_damping` | `Y_\|r\|v` 1-2 `D_22`, `N_\|v\|r` 1-2 `D_33`, `Y_\|u\|v` 0.5-1 `D_22` (per m/s, rad/s) |
+/// | `thrust_speed_loss/deduction` | each thruster's `c` 0.2-0.45 s/m |
+/// | `thrust_speed_loss/advance` | each thruster's `c` 0.3-0.7 `sqrt(thrust scale)` sqrt(N) s/m |
+/// | `thruster_efficiency/step` | one thruster falls to 0.4-0.65 at t = 50-130 s of the 180 s recording; the held-out recording continues after it |
+/// | `linear_damping_error/trend` | every linear damping coefficient rising 0.1-0.3 %/s of its value (clock from the training recording's start; the held-out recording continues the clock) |
+pub fn draw_new(
+    c: Concealed,
+    s: &mut Scenario,
+    r: &mut Draws,
+    d: [f64; 3],
+    nu: usize,
+    thrust_scale: f64,
+) -> Option<Vec<Truth>> {
+    use sim::vessel::{ExtraForce, Factor, ThrustLoss, ThrustLossForm};
+    use Effect::*;
+    let e = c.effect;
+    let signed = |r: &mut Draws, lo: f64, hi: f64| {
+        if r.uniform(0.0, 1.0) < 0.5 {
+            -r.uniform(lo, hi)
+        } else {
+            r.uniform(lo, hi)
+        }
+    };
+    let force = |axis: usize, coefficient: f64, factors: Vec<Factor>| ExtraForce { axis, coefficient, factors };
+    Some(match (e, c.form) {
+        (CrossDamping, _) => {
+            let scale = (d[1] * d[2]).sqrt();
+            let (yr, nv) = (signed(r, 0.3, 0.6) * scale, signed(r, 0.3, 0.6) * scale);
+            s.vessel.extra.push(force(1, -yr, vec![Factor::R]));
+            s.vessel.extra.push(force(2, -nv, vec![Factor::V]));
+            vec![t(e, "Y_r", yr, 0.2 * yr.abs()), t(e, "N_v", nv, 0.2 * nv.abs())]
+        }
+        (CrossQuadraticDamping, _) => {
+            let (yrv, nvr, yuv) = (r.uniform(1.0, 2.0) * d[1], r.uniform(1.0, 2.0) * d[2], r.uniform(0.5, 1.0) * d[1]);
+            s.vessel.extra.push(force(1, -yrv, vec![Factor::AbsR, Factor::V]));
+            s.vessel.extra.push(force(2, -nvr, vec![Factor::AbsV, Factor::R]));
+            s.vessel.extra.push(force(1, -yuv, vec![Factor::AbsU, Factor::V]));
+            vec![t(e, "Y_|r|v", yrv, 0.25 * yrv), t(e, "N_|v|r", nvr, 0.25 * nvr), t(e, "Y_|u|v", yuv, 0.25 * yuv)]
+        }
+        (ThrustSpeedLoss, form) => {
+            let (lo, hi) = if form == 1 { (0.3 * thrust_scale.sqrt(), 0.7 * thrust_scale.sqrt()) } else { (0.2, 0.45) };
+            let coefficient: Vec<f64> = (0..nu).map(|_| r.uniform(lo, hi)).collect();
+            let form = if form == 1 { ThrustLossForm::Advance } else { ThrustLossForm::Deduction };
+            s.vessel.thrust_loss = Some(ThrustLoss { form, coefficient: coefficient.clone() });
+            (0..nu).map(|k| t(e, per_thruster("c", k), coefficient[k], 0.25 * coefficient[k] + 0.03)).collect()
+        }
+        (ThrusterEfficiency, 1) => {
+            let (k, at, f) = (r.index(nu), r.uniform(50.0, 130.0), r.uniform(0.4, 0.65));
+            s.vessel.drift.loss_thruster = Some(k);
+            s.vessel.drift.loss_at = at;
+            s.vessel.drift.loss_efficiency = f;
+            vec![t(e, per_thruster("f_after", k), f, 0.05), t(e, "t_change", at, 2.0)]
+        }
+        (LinearDampingError, 1) => {
+            let rate = r.uniform(0.001, 0.003);
+            s.vessel.drift.damping_rate = [rate; 3];
+            let base = s.vessel.damping;
+            // The values at the end of the 180 s training recording, and the rates.
+            let end = |i: usize| base[i] * (1.0 + rate * 180.0);
+            vec![
+                t(e, "X_u", end(0), 0.1 * end(0)),
+                t(e, "Y_v", end(1), 0.1 * end(1)),
+                t(e, "N_r", end(2), 0.1 * end(2)),
+                t(e, "X_u_rate", base[0] * rate, 0.3 * base[0] * rate),
+                t(e, "Y_v_rate", base[1] * rate, 0.3 * base[1] * rate),
+                t(e, "N_r_rate", base[2] * rate, 0.3 * base[2] * rate),
+            ]
+        }
+        _ => return None,
+    })
 }
 
 /// The name of thruster `k`'s (0-based) parameter `prefix` (`f`, `r`, `angle`, `dy`; K up to 6).
 fn per_thruster(prefix: &str, k: usize) -> &'static str {
-    const NAMES: [[&str; 6]; 4] = [
+    const NAMES: [[&str; 6]; 6] = [
         ["f1", "f2", "f3", "f4", "f5", "f6"],
+        ["c1", "c2", "c3", "c4", "c5", "c6"],
+        ["f1_after", "f2_after", "f3_after", "f4_after", "f5_after", "f6_after"],
         ["r1", "r2", "r3", "r4", "r5", "r6"],
         ["angle1", "angle2", "angle3", "angle4", "angle5", "angle6"],
         ["dy1", "dy2", "dy3", "dy4", "dy5", "dy6"],
     ];
-    let row = ["f", "r", "angle", "dy"].iter().position(|p| *p == prefix).expect("a per-thruster prefix");
+    let row =
+        ["f", "c", "f_after", "r", "angle", "dy"].iter().position(|p| *p == prefix).expect("a per-thruster prefix");
     NAMES[row][k]
 }
 
@@ -373,7 +543,15 @@ impl Case {
             excluded_forms: Vec::new(),
             vessel: Vessel::Paper,
             whole_truth: false,
+            beyond: None,
         }
+    }
+
+    /// A truth in a form no family has: no family may be named.
+    pub fn beyond(b: Beyond) -> Case {
+        let mut c = Case::of(format!("beyond/{}", b.id()), Vec::new());
+        c.beyond = Some(b);
+        c
     }
 
     /// The case on `vessel`.
@@ -502,6 +680,7 @@ impl Case {
             excluded_forms: Vec::new(),
             vessel: Vessel::Paper,
             whole_truth: false,
+            beyond: None,
         }
     }
 
@@ -534,6 +713,10 @@ pub fn scenario(case: &Case, seed: u64) -> (Scenario, Vec<Truth>) {
     for c in &case.concealed {
         truths.extend(draw(*c, &mut s, &mut draws));
     }
+    if let Some(b) = case.beyond {
+        let d = s.vessel.damping;
+        b.draw(&mut s, &mut draws, d, 1.0);
+    }
     if case.full_waves {
         s.waves.force_noise = 2.0;
         s.waves.moment_noise = 0.2;
@@ -547,6 +730,8 @@ pub fn recordings(scenario: &Scenario, seed: u64) -> (Recording, Recording) {
     let train = record(scenario, &Campaign { seed, ..Default::default() });
     let mut other = scenario.clone();
     other.simulation.seed = seed.wrapping_add(1000);
+    // The vessel's clock goes on: what changed during the training recording stays changed.
+    other.vessel.drift.start = scenario.vessel.drift.start + train.samples.last().map_or(0.0, |s| s.t) + train.dt;
     let heldout = record(
         &other,
         &Campaign { seed: seed.wrapping_add(1000), excitation: 60.0, tracking: 60.0, ..Default::default() },
@@ -595,7 +780,7 @@ impl Outcome {
     /// open-loop error at most half of what it was, or the one-step residual
     /// lower on every axis (always true without findings to make).
     pub fn improves(&self, case: &Case) -> bool {
-        case.effects.is_empty()
+        case.effects.is_empty() && case.beyond.is_none()
             || match case.score {
                 Score::OpenLoop => self.open_loop.1 <= 0.5 * self.open_loop.0,
                 Score::OneStep => (0..3).all(|i| self.one_step.1[i] < self.one_step.0[i]),
@@ -610,7 +795,7 @@ impl Outcome {
     /// error asks for more than any model can predict.
     pub fn improves_over_floor(&self, case: &Case) -> bool {
         let (before, after, floor) = (self.open_loop.0, self.open_loop.1, self.open_loop_floor);
-        if case.effects.is_empty() || case.score != Score::OpenLoop || floor.is_nan() {
+        if (case.effects.is_empty() && case.beyond.is_none()) || case.score != Score::OpenLoop || floor.is_nan() {
             return self.improves(case);
         }
         after - floor <= 0.5 * (before - floor)
@@ -636,7 +821,15 @@ impl Outcome {
         self.passed_by(case, self.improves_over_floor(case))
     }
 
+    /// For a truth no family has: whether a family was named at all (a fake one).
+    pub fn fake_family(&self) -> bool {
+        self.named.iter().any(|n| *n != Effect::Unexplained.id())
+    }
+
     fn passed_by(&self, case: &Case, improves: bool) -> bool {
+        if case.beyond.is_some() {
+            return !self.fake_family() && self.mismatch;
+        }
         if !case.excluded_forms.is_empty() {
             return case.effects.iter().all(|e| self.named.contains(&e.id())) && !self.hull_extra(case);
         }

@@ -54,6 +54,19 @@ pub enum Effect {
     ThrusterGeometry,
     /// Reverse thrust weaker (or stronger) than forward thrust for the same command.
     ThrusterAsymmetry,
+    /// Off-diagonal linear damping: sway from yaw rate (`Y_r`), yaw from sway (`N_v`).
+    CrossDamping,
+    /// Cross quadratic damping of the standard marine-craft models:
+    /// `|v| r`, `|r| v` in sway and yaw, and the speed-dependent `|u| v`, `|u| r`.
+    CrossQuadraticDamping,
+    /// Thrust falling with forward speed, per thruster: thrust deduction
+    /// `T (1 - c u)` or the advance-ratio form `T - c u sign(T) sqrt(|T|)`.
+    ThrustSpeedLoss,
+    /// Not a physics family: the sparse regression over a dictionary of
+    /// velocity and thrust products ([`crate::sparse`]) that is reported when
+    /// it explains the residual better than every family. Never a candidate
+    /// of the selection.
+    Unexplained,
 }
 
 /// Knots of the slowly varying current: its velocity is piecewise linear in
@@ -77,7 +90,7 @@ const CURRENT_VARYING_NAMES: [&str; 2 * CURRENT_KNOTS] = [
 
 impl Effect {
     /// Every family, in the order they are reported.
-    pub const ALL: [Effect; 14] = [
+    pub const ALL: [Effect; 17] = [
         Effect::QuadraticDamping,
         Effect::LinearDampingError,
         Effect::InertiaError,
@@ -92,6 +105,9 @@ impl Effect {
         Effect::InputDelay,
         Effect::ThrusterGeometry,
         Effect::ThrusterAsymmetry,
+        Effect::CrossDamping,
+        Effect::CrossQuadraticDamping,
+        Effect::ThrustSpeedLoss,
     ];
 
     /// The id used in reports and JSON.
@@ -111,6 +127,10 @@ impl Effect {
             Effect::InputDelay => "input_delay",
             Effect::ThrusterGeometry => "thruster_geometry",
             Effect::ThrusterAsymmetry => "thruster_asymmetry",
+            Effect::CrossDamping => "cross_damping",
+            Effect::CrossQuadraticDamping => "cross_quadratic_damping",
+            Effect::ThrustSpeedLoss => "thrust_speed_loss",
+            Effect::Unexplained => "unexplained_terms",
         }
     }
 
@@ -123,6 +143,9 @@ impl Effect {
             Effect::ThrusterAsymmetry => &["common", "per_thruster"],
             Effect::Current => &["constant", "varying"],
             Effect::ActuatorLag => &["first_order", "second_order"],
+            Effect::ThrustSpeedLoss => &["deduction", "advance"],
+            Effect::ThrusterEfficiency => &["constant", "step"],
+            Effect::LinearDampingError => &["constant", "trend"],
             _ => &[],
         }
     }
@@ -140,7 +163,18 @@ impl Effect {
             (Effect::Current, 1) => CURRENT_VARYING_NAMES.iter().map(|n| n.to_string()).collect(),
             (Effect::ActuatorLag, 1) => vec!["time_constant".into(), "damping_ratio".into()],
             (Effect::ThrusterAsymmetry, 1) => per_thruster("r"),
+            (Effect::ThrusterEfficiency, 1) => {
+                let mut n: Vec<String> = per_thruster("f");
+                n.extend((1..=model.nu()).map(|k| format!("f{k}_after")));
+                n.push("t_change".into());
+                n
+            }
+            (Effect::LinearDampingError, 1) => {
+                ["X_u", "Y_v", "N_r", "X_u_rate", "Y_v_rate", "N_r_rate"].iter().map(|n| n.to_string()).collect()
+            }
             (Effect::ThrusterEfficiency, _) => per_thruster("f"),
+            (Effect::ThrustSpeedLoss, _) => per_thruster("c"),
+            (Effect::Unexplained, _) => crate::sparse::dictionary(model).iter().map(|f| f.name()).collect(),
             (Effect::ThrusterGeometry, _) => geometry_slots(model).iter().map(|s| s.name()).collect(),
             _ => self.parameter_names().iter().map(|n| n.to_string()).collect(),
         }
@@ -148,7 +182,7 @@ impl Effect {
 
     /// The family with this id.
     pub fn from_id(id: &str) -> Option<Effect> {
-        Effect::ALL.into_iter().find(|e| e.id() == id)
+        Effect::ALL.into_iter().chain([Effect::Unexplained]).find(|e| e.id() == id)
     }
 
     /// Names of the internal parameters of the default form on the paper's
@@ -169,6 +203,10 @@ impl Effect {
             Effect::InputDelay => &["delay"],
             Effect::ThrusterGeometry => &["a", "b"],
             Effect::ThrusterAsymmetry => &["reverse_ratio"],
+            Effect::CrossDamping => &["Y_r", "N_v"],
+            Effect::CrossQuadraticDamping => &["Y_|v|r", "Y_|r|v", "N_|v|r", "N_|r|v", "Y_|u|v", "N_|u|r"],
+            Effect::ThrustSpeedLoss => &["c1", "c2", "c3", "c4"],
+            Effect::Unexplained => &[],
         }
     }
 
@@ -177,8 +215,32 @@ impl Effect {
     pub fn is_hull(self) -> bool {
         matches!(
             self,
-            Effect::InertiaError | Effect::LinearDampingError | Effect::QuadraticDamping | Effect::AddedMassCoupling
+            Effect::InertiaError
+                | Effect::LinearDampingError
+                | Effect::QuadraticDamping
+                | Effect::AddedMassCoupling
+                | Effect::CrossDamping
+                | Effect::CrossQuadraticDamping
         )
+    }
+
+    /// Whether the family is an actuator or environment effect, whose wrong
+    /// form hull changes can compensate (see [`crate::fit::Problem::check_compensation`]).
+    pub fn is_external(self) -> bool {
+        self.is_actuator() || matches!(self, Effect::Current | Effect::Wind | Effect::Waves | Effect::ThrustSpeedLoss)
+    }
+
+    /// Whether a sparse regression over the dictionary of [`crate::sparse`]
+    /// can stand in for the family (its force is a sum of dictionary terms):
+    /// the families a structured residual outside the library can fake.
+    pub fn is_representable(self) -> bool {
+        self.is_hull()
+            || matches!(self, Effect::ThrusterEfficiency | Effect::ThrusterAsymmetry | Effect::ThrustSpeedLoss)
+    }
+
+    /// Whether the family is a candidate of the selection (all but [`Effect::Unexplained`]).
+    pub fn is_candidate(self) -> bool {
+        self != Effect::Unexplained
     }
 
     /// Whether the family changes the thrust the model sees.
@@ -203,7 +265,10 @@ impl Effect {
     /// Whether the family has parameters per thruster (whose identifiability
     /// from the recording is checked before they are fitted).
     pub fn is_per_thruster(self) -> bool {
-        matches!(self, Effect::ThrusterEfficiency | Effect::ThrusterGeometry | Effect::ThrusterAsymmetry)
+        matches!(
+            self,
+            Effect::ThrusterEfficiency | Effect::ThrusterGeometry | Effect::ThrusterAsymmetry | Effect::ThrustSpeedLoss
+        )
     }
 
     /// Whether parameters of this family are pruned one by one when
@@ -217,7 +282,17 @@ impl Effect {
                 | Effect::ThrusterEfficiency
                 | Effect::ThrusterGeometry
                 | Effect::ThrusterAsymmetry
+                | Effect::CrossDamping
+                | Effect::CrossQuadraticDamping
+                | Effect::ThrustSpeedLoss
+                | Effect::Unexplained
         )
+    }
+
+    /// Whether parameter `i` of form `form` is pruned when insignificant (the
+    /// time of a step is not: it goes with the step's values).
+    pub fn prunable(self, form: usize, i: usize, model: &VesselModel) -> bool {
+        !(self == Effect::ThrusterEfficiency && form == 1 && i == 2 * model.nu())
     }
 }
 
@@ -275,11 +350,21 @@ impl Term {
                 None => vec![0.0; geometry_slots(model).len()],
             },
             Effect::ThrusterAsymmetry => vec![1.0],
+            Effect::CrossDamping => vec![0.0; 2],
+            Effect::CrossQuadraticDamping => vec![0.0; 6],
+            Effect::ThrustSpeedLoss => vec![0.0; model.nu()],
+            Effect::Unexplained => vec![0.0; crate::sparse::dictionary(model).len()],
         };
         let theta = match (effect, form) {
             (Effect::Current, 1) => vec![0.0; 2 * CURRENT_KNOTS],
             (Effect::ActuatorLag, 1) => vec![theta[0], model.actuators.damping_ratio.unwrap_or(1.0)],
             (Effect::ThrusterAsymmetry, 1) => vec![1.0; model.nu()],
+            (Effect::ThrusterEfficiency, 1) => {
+                let mut t = vec![1.0; 2 * model.nu()];
+                t.push(0.0);
+                t
+            }
+            (Effect::LinearDampingError, 1) => vec![d[0], d[1], d[2], 0.0, 0.0, 0.0],
             _ => theta,
         };
         let active = vec![true; theta.len()];
@@ -306,7 +391,9 @@ impl Term {
     /// The thruster parameter `i` belongs to, for the per-thruster families.
     pub fn thruster_of(&self, i: usize, model: &VesselModel) -> Option<usize> {
         match (self.effect, self.form) {
-            (Effect::ThrusterEfficiency, _) | (Effect::ThrusterAsymmetry, 1) => Some(i),
+            (Effect::ThrusterEfficiency, _) | (Effect::ThrusterAsymmetry, 1) | (Effect::ThrustSpeedLoss, _) => {
+                (i < 2 * model.nu()).then_some(i % model.nu())
+            }
             (Effect::ThrusterGeometry, _) => geometry_slots(model).get(i).and_then(|s| s.thruster),
             _ => None,
         }
@@ -356,6 +443,12 @@ pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
         Effect::InputDelay => (0.0, 3.0),
         Effect::ThrusterGeometry => (0.0, 10.0),
         Effect::ThrusterAsymmetry => (0.1, 3.0),
+        Effect::CrossDamping => {
+            let s = 3.0 * (model.spec.damping[1] * model.spec.damping[2]).sqrt().max(1e-3);
+            (-s, s)
+        }
+        Effect::CrossQuadraticDamping | Effect::Unexplained => (-1e6, 1e6),
+        Effect::ThrustSpeedLoss => (-3.0, 3.0),
     }
 }
 
@@ -372,6 +465,12 @@ pub fn term_bounds(term: &Term, i: usize, model: &VesselModel) -> (f64, f64) {
     }
     match (term.effect, term.form, i) {
         (Effect::ActuatorLag, 1, 1) => (0.2, 3.0),
+        (Effect::ThrusterEfficiency, 1, i) if i == 2 * model.nu() => (-1e6, 1e6),
+        (Effect::ThrusterEfficiency, 1, _) => bounds(term.effect, 0, model),
+        (Effect::LinearDampingError, 1, i) if i >= 3 => (-1e3, 1e3),
+        (Effect::LinearDampingError, 1, i) => bounds(term.effect, i, model),
+        (Effect::ThrustSpeedLoss, 1, _) => (-30.0, 30.0),
+        (Effect::ThrustSpeedLoss, _, _) | (Effect::Unexplained, _, _) => bounds(term.effect, 0, model),
         (Effect::Current, _, _) | (Effect::ThrusterAsymmetry, _, _) | (Effect::ActuatorLag, _, _) => {
             bounds(term.effect, 0, model)
         }
@@ -428,11 +527,28 @@ impl<'a> Context<'a> {
         let find = |e: Effect| terms.iter().find(|t| t.effect == e);
         let chain = chain_of(terms, model);
         let actuators_changed = terms.iter().any(|t| t.effect.is_actuator());
-        let thrust: std::borrow::Cow<[Vec<f64>]> = if actuators_changed {
+        let mut thrust: std::borrow::Cow<[Vec<f64>]> = if actuators_changed {
             chain.delivered(&self.data.f[..n], self.data.dt).into()
         } else {
             self.base_thrust.as_slice().into()
         };
+        let dt = self.data.dt;
+        let t_mid = |k: usize| self.data.t[k] + 0.5 * dt;
+        // A thruster efficiency that steps at `t_change`: the thrust after it
+        // scaled by `after / before` (the interval the step falls in, in part).
+        if let Some(t) = find(Effect::ThrusterEfficiency).filter(|t| t.form == 1) {
+            let nu = model.nu();
+            let at = t.theta[2 * nu];
+            let thrust = thrust.to_mut();
+            for (k, f) in thrust.iter_mut().enumerate() {
+                let w = ((t_mid(k) + 0.5 * dt - at) / dt).clamp(0.0, 1.0);
+                if w > 0.0 {
+                    for j in 0..nu {
+                        f[j] *= 1.0 + w * (t.theta[nu + j] / t.theta[j].max(1e-9) - 1.0);
+                    }
+                }
+            }
+        }
         let m = model.mass();
         let mut dm = [[0.0; 3]; 3];
         if let Some(t) = find(Effect::InertiaError) {
@@ -467,6 +583,23 @@ impl<'a> Context<'a> {
         let ddamp = find(Effect::LinearDampingError).map(|t| {
             let d = model.spec.damping;
             [t.theta[0] - d[0], t.theta[1] - d[1], t.theta[2] - d[2]]
+        });
+        // A trend: the values are those at the recording's end, the rates per second.
+        let t_end = self.data.t[n];
+        let drate =
+            find(Effect::LinearDampingError).filter(|t| t.form == 1).map(|t| [t.theta[3], t.theta[4], t.theta[5]]);
+        let cross = find(Effect::CrossDamping).map(|t| [t.theta[0], t.theta[1]]);
+        let cross_quad = find(Effect::CrossQuadraticDamping).map(|t| t.theta.clone());
+        let speed_loss = find(Effect::ThrustSpeedLoss);
+        let b = &model.spec.thrust_matrix;
+        let unexplained = find(Effect::Unexplained).map(|t| {
+            let dict = crate::sparse::dictionary(model);
+            dict.into_iter()
+                .zip(&t.theta)
+                .zip(&t.active)
+                .filter(|(_, a)| **a)
+                .map(|((f, c), _)| (f, *c))
+                .collect::<Vec<_>>()
         });
         let dquad = find(Effect::QuadraticDamping).map(|t| {
             let d = model.spec.damping_quadratic;
@@ -517,8 +650,31 @@ impl<'a> Context<'a> {
                 force[2] -= pv * nr[0] - pu * nr[1];
             }
             if let Some(dd) = ddamp {
+                let tr = drate.map_or([0.0; 3], |r| r.map(|x| x * (t_mid(k) - t_end)));
                 for i in 0..3 {
-                    force[i] -= dd[i] * nr[i];
+                    force[i] -= (dd[i] + tr[i]) * nr[i];
+                }
+            }
+            if let Some([yr, nv]) = cross {
+                force[1] -= yr * nr[2];
+                force[2] -= nv * nr[1];
+            }
+            if let Some(c) = &cross_quad {
+                let (au, av, ar) = (nr[0].abs(), nr[1].abs(), nr[2].abs());
+                force[1] -= c[0] * av * nr[2] + c[1] * ar * nr[1] + c[4] * au * nr[1];
+                force[2] -= c[2] * av * nr[2] + c[3] * ar * nr[1] + c[5] * au * nr[2];
+            }
+            if let Some(t) = speed_loss {
+                for (j, &f) in thrust[k].iter().enumerate() {
+                    let loss = if t.form == 1 { f.signum() * f.abs().sqrt() } else { f } * t.theta[j] * nr[0];
+                    for i in 0..3 {
+                        force[i] -= b[i][j] * loss;
+                    }
+                }
+            }
+            if let Some(u) = &unexplained {
+                for (feature, c) in u {
+                    force[feature.axis] += c * feature.value(&nr, &thrust[k]);
                 }
             }
             if let Some(dq) = dquad {
@@ -566,7 +722,7 @@ pub fn chain_of(terms: &[Term], model: &VesselModel) -> ActuatorChain {
     let mut chain = model.actuators.clone();
     for t in terms {
         match t.effect {
-            Effect::ThrusterEfficiency => chain.efficiency = t.theta.clone(),
+            Effect::ThrusterEfficiency => chain.efficiency = t.theta[..model.nu()].to_vec(),
             Effect::ThrusterDeadzone => {
                 chain.deadzone = t.theta[0];
                 chain.deadzone_band = t.form == 1;

@@ -76,6 +76,9 @@ pub struct Fitted {
     pub criterion: f64,
 }
 
+/// Grid of the start of a step's time: this many parts of the recording.
+pub const STEP_GRID: usize = 16;
+
 /// Prior scale of an environmental force (wind coefficients, wave drift), N,
 /// on the paper's vessel; times [`crate::model::VesselModel::thrust_scale`] on another.
 pub const PRIOR_FORCE: f64 = 3.0;
@@ -142,6 +145,8 @@ fn free(terms: &[Term]) -> Vec<(usize, usize)> {
 
 fn fd_step(effect: Effect, i: usize, value: f64, model: &crate::model::VesselModel) -> f64 {
     match (effect, i) {
+        // The time of a step: a tenth of a second (the step is spread over the interval it falls in).
+        (Effect::ThrusterEfficiency, i) if i == 2 * model.nu() => 0.1,
         (Effect::ActuatorLag, 1) => 0.02,
         // 0.05 N at the paper's 6 N bound.
         (Effect::ThrusterDeadzone, _) | (Effect::ThrusterSaturation, _) => 0.05 * model.thrust_scale(),
@@ -496,12 +501,62 @@ impl<'a> Problem<'a> {
             }
             term = best.1;
         }
+        if effect == Effect::ThrusterEfficiency && form == 1 {
+            // The time of the step from a grid over the recording, the values fitted at each.
+            let nu = model.nu();
+            let (t0, t1) = (self.ctx.data.t[0], self.ctx.data.t[self.ctx.data.intervals()]);
+            let mut best = (f64::INFINITY, term.clone());
+            for k in 1..STEP_GRID {
+                let mut t = term.clone();
+                t.theta[2 * nu] = t0 + (t1 - t0) * k as f64 / STEP_GRID as f64;
+                t.active[2 * nu] = false;
+                let mut trial = terms.clone();
+                trial.push(t);
+                let s = self.fit(&mut trial, &self.points, 3);
+                if s < best.0 {
+                    let mut t = trial.pop().expect("pushed above");
+                    t.active[2 * nu] = true;
+                    best = (s, t);
+                }
+            }
+            term = best.1;
+        }
         if effect.is_per_thruster() {
             self.mark_unidentifiable(&terms, &mut term);
         }
         terms.push(term);
         self.fit(&mut terms, &self.points, 30);
+        if effect == Effect::ThrusterEfficiency && form == 1 {
+            self.refine_step(&mut terms);
+            self.fit(&mut terms, &self.points, 30);
+        }
         terms
+    }
+
+    /// Refines the time of the last term's step (a piecewise-linear function
+    /// of it, which the Gauss-Newton steps barely move) by scans of narrowing
+    /// spacing, from the grid's spacing down to a tenth of a second.
+    fn refine_step(&self, terms: &mut [Term]) {
+        let nu = self.ctx.model.nu();
+        let last = terms.len() - 1;
+        let i = 2 * nu;
+        let span = self.ctx.data.t[self.ctx.data.intervals()] - self.ctx.data.t[0];
+        let mut spacing = span / STEP_GRID as f64;
+        while spacing > 0.05 {
+            let centre = terms[last].theta[i];
+            let step = spacing / 5.0;
+            let mut best = (self.sse(terms, &self.points), centre);
+            for k in -5..=5 {
+                let mut trial = terms.to_vec();
+                trial[last].theta[i] = centre + k as f64 * step;
+                let s = self.sse(&trial, &self.points);
+                if s < best.0 {
+                    best = (s, trial[last].theta[i]);
+                }
+            }
+            terms[last].theta[i] = best.1;
+            spacing = step;
+        }
     }
 
     /// Switches off the parameters of `term` (a per-thruster family started
@@ -556,7 +611,11 @@ impl<'a> Problem<'a> {
             let weakest = free(&terms)
                 .into_iter()
                 .enumerate()
-                .filter(|(_, (t, _))| which.contains(t) && terms[*t].effect.prunes_parameters())
+                .filter(|(_, (t, i))| {
+                    which.contains(t)
+                        && terms[*t].effect.prunes_parameters()
+                        && terms[*t].effect.prunable(terms[*t].form, *i, model)
+                })
                 .map(|(k, (t, i))| {
                     let neutral = Term::neutral_value(terms[t].effect, terms[t].form, model, i);
                     let change = terms[t].theta[i] - neutral;
@@ -669,6 +728,13 @@ impl<'a> Problem<'a> {
             }
         }
         current.terms.retain(|t| t.dof() > 0);
+        // A time-varying form whose change was pruned is the constant form.
+        for t in current.terms.iter_mut() {
+            if let Some(c) = constant_form(t, model) {
+                *t = c;
+                dropped = true;
+            }
+        }
         if dropped {
             self.fit(&mut current.terms, &self.points, 30);
             let (criterion, cv_mse) = self.criterion(&current.terms);
@@ -720,8 +786,7 @@ impl<'a> Problem<'a> {
     pub fn check_compensation(&self, fitted: Fitted) -> (Fitted, Vec<(Term, String)>) {
         let model = self.ctx.model;
         let is_hull = |t: &Term| t.effect.is_hull();
-        let external =
-            |t: &Term| t.effect.is_actuator() || matches!(t.effect, Effect::Current | Effect::Wind | Effect::Waves);
+        let external = |t: &Term| t.effect.is_external();
         if !fitted.terms.iter().any(is_hull) || !fitted.terms.iter().any(external) {
             return (fitted, Vec::new());
         }
@@ -938,4 +1003,61 @@ pub fn noise_floor(model: &crate::model::VesselModel, data: &crate::data::Data, 
 pub fn force_floor(model: &crate::model::VesselModel, acc_floor: [f64; 3]) -> [f64; 3] {
     let m = model.mass();
     std::array::from_fn(|i| (0..3).map(|j| (m[i][j] * acc_floor[j]).powi(2)).sum::<f64>().sqrt())
+}
+
+/// The constant form of a time-varying `term` whose change is gone (a step
+/// with no value after it that differs from before, a trend with no rate),
+/// `None` if it still changes or has no time-varying form.
+pub fn constant_form(term: &Term, model: &crate::model::VesselModel) -> Option<Term> {
+    let nu = model.nu();
+    let mut c = match (term.effect, term.form) {
+        (Effect::ThrusterEfficiency, 1) => {
+            if (0..nu).any(|k| term.active[nu + k] && term.theta[nu + k] != term.theta[k]) {
+                return None;
+            }
+            let mut c = Term::neutral_form(term.effect, 0, model);
+            c.theta = term.theta[..nu].to_vec();
+            c.active = term.active[..nu].to_vec();
+            c
+        }
+        (Effect::LinearDampingError, 1) => {
+            if term.active[3..].iter().any(|a| *a) {
+                return None;
+            }
+            let mut c = Term::neutral_form(term.effect, 0, model);
+            c.theta = term.theta[..3].to_vec();
+            c.active = term.active[..3].to_vec();
+            c
+        }
+        _ => return None,
+    };
+    c.notes = term.notes.clone();
+    c.unidentified = term.unidentified.iter().copied().filter(|&i| i < c.theta.len()).collect();
+    Some(c)
+}
+
+/// The constant form of a time-varying `term` at its value at the end of the
+/// recording (what a spec can hold), with what it leaves out in words; `None`
+/// for a term that does not change over time.
+pub fn final_form(term: &Term, model: &crate::model::VesselModel) -> Option<(Term, String)> {
+    let nu = model.nu();
+    let mut c = Term::neutral_form(term.effect, 0, model);
+    let why = match (term.effect, term.form) {
+        (Effect::ThrusterEfficiency, 1) => {
+            c.theta = term.theta[nu..2 * nu].to_vec();
+            c.active = (0..nu).map(|k| term.active[k] || term.active[nu + k]).collect();
+            format!(
+                "the thruster efficiency changed at t = {} s; the model holds the value after the change (a spec has no time)",
+                crate::report::short(term.theta[2 * nu])
+            )
+        }
+        (Effect::LinearDampingError, 1) => {
+            c.theta = term.theta[..3].to_vec();
+            c.active = (0..3).map(|i| term.active[i] || term.active[3 + i]).collect();
+            "the linear damping drifted during the recording; the model holds its value at the recording's end and will go on drifting from it".to_string()
+        }
+        _ => return None,
+    };
+    c.notes = term.notes.clone();
+    Some((c, why))
 }

@@ -29,6 +29,7 @@ pub mod model;
 pub mod patch;
 pub mod replay;
 pub mod report;
+pub mod sparse;
 
 use data::Data;
 use family::{Context, Effect, Term};
@@ -279,11 +280,23 @@ pub fn diagnose_with(
     };
     progress("checking that hull changes are not compensating another family's form");
     // DIAGNOSE_NO_COMPENSATION_CHECK switches the check off, to measure what it does.
-    let (fitted, dropped) = if std::env::var_os("DIAGNOSE_NO_COMPENSATION_CHECK").is_some() {
+    let (fitted, mut dropped) = if std::env::var_os("DIAGNOSE_NO_COMPENSATION_CHECK").is_some() {
         (fitted, Vec::new())
     } else {
         problem.check_compensation(fitted)
     };
+    progress("checking whether terms no family has explain the residual better");
+    // DIAGNOSE_NO_SPARSE switches the sparse regression off, to measure what it does.
+    let mut r_squared = None;
+    let fitted =
+        match std::env::var_os("DIAGNOSE_NO_SPARSE").map_or_else(|| sparse::replace(&problem, &fitted), |_| None) {
+            Some(r) => {
+                dropped.extend(r.dropped);
+                r_squared = Some(r.r_squared);
+                r.fitted
+            }
+            None => fitted,
+        };
     let compensation: Vec<Dropped> = dropped
         .iter()
         .map(|(t, why)| {
@@ -325,6 +338,13 @@ pub fn diagnose_with(
         k += n;
         let axes = axes_of(&ctx, &problem, term);
         let mut f = finding(term, errors, evidence[i], axes, model, peak.as_ref());
+        if let (Effect::Unexplained, Some(r2)) = (term.effect, r_squared) {
+            let per_axis: Vec<String> = (0..3)
+                .filter(|&a| term.active.iter().zip(sparse::dictionary(model)).any(|(on, f)| *on && f.axis == a))
+                .map(|a| format!("{} {:.2}", locate::AXES[a], r2[a]))
+                .collect();
+            f.explanation.push_str(&format!(" R\u{b2} of the residual: {}.", per_axis.join(", ")));
+        }
         f.confounded_with = confounded(i);
         if !f.confounded_with.is_empty() {
             f.explanation.push_str(&format!(
@@ -332,7 +352,7 @@ pub fn diagnose_with(
                 f.confounded_with.join(" and ")
             ));
         }
-        if term.effect.is_actuator() || matches!(term.effect, Effect::Current | Effect::Wind | Effect::Waves) {
+        if term.effect.is_external() || term.effect == Effect::Unexplained {
             for d in &compensation {
                 f.explanation
                     .push_str(&format!(" The {} found with it was dropped as compensation: {}.", d.effect, d.reason));
@@ -348,7 +368,21 @@ pub fn diagnose_with(
     let (patched_source, patched) = if fitted.terms.is_empty() {
         (None, model.clone())
     } else {
-        let p = patch::patch(model, &fitted.terms, peak.as_ref(), train_file)?;
+        // A time-varying term goes into the spec at its final value, with a warning.
+        let mut warnings = Vec::new();
+        let terms: Vec<Term> = fitted
+            .terms
+            .iter()
+            .map(|t| match fit::final_form(t, model) {
+                Some((c, why)) => {
+                    warnings.push(format!("{} (warning: {why})", t.effect.id()));
+                    c
+                }
+                None => t.clone(),
+            })
+            .collect();
+        let mut p = patch::patch(model, &terms, peak.as_ref(), train_file)?;
+        p.changes.extend(warnings);
         let parsed = VesselModel::parse(&p.source, "patched model").map_err(Error::Patched)?;
         codegen::emit::generate(&parsed.spec).map_err(Error::Generate)?;
         patch_changes = p.changes;

@@ -144,6 +144,12 @@ struct Draft<'a> {
     doc: DocumentMut,
     changes: Vec<String>,
     forces: Vec<(usize, String, String)>,
+    /// The velocity through the water `u`, `v`, `r` as expressions (the
+    /// velocity itself unless a current was found).
+    relative: [String; 3],
+    /// Each thruster's delivered thrust as an expression in its command (the
+    /// command itself unless the thruster map changed).
+    delivered: Vec<String>,
 }
 
 impl<'a> Draft<'a> {
@@ -164,7 +170,9 @@ struct Hull {
 pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording: &str) -> Result<Patch, PatchError> {
     let doc: DocumentMut =
         model.source.parse().map_err(|source| PatchError::Parse { file: model.file.clone(), source })?;
-    let mut d = Draft { model, terms, doc, changes: Vec::new(), forces: Vec::new() };
+    let relative = ["u".to_string(), "v".to_string(), "r".to_string()];
+    let delivered = model.spec.input_names();
+    let mut d = Draft { model, terms, doc, changes: Vec::new(), forces: Vec::new(), relative, delivered };
     let spec = &model.spec;
 
     // Solver name: a new crate next to the original one.
@@ -179,6 +187,7 @@ pub fn patch(model: &VesselModel, terms: &[Term], peak: Option<&Peak>, recording
     patch_wind(&mut d);
     let wave_note = patch_waves(&mut d, peak);
     let dynamics_note = patch_actuator_dynamics(&mut d);
+    patch_coupled(&mut d);
     write_forces(&mut d)?;
 
     let header = format!(
@@ -379,6 +388,9 @@ fn patch_thruster_map(d: &mut Draft<'_>, b: &[Vec<f64>; 3]) {
                 if let Some(r) = reverse.as_ref().map(|r| r[k]).filter(|r| *r != 1.0) {
                     x = format!("({x}) * (1 + {} * 0.5 * (1 - sign({x})))", lit(r - 1.0));
                 }
+                if x != *f {
+                    d.delivered[k] = format!("({x})");
+                }
                 if x == *f {
                     String::new()
                 } else {
@@ -442,6 +454,7 @@ fn patch_current(d: &mut Draft<'_>, hull: &Hull) -> String {
         let uc = format!("{speed_name} * cos({dir_name} - psi)");
         let vc = format!("{speed_name} * sin({dir_name} - psi)");
         let (ur, vr) = (format!("(u - {uc})"), format!("(v - {vc})"));
+        d.relative = [ur.clone(), vr.clone(), "r".to_string()];
         let m = mass;
         let pu = |u: &str, v: &str| sum_of(&[(m[0][0], u.into()), (m[0][1], v.into()), (m[0][2], "r".into())]);
         let pv = |u: &str, v: &str| sum_of(&[(m[1][0], u.into()), (m[1][1], v.into()), (m[1][2], "r".into())]);
@@ -600,6 +613,93 @@ fn patch_actuator_dynamics(d: &mut Draft<'_>) -> String {
 }
 
 /// Appends the force terms as `[[vehicle.force]]` tables.
+/// Cross-coupled and cross quadratic damping, thrust falling with speed, and
+/// the unexplained structured terms, as `[[vehicle.force]]` terms.
+fn patch_coupled(d: &mut Draft<'_>) {
+    let [u, v, r] = d.relative.clone();
+    if let Some(t) = d.find(Effect::CrossDamping) {
+        let names = ["Y_r", "N_v"];
+        for (i, (axis, factor)) in [(1, r.clone()), (2, v.clone())].into_iter().enumerate() {
+            if t.active[i] {
+                add_force(
+                    &mut d.forces,
+                    axis,
+                    sum_of(&[(-t.theta[i], factor.to_string())]),
+                    "cross-coupled linear damping (asv diagnose)",
+                );
+                d.changes.push(format!(
+                    "{} = {} (cross-coupled linear damping, a [[vehicle.force]] term)",
+                    names[i],
+                    sig4(t.theta[i])
+                ));
+            }
+        }
+    }
+    if let Some(t) = d.find(Effect::CrossQuadraticDamping) {
+        let p = |a: &str, b: &str| format!("abs({a}) * {b}");
+        let factors = [(1, p(&v, &r)), (1, p(&r, &v)), (2, p(&v, &r)), (2, p(&r, &v)), (1, p(&u, &v)), (2, p(&u, &r))];
+        for (i, (axis, factor)) in factors.into_iter().enumerate() {
+            if t.active[i] {
+                add_force(
+                    &mut d.forces,
+                    axis,
+                    sum_of(&[(-t.theta[i], factor.to_string())]),
+                    "cross quadratic damping (asv diagnose)",
+                );
+                d.changes.push(format!(
+                    "{} = {} (cross quadratic damping, a [[vehicle.force]] term)",
+                    t.names[i],
+                    sig4(t.theta[i])
+                ));
+            }
+        }
+    }
+    if let Some(t) = d.find(Effect::ThrustSpeedLoss) {
+        let inputs = d.delivered.clone();
+        let b = &d.model.spec.thrust_matrix;
+        for axis in 0..3 {
+            let parts: Vec<(f64, String)> = (0..d.model.nu())
+                .filter(|&k| t.active[k] && b[axis][k] != 0.0)
+                .map(|k| {
+                    let f = &inputs[k];
+                    let factor =
+                        if t.form == 1 { format!("{u} * sign({f}) * sqrt(abs({f}))") } else { format!("{u} * {f}") };
+                    (-b[axis][k] * t.theta[k], factor)
+                })
+                .collect();
+            add_force(&mut d.forces, axis, sum_of(&parts), "thrust falling with forward speed (asv diagnose)");
+        }
+        for k in (0..d.model.nu()).filter(|&k| t.active[k]) {
+            d.changes.push(format!(
+                "thruster {} loses thrust with forward speed: c{} = {} ({} form, [[vehicle.force]] terms)",
+                k + 1,
+                k + 1,
+                sig4(t.theta[k]),
+                t.form_name().unwrap_or("")
+            ));
+        }
+    }
+    if let Some(t) = d.find(Effect::Unexplained) {
+        let inputs = d.delivered.clone();
+        let vel = d.relative.clone();
+        for (f, (c, _)) in
+            crate::sparse::dictionary(d.model).iter().zip(t.theta.iter().zip(&t.active)).filter(|(_, (_, a))| **a)
+        {
+            add_force(
+                &mut d.forces,
+                f.axis,
+                sum_of(&[(*c, f.expr(&vel, &inputs))]),
+                "unexplained structured term (asv diagnose; no physics family)",
+            );
+            d.changes.push(format!(
+                "{} {} (an unexplained structured term, a [[vehicle.force]] term)",
+                f.name(),
+                sig4(*c)
+            ));
+        }
+    }
+}
+
 fn write_forces(d: &mut Draft<'_>) -> Result<(), PatchError> {
     if !d.forces.is_empty() {
         if d.doc["vehicle"].get("force").is_none() {

@@ -44,6 +44,24 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
                 .collect();
             format!("Drag grows with the square of the speed, and the model's damping is linear there. Quadratic damping: {}.", parts.join("; "))
         }
+        Effect::LinearDampingError if term.form == 1 => {
+            let units = ["kg/s", "kg/s", "kg m^2/s"];
+            let names = ["X_u", "Y_v", "N_r"];
+            let parts: Vec<String> = (0..3)
+                .filter(|&i| term.active[i] || term.active[3 + i])
+                .map(|i| {
+                    let rate = term.theta[3 + i];
+                    let per_second = 100.0 * rate / spec.damping[i].abs().max(1e-9);
+                    format!(
+                        "{} {} at the end of the recording where the model has {}, {} {} %/s of the model's value ({} {}/s)",
+                        names[i], pm(v, e, names[i], units[i]), short(spec.damping[i]),
+                        if rate >= 0.0 { "rising" } else { "falling" }, short(per_second.abs()),
+                        pm(v, e, &format!("{}_rate", names[i]), ""), units[i]
+                    )
+                })
+                .collect();
+            format!("The linear damping changes during the recording (form `trend`, fouling or a growing load): {}. The patch holds the final value.", parts.join("; "))
+        }
         Effect::LinearDampingError => {
             let units = ["kg/s", "kg/s", "kg m^2/s"];
             let parts: Vec<String> = term.effect.parameter_names().iter().enumerate()
@@ -88,6 +106,55 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
                 "Waves: {osc}a mean drift force of {} towards {:.0} deg and a drift moment of {}. The drift is added to the model; the oscillation is random, so only its statistics are reported.",
                 pm(v, e, "drift_force", "N"), v["drift_direction"].to_degrees(), pm(v, e, "drift_moment", "N m")
             )
+        }
+        Effect::ThrusterEfficiency if term.form == 1 => {
+            let nu = model.nu();
+            let at = pm(v, e, "t_change", "s");
+            let parts: Vec<String> = (0..nu)
+                .filter(|&k| term.active[k] || term.active[nu + k])
+                .map(|k| {
+                    format!("thruster {} efficiency {} -> {} at t = {at}", k + 1, short(term.theta[k]), pm(v, e, &format!("f{}_after", k + 1), ""))
+                })
+                .collect();
+            format!("The thrust changed during the recording (form `step`): {}. Something happened to the thruster (a fouled propeller, a failing motor); the patch holds the value after the change.", parts.join("; "))
+        }
+        Effect::CrossDamping => {
+            let parts: Vec<String> = [("Y_r", "sway force from the yaw rate", "kg m/s"), ("N_v", "yaw moment from the sway speed", "kg m/s")]
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(_, (n, what, unit))| format!("{n} = {} ({what})", pm(v, e, n, unit)))
+                .collect();
+            format!("The linear damping couples sway and yaw (off-diagonal terms of D): {}.", parts.join("; "))
+        }
+        Effect::CrossQuadraticDamping => {
+            let parts: Vec<String> = term.names.iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(_, n)| format!("{n} = {}", pm(v, e, n, "")))
+                .collect();
+            format!("Quadratic damping couples the axes (the cross terms of the standard marine-craft models): {}.", parts.join("; "))
+        }
+        Effect::ThrustSpeedLoss => {
+            let parts: Vec<String> = term.names.iter().enumerate()
+                .filter(|(i, _)| term.active[*i])
+                .map(|(k, n)| format!("thruster {} {n} = {}", k + 1, pm(v, e, n, if term.form == 1 { "sqrt(N) s/m" } else { "s/m" })))
+                .collect();
+            let form = if term.form == 1 { "advance-ratio form: T - c u sign(T) sqrt(|T|)" } else { "thrust deduction: T (1 - c u)" };
+            format!("Thrust falls with forward speed ({form}): {}.", parts.join("; "))
+        }
+        Effect::Unexplained => {
+            let dict = crate::sparse::dictionary(model);
+            let mut parts = Vec::new();
+            for axis in 0..3 {
+                let terms: Vec<String> = dict.iter().zip(&term.theta).zip(&term.active)
+                    .filter(|((f, _), a)| **a && f.axis == axis)
+                    .map(|((f, c), _)| format!("{} {}", short(*c), f.product()))
+                    .collect();
+                if !terms.is_empty() {
+                    parts.push(format!("{}: {}", axis_words[axis], terms.join(" + ")));
+                }
+            }
+            format!("No family of the library fits this residual: it is explained by structured terms no family has ({}; a force, N or N m, added to the axis). They are written into the patch as they are; no hull error is reported in their place.", parts.join("; "))
         }
         Effect::ThrusterEfficiency => {
             let parts: Vec<String> = (0..term.theta.len())

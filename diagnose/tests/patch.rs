@@ -39,6 +39,10 @@ fn term(effect: Effect, model: &VesselModel) -> Term {
         Effect::InputDelay => vec![0.2],
         Effect::ThrusterGeometry => vec![0.5, 0.8],
         Effect::ThrusterAsymmetry => vec![0.7],
+        Effect::CrossDamping => vec![0.8, -0.5],
+        Effect::CrossQuadraticDamping => vec![2.0, 3.0, 0.5, 0.7, 4.0, 0.3],
+        Effect::ThrustSpeedLoss => vec![0.3, 0.2, 0.25, 0.1],
+        Effect::Unexplained => unreachable!("not a family of the library"),
     };
     t
 }
@@ -50,6 +54,9 @@ fn term_form(effect: Effect, form: usize, model: &VesselModel) -> Term {
         (Effect::ActuatorLag, 1) => vec![0.15, 0.7],
         (Effect::ThrusterAsymmetry, 1) => vec![0.7, 1.0, 0.8, 0.65],
         (Effect::Current, 1) => (0..12).map(|i| if i < 6 { 0.06 + 0.01 * i as f64 } else { 0.05 }).collect(),
+        (Effect::ThrustSpeedLoss, 1) => vec![0.4, 0.5, 0.3, 0.6],
+        (Effect::ThrusterEfficiency, 1) => vec![0.7, 1.0, 0.9, 1.0, 0.5, 1.0, 0.9, 1.0, 30.0],
+        (Effect::LinearDampingError, 1) => vec![7.0, 9.5, 1.5, 0.01, 0.0, 0.002],
         _ => term(effect, model).theta,
     };
     t
@@ -107,6 +114,10 @@ fn each_form_written_into_the_model_is_the_form_that_was_fitted() {
                 let body = |s: &str| s.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n");
                 assert_eq!(body(&patch.source), body(&constant.source), "the varying current is written as its mean");
                 0.0
+            } else if let Some((last, _)) = diagnose::fit::final_form(&t, &model) {
+                // A spec has no time: a time-varying form is written at its final value.
+                assert_eq!(last.form, 0);
+                disagreement(&model, &data, &[last])
             } else {
                 disagreement(&model, &data, &[t])
             };
@@ -123,6 +134,22 @@ fn all_families_at_once_are_written_consistently() {
     // relative to the static thruster map).
     let terms: Vec<Term> =
         Effect::ALL.into_iter().filter(|e| *e != Effect::ActuatorLag).map(|e| term(e, &model)).collect();
+    let d = disagreement(&model, &data, &terms);
+    assert!(d < 1e-9, "relative disagreement {d:e}");
+}
+
+/// The unexplained structured terms (every dictionary term at once, with a
+/// current and a changed thruster map so that the terms act on the velocity
+/// through the water and the delivered thrust) are written as they were fitted.
+#[test]
+fn unexplained_terms_written_into_the_model_are_the_terms_that_were_fitted() {
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let data = data();
+    let mut t = Term::neutral(Effect::Unexplained, &model);
+    let n = t.theta.len();
+    t.theta = (0..n).map(|j| [0.3, -0.2, 0.15, -0.05][j % 4] * (1.0 + (j / 4) as f64 * 0.01)).collect();
+    t.theta.iter_mut().for_each(|x| *x = diagnose::patch::sig4(*x));
+    let terms = [t, term(Effect::Current, &model), term(Effect::ThrusterEfficiency, &model)];
     let d = disagreement(&model, &data, &terms);
     assert!(d < 1e-9, "relative disagreement {d:e}");
 }

@@ -81,6 +81,126 @@ pub struct VesselParams {
     /// `[vessel.propellers]`: thrust from shaft speed (`k n |n|`); none = the
     /// thrust responds directly.
     pub propellers: Option<Propellers>,
+    /// `[[vessel.extra]]`: hydrodynamic terms beyond the diagonal damping,
+    /// each a force on one axis (cross-coupled damping, cross quadratic terms,
+    /// or any product of velocities and thrusts).
+    pub extra: Vec<ExtraForce>,
+    /// `[vessel.thrust_loss]`: thrust falling with forward speed.
+    pub thrust_loss: Option<ThrustLoss>,
+    /// `[vessel.drift]`: the hull and thrusters changing during the run.
+    pub drift: Drift,
+}
+
+/// One factor of an [`ExtraForce`]: a velocity through the water, its
+/// magnitude or sign, or a thruster's delivered thrust (0-based).
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Factor {
+    /// Surge velocity through the water, m/s.
+    U,
+    /// Sway velocity through the water, m/s.
+    V,
+    /// Yaw rate, rad/s.
+    R,
+    /// `|u|`.
+    AbsU,
+    /// `|v|`.
+    AbsV,
+    /// `|r|`.
+    AbsR,
+    /// `sign(u)`.
+    SignU,
+    /// Thruster `k`'s delivered thrust, N.
+    Thrust(usize),
+    /// Its magnitude.
+    AbsThrust(usize),
+}
+
+/// An extra force `coefficient * prod(factors)` on body axis `axis`
+/// (0 surge, 1 sway, 2 yaw), added to the thrust: a damping term has a
+/// negative coefficient.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtraForce {
+    /// 0 surge, 1 sway, 2 yaw.
+    pub axis: usize,
+    /// N (or N m) per unit of the product.
+    pub coefficient: f64,
+    /// The factors.
+    pub factors: Vec<Factor>,
+}
+
+impl ExtraForce {
+    /// The force at relative velocity `nr` with delivered thrusts `thrust`.
+    pub fn value(&self, nr: &[f64; 3], thrust: &dyn Fn(usize) -> f64) -> f64 {
+        let mut x = self.coefficient;
+        for f in &self.factors {
+            x *= match *f {
+                Factor::U => nr[0],
+                Factor::V => nr[1],
+                Factor::R => nr[2],
+                Factor::AbsU => nr[0].abs(),
+                Factor::AbsV => nr[1].abs(),
+                Factor::AbsR => nr[2].abs(),
+                Factor::SignU => nr[0].signum() * (nr[0] != 0.0) as u8 as f64,
+                Factor::Thrust(k) => thrust(k),
+                Factor::AbsThrust(k) => thrust(k).abs(),
+            };
+        }
+        x
+    }
+}
+
+/// How a thruster's thrust falls with the forward speed through the water `u`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ThrustLossForm {
+    /// Thrust deduction: `T (1 - c u)`.
+    #[default]
+    Deduction,
+    /// The advance-ratio form of a fixed-pitch propeller (`K_T` falling
+    /// linearly with `J`): `T - c u sign(T) sqrt(|T|)`.
+    Advance,
+}
+
+/// Thrust falling with forward speed, per thruster.
+#[derive(Clone, Debug, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThrustLoss {
+    /// The form.
+    #[serde(default)]
+    pub form: ThrustLossForm,
+    /// One coefficient per thruster (`c`: s/m, or sqrt(N) s/m for `advance`).
+    pub coefficient: Vec<f64>,
+}
+
+impl ThrustLoss {
+    /// Thruster `k`'s thrust `t` at surge speed through the water `u`.
+    pub fn apply(&self, k: usize, t: f64, u: f64) -> f64 {
+        let c = self.coefficient.get(k).copied().unwrap_or(0.0);
+        match self.form {
+            ThrustLossForm::Deduction => t * (1.0 - c * u),
+            ThrustLossForm::Advance => t - c * u * t.signum() * t.abs().sqrt(),
+        }
+    }
+}
+
+/// The vessel changing during a run, on its own clock (which starts at
+/// `start`, so that a second recording can continue where the first ended).
+#[derive(Clone, Debug, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Drift {
+    /// The clock at the start of the run, s.
+    pub start: f64,
+    /// A thruster (0-based) that loses thrust: from clock `loss_at` on it
+    /// delivers `loss_efficiency` of its thrust.
+    pub loss_thruster: Option<usize>,
+    /// When, s.
+    pub loss_at: f64,
+    /// What it keeps, 0..1.
+    pub loss_efficiency: f64,
+    /// Linear damping growing with the clock (fouling): `d_i (1 + rate_i t)`, 1/s.
+    pub damping_rate: [f64; 3],
 }
 
 impl Default for VesselParams {
@@ -94,6 +214,9 @@ impl Default for VesselParams {
             thrusters: None,
             actuators: Actuators::default(),
             propellers: None,
+            extra: Vec::new(),
+            thrust_loss: None,
+            drift: Drift::default(),
         }
     }
 }
@@ -172,6 +295,8 @@ pub struct Vessel {
     delay_line: std::collections::VecDeque<f64>,
     minv: [[f64; 3]; 3],
     b_true: ThrustMatrix,
+    /// The vessel's clock, s ([`Drift::start`] at the start).
+    clock: f64,
     /// Working space of [`Vessel::substep`], sized once so a step does not allocate.
     scratch: Scratch,
 }
@@ -226,6 +351,12 @@ impl Vessel {
             || b_true.iter().any(|row| row.len() != nu)
             || params.actuators.check(nu).is_err()
             || params.propellers.as_ref().is_some_and(|p| p.check(nu).is_err())
+            || params.extra.iter().any(|e| {
+                e.axis > 2
+                    || e.factors.iter().any(|f| matches!(f, Factor::Thrust(k) | Factor::AbsThrust(k) if *k >= nu))
+            })
+            || params.thrust_loss.as_ref().is_some_and(|l| l.coefficient.len() != nu)
+            || params.drift.loss_thruster.is_some_and(|k| k >= nu)
         {
             return None;
         }
@@ -237,7 +368,6 @@ impl Vessel {
             rates: std::array::from_fn(|_| vec![0.0; 2 * nu]),
         };
         Some(Vessel {
-            params,
             q: q0,
             thrust: vec![0.0; nu],
             shaft_speed: vec![0.0; nu],
@@ -245,6 +375,8 @@ impl Vessel {
             delay_line: Default::default(),
             minv,
             b_true,
+            clock: params.drift.start,
+            params,
             scratch,
         })
     }
@@ -306,12 +438,26 @@ impl Vessel {
         let mv = m[1][0] * nr[0] + m[1][1] * nr[1] + m[1][2] * nr[2];
         let coriolis = [-mv * nr[2], mu * nr[2], mv * nr[0] - mu * nr[1]];
         // A lagged thruster delivers (the thrust of) its state, an instantaneous one its target's.
-        let f_act = |k: usize| self.delivered(k, if act.lagged(k) { actuator[k] } else { target[k] });
+        let drift = &p.drift;
+        let f_act = |k: usize| {
+            let mut t = self.delivered(k, if act.lagged(k) { actuator[k] } else { target[k] });
+            if let Some(loss) = &p.thrust_loss {
+                t = loss.apply(k, t, nr[0]);
+            }
+            if drift.loss_thruster == Some(k) && self.clock >= drift.loss_at {
+                t *= drift.loss_efficiency;
+            }
+            t
+        };
         let mut rhs = [0.0; 3];
         for i in 0..3 {
             let tau: f64 = (0..nu).map(|k| self.b_true[i][k] * f_act(k)).sum();
-            let damping = p.damping[i] * nr[i] + p.damping_quadratic[i] * nr[i].abs() * nr[i];
+            let linear = p.damping[i] * (1.0 + drift.damping_rate[i] * self.clock);
+            let damping = linear * nr[i] + p.damping_quadratic[i] * nr[i].abs() * nr[i];
             rhs[i] = tau + env.tau[i] - coriolis[i] - damping;
+        }
+        for e in &p.extra {
+            rhs[e.axis] += e.value(&nr, &f_act);
         }
         let acc: [f64; 3] = std::array::from_fn(|i| (0..3).map(|j| self.minv[i][j] * rhs[j]).sum());
         for k in 0..nu {
@@ -393,6 +539,7 @@ impl Vessel {
                 self.thrust[k] = state;
             }
         }
+        self.clock += h;
         self.scratch = w;
     }
 }
@@ -542,5 +689,51 @@ mod tests {
             assert!((v.thrust[0] - k * n * n).abs() < 1e-6, "t = {t}: thrust {} vs {}", v.thrust[0], k * n * n);
             assert!(v.thrust[0] < k * nc * nc * (1.0 - (-t / tau).exp()));
         }
+    }
+
+    /// From rest, one substep's acceleration is (thrust + extra forces) / m:
+    /// an extra force `c |u| u` is nil at rest, a thrust product `c f1 |f1|`
+    /// is not, a drifting damping acts on the clock, and a thruster that loses
+    /// thrust does so from its time on, on the clock that continues from
+    /// `drift.start`.
+    #[test]
+    fn extra_forces_thrust_loss_and_drift() {
+        let h = 1e-4;
+        let accel = |p: VesselParams, q0: [f64; 6], f: [f64; 4]| {
+            let mut v = Vessel::new(p, q0).unwrap();
+            v.substep(&f, &Environment::default(), h);
+            (v.q[3] - q0[3]) / h
+        };
+        let mut p = VesselParams::default();
+        p.extra.push(ExtraForce { axis: 0, coefficient: -5.0, factors: vec![Factor::AbsU, Factor::U] });
+        p.extra.push(ExtraForce { axis: 0, coefficient: 0.1, factors: vec![Factor::Thrust(0), Factor::AbsThrust(0)] });
+        let a = accel(p.clone(), [0.0; 6], [2.0, 0.0, 0.0, 0.0]);
+        assert!((a - (2.0 + 0.1 * 4.0) / 12.0).abs() < 1e-3, "{a}");
+        // At u = 0.5 the quadratic term adds -5 * 0.25 and the damping -6 * 0.5.
+        let a = accel(p, [0.0, 0.0, 0.0, 0.5, 0.0, 0.0], [0.0; 4]);
+        assert!((a - (-1.25 - 3.0) / 12.0).abs() < 1e-3, "{a}");
+        // Thrust deduction at u = 0.5, c = 0.4: 2 N gives 1.6 N.
+        let mut p = VesselParams::default();
+        p.thrust_loss = Some(ThrustLoss { form: ThrustLossForm::Deduction, coefficient: vec![0.4; 4] });
+        let a = accel(p, [0.0, 0.0, 0.0, 0.5, 0.0, 0.0], [2.0, 0.0, 0.0, 0.0]);
+        assert!((a - (1.6 - 3.0) / 12.0).abs() < 1e-3, "{a}");
+        // Damping rising 1 %/s: on the clock at 100 s it is twice the model's.
+        let mut p = VesselParams::default();
+        p.drift = Drift { start: 100.0, damping_rate: [0.01; 3], ..Default::default() };
+        let a = accel(p, [0.0, 0.0, 0.0, 0.5, 0.0, 0.0], [0.0; 4]);
+        assert!((a - (-6.0) / 12.0).abs() < 1e-3, "{a}");
+        // Thruster 1 keeps 40 % from 10 s on: not yet at 9.99 s, from 10 s on.
+        let loss = |start: f64| Drift {
+            start,
+            loss_thruster: Some(0),
+            loss_at: 10.0,
+            loss_efficiency: 0.4,
+            ..Default::default()
+        };
+        let mut p = VesselParams::default();
+        p.drift = loss(5.0);
+        assert!((accel(p.clone(), [0.0; 6], [2.0, 0.0, 0.0, 0.0]) - 2.0 / 12.0).abs() < 1e-3);
+        p.drift = loss(10.0);
+        assert!((accel(p, [0.0; 6], [2.0, 0.0, 0.0, 0.0]) - 0.8 / 12.0).abs() < 1e-3);
     }
 }

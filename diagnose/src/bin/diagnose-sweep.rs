@@ -27,7 +27,7 @@
 //! is replaced by the vessel's `truth` case ([`diagnose::cases::Case::truth`]);
 //! cases that cannot run on the vessel are listed as skipped, with the reason.
 
-use diagnose::cases::{run, Case, Concealed, Outcome, Vessel, PAIRS};
+use diagnose::cases::{run, Beyond, Case, Concealed, Outcome, Vessel, PAIRS};
 
 fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String {
     let params: Vec<String> = o
@@ -83,6 +83,10 @@ fn main() {
     for (e, form) in Case::OUTSIDE {
         cases.push(Case::outside(Concealed::form(e, form)));
     }
+    // Truths in forms no family has (issue 24): only the unexplained terms may be named.
+    for b in Beyond::ALL {
+        cases.push(Case::beyond(b));
+    }
     for (a, b) in PAIRS {
         cases.push(Case::pair(Concealed::of(a), Concealed::of(b)));
     }
@@ -118,6 +122,7 @@ fn main() {
     println!("\n| case | passed | named exactly | form named | parameters in tolerance | fit improves | no hull change | median 5 s open-loop change | passed, fit over the floor |");
     println!("|---|---|---|---|---|---|---|---|---|");
     let mut total = (0, 0, 0);
+    let mut beyond = (0, 0, 0, 0);
     for (c, case) in cases.iter().enumerate() {
         let mine: Vec<&(usize, u64, Outcome, bool)> = results.iter().filter(|r| r.0 == c).collect();
         let n = mine.len();
@@ -136,6 +141,12 @@ fn main() {
             count(&|o| o.improves(case)),
             count(&|o| !o.hull_extra(case)),
         );
+        if case.beyond.is_some() {
+            beyond.0 += mine.iter().filter(|r| !r.2.fake_family()).count();
+            beyond.1 += n;
+            beyond.2 += mine.iter().filter(|r| r.2.named.contains(&"unexplained_terms")).count();
+            beyond.3 += mine.iter().filter(|r| r.2.open_loop.1 <= 0.5 * r.2.open_loop.0).count();
+        }
         total.0 += passed;
         total.1 += n;
         total.2 += passed_floor;
@@ -144,6 +155,12 @@ fn main() {
         "\ntotal: {}/{} runs passed; {}/{} with the fit criterion over the noise floor",
         total.0, total.1, total.2, total.1
     );
+    if beyond.1 > 0 {
+        println!(
+            "truths no family has: no fake family in {}/{} runs; unexplained terms named in {}/{}; held-out 5 s open-loop error at least halved in {}/{}",
+            beyond.0, beyond.1, beyond.2, beyond.1, beyond.3, beyond.1
+        );
+    }
     for c in &skipped {
         println!("skipped `{}` on {}: {}", c.name, vessel.id(), c.skip_reason().unwrap_or_default());
     }

@@ -217,6 +217,9 @@ pub fn draw_scaled(c: Concealed, s: &mut Scenario, r: &mut Draws, v: &Setup) -> 
     let spec = &v.model.spec;
     let (m, d) = (spec.mass, spec.damping);
     let (sf, sn) = v.vessel.environment_scale();
+    if let Some(truths) = draw_new(c, s, r, d, v.model.nu(), v.thrust_scale) {
+        return truths;
+    }
     match e {
         QuadraticDamping => {
             let q =
@@ -323,6 +326,7 @@ pub fn draw_scaled(c: Concealed, s: &mut Scenario, r: &mut Draws, v: &Setup) -> 
         }
         // Speeds and times: the paper's.
         Current | Wind | ActuatorLag | InputDelay => draw(c, s, r),
+        CrossDamping | CrossQuadraticDamping | ThrustSpeedLoss | Unexplained => unreachable!("drawn by draw_new"),
     }
 }
 
@@ -342,6 +346,9 @@ pub(super) fn vessel_scenario(case: &Case, v: &Setup, seed: u64) -> (Scenario, V
     for c in &case.concealed {
         truths.extend(draw_scaled(*c, &mut s, &mut draws, v));
     }
+    if let Some(b) = case.beyond {
+        b.draw(&mut s, &mut draws, v.model.spec.damping, v.thrust_scale);
+    }
     if case.full_waves {
         let (sf, sn) = v.vessel.environment_scale();
         s.waves.force_noise = 2.0 * sf;
@@ -360,6 +367,7 @@ pub fn vessel_recordings(v: &Setup, scenario: &Scenario, seed: u64) -> (Recordin
     let train = record_by(scenario, &campaign, &crew);
     let mut other = scenario.clone();
     other.simulation.seed = seed.wrapping_add(1000);
+    other.vessel.drift.start = scenario.vessel.drift.start + train.samples.last().map_or(0.0, |s| s.t) + train.dt;
     let held = Campaign { seed: seed.wrapping_add(1000), excitation: 60.0, tracking: 60.0, ..campaign };
     (train, record_by(&other, &held, &crew))
 }

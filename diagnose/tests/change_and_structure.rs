@@ -1,0 +1,56 @@
+//! Issue 24, end to end and cheap (one seed each; `diagnose-sweep` runs
+//! every case over more seeds): a thruster that loses thrust partway through
+//! is named with the time of the change, a constant efficiency loss is not
+//! reported as changing, and a truth no family has (surge drag cubic in the
+//! speed) is reported as unexplained terms with no family in its place.
+
+use diagnose::cases::{run, Beyond, Case, Concealed};
+use diagnose::family::Effect;
+
+fn report(case: &Case, o: &diagnose::cases::Outcome) -> String {
+    format!(
+        "{}: named {:?} forms {:?} dropped {:?}, parameters {:?}, extra {:?}, open loop 5 s {:.3} -> {:.3} m\n{}",
+        case.name,
+        o.named,
+        o.forms,
+        o.dropped,
+        o.parameters,
+        o.extra_parameters,
+        o.open_loop.0,
+        o.open_loop.1,
+        o.explanations.join("\n")
+    )
+}
+
+#[test]
+fn a_thruster_losing_thrust_partway_is_named_with_the_time_of_the_change() {
+    let case = Case::concealed(Concealed::form(Effect::ThrusterEfficiency, "step"));
+    let o = run(&case, 1);
+    let r = report(&case, &o);
+    eprintln!("{r}");
+    assert!(o.passed(&case), "{r}");
+    assert!(o.explanations[0].contains("at t = "), "{r}");
+}
+
+#[test]
+fn a_constant_efficiency_loss_is_not_reported_as_changing() {
+    let case = Case::concealed(Concealed::form(Effect::ThrusterEfficiency, "constant"));
+    let o = run(&case, 2);
+    let r = report(&case, &o);
+    eprintln!("{r}");
+    assert!(o.passed(&case), "{r}");
+    assert!(o.forms.contains(&("thruster_efficiency", "constant")), "{r}");
+}
+
+#[test]
+fn a_truth_no_family_has_is_reported_as_unexplained_terms_not_as_hull_errors() {
+    let case = Case::beyond(Beyond::CubicSurge);
+    let o = run(&case, 1);
+    let r = report(&case, &o);
+    eprintln!("{r}");
+    assert!(o.passed(&case), "{r}");
+    assert_eq!(o.named, vec!["unexplained_terms"], "{r}");
+    assert!(o.explanations[0].contains("surge:") && o.explanations[0].contains("u u u"), "{r}");
+    // The terms are deterministic: the patched model predicts the held-out recording.
+    assert!(o.open_loop.1 <= 0.5 * o.open_loop.0, "{r}");
+}
