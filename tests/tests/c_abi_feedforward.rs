@@ -18,7 +18,7 @@ use rand::{Rng, SeedableRng};
 use sim::reference::{Sinusoid, SinusoidParams};
 use std::path::Path;
 
-runtime::generated_model!(Paper = asv, residual);
+use crate::models::Paper;
 
 const NX: usize = 6;
 const NU: usize = 4;

@@ -2,7 +2,7 @@
 //! the whole block-lower-triangular map `Gamma` and multiplies it out, on
 //! random, inconsistent guesses (so the defects matter).
 
-mod common;
+use crate::common;
 
 use common::{random_state, rng};
 use rand::Rng;

@@ -21,7 +21,7 @@ use runtime::{InputError, Model, Mpc, QpBackend, Settings, Status, WeightsFile};
 use std::cell::Cell;
 use std::path::PathBuf;
 
-runtime::generated_model!(Paper = asv, residual);
+use crate::models::Paper;
 
 thread_local! {
     /// Whether the injected model's Riccati factorisation fails (per test thread).

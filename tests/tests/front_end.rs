@@ -18,7 +18,7 @@
 //!   `ocp::wrap_angle` and a naive wrap;
 //! - the converged mode's eq. 11 (`runtime::converged::cost`) against the generated `ocp::cost`.
 
-mod common;
+use crate::common;
 
 use common::{random_state, rel, rng, Vessel};
 use rand::Rng;
@@ -174,7 +174,7 @@ fn angle_wrapping_agrees_with_the_simulator_s_and_a_naive_one() {
     }
 }
 
-runtime::generated_model!(Coupled = asv_coupled, residual);
+use crate::models::Coupled;
 
 /// The converged mode's eq. 11 (`runtime::converged::cost`, over any solver)
 /// is the generated crate's (`ocp::cost`, emitted from the template), on the

@@ -2,16 +2,16 @@
 //! ones (compiled kernels, Riccati active set or Clarabel) return the same first
 //! input on the same problem and guess, and converge to the same plan.
 
-mod common;
+use crate::common;
 
 use common::{rng, Sinusoid};
 use generic::GenericSolver;
 use rand::Rng;
 use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Status};
 
-runtime::generated_model!(Nominal = asv_nominal);
-runtime::generated_model!(Paper = asv, residual);
-runtime::generated_model!(Coupled = asv_coupled, residual);
+use crate::models::Nominal;
+use crate::models::Paper;
+use crate::models::Coupled;
 
 fn spec(path: &str) -> codegen::Spec {
     let full = format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));

@@ -6,7 +6,7 @@
 //! network trained on a known hull difference predicts that difference's
 //! analytic residual and input gains on states another generator produced.
 
-mod common;
+use crate::common;
 
 use rand::{Rng, SeedableRng};
 use runtime::{HistoryWindow, Model, Rti, Settings, WeightsFile};
@@ -14,7 +14,7 @@ use sim::recording::Recording;
 use sim::scenario::Scenario;
 use std::path::PathBuf;
 
-runtime::generated_model!(Paper = asv, residual);
+use crate::models::Paper;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")
@@ -175,7 +175,7 @@ fn a_bad_weights_file_leaves_the_controllers_weights_in_use() {
     assert!(e.contains("history of 10 samples, but the model has 22"), "{e}");
     assert_eq!(step(&rti), before);
     // A nominal model has no residual to load into.
-    runtime::generated_model!(Nominal = asv_nominal);
+    use crate::models::Nominal;
     let mut nominal = Rti::<Nominal>::new(Settings::default()).unwrap();
     let e = nominal.load_weights(&good).unwrap_err().to_string();
     assert!(e.contains("the model has no residual network"), "{e}");

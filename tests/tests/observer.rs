@@ -3,7 +3,7 @@
 //! independent RK4 of the model plus the offsets, and the observer's
 //! estimates against the disturbance an independent plant was driven with.
 
-mod common;
+use crate::common;
 
 use closed_loop::observer::{Observed, ObserverConfig};
 use closed_loop::{Controller, Generated};
@@ -12,7 +12,7 @@ use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use runtime::{Model, Rti, Settings};
 
-runtime::generated_model!(Nominal = asv_nominal);
+use crate::models::Nominal;
 
 fn spec(path: &str) -> codegen::Spec {
     let src = std::fs::read_to_string(format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"))).unwrap();

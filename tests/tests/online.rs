@@ -12,9 +12,9 @@ use runtime::{Settings, WeightsFile};
 use sim::scenario::Scenario;
 use std::path::PathBuf;
 
-mod common;
+use crate::common;
 
-runtime::generated_model!(Paper = asv, residual);
+use crate::models::Paper;
 
 fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..")

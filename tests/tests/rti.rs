@@ -2,7 +2,7 @@
 //! KKT conditions, the converged SQP against the nonlinear problem's KKT
 //! conditions, and closed-loop tracking on the exact model.
 
-mod common;
+use crate::common;
 
 use common::{random_state, rng, Sinusoid};
 use rand::Rng;
@@ -10,9 +10,9 @@ use runtime::qp::active_set::ActiveSet;
 use runtime::qp::clarabel::ClarabelQp;
 use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Status};
 
-runtime::generated_model!(Nominal = asv_nominal);
-runtime::generated_model!(Paper = asv, residual);
-runtime::generated_model!(Coupled = asv_coupled, residual);
+use crate::models::Nominal;
+use crate::models::Paper;
+use crate::models::Coupled;
 
 /// Fills a model with a random, inconsistent guess and references far enough
 /// away that some inputs saturate.

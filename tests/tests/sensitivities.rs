@@ -8,7 +8,7 @@
 //!
 //! Errors are `|a - b| / (1 + |b|)` per entry (see `common::rel`).
 
-mod common;
+use crate::common;
 
 use common::{random_input, random_state, rel, rng, Mlp, Vessel};
 use rand::rngs::StdRng;

@@ -4,7 +4,7 @@
 //! solution, on random linearisations and in a closed loop, with and without
 //! active soft state bounds.
 
-mod common;
+use crate::common;
 
 use common::{random_state, rng, Sinusoid};
 use rand::Rng;
@@ -13,9 +13,9 @@ use runtime::qp::clarabel::{ClarabelQp, ClarabelSetupError};
 use runtime::qp::sparse::SparseClarabelQp;
 use runtime::{ClarabelForm, ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, SetupError, Status};
 
-runtime::generated_model!(Nominal = asv_nominal);
-runtime::generated_model!(Paper = asv, residual);
-runtime::generated_model!(Coupled = asv_coupled, residual);
+use crate::models::Nominal;
+use crate::models::Paper;
+use crate::models::Coupled;
 
 fn tight(form: ClarabelForm) -> ClarabelSettings {
     ClarabelSettings { tolerance: 1e-11, max_iterations: 200, form, ..Default::default() }
