@@ -9,9 +9,9 @@ use generic::GenericSolver;
 use rand::Rng;
 use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Status};
 
+use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
-use crate::models::Coupled;
 
 fn spec(path: &str) -> codegen::Spec {
     let full = format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));

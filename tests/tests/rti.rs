@@ -10,9 +10,9 @@ use runtime::qp::active_set::ActiveSet;
 use runtime::qp::clarabel::ClarabelQp;
 use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Status};
 
+use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
-use crate::models::Coupled;
 
 /// Fills a model with a random, inconsistent guess and references far enough
 /// away that some inputs saturate.

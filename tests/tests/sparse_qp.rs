@@ -13,9 +13,9 @@ use runtime::qp::clarabel::{ClarabelQp, ClarabelSetupError};
 use runtime::qp::sparse::SparseClarabelQp;
 use runtime::{ClarabelForm, ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, SetupError, Status};
 
+use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
-use crate::models::Coupled;
 
 fn tight(form: ClarabelForm) -> ClarabelSettings {
     ClarabelSettings { tolerance: 1e-11, max_iterations: 200, form, ..Default::default() }
