@@ -307,15 +307,7 @@ impl ClarabelQp {
         }
         self.solver.solve();
         let sol = &self.solver.solution;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::MaxIterations,
-            SolverStatus::PrimalInfeasible
-            | SolverStatus::DualInfeasible
-            | SolverStatus::AlmostPrimalInfeasible
-            | SolverStatus::AlmostDualInfeasible => QpStatus::Infeasible,
-            _ => QpStatus::NumericalError,
-        };
+        let status = qp_status(sol.status);
         if status == QpStatus::Solved {
             du.copy_from_slice(&sol.x[..self.layout.nv]);
             if du.iter().any(|v| !v.is_finite()) {
@@ -411,5 +403,20 @@ impl Layout {
         for s in &mut b[len - nsb..] {
             *s = 0.0;
         }
+    }
+}
+
+/// Clarabel's status as the QP status of a step: "almost" solved counts as
+/// solved, an iteration or time limit as [`QpStatus::MaxIterations`], any
+/// (almost) infeasibility as [`QpStatus::Infeasible`], the rest as a numerical error.
+pub(crate) fn qp_status(status: SolverStatus) -> QpStatus {
+    match status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
+        SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::MaxIterations,
+        SolverStatus::PrimalInfeasible
+        | SolverStatus::DualInfeasible
+        | SolverStatus::AlmostPrimalInfeasible
+        | SolverStatus::AlmostDualInfeasible => QpStatus::Infeasible,
+        _ => QpStatus::NumericalError,
     }
 }

@@ -300,15 +300,7 @@ impl SparseClarabelQp {
         }
         self.solver.solve();
         let sol = &self.solver.solution;
-        let status = match sol.status {
-            SolverStatus::Solved | SolverStatus::AlmostSolved => QpStatus::Solved,
-            SolverStatus::MaxIterations | SolverStatus::MaxTime => QpStatus::MaxIterations,
-            SolverStatus::PrimalInfeasible
-            | SolverStatus::DualInfeasible
-            | SolverStatus::AlmostPrimalInfeasible
-            | SolverStatus::AlmostDualInfeasible => QpStatus::Infeasible,
-            _ => QpStatus::NumericalError,
-        };
+        let status = super::clarabel::qp_status(sol.status);
         if status == QpStatus::Solved {
             let (nu, w) = (self.shape.nu, self.shape.width());
             for (k, d) in du.chunks_exact_mut(nu).enumerate() {
