@@ -13,7 +13,6 @@
 use crate::controller::{self, QpChoice, SolverChoice};
 use crate::failure::{bad, Failure};
 use closed_loop::{Controller, RunOptions};
-use runtime::ClarabelForm;
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -262,10 +261,10 @@ pub fn with_horizon(spec: &codegen::Spec, n: usize) -> codegen::Spec {
 /// - A compiled-in spec runs the active set (not for a spec with soft state
 ///   bounds) and both Clarabel forms, then the generic solver (with `cached`,
 ///   also the active set from the solver cache).
-/// - Any other spec runs from the solver cache: the active set and Clarabel on
-///   the form its library picks (the C ABI selects no form, see
-///   [`controller::loaded_qp`]), named after that form; the generic solver only
-///   at the spec's own horizon (`own`).
+/// - Any other spec runs from the solver cache: the active set and both
+///   Clarabel forms (selected through the C ABI's QP codes, see
+///   [`controller::loaded_qp`]); the generic solver only at the spec's own
+///   horizon (`own`).
 fn choices(spec: &codegen::Spec, own: bool, cached: bool) -> Vec<(SolverChoice, QpChoice, &'static str, &'static str)> {
     // The active set handles input bounds only.
     let active_set = spec.state_bounds.is_none();
@@ -273,19 +272,11 @@ fn choices(spec: &codegen::Spec, own: bool, cached: bool) -> Vec<(SolverChoice, 
     if active_set {
         c.push((SolverChoice::Generated, QpChoice::ActiveSet, "generated", "active_set"));
     }
-    if controller::is_compiled_in(spec) {
-        if cached && active_set {
-            c.push((SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
-        }
-        c.push((SolverChoice::Generated, QpChoice::ClarabelDense, "generated", "clarabel_dense"));
-        c.push((SolverChoice::Generated, QpChoice::ClarabelSparse, "generated", "clarabel_sparse"));
-    } else {
-        let name = match ClarabelForm::Auto.resolve(spec.horizon) {
-            ClarabelForm::Dense => "clarabel_dense",
-            _ => "clarabel_sparse",
-        };
-        c.push((SolverChoice::Generated, QpChoice::Clarabel, "generated", name));
+    if controller::is_compiled_in(spec) && cached && active_set {
+        c.push((SolverChoice::Cached, QpChoice::ActiveSet, "cached", "active_set"));
     }
+    c.push((SolverChoice::Generated, QpChoice::ClarabelDense, "generated", "clarabel_dense"));
+    c.push((SolverChoice::Generated, QpChoice::ClarabelSparse, "generated", "clarabel_sparse"));
     if own {
         c.push((SolverChoice::Generic, QpChoice::Spec, "generic", "clarabel_dense"));
     }
