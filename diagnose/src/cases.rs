@@ -637,6 +637,12 @@ impl Case {
         Case::of(c.name(), vec![c])
     }
 
+    /// Several truths together, named `a+b+c`.
+    pub fn combined(concealed: Vec<Concealed>) -> Case {
+        let name = concealed.iter().map(|c| c.name()).collect::<Vec<_>>().join("+");
+        Case::of(name, concealed)
+    }
+
     /// Two truths together (each touches its own keys).
     pub fn pair(a: Concealed, b: Concealed) -> Case {
         Case::of(format!("{}+{}", a.name(), b.name()), vec![a, b])

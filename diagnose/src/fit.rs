@@ -401,7 +401,9 @@ impl<'a> Problem<'a> {
             }
             let first = best.as_ref().map(|b| &b.1[b.1.len() - 1]);
             let terms = self.add_form_from(base, effect, form, first);
-            let c = self.quick_criterion(&terms);
+            // A change over time must be strongly evidenced against the constant form.
+            let varying = matches!((effect, form), (Effect::ThrusterEfficiency, 1) | (Effect::LinearDampingError, 1));
+            let c = self.quick_criterion(&terms) + if varying { STRONG_EVIDENCE } else { 0.0 };
             if std::env::var_os("DIAGNOSE_TRACE").is_some() && forms > 1 {
                 eprintln!("    form {:?} {:?}: quick criterion {c:.1}", effect, effect.form_name(form));
             }

@@ -332,19 +332,14 @@ fn cross_validated(problem: &Problem, x: &[Vec<f64>], y: &[f64]) -> Vec<usize> {
     path[..best].to_vec()
 }
 
-/// The sparse regression on the residual `fitted`'s non-representable
-/// families leave, and the decision: `Some` when it explains the recording
-/// better than `fitted` by [`STRONG_EVIDENCE`].
-pub fn replace(problem: &Problem, fitted: &Fitted) -> Option<Replacement> {
+/// The unexplained terms on top of `base` (refitted with them): the
+/// cross-validated pursuit on what `base` leaves, then a joint fit and the
+/// |z| pruning. `None` when no term pays for itself.
+fn candidate(problem: &Problem, base: &[Term], dict: &[Feature]) -> Option<(Fitted, [f64; 3])> {
     let model = problem.ctx.model;
-    if !fitted.terms.iter().any(|t| t.effect.is_representable()) {
-        return None;
-    }
-    let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
-    let dict = dictionary(model);
-    let mut base: Vec<Term> = fitted.terms.iter().filter(|t| !t.effect.is_representable()).cloned().collect();
+    let mut base = base.to_vec();
     problem.fit(&mut base, &problem.points, 30);
-    let (x, y, axis) = design(problem, &base, &dict);
+    let (x, y, axis) = design(problem, &base, dict);
     let cols = cross_validated(problem, &x, &y);
     if cols.is_empty() {
         return None;
@@ -369,28 +364,76 @@ pub fn replace(problem: &Problem, fitted: &Fitted) -> Option<Replacement> {
             0.0
         }
     });
-    let mut terms = base.clone();
+    let mut terms = base;
     terms.push(term);
     problem.fit(&mut terms, &problem.points, 30);
     let which = [terms.len() - 1];
     let terms = problem.prune(terms, &which)?;
     let (criterion, cv_mse) = problem.criterion(&terms);
-    if trace {
-        eprintln!(
-            "  unexplained terms {:?}: criterion {criterion:.1} against the families' {:.1}",
-            cols.iter().map(|&j| dict[j].name()).collect::<Vec<_>>(),
-            fitted.criterion
-        );
+    let sse = problem.sse(&terms, &problem.points);
+    Some((Fitted { terms, sse, cv_mse, criterion }, r_squared))
+}
+
+/// The sparse regression on the residual `fitted`'s non-representable
+/// families leave, and the decision: `Some` when it explains the recording
+/// better than `fitted` by [`STRONG_EVIDENCE`]. The families kept with the
+/// unexplained terms must then each still lower the criterion by
+/// [`STRONG_EVIDENCE`] (a backward pass, the terms refitted without each):
+/// a structured residual can fake an actuator family too.
+pub fn replace(problem: &Problem, fitted: &Fitted) -> Option<Replacement> {
+    let model = problem.ctx.model;
+    if !fitted.terms.iter().any(|t| t.effect.is_representable()) {
+        return None;
     }
-    if criterion >= fitted.criterion - STRONG_EVIDENCE {
+    let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
+    let dict = dictionary(model);
+    let base: Vec<Term> = fitted.terms.iter().filter(|t| !t.effect.is_representable()).cloned().collect();
+    let (mut best, mut r_squared) = candidate(problem, &base, &dict)?;
+    if trace {
+        eprintln!("  unexplained terms: criterion {:.1} against the families' {:.1}", best.criterion, fitted.criterion);
+    }
+    if best.criterion >= fitted.criterion - STRONG_EVIDENCE {
         return None;
     }
     let why = format!(
         "a sparse regression over velocity and thrust products explains the recording better without it (criterion {:.1} against {:.1}): its fit was compensating terms no family has",
-        criterion, fitted.criterion
+        best.criterion, fitted.criterion
     );
-    let dropped =
+    let mut dropped: Vec<(Term, String)> =
         fitted.terms.iter().filter(|t| t.effect.is_representable()).map(|t| (t.clone(), why.clone())).collect();
-    let sse = problem.sse(&terms, &problem.points);
-    Some(Replacement { fitted: Fitted { terms, sse, cv_mse, criterion }, dropped, r_squared })
+    loop {
+        let kept: Vec<Term> = best.terms.iter().filter(|t| t.effect != Effect::Unexplained).cloned().collect();
+        let mut improved: Option<(Fitted, [f64; 3], Term)> = None;
+        for k in 0..kept.len() {
+            let mut fewer = kept.clone();
+            let gone = fewer.remove(k);
+            let Some((c, r2)) = candidate(problem, &fewer, &dict) else { continue };
+            if trace {
+                eprintln!(
+                    "  unexplained terms without {}: criterion {:.1} (now {:.1})",
+                    gone.effect.id(),
+                    c.criterion,
+                    best.criterion
+                );
+            }
+            if c.criterion < best.criterion + STRONG_EVIDENCE
+                && improved.as_ref().is_none_or(|b| c.criterion < b.0.criterion)
+            {
+                improved = Some((c, r2, gone));
+            }
+        }
+        match improved {
+            Some((c, r2, gone)) => {
+                let why = format!(
+                    "with the unexplained terms the recording is explained without it (criterion {:.1} against {:.1})",
+                    c.criterion, best.criterion
+                );
+                dropped.push((gone, why));
+                best = c;
+                r_squared = r2;
+            }
+            None => break,
+        }
+    }
+    Some(Replacement { fitted: best, dropped, r_squared })
 }

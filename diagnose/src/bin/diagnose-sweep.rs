@@ -18,7 +18,13 @@
 //! to the clean recording's at least halves), which matters on a hull whose
 //! clean 5 s error is already most of the total (X4).
 //! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
-//! family id (all its forms).
+//! family id (all its forms), or several separated by commas.
+//!
+//! The `beyond/*` cases (issue 24) conceal a truth in a form no family has
+//! ([`diagnose::cases::Beyond`]); a run passes when no family is named (only
+//! the unexplained terms may be) and the mismatch is flagged. The summary
+//! line counts the runs with no fake family, with the unexplained terms named,
+//! and with the held-out 5 s open-loop error at least halved.
 //!
 //! `--vessel` runs the cases on another vessel (default `paper`): its spec as
 //! the model, its truth scenario's hull and thrusters as the base truth, the
@@ -28,6 +34,7 @@
 //! cases that cannot run on the vessel are listed as skipped, with the reason.
 
 use diagnose::cases::{run, Beyond, Case, Concealed, Outcome, Vessel, PAIRS};
+use diagnose::family::Effect;
 
 fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String {
     let params: Vec<String> = o
@@ -90,6 +97,8 @@ fn main() {
     for (a, b) in PAIRS {
         cases.push(Case::pair(Concealed::of(a), Concealed::of(b)));
     }
+    // The whole environment at once (issue 24: waves were missed with wind and current).
+    cases.push(Case::combined([Effect::Wind, Effect::Current, Effect::Waves].into_iter().map(Concealed::of).collect()));
     cases.push(Case::clean());
     cases.push(Case::paper());
     if vessel != Vessel::Paper {
@@ -97,8 +106,10 @@ fn main() {
     }
     let cases: Vec<Case> = cases.into_iter().map(|c| c.on(vessel)).collect();
     let selected = |c: &Case| {
-        only.as_deref().is_none_or(|o| {
-            c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+') && !c.name.contains(' ')
+        only.as_deref().is_none_or(|list| {
+            list.split(',').any(|o| {
+                c.name == o || c.name.split('/').next() == Some(o) && !c.name.contains('+') && !c.name.contains(' ')
+            })
         })
     };
     let (cases, skipped): (Vec<Case>, Vec<Case>) =
