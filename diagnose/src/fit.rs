@@ -177,7 +177,7 @@ impl<'a> Problem<'a> {
     pub fn new(ctx: &'a Context<'a>) -> Problem<'a> {
         let w = ctx.data.window;
         let target = crate::data::moving_average(&ctx.residual, w);
-        let weights = force_floor(ctx.model, noise_floor(ctx.model, ctx.data, w)).map(|s| 1.0 / s);
+        let weights = crate::floor::force_floor(ctx.model, crate::floor::noise_floor(ctx.model, ctx.data, w)).map(|s| 1.0 / s);
         let stride = (w / 2).max(1);
         let points: Vec<usize> = (0..target.len()).step_by(stride).collect();
         let n_eff = (ctx.data.intervals() as f64 / w as f64).max(2.0);
@@ -732,7 +732,7 @@ impl<'a> Problem<'a> {
         current.terms.retain(|t| t.dof() > 0);
         // A time-varying form whose change was pruned is the constant form.
         for t in current.terms.iter_mut() {
-            if let Some(c) = constant_form(t, model) {
+            if let Some(c) = crate::time_forms::constant_form(t, model) {
                 *t = c;
                 dropped = true;
             }
@@ -949,117 +949,4 @@ impl<'a> Problem<'a> {
             })
             .collect()
     }
-}
-
-/// Per-axis noise floor of the smoothed residual acceleration of `model` on
-/// `data`, smoothed over `window` intervals: what measurement noise alone
-/// would leave.
-///
-/// Velocity noise `n` reaches the raw residual in two ways: differenced,
-/// through the measured acceleration (`(n_{k+1} - n_k) / dt`), and directly,
-/// through the midpoint velocities the model is evaluated at (`J n`, with `J`
-/// the model's velocity Jacobian, e.g. the Coriolis term's `u v`). The
-/// differenced part has variance `2 s^2 / dt^2` and is estimated from the lag-1
-/// and lag-2 differences of the raw residual (variances `6` and `4` times
-/// `s^2 / dt^2`; the difference cancels the slow signal), robustly. A moving
-/// average of `w` samples shrinks it to `2 s^2 / (dt w)^2` and the direct part
-/// to `E[J^2] s^2 / (2 w)`.
-pub fn noise_floor(model: &crate::model::VesselModel, data: &crate::data::Data, window: usize) -> [f64; 3] {
-    let raw = crate::replay::residual_acceleration(model, data);
-    let robust_var = |lag: usize, i: usize| {
-        let mut d: Vec<f64> = (lag..raw.len()).map(|k| (raw[k][i] - raw[k - lag][i]).abs()).collect();
-        if d.is_empty() {
-            return 0.0;
-        }
-        d.sort_by(f64::total_cmp);
-        (1.4826 * d[d.len() / 2]).powi(2)
-    };
-    let dt = data.dt;
-    // Velocity noise variance per axis.
-    let s2: [f64; 3] = std::array::from_fn(|i| ((robust_var(1, i) - robust_var(2, i)) / 2.0).max(0.0) * dt * dt);
-    // Mean squared velocity Jacobian of the model's acceleration, by central differences.
-    let thrust = model.actuators.delivered(&data.f[..data.intervals()], dt);
-    let mut j2 = [[0.0; 3]; 3];
-    let mut count = 0.0f64;
-    for k in (0..data.intervals()).step_by(10) {
-        for j in 0..3 {
-            let h = 1e-5;
-            let (mut qp, mut qm) = (data.mid[k], data.mid[k]);
-            qp[3 + j] += h;
-            qm[3 + j] -= h;
-            let (ap, am) = (model.qdot(&qp, &thrust[k]), model.qdot(&qm, &thrust[k]));
-            for i in 0..3 {
-                j2[i][j] += ((ap[3 + i] - am[3 + i]) / (2.0 * h)).powi(2);
-            }
-        }
-        count += 1.0;
-    }
-    let w = window as f64;
-    std::array::from_fn(|i| {
-        let direct: f64 = (0..3).map(|j| j2[i][j] / count.max(1.0) * s2[j] / 2.0).sum();
-        (2.0 * s2[i] / (dt * dt * w * w) + direct / w).sqrt().max(1e-12)
-    })
-}
-
-/// The noise floor in body-force units, `|M|` applied to the acceleration floor.
-pub fn force_floor(model: &crate::model::VesselModel, acc_floor: [f64; 3]) -> [f64; 3] {
-    let m = model.mass();
-    std::array::from_fn(|i| (0..3).map(|j| (m[i][j] * acc_floor[j]).powi(2)).sum::<f64>().sqrt())
-}
-
-/// The constant form of a time-varying `term` whose change is gone (a step
-/// with no value after it that differs from before, a trend with no rate),
-/// `None` if it still changes or has no time-varying form.
-pub fn constant_form(term: &Term, model: &crate::model::VesselModel) -> Option<Term> {
-    let nu = model.nu();
-    let mut c = match (term.effect, term.form) {
-        (Effect::ThrusterEfficiency, 1) => {
-            if (0..nu).any(|k| term.active[nu + k] && term.theta[nu + k] != term.theta[k]) {
-                return None;
-            }
-            let mut c = Term::neutral_form(term.effect, 0, model);
-            c.theta = term.theta[..nu].to_vec();
-            c.active = term.active[..nu].to_vec();
-            c
-        }
-        (Effect::LinearDampingError, 1) => {
-            if term.active[3..].iter().any(|a| *a) {
-                return None;
-            }
-            let mut c = Term::neutral_form(term.effect, 0, model);
-            c.theta = term.theta[..3].to_vec();
-            c.active = term.active[..3].to_vec();
-            c
-        }
-        _ => return None,
-    };
-    c.notes = term.notes.clone();
-    c.unidentified = term.unidentified.iter().copied().filter(|&i| i < c.theta.len()).collect();
-    Some(c)
-}
-
-/// The constant form of a time-varying `term` at its value at the end of the
-/// recording (what a spec can hold), with what it leaves out in words; `None`
-/// for a term that does not change over time.
-pub fn final_form(term: &Term, model: &crate::model::VesselModel) -> Option<(Term, String)> {
-    let nu = model.nu();
-    let mut c = Term::neutral_form(term.effect, 0, model);
-    let why = match (term.effect, term.form) {
-        (Effect::ThrusterEfficiency, 1) => {
-            c.theta = term.theta[nu..2 * nu].to_vec();
-            c.active = (0..nu).map(|k| term.active[k] || term.active[nu + k]).collect();
-            format!(
-                "the thruster efficiency changed at t = {} s; the model holds the value after the change (a spec has no time)",
-                crate::report::short(term.theta[2 * nu])
-            )
-        }
-        (Effect::LinearDampingError, 1) => {
-            c.theta = term.theta[..3].to_vec();
-            c.active = (0..3).map(|i| term.active[i] || term.active[3 + i]).collect();
-            "the linear damping drifted during the recording; the model holds its value at the recording's end and will go on drifting from it".to_string()
-        }
-        _ => return None,
-    };
-    c.notes = term.notes.clone();
-    Some((c, why))
 }

@@ -24,12 +24,14 @@ pub mod cases;
 pub mod data;
 pub mod family;
 pub mod fit;
+pub mod floor;
 pub mod locate;
 pub mod model;
 pub mod patch;
 pub mod replay;
 pub mod report;
 pub mod sparse;
+pub mod time_forms;
 
 use data::Data;
 use family::{Context, Effect, Term};
@@ -364,30 +366,7 @@ pub fn diagnose_with(
     let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
 
     progress("writing and validating the patched model");
-    let mut patch_changes = Vec::new();
-    let (patched_source, patched) = if fitted.terms.is_empty() {
-        (None, model.clone())
-    } else {
-        // A time-varying term goes into the spec at its final value, with a warning.
-        let mut warnings = Vec::new();
-        let terms: Vec<Term> = fitted
-            .terms
-            .iter()
-            .map(|t| match fit::final_form(t, model) {
-                Some((c, why)) => {
-                    warnings.push(format!("{} (warning: {why})", t.effect.id()));
-                    c
-                }
-                None => t.clone(),
-            })
-            .collect();
-        let mut p = patch::patch(model, &terms, peak.as_ref(), train_file)?;
-        p.changes.extend(warnings);
-        let parsed = VesselModel::parse(&p.source, "patched model").map_err(Error::Patched)?;
-        codegen::emit::generate(&parsed.spec).map_err(Error::Generate)?;
-        patch_changes = p.changes;
-        (Some(p.source), parsed)
-    };
+    let (patched_source, patched, patch_changes) = patched_model(model, &fitted.terms, peak.as_ref(), train_file)?;
 
     let (eval, evaluated_on) = match heldout {
         Some((d, _)) => (d, "held-out"),
@@ -428,6 +407,37 @@ pub fn diagnose_with(
         window_seconds: data.window as f64 * data.dt,
     };
     Ok(Analysis { diagnosis, terms: fitted.terms, patched_source, series })
+}
+
+/// The model with `terms` written into its spec, the spec's text and the
+/// changes in words; the model itself when nothing was found. A time-varying
+/// term goes into the spec at its final value, with a warning. The patched
+/// spec must parse and generate, so it runs on a generated solver.
+fn patched_model(
+    model: &VesselModel,
+    terms: &[Term],
+    peak: Option<&locate::Peak>,
+    train_file: &str,
+) -> Result<(Option<String>, VesselModel, Vec<String>), Error> {
+    if terms.is_empty() {
+        return Ok((None, model.clone(), Vec::new()));
+    }
+    let mut warnings = Vec::new();
+    let terms: Vec<Term> = terms
+        .iter()
+        .map(|t| match time_forms::final_form(t, model) {
+            Some((c, why)) => {
+                warnings.push(format!("{} (warning: {why})", t.effect.id()));
+                c
+            }
+            None => t.clone(),
+        })
+        .collect();
+    let mut p = patch::patch(model, &terms, peak, train_file)?;
+    p.changes.extend(warnings);
+    let parsed = VesselModel::parse(&p.source, "patched model").map_err(Error::Patched)?;
+    codegen::emit::generate(&parsed.spec).map_err(Error::Generate)?;
+    Ok((Some(p.source), parsed, p.changes))
 }
 
 /// Axes on which `term` alone changes the prediction by at least half the noise floor.

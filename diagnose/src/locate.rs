@@ -253,7 +253,7 @@ pub fn locate(
 ) -> Location {
     let w = data.window;
     let smooth = moving_average(acc_residual, w);
-    let floor = crate::fit::noise_floor(model, data, w);
+    let floor = crate::floor::noise_floor(model, data, w);
     let n = smooth.len().max(1) as f64;
     let axes: Vec<AxisResidual> = (0..3)
         .map(|i| {

@@ -114,7 +114,7 @@ fn each_form_written_into_the_model_is_the_form_that_was_fitted() {
                 let body = |s: &str| s.lines().filter(|l| !l.starts_with('#')).collect::<Vec<_>>().join("\n");
                 assert_eq!(body(&patch.source), body(&constant.source), "the varying current is written as its mean");
                 0.0
-            } else if let Some((last, _)) = diagnose::fit::final_form(&t, &model) {
+            } else if let Some((last, _)) = diagnose::time_forms::final_form(&t, &model) {
                 // A spec has no time: a time-varying form is written at its final value.
                 assert_eq!(last.form, 0);
                 disagreement(&model, &data, &[last])
