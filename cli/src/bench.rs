@@ -77,6 +77,10 @@ pub struct BenchRequest<'a> {
     /// Residual weights for specs with a residual, when the file exists: one
     /// file for every spec, or one per spec.
     pub weights: &'a [PathBuf],
+    /// `weights` is the default file, not the user's: a spec whose residual it
+    /// does not fit (another network, another `[residual] newest`) runs with
+    /// zero weights, with a note, instead of failing.
+    pub default_weights: bool,
     /// Also run compiled-in specs through the solver cache's library.
     pub cached: bool,
     /// Horizons to bench each spec at (empty: the spec's own). A horizon other
@@ -149,8 +153,17 @@ pub fn bench(req: &BenchRequest<'_>) -> Result<Bench, Failure> {
         let base = crate::learning::load_spec(spec_path)?;
         let residual = base.residual.is_some();
         let weights_path = &req.weights[if req.weights.len() == 1 { 0 } else { i }];
-        let weights =
+        let mut weights =
             if residual && weights_path.exists() { Some(crate::learning::load_weights(weights_path)?) } else { None };
+        if let (true, Some(w), Some(layout)) = (req.default_weights, &weights, learn::dataset::layout_of(&base)) {
+            if let Err(e) = w.check(&layout, &weights_path.display().to_string()) {
+                eprintln!(
+                    "asv bench: {}: zero residual weights (the default file does not fit: {e})",
+                    spec_path.display()
+                );
+                weights = None;
+            }
+        }
         let own = [base.horizon];
         let horizons = if req.horizons.is_empty() { &own[..] } else { req.horizons };
         for &horizon in horizons {

@@ -101,8 +101,10 @@ struct BenchArgs {
     #[arg(long, default_value_t = 300)]
     pub steps: usize,
     /// Residual weights for specs with a residual (used when the file exists):
-    /// one file for every spec, or one per --spec, in the same order.
-    #[arg(long, default_value = "weights/paper.safetensors")]
+    /// one file for every spec, or one per --spec, in the same order. Default:
+    /// weights/paper.safetensors for the specs whose residual it fits, zero
+    /// weights for the others (with a note).
+    #[arg(long)]
     pub weights: Vec<PathBuf>,
     /// Also run each compiled-in spec's generated solver from the solver
     /// cache (the shared library `asv` builds for other specs), to compare.
@@ -430,10 +432,13 @@ fn bench(args: BenchArgs) -> ExitCode {
     let BenchArgs { spec, steps, weights, cached, horizon, json, quiet } = args;
     let specs =
         if spec.is_empty() { vec![PathBuf::from("asv.toml"), PathBuf::from("specs/nominal.toml")] } else { spec };
+    let default_weights = weights.is_empty();
+    let weights = if default_weights { vec![PathBuf::from("weights/paper.safetensors")] } else { weights };
     let req = bench::BenchRequest {
         specs: &specs,
         steps,
         weights: &weights,
+        default_weights,
         cached,
         horizons: &horizon,
         allocations: counting::allocations,

@@ -194,6 +194,33 @@ fn bench_runs_every_solver_and_writes_the_json() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--horizon 1: the horizon must be at least 2"));
 }
 
+/// The default weights file serves the specs whose residual it fits; another
+/// spec's residual runs with zero weights and says so, while a file the user
+/// names must fit.
+#[test]
+fn bench_default_weights_only_where_they_fit() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let json = std::env::temp_dir().join(format!("asv-bench-default-{}.json", std::process::id()));
+    let run = |extra: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_asv"))
+            .current_dir(&root)
+            .args(["bench", "-q", "--steps", "10", "--spec", "specs/coupled.toml", "--json", json.to_str().unwrap()])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let out = run(&[]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("specs/coupled.toml: zero residual weights (the default file does not fit"), "{err}");
+    let b: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let runs = b["runs"].as_array().unwrap();
+    assert!(!runs.is_empty() && runs.iter().all(|r| r["weights"].is_null()), "{b}");
+    let out = run(&["--weights", "weights/paper.safetensors"]);
+    assert_eq!(out.status.code(), Some(2), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("weights/paper.safetensors"));
+}
+
 /// A spec that differs from `asv.toml` only in comments and formatting still runs
 /// on the compiled-in generated solver (the dispatch keys on the semantic hash).
 #[test]
