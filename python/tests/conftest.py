@@ -9,6 +9,24 @@ import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 
+# CI sets ASV_NMPC_STRICT=1: what a test needs (the asv binary, Ray) must be
+# there, and a missing one fails the test instead of skipping it.
+STRICT = os.environ.get("ASV_NMPC_STRICT") == "1"
+
+
+def skip_or_fail(reason):
+    if STRICT:
+        pytest.fail(f"{reason} (ASV_NMPC_STRICT=1: nothing is skipped)")
+    pytest.skip(reason)
+
+
+def require(module):
+    """`pytest.importorskip`, failing instead under ASV_NMPC_STRICT=1."""
+    try:
+        return __import__(module)
+    except ImportError as e:
+        skip_or_fail(f"{module} is not installed: {e}")
+
 # A few seconds of the paper's scenario, the errors counted from 1 s on.
 SHORT = {"simulation": {"duration": 4.0, "convergence_time": 1.0}}
 SHORT_TOML = "[simulation]\nduration = 4.0\nconvergence_time = 1.0\n"
@@ -27,7 +45,7 @@ def asv_binary():
 def asv():
     b = asv_binary()
     if not b.exists():
-        pytest.skip(f"the asv binary is not built at {b} (cargo build --release -p asv-cli, or set ASV_BIN)")
+        skip_or_fail(f"the asv binary is not built at {b} (cargo build --release -p asv-cli, or set ASV_BIN)")
 
     def run(*args, cwd=ROOT):
         p = subprocess.run([str(b), *map(str, args)], cwd=cwd, capture_output=True, text=True)

@@ -3,15 +3,16 @@
 import threading
 import time
 
-import pytest
 
 import asv_nmpc as a
-from conftest import ROOT
+from conftest import ROOT, require
 
 
 def test_gil_released_during_simulate():
     spec = a.Spec.load(ROOT / "asv.toml")
-    sc = a.Scenario.from_dict({"simulation": {"duration": 60.0, "convergence_time": 1.0}})
+    # One long call: 6000 steps of the MLP controller (about 0.1 ms each here,
+    # so well over 0.2 s), long enough that a held GIL would show as one gap.
+    sc = a.Scenario.from_dict({"simulation": {"duration": 600.0, "convergence_time": 1.0}})
     done = threading.Event()
     out = {}
 
@@ -36,8 +37,8 @@ def test_gil_released_during_simulate():
         ticks += 1
     th.join()
     # Held, the GIL would stop this loop (a tick every millisecond) for the
-    # whole run (>= 0.1 s of steps); released, the loop keeps ticking.
-    assert out["seconds"] > 0.1
+    # whole run (>= 0.2 s of steps); released, the loop keeps ticking.
+    assert out["seconds"] > 0.2, out["seconds"]
     assert ticks > 20 and gap < 0.5 * out["seconds"], (ticks, gap, out["seconds"])
 
 
@@ -47,7 +48,7 @@ def strip_timing(results):
 
 
 def test_sweep_on_ray_equals_local(short_scenario):
-    ray = pytest.importorskip("ray")
+    ray = require("ray")
     tasks = a.seed_tasks(str(ROOT / "specs/nominal.toml"), seeds=[1, 2], controllers=["nominal", "offset-free"],
                          scenario=str(short_scenario), duration=2.0)
     local = a.sweep(tasks, backend="local", threads=2)
