@@ -215,6 +215,7 @@ fn stage_sensitivity(
 /// `rk4_step`: one step of `DT` in `SUBSTEPS` substeps.
 fn step(has_residual: bool, calls: &Calls) -> TokenStream {
     let Calls { extra_args, extra_params, term_setup, eval, .. } = calls;
+    let body = rk4_loop(eval, extra_args);
     let step_doc = if has_residual {
         " One RK4 step of `DT` (in `SUBSTEPS` substeps) of [`model::dynamics`], the dynamics with the MLP residual, with thrust `f` held."
     } else {
@@ -224,6 +225,15 @@ fn step(has_residual: bool, calls: &Calls) -> TokenStream {
     #[doc = #step_doc]
     pub fn rk4_step(q: &[f64; NX], f: &[f64; NU], p: &[f64; NP], #extra_params q_next: &mut [f64; NX]) {
         #term_setup
+        #body
+    }
+    }
+}
+
+/// The substeps of one RK4 step from `q` into `q_next`, the model called as
+/// `eval(q, f, p, extra_args.. k)`: the body every value step shares.
+fn rk4_loop(eval: &TokenStream, extra_args: &TokenStream) -> TokenStream {
+    quote! {
         let mut qs = *q;
         for _ in 0..SUBSTEPS {
             let mut k1 = [0.0; NX];
@@ -240,12 +250,61 @@ fn step(has_residual: bool, calls: &Calls) -> TokenStream {
         }
         *q_next = qs;
     }
+}
+
+/// The substeps of one RK4 step with its forward sensitivities, into `q_next`,
+/// `a` and `b`: the model and its Jacobians as `eval_jac(q, f, p, extra_args..
+/// k, jac_q, jac_f)`, each stage's sensitivity by `sensitivity` (the general
+/// or the held-residual sparsity). The body every sensitivity step shares.
+fn rk4_jac_loop(eval_jac: &TokenStream, extra_args: &TokenStream, sensitivity: &Ident) -> TokenStream {
+    quote! {
+        let mut qs = *q;
+        let mut s = [[0.0; NZ]; NX];
+        for (i, row) in s.iter_mut().enumerate() {
+            row[i] = 1.0;
+        }
+        let mut jac_q = [[0.0; NX]; NX];
+        let mut jac_f = [[0.0; NU]; NX];
+        for _ in 0..SUBSTEPS {
+            let mut k1 = [0.0; NX];
+            let mut k2 = [0.0; NX];
+            let mut k3 = [0.0; NX];
+            let mut k4 = [0.0; NX];
+
+            #eval_jac(&qs, f, p, #extra_args &mut k1, &mut jac_q, &mut jac_f);
+            let ks1 = #sensitivity(&jac_q, &jac_f, &s);
+
+            let q2 = offset(&qs, 0.5 * H, &k1);
+            #eval_jac(&q2, f, p, #extra_args &mut k2, &mut jac_q, &mut jac_f);
+            let ks2 = #sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks1));
+
+            let q3 = offset(&qs, 0.5 * H, &k2);
+            #eval_jac(&q3, f, p, #extra_args &mut k3, &mut jac_q, &mut jac_f);
+            let ks3 = #sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks2));
+
+            let q4 = offset(&qs, H, &k3);
+            #eval_jac(&q4, f, p, #extra_args &mut k4, &mut jac_q, &mut jac_f);
+            let ks4 = #sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, H, &ks3));
+
+            for i in 0..NX {
+                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+                for j in 0..NZ {
+                    s[i][j] += H / 6.0 * (ks1[i][j] + 2.0 * ks2[i][j] + 2.0 * ks3[i][j] + ks4[i][j]);
+                }
+            }
+        }
+        *q_next = qs;
+        for i in 0..NX {
+            a[i].copy_from_slice(&s[i][..NX]);
+            b[i].copy_from_slice(&s[i][NX..]);
+        }
     }
 }
 
 /// `rk4_step` for a residual held over the RK4 stages: the network once per step.
 fn step_held(calls: &Calls) -> TokenStream {
     let Calls { extra_params, term_setup, .. } = calls;
+    let body = rk4_loop(&quote!(model::dynamics_held), &quote!(&y,));
     quote! {
     /// One RK4 step of `DT` (in `SUBSTEPS` substeps) of [`model::dynamics`], the dynamics
     /// with the MLP residual, with thrust `f` held. `residual.newest` names no state, so
@@ -256,21 +315,7 @@ fn step_held(calls: &Calls) -> TokenStream {
         #term_setup
         let mut y = [0.0; crate::RESIDUAL_OUTPUTS];
         residual::forward(weights, &term, &model::residual_features(q, f), &mut y);
-        let mut qs = *q;
-        for _ in 0..SUBSTEPS {
-            let mut k1 = [0.0; NX];
-            let mut k2 = [0.0; NX];
-            let mut k3 = [0.0; NX];
-            let mut k4 = [0.0; NX];
-            model::dynamics_held(&qs, f, p, &y, &mut k1);
-            model::dynamics_held(&offset(&qs, 0.5 * H, &k1), f, p, &y, &mut k2);
-            model::dynamics_held(&offset(&qs, 0.5 * H, &k2), f, p, &y, &mut k3);
-            model::dynamics_held(&offset(&qs, H, &k3), f, p, &y, &mut k4);
-            for i in 0..NX {
-                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-            }
-        }
-        *q_next = qs;
+        #body
     }
     }
 }
@@ -279,6 +324,7 @@ fn step_held(calls: &Calls) -> TokenStream {
 /// computes the history term first): the step and its exact sensitivities.
 fn step_jac(has_residual: bool, calls: &Calls) -> TokenStream {
     let Calls { extra_args, eval_jac, .. } = calls;
+    let body = rk4_jac_loop(eval_jac, extra_args, &format_ident!("stage_sensitivity"));
     // With a residual, the sensitivity kernel takes the history term, so a caller that
     // linearises many intervals with one history (the whole horizon) computes it once.
     let (jac_name, jac_params, jac_doc, wrapper) = if has_residual {
@@ -326,46 +372,7 @@ fn step_jac(has_residual: bool, calls: &Calls) -> TokenStream {
         a: &mut [[f64; NX]; NX],
         b: &mut [[f64; NU]; NX],
     ) {
-        let mut qs = *q;
-        let mut s = [[0.0; NZ]; NX];
-        for (i, row) in s.iter_mut().enumerate() {
-            row[i] = 1.0;
-        }
-        let mut jac_q = [[0.0; NX]; NX];
-        let mut jac_f = [[0.0; NU]; NX];
-        for _ in 0..SUBSTEPS {
-            let mut k1 = [0.0; NX];
-            let mut k2 = [0.0; NX];
-            let mut k3 = [0.0; NX];
-            let mut k4 = [0.0; NX];
-
-            #eval_jac(&qs, f, p, #extra_args &mut k1, &mut jac_q, &mut jac_f);
-            let ks1 = stage_sensitivity(&jac_q, &jac_f, &s);
-
-            let q2 = offset(&qs, 0.5 * H, &k1);
-            #eval_jac(&q2, f, p, #extra_args &mut k2, &mut jac_q, &mut jac_f);
-            let ks2 = stage_sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks1));
-
-            let q3 = offset(&qs, 0.5 * H, &k2);
-            #eval_jac(&q3, f, p, #extra_args &mut k3, &mut jac_q, &mut jac_f);
-            let ks3 = stage_sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks2));
-
-            let q4 = offset(&qs, H, &k3);
-            #eval_jac(&q4, f, p, #extra_args &mut k4, &mut jac_q, &mut jac_f);
-            let ks4 = stage_sensitivity(&jac_q, &jac_f, &offset_sensitivity(&s, H, &ks3));
-
-            for i in 0..NX {
-                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-                for j in 0..NZ {
-                    s[i][j] += H / 6.0 * (ks1[i][j] + 2.0 * ks2[i][j] + 2.0 * ks3[i][j] + ks4[i][j]);
-                }
-            }
-        }
-        *q_next = qs;
-        for i in 0..NX {
-            a[i].copy_from_slice(&s[i][..NX]);
-            b[i].copy_from_slice(&s[i][NX..]);
-        }
+        #body
     }
     }
 }
@@ -501,6 +508,8 @@ fn step_jac_held(res: &Residual) -> TokenStream {
         " [`rk4_step_jac_with_term`] with the residual held at its output `y` over the\n stages, with its thrust Jacobian `dy`. `residual.newest` names thrusts only, so\n within an interval (thrust held) the network's input is the same at every stage:\n for weights that fit the structure this is the same step, and the residual's\n state Jacobian is exactly zero."
     };
     let doc = super::code::doc_lines(doc);
+    let body =
+        rk4_jac_loop(&quote!(model::dynamics_jac_held), &quote!(y, #dy_arg), &format_ident!("stage_sensitivity_held"));
     quote! {
     #doc
     pub fn rk4_step_jac_held(
@@ -513,46 +522,7 @@ fn step_jac_held(res: &Residual) -> TokenStream {
         a: &mut [[f64; NX]; NX],
         b: &mut [[f64; NU]; NX],
     ) {
-        let mut qs = *q;
-        let mut s = [[0.0; NZ]; NX];
-        for (i, row) in s.iter_mut().enumerate() {
-            row[i] = 1.0;
-        }
-        let mut jac_q = [[0.0; NX]; NX];
-        let mut jac_f = [[0.0; NU]; NX];
-        for _ in 0..SUBSTEPS {
-            let mut k1 = [0.0; NX];
-            let mut k2 = [0.0; NX];
-            let mut k3 = [0.0; NX];
-            let mut k4 = [0.0; NX];
-
-            model::dynamics_jac_held(&qs, f, p, y, #dy_arg &mut k1, &mut jac_q, &mut jac_f);
-            let ks1 = stage_sensitivity_held(&jac_q, &jac_f, &s);
-
-            let q2 = offset(&qs, 0.5 * H, &k1);
-            model::dynamics_jac_held(&q2, f, p, y, #dy_arg &mut k2, &mut jac_q, &mut jac_f);
-            let ks2 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks1));
-
-            let q3 = offset(&qs, 0.5 * H, &k2);
-            model::dynamics_jac_held(&q3, f, p, y, #dy_arg &mut k3, &mut jac_q, &mut jac_f);
-            let ks3 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, 0.5 * H, &ks2));
-
-            let q4 = offset(&qs, H, &k3);
-            model::dynamics_jac_held(&q4, f, p, y, #dy_arg &mut k4, &mut jac_q, &mut jac_f);
-            let ks4 = stage_sensitivity_held(&jac_q, &jac_f, &offset_sensitivity(&s, H, &ks3));
-
-            for i in 0..NX {
-                qs[i] += H / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
-                for j in 0..NZ {
-                    s[i][j] += H / 6.0 * (ks1[i][j] + 2.0 * ks2[i][j] + 2.0 * ks3[i][j] + ks4[i][j]);
-                }
-            }
-        }
-        *q_next = qs;
-        for i in 0..NX {
-            a[i].copy_from_slice(&s[i][..NX]);
-            b[i].copy_from_slice(&s[i][NX..]);
-        }
+        #body
     }
     }
 }
