@@ -23,6 +23,13 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("solver_cache", &["codegen"][..]),
         ("closed_loop", &["codegen", "generic", "learn", "runtime", "sim", "solver_cache"][..]),
         ("log_import", &["sim"][..]),
+        // The choice among compiled-in, cached and generic solvers, shared by the CLI and the Python package.
+        ("solvers", &["asv", "asv_coupled", "asv_nominal", "closed_loop", "codegen", "runtime", "solver_cache"][..]),
+        // The Python package: the library functions the CLI calls, nothing of its own.
+        (
+            "asv-nmpc-python",
+            &["closed_loop", "codegen", "diagnose", "learn", "runtime", "sim", "solver_cache", "solvers"][..],
+        ),
         (
             "asv-cli",
             &[
@@ -39,6 +46,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
                 "runtime",
                 "sim",
                 "solver_cache",
+                "solvers",
             ][..],
         ),
         ("asv-tests", &[][..]),
@@ -83,5 +91,6 @@ fn crates_depend_only_on_what_their_job_allows() {
     }
     for (name, deps) in &edges {
         assert!(!deps.contains("asv-cli"), "{name} depends on the CLI");
+        assert!(!deps.contains("asv-nmpc-python"), "{name} depends on the Python package");
     }
 }
