@@ -177,7 +177,8 @@ impl<'a> Problem<'a> {
     pub fn new(ctx: &'a Context<'a>) -> Problem<'a> {
         let w = ctx.data.window;
         let target = crate::data::moving_average(&ctx.residual, w);
-        let weights = crate::floor::force_floor(ctx.model, crate::floor::noise_floor(ctx.model, ctx.data, w)).map(|s| 1.0 / s);
+        let weights =
+            crate::floor::force_floor(ctx.model, crate::floor::noise_floor(ctx.model, ctx.data, w)).map(|s| 1.0 / s);
         let stride = (w / 2).max(1);
         let points: Vec<usize> = (0..target.len()).step_by(stride).collect();
         let n_eff = (ctx.data.intervals() as f64 / w as f64).max(2.0);
@@ -742,6 +743,8 @@ impl<'a> Problem<'a> {
             let (criterion, cv_mse) = self.criterion(&current.terms);
             current = Fitted { sse: self.sse(&current.terms, &self.points), terms: current.terms, cv_mse, criterion };
         }
+        // A time-varying form chosen early must still beat its constant form with the others in.
+        current = crate::time_forms::settle(self, current);
         // One backward pass: a family made redundant by later ones goes.
         progress("checking each family is still needed");
         loop {

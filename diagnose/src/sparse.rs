@@ -379,10 +379,17 @@ fn candidate(problem: &Problem, base: &[Term], dict: &[Feature]) -> Option<(Fitt
 /// better than `fitted` by [`STRONG_EVIDENCE`]. The families kept with the
 /// unexplained terms must then each still lower the criterion by
 /// [`STRONG_EVIDENCE`] (a backward pass, the terms refitted without each):
-/// a structured residual can fake an actuator family too.
+/// a structured residual can fake an actuator family too. It runs when the
+/// selection found a family it can stand in for (hull, thrust map), and when it
+/// found none at all: a truth no family has may leave every family short of
+/// strong evidence (a sway force `c u^2` was once not even flagged as a
+/// mismatch). Next to environment or actuator-dynamics families alone it does
+/// not run: there it fitted what a varying current's fit left as a yaw term.
 pub fn replace(problem: &Problem, fitted: &Fitted) -> Option<Replacement> {
     let model = problem.ctx.model;
-    if !fitted.terms.iter().any(|t| t.effect.is_representable()) {
+    // Next to environment and actuator-dynamics families alone, the terms would
+    // only mop up what their own fit leaves (a varying current's, once).
+    if !fitted.terms.is_empty() && !fitted.terms.iter().any(|t| t.effect.is_representable()) {
         return None;
     }
     let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();

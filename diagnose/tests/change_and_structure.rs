@@ -1,7 +1,7 @@
 //! Issue 24, end to end and cheap (one seed each; `diagnose-sweep` runs
 //! every case over more seeds): a thruster that loses thrust partway through
-//! is named with the time of the change, a constant efficiency loss is not
-//! reported as changing, and a truth no family has (surge drag cubic in the
+//! is named with the time of the change, a constant efficiency loss or
+//! damping error is not reported as changing, and a truth no family has (surge drag cubic in the
 //! speed) is reported as unexplained terms with no family in its place.
 
 use diagnose::cases::{run, Beyond, Case, Concealed};
@@ -32,14 +32,37 @@ fn a_thruster_losing_thrust_partway_is_named_with_the_time_of_the_change() {
     assert!(o.explanations[0].contains("at t = "), "{r}");
 }
 
+/// A constant effect must not be reported as changing: a constant thruster
+/// efficiency loss and a constant linear damping error, each drawn at random
+/// from its documented range (`diagnose::cases::draw`) for seeds 1-3, are named
+/// with the constant form and no time profile.
 #[test]
-fn a_constant_efficiency_loss_is_not_reported_as_changing() {
-    let case = Case::concealed(Concealed::form(Effect::ThrusterEfficiency, "constant"));
-    let o = run(&case, 2);
+fn a_constant_effect_is_not_reported_as_changing() {
+    for effect in [Effect::ThrusterEfficiency, Effect::LinearDampingError] {
+        let case = Case::concealed(Concealed::form(effect, "constant"));
+        for seed in 1..=3 {
+            let o = run(&case, seed);
+            let r = format!("seed {seed}: {}", report(&case, &o));
+            eprintln!("{r}");
+            assert_eq!(o.named, vec![effect.id()], "{r}");
+            assert_eq!(o.forms, vec![(effect.id(), "constant")], "{r}");
+            assert!(o.explanations.iter().all(|e| !e.contains("at t = ") && !e.contains("%/s")), "{r}");
+        }
+    }
+}
+
+/// ... also when another family is found after it: a quadratic damping the
+/// selection adds second, whose missing force a thrust efficiency step fitted
+/// better than the constant efficiency (the recording, seed 3, on which a
+/// constant efficiency loss was once reported as a step at t = 72 s).
+#[test]
+fn a_constant_efficiency_loss_found_with_quadratic_damping_is_not_reported_as_changing() {
+    let case = Case::pair(Concealed::of(Effect::QuadraticDamping), Concealed::of(Effect::ThrusterEfficiency));
+    let o = run(&case, 3);
     let r = report(&case, &o);
     eprintln!("{r}");
-    assert!(o.passed(&case), "{r}");
     assert!(o.forms.contains(&("thruster_efficiency", "constant")), "{r}");
+    assert!(o.passed(&case), "{r}");
 }
 
 #[test]
