@@ -340,11 +340,20 @@ pub struct CompareRequest<'a> {
 /// The spec and the controllers' shared settings of a comparison, checked.
 fn prepare(req: &CompareRequest<'_>) -> Result<(codegen::Spec, closed_loop::experiment::Lineup), Failure> {
     let spec = load_spec(req.spec)?;
-    if spec.residual.is_none() {
-        return Err(bad(format!("{}: the spec has no [residual]; the learning MPC needs one", req.spec.display())));
+    // A line-up of classical controllers needs no network: neither a [residual]
+    // nor, when the file is not there (outside the repository), the weights.
+    let classical = !req.kinds.is_empty() && req.kinds.iter().all(|k| k.is_classical());
+    if spec.residual.is_none() && !classical {
+        return Err(bad(format!(
+            "{}: the spec has no [residual]; the learning MPC needs one (a line-up of classical controllers, e.g. --controllers nominal,observer, does not)",
+            req.spec.display()
+        )));
     }
-    let weights = load_weights(req.weights)?;
-    let wname = req.weights.display().to_string();
+    let (weights, wname) = if classical && !req.weights.exists() {
+        (closed_loop::experiment::no_network(&spec), "none (classical controllers only)".to_string())
+    } else {
+        (load_weights(req.weights)?, req.weights.display().to_string())
+    };
     if req.seeds == 0 {
         return Err(bad("--seeds must be at least 1"));
     }

@@ -442,8 +442,15 @@ fn build_controller(
                 ControllerKind::Observer => learning::Kind::Observer,
                 _ => learning::Kind::NetObserver,
             };
+            // The classical controllers run no trained net: outside the repository
+            // (no weights/paper.safetensors) they run on zeros of the spec's shape.
+            let lineup_weights = if weights.exists() || kind.uses_network() {
+                learning::load_weights(weights)?
+            } else {
+                closed_loop::experiment::no_network(parsed)
+            };
             let lineup = closed_loop::experiment::Lineup {
-                weights: learning::load_weights(weights)?,
+                weights: lineup_weights,
                 weights_name: weights.display().to_string(),
                 online,
                 observer: learning::observer_config(args.observer_config.as_deref())?,

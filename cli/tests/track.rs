@@ -365,3 +365,55 @@ fn diagnosed_delay_reaches_asv_track() {
     assert_eq!(r["reference_lead"].as_u64(), Some(0));
     assert_eq!(r["feedforward"].as_str(), Some("table-i"));
 }
+
+/// Outside the repository (no `weights/paper.safetensors`), the classical
+/// controllers of a spec without a residual run in `asv track` and `asv
+/// compare`, with the observer the same run as inside it; the learning ones,
+/// which act through a residual, refuse the spec by name.
+#[test]
+fn classical_controllers_run_outside_the_repository() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let dir = temp("outside");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::copy(root.join("specs/nominal.toml"), dir.join("boat.toml")).unwrap();
+    let run = |cwd: &Path, spec: &Path, args: &[&str]| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_asv"));
+        c.current_dir(cwd).args(args).arg("--spec").arg(spec).args(["--quiet", "--out"]).arg(dir.join("out"));
+        c.output().unwrap()
+    };
+    let metrics = |cwd: &Path, spec: &Path, name: &str| -> serde_json::Value {
+        let json = dir.join(name);
+        let out = run(
+            cwd,
+            spec,
+            &["track", "--controller", "observer", "--duration", "30", "--json", json.to_str().unwrap()],
+        );
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let outside = metrics(&dir, Path::new("boat.toml"), "outside.json");
+    let inside = metrics(&root, &root.join("specs/nominal.toml"), "inside.json");
+    for key in ["mean_distance_error", "mean_heading_error", "f_rms"] {
+        let (a, b) = (&outside["metrics"][key], &inside["metrics"][key]);
+        assert_eq!(a, b, "{key}: {outside} against {inside}");
+        assert!(a.as_f64().is_some_and(|v| v.is_finite() && v > 0.0), "{key}: {outside}");
+    }
+
+    let out = run(&dir, Path::new("boat.toml"), &["compare", "--controllers", "nominal,observer", "--seeds", "1"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("weights none (classical controllers only)") && text.contains("observer"), "{text}");
+
+    for args in [
+        &["track", "--controller", "offset-free", "--duration", "5"][..],
+        &["compare", "--controllers", "nominal,offset-free", "--seeds", "1"][..],
+    ] {
+        let out = run(&dir, Path::new("boat.toml"), args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains("has no residual network"), "{args:?}: {err}");
+    }
+    let out = run(&dir, Path::new("boat.toml"), &["compare", "--controllers", "nominal,pretrained", "--seeds", "1"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("the spec has no [residual]"));
+}

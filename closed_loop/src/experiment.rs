@@ -123,6 +123,21 @@ pub fn zero_weights(w: &WeightsFile) -> WeightsFile {
     z
 }
 
+/// The weights of a line-up with no trained net, for the classical
+/// controllers only: zeros of `spec`'s residual shape (a spec without a
+/// residual gets an empty network, which nothing reads).
+pub fn no_network(spec: &codegen::Spec) -> WeightsFile {
+    let layout = learn::dataset::layout_of(spec).unwrap_or(runtime::ResidualLayout {
+        features: Vec::new(),
+        history: 0,
+        dt: spec.dt,
+        hidden: Vec::new(),
+        outputs: Vec::new(),
+        newest: Vec::new(),
+    });
+    WeightsFile::zeros(layout)
+}
+
 /// Controller `kind` for `spec` (which must have the lineup's residual).
 pub fn build(
     kind: Kind,

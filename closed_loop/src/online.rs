@@ -47,6 +47,11 @@ impl Online {
         pretrained: &WeightsFile,
         cfg: OnlineConfig,
     ) -> Result<Self, Error> {
+        // The learned corrections (the network's weights, its output bias) act
+        // through the spec's residual: without one they would change nothing.
+        if spec.residual.is_none() {
+            return Err(Error::unsupported(inner.name(), crate::Missing::Residual));
+        }
         let name = format!("{} + online learning (step-locked, {})", inner.name(), cfg.describe());
         Ok(Self {
             learner: OnlineLearner::new(pretrained, cfg.clone())?,
@@ -152,6 +157,9 @@ impl Deployed {
         cfg: OnlineConfig,
         capacity: usize,
     ) -> Result<Self, Error> {
+        if spec.residual.is_none() {
+            return Err(Error::unsupported(inner.name(), crate::Missing::Residual));
+        }
         let name = format!("{} + online learning (learner thread, {})", inner.name(), cfg.describe());
         let (link, thread) = learn::deploy::spawn(spec, pretrained, cfg.clone(), capacity)?;
         let label = inner.name();
