@@ -1,0 +1,275 @@
+//! The book (`docs/`) cannot rot:
+//! - every tutorial's command blocks marked `tested` run, in order, in a fresh
+//!   folder outside the repository with only the built `asv` and `codegen` on
+//!   the `PATH`, after the tutorial's `file=NAME` blocks are written there; a
+//!   block's `creates=PATH` files must exist afterwards;
+//! - the command-line reference is the programs' own `--help`, generated
+//!   (`ASV_BLESS=1` rewrites it) and compared;
+//! - every relative link and `#anchor` in the book points at a page and a
+//!   heading that exist, and every page is in `SUMMARY.md`.
+
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn book() -> PathBuf {
+    root().join("docs/src")
+}
+
+/// One fenced block of a page: its info string's words and its text.
+struct Block {
+    line: usize,
+    lang: String,
+    attrs: Vec<String>,
+    text: String,
+}
+
+impl Block {
+    fn attr(&self, key: &str) -> Vec<&str> {
+        self.attrs.iter().filter_map(|a| a.strip_prefix(key).and_then(|r| r.strip_prefix('='))).collect()
+    }
+    fn flag(&self, key: &str) -> bool {
+        self.attrs.iter().any(|a| a == key)
+    }
+}
+
+fn blocks(page: &str) -> Vec<Block> {
+    let mut out = Vec::new();
+    let mut open: Option<Block> = None;
+    for (i, line) in page.lines().enumerate() {
+        let fence = line.trim_start().strip_prefix("```");
+        match (&mut open, fence) {
+            (None, Some(info)) => {
+                let mut words = info.split([' ', ',']).filter(|w| !w.is_empty()).map(str::to_string);
+                let lang = words.next().unwrap_or_default();
+                open = Some(Block { line: i + 1, lang, attrs: words.collect(), text: String::new() });
+            }
+            (Some(_), Some(_)) => out.push(open.take().unwrap()),
+            (Some(b), None) => {
+                b.text.push_str(line);
+                b.text.push('\n');
+            }
+            (None, None) => {}
+        }
+    }
+    assert!(open.is_none(), "a code block is not closed");
+    out
+}
+
+/// The markdown pages of the book, relative to `docs/src`.
+fn pages() -> Vec<PathBuf> {
+    fn walk(dir: &Path, base: &Path, out: &mut Vec<PathBuf>) {
+        for e in std::fs::read_dir(dir).unwrap() {
+            let p = e.unwrap().path();
+            if p.is_dir() {
+                walk(&p, base, out);
+            } else if p.extension().is_some_and(|x| x == "md") {
+                out.push(p.strip_prefix(base).unwrap().to_path_buf());
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(&book(), &book(), &mut out);
+    out.sort();
+    out
+}
+
+/// The folder of the built `asv` and `codegen` (the workspace's target).
+fn bin_dir() -> PathBuf {
+    Path::new(env!("CARGO_BIN_EXE_asv")).parent().unwrap().to_path_buf()
+}
+
+#[test]
+fn the_tutorials_run_as_written() {
+    let codegen = bin_dir().join(format!("codegen{}", std::env::consts::EXE_SUFFIX));
+    assert!(codegen.exists(), "{} is not built (cargo build --release -p codegen)", codegen.display());
+    let target = bin_dir().parent().unwrap().to_path_buf();
+    let path = format!("{}:{}", bin_dir().display(), std::env::var("PATH").unwrap_or_default());
+    let mut ran = 0;
+    for page in pages().iter().filter(|p| p.starts_with("tutorials")) {
+        let text = std::fs::read_to_string(book().join(page)).unwrap();
+        let dir = std::env::temp_dir().join(format!(
+            "asv-book-{}-{}",
+            std::process::id(),
+            page.file_stem().unwrap().to_string_lossy()
+        ));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let all = blocks(&text);
+        for b in &all {
+            if let Some(name) = b.attr("file").first() {
+                std::fs::write(dir.join(name), &b.text).unwrap();
+            }
+        }
+        for b in all.iter().filter(|b| b.flag("tested")) {
+            assert_eq!(b.lang, "sh", "{}:{}: only sh blocks run", page.display(), b.line);
+            let out = Command::new("bash")
+                .args(["-euo", "pipefail", "-c", &b.text])
+                .current_dir(&dir)
+                .env("PATH", &path)
+                // The test's own solver cache, building in the workspace's target folder
+                // (whose compiled dependencies it reuses), as the other CLI tests do.
+                .env("ASV_CACHE_DIR", Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache"))
+                .env("ASV_CACHE_TARGET_DIR", &target)
+                .output()
+                .unwrap();
+            assert!(
+                out.status.success(),
+                "{}:{}: the block failed:\n{}\n{}{}",
+                page.display(),
+                b.line,
+                b.text,
+                String::from_utf8_lossy(&out.stdout),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            for f in b.attr("creates") {
+                assert!(dir.join(f).exists(), "{}:{}: {f} was not written", page.display(), b.line);
+            }
+            ran += 1;
+        }
+        std::fs::remove_dir_all(&dir).ok();
+    }
+    assert!(ran >= 5, "only {ran} tested blocks ran");
+}
+
+/// The command-line reference as the programs print it.
+fn cli_reference() -> String {
+    let help = |bin: &Path, args: &[&str]| {
+        let out = Command::new(bin).args(args).arg("--help").output().unwrap();
+        assert!(out.status.success(), "{} {args:?} --help", bin.display());
+        String::from_utf8(out.stdout).unwrap().trim_end().to_string()
+    };
+    let asv = PathBuf::from(env!("CARGO_BIN_EXE_asv"));
+    let mut s = String::from(
+        "# The command line\n\n<!-- Generated from the programs' --help by cli/tests/book.rs; \
+         do not edit: run `ASV_BLESS=1 cargo test --release -p asv-cli --test book`. -->\n\n\
+         Two programs: `codegen`, which writes the solver crate of a spec, and `asv`, which runs \
+         everything else. Each command's help is `--help`; this page is that text.\n",
+    );
+    s.push_str(&format!("\n## `codegen`\n\n```text\n{}\n```\n", help(&bin_dir().join("codegen"), &[])));
+    let top = help(&asv, &[]);
+    s.push_str(&format!("\n## `asv`\n\n```text\n{top}\n```\n"));
+    let commands: Vec<&str> = top
+        .lines()
+        .skip_while(|l| !l.starts_with("Commands:"))
+        .skip(1)
+        .take_while(|l| l.starts_with("  "))
+        .filter_map(|l| l.split_whitespace().next())
+        .filter(|c| *c != "help")
+        .collect();
+    assert!(commands.len() >= 8, "{commands:?}");
+    for c in commands {
+        s.push_str(&format!("\n## `asv {c}`\n\n```text\n{}\n```\n", help(&asv, &[c])));
+    }
+    s
+}
+
+#[test]
+fn the_cli_reference_is_the_programs_help() {
+    let file = book().join("reference/cli.md");
+    let want = cli_reference();
+    if std::env::var_os("ASV_BLESS").is_some() {
+        std::fs::write(&file, &want).unwrap();
+    }
+    let have = std::fs::read_to_string(&file).unwrap_or_default();
+    assert!(have == want, "{} is stale: run `ASV_BLESS=1 cargo test --release -p asv-cli --test book`", file.display());
+}
+
+/// mdBook's anchor of a heading: lower case, spaces to `-`, other punctuation dropped.
+fn slug(heading: &str) -> String {
+    heading
+        .trim()
+        .to_lowercase()
+        .chars()
+        .filter_map(|c| match c {
+            ' ' => Some('-'),
+            c if c.is_alphanumeric() || c == '-' || c == '_' => Some(c),
+            _ => None,
+        })
+        .collect()
+}
+
+/// The anchors of a page's headings (outside code blocks).
+fn anchors(page: &str) -> BTreeSet<String> {
+    let mut fenced = false;
+    let mut out = BTreeSet::new();
+    for line in page.lines() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+        } else if !fenced && line.starts_with('#') {
+            out.insert(slug(line.trim_start_matches('#')));
+        }
+    }
+    out
+}
+
+/// The targets of the inline links `[text](target)` and images of a page, outside code.
+fn links(page: &str) -> Vec<(usize, String)> {
+    let mut fenced = false;
+    let mut out = Vec::new();
+    for (i, line) in page.lines().enumerate() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+            continue;
+        }
+        if fenced {
+            continue;
+        }
+        let mut rest = line;
+        while let Some(at) = rest.find("](") {
+            let after = &rest[at + 2..];
+            let Some(end) = after.find(')') else { break };
+            out.push((i + 1, after[..end].to_string()));
+            rest = &after[end..];
+        }
+    }
+    out
+}
+
+#[test]
+fn the_books_links_resolve_and_every_page_is_listed() {
+    let summary = std::fs::read_to_string(book().join("SUMMARY.md")).unwrap();
+    let listed: BTreeSet<String> = links(&summary).into_iter().map(|(_, t)| t).collect();
+    let mut problems = Vec::new();
+    for page in pages() {
+        let name = page.to_string_lossy().to_string();
+        if name != "SUMMARY.md" && !listed.contains(&name) {
+            problems.push(format!("{name}: not in SUMMARY.md"));
+        }
+        let text = std::fs::read_to_string(book().join(&page)).unwrap();
+        for (line, target) in links(&text) {
+            if target.contains("://") || target.starts_with("mailto:") {
+                continue;
+            }
+            let (file, anchor) = target.split_once('#').unwrap_or((&target, ""));
+            let dest =
+                if file.is_empty() { book().join(&page) } else { book().join(&page).parent().unwrap().join(file) };
+            if !dest.exists() {
+                problems.push(format!("{name}:{line}: {target}: no such file"));
+                continue;
+            }
+            if !anchor.is_empty() && !anchors(&std::fs::read_to_string(&dest).unwrap()).contains(anchor) {
+                problems.push(format!("{name}:{line}: {target}: no heading with that anchor"));
+            }
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+}
+
+/// The checker itself, on a page with a known good and bad link each.
+#[test]
+fn the_link_checker_finds_links_and_anchors() {
+    let page =
+        "# A title\n\n## Step 1: do it\n\nSee [here](#step-1-do-it) and ![x](img/a.png).\n```sh\n[not](a link)\n```\n";
+    assert_eq!(links(page), vec![(5, "#step-1-do-it".to_string()), (5, "img/a.png".to_string())]);
+    assert!(anchors(page).contains("step-1-do-it") && anchors(page).contains("a-title"));
+    let b = blocks("```toml file=a.toml\nx = 1\n```\n```sh tested creates=out/p.png\nasv track\n```\n");
+    assert_eq!(
+        (b[0].attr("file"), b[1].flag("tested"), b[1].attr("creates")),
+        (vec!["a.toml"], true, vec!["out/p.png"])
+    );
+}
