@@ -332,6 +332,47 @@ fn cross_validated(problem: &Problem, x: &[Vec<f64>], y: &[f64]) -> Vec<usize> {
     path[..best].to_vec()
 }
 
+/// Relative size below which a direction counts as lying in the span of others.
+const COLLINEAR: f64 = 1e-3;
+
+/// The chosen columns `cols` of `x` without those in the span of the base's
+/// parameter directions and of the columns before them: a dictionary term a
+/// family of the base can already make (`yaw: f1` and `yaw: f2` next to a
+/// thruster arm, whose change moves the yaw moment by a multiple of `f1 - f2`)
+/// leaves the joint fit singular, its standard errors meaningless, and the
+/// pruning then dropped every term (a Munk moment `c u v` in yaw was once
+/// named as four fake families that way).
+fn independent_of(problem: &Problem, base: &[Term], x: &[Vec<f64>], cols: Vec<usize>) -> Vec<usize> {
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let mut add = |mut v: Vec<f64>| -> bool {
+        let norm = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if norm == 0.0 || !norm.is_finite() {
+            return false;
+        }
+        for b in &basis {
+            let d: f64 = v.iter().zip(b).map(|(a, b)| a * b).sum();
+            v.iter_mut().zip(b).for_each(|(a, b)| *a -= d * b);
+        }
+        let left = v.iter().map(|a| a * a).sum::<f64>().sqrt();
+        if left < COLLINEAR * norm {
+            return false;
+        }
+        basis.push(v.into_iter().map(|a| a / left).collect());
+        true
+    };
+    let r0 = problem.residuals(base, &problem.points);
+    for (t, term) in base.iter().enumerate() {
+        for i in (0..term.theta.len()).filter(|&i| term.active[i]) {
+            let mut moved = base.to_vec();
+            let h = 1e-4 * term.theta[i].abs().max(1e-2);
+            moved[t].theta[i] += h;
+            let r = problem.residuals(&moved, &problem.points);
+            add(r.iter().zip(&r0).map(|(a, b)| (a - b) / h).collect());
+        }
+    }
+    cols.into_iter().filter(|&j| add(x.iter().map(|row| row[j]).collect())).collect()
+}
+
 /// The unexplained terms on top of `base` (refitted with them): the
 /// cross-validated pursuit on what `base` leaves, then a joint fit and the
 /// |z| pruning. `None` when no term pays for itself.
@@ -340,7 +381,7 @@ fn candidate(problem: &Problem, base: &[Term], dict: &[Feature]) -> Option<(Fitt
     let mut base = base.to_vec();
     problem.fit(&mut base, &problem.points, 30);
     let (x, y, axis) = design(problem, &base, dict);
-    let cols = cross_validated(problem, &x, &y);
+    let cols = independent_of(problem, &base, &x, cross_validated(problem, &x, &y));
     if cols.is_empty() {
         return None;
     }
