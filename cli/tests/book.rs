@@ -1,8 +1,9 @@
 //! The book (`docs/`) cannot rot:
-//! - every tutorial's command blocks marked `tested` run, in order, in a fresh
-//!   folder outside the repository with only the built `asv` and `codegen` on
-//!   the `PATH`, after the tutorial's `file=NAME` blocks are written there; a
-//!   block's `creates=PATH` files must exist afterwards;
+//! - every tutorial's command blocks marked `tested` run, in the order of
+//!   `SUMMARY.md`, in one fresh folder outside the repository (the book's
+//!   `tutorials/data/` copied in as `data/`) with the built `asv` and
+//!   `codegen` on the `PATH`, after each tutorial's `file=NAME` blocks are
+//!   written there; a block's `creates=PATH` files must exist afterwards;
 //! - the command-line reference is the programs' own `--help`, generated
 //!   (`ASV_BLESS=1` rewrites it) and compared;
 //! - every relative link and `#anchor` in the book points at a page and a
@@ -83,23 +84,31 @@ fn bin_dir() -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_asv")).parent().unwrap().to_path_buf()
 }
 
+/// The tutorials in the order of `SUMMARY.md` (a later one continues in the
+/// folder of the earlier ones).
+fn tutorials() -> Vec<PathBuf> {
+    let summary = std::fs::read_to_string(book().join("SUMMARY.md")).unwrap();
+    links(&summary).into_iter().map(|(_, t)| PathBuf::from(t)).filter(|p| p.starts_with("tutorials")).collect()
+}
+
 #[test]
 fn the_tutorials_run_as_written() {
     let codegen = bin_dir().join(format!("codegen{}", std::env::consts::EXE_SUFFIX));
     assert!(codegen.exists(), "{} is not built (cargo build --release -p codegen)", codegen.display());
     let target = bin_dir().parent().unwrap().to_path_buf();
     let path = format!("{}:{}", bin_dir().display(), std::env::var("PATH").unwrap_or_default());
+    // One folder of the reader's own, outside the repository, with the book's
+    // sample data copied in as the tutorials say.
+    let dir = std::env::temp_dir().join(format!("asv-book-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(dir.join("data")).unwrap();
+    for e in std::fs::read_dir(book().join("tutorials/data")).unwrap() {
+        let p = e.unwrap().path();
+        std::fs::copy(&p, dir.join("data").join(p.file_name().unwrap())).unwrap();
+    }
     let mut ran = 0;
-    for page in pages().iter().filter(|p| p.starts_with("tutorials")) {
-        let text = std::fs::read_to_string(book().join(page)).unwrap();
-        let dir = std::env::temp_dir().join(format!(
-            "asv-book-{}-{}",
-            std::process::id(),
-            page.file_stem().unwrap().to_string_lossy()
-        ));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let all = blocks(&text);
+    for page in tutorials() {
+        let all = blocks(&std::fs::read_to_string(book().join(&page)).unwrap());
         for b in &all {
             if let Some(name) = b.attr("file").first() {
                 std::fs::write(dir.join(name), &b.text).unwrap();
@@ -131,9 +140,9 @@ fn the_tutorials_run_as_written() {
             }
             ran += 1;
         }
-        std::fs::remove_dir_all(&dir).ok();
     }
-    assert!(ran >= 5, "only {ran} tested blocks ran");
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(ran >= 8, "only {ran} tested blocks ran");
 }
 
 /// The command-line reference as the programs print it.

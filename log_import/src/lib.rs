@@ -211,13 +211,22 @@ pub struct Summary {
     pub segments: Vec<SegmentInfo>,
 }
 
+/// A time in seconds for people: at most 6 significant digits, so that a
+/// computed `3 x 0.1` reads 0.3, not 0.30000000000000004.
+fn seconds(t: f64) -> String {
+    let s = format!("{t:.6e}");
+    s.parse::<f64>().map_or(s, |v| v.to_string())
+}
+
 impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let source = if self.dt_is_median { " (the log's median step)" } else { "" };
         writeln!(
             f,
             "  rows read: {}, resampled at dt = {} s{source}, gaps over {} s split",
-            self.rows_read, self.dt, self.max_gap
+            self.rows_read,
+            seconds(self.dt),
+            seconds(self.max_gap)
         )?;
         let line = |d: &raw::Dropped| d.first_line.map_or(String::new(), |l| format!(", first at line {l}"));
         if self.no_time.count > 0 {
