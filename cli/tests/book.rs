@@ -3,7 +3,8 @@
 //!   `SUMMARY.md`, in one fresh folder outside the repository (the book's
 //!   `tutorials/data/` copied in as `data/`) with the built `asv` and
 //!   `codegen` on the `PATH`, after each tutorial's `file=NAME` blocks are
-//!   written there; a block's `creates=PATH` files must exist afterwards;
+//!   written there; a block's `creates=PATH` files must exist afterwards
+//!   (`python` blocks run in `python/tests/test_book.py`, with the package);
 //! - the command-line reference is the programs' own `--help`, generated
 //!   (`ASV_BLESS=1` rewrites it) and compared;
 //! - every relative link and `#anchor` in the book points at a page and a
@@ -111,11 +112,14 @@ fn the_tutorials_run_as_written() {
         let all = blocks(&std::fs::read_to_string(book().join(&page)).unwrap());
         for b in &all {
             if let Some(name) = b.attr("file").first() {
-                std::fs::write(dir.join(name), &b.text).unwrap();
+                let file = dir.join(name);
+                std::fs::create_dir_all(file.parent().unwrap()).unwrap();
+                std::fs::write(file, &b.text).unwrap();
             }
         }
-        for b in all.iter().filter(|b| b.flag("tested")) {
-            assert_eq!(b.lang, "sh", "{}:{}: only sh blocks run", page.display(), b.line);
+        // The tested Python blocks run in the package's tests (python/tests/test_book.py).
+        for b in all.iter().filter(|b| b.flag("tested") && b.lang != "python") {
+            assert_eq!(b.lang, "sh", "{}:{}: only sh and python blocks run", page.display(), b.line);
             let out = Command::new("bash")
                 .args(["-euo", "pipefail", "-c", &b.text])
                 .current_dir(&dir)
@@ -124,6 +128,8 @@ fn the_tutorials_run_as_written() {
                 // (whose compiled dependencies it reuses), as the other CLI tests do.
                 .env("ASV_CACHE_DIR", Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache"))
                 .env("ASV_CACHE_TARGET_DIR", &target)
+                // Cargo builds in the tutorials (a bundle, a crate of the reader's) too.
+                .env("CARGO_TARGET_DIR", &target)
                 .output()
                 .unwrap();
             assert!(
@@ -142,7 +148,7 @@ fn the_tutorials_run_as_written() {
         }
     }
     std::fs::remove_dir_all(&dir).ok();
-    assert!(ran >= 8, "only {ran} tested blocks ran");
+    assert!(ran >= 11, "only {ran} tested blocks ran");
 }
 
 /// The command-line reference as the programs print it.
