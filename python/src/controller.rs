@@ -72,19 +72,6 @@ pub fn kind(name: &str) -> Result<Kind, String> {
     Kind::parse(name).map_err(|e| e.to_string())
 }
 
-/// The weights a line-up runs with when none are given: zeros of the spec's
-/// network (or of no network), which only the classical controllers accept.
-fn no_weights(spec: &codegen::Spec) -> WeightsFile {
-    WeightsFile::zeros(learn::layout_of(spec).unwrap_or(runtime::weights::ResidualLayout {
-        features: vec![],
-        history: 0,
-        dt: spec.dt,
-        hidden: vec![],
-        outputs: vec![],
-        newest: vec![],
-    }))
-}
-
 /// The controller `options` describe for `spec`, and its kind.
 pub fn build(spec: &codegen::Spec, o: &Options) -> Result<(Box<dyn closed_loop::Controller>, Kind), String> {
     use solvers::{QpChoice, SolverChoice};
@@ -114,7 +101,7 @@ pub fn build(spec: &codegen::Spec, o: &Options) -> Result<(Box<dyn closed_loop::
         None if kind.uses_network() => {
             return Err(format!("controller `{}` runs the residual network: give weights=PATH", kind.name()))
         }
-        None => (no_weights(spec), "zero (nominal model)".to_string()),
+        None => (closed_loop::experiment::no_network(spec), "zero (nominal model)".to_string()),
     };
     let lineup = Lineup { weights, weights_name, online, observer };
     let factory = |s: &codegen::Spec| solvers::for_spec(s, solver, qp);

@@ -50,6 +50,9 @@ def test_wrong_spec_and_settings(tmp_path):
         a.Controller(a.Spec.load(ROOT / "asv.toml"), "pretrained")
     with pytest.raises(a.AsvError, match="no residual network"):
         a.Controller(spec, "pretrained", weights=str(ROOT / "weights/paper.safetensors"))
+    # The output-bias estimate acts through the residual: a spec without one is refused.
+    with pytest.raises(a.AsvError, match="no residual network"):
+        a.Controller(spec, "offset-free")
     with pytest.raises(a.AsvError, match="catamaran.safetensors"):
         a.Controller(a.Spec.load(ROOT / "asv.toml"), "pretrained", weights=str(ROOT / "weights/catamaran.safetensors"))
     with pytest.raises(ValueError, match="unknown field `bogus`"):

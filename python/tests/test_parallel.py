@@ -49,7 +49,7 @@ def strip_timing(results):
 
 def test_sweep_on_ray_equals_local(short_scenario):
     ray = require("ray")
-    tasks = a.seed_tasks(str(ROOT / "specs/nominal.toml"), seeds=[1, 2], controllers=["nominal", "offset-free"],
+    tasks = a.seed_tasks(str(ROOT / "specs/nominal.toml"), seeds=[1, 2], controllers=["nominal", "observer"],
                          scenario=str(short_scenario), duration=2.0)
     local = a.sweep(tasks, backend="local", threads=2)
     assert [r["seed"] for r in local] == [1, 2, 1, 2]
