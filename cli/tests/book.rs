@@ -148,7 +148,7 @@ fn the_tutorials_run_as_written() {
         }
     }
     std::fs::remove_dir_all(&dir).ok();
-    assert!(ran >= 11, "only {ran} tested blocks ran");
+    assert!(ran >= 14, "only {ran} tested blocks ran");
 }
 
 /// The command-line reference as the programs print it.
