@@ -420,17 +420,22 @@ fn candidate(problem: &Problem, base: &[Term], dict: &[Feature]) -> Option<(Fitt
 /// better than `fitted` by [`STRONG_EVIDENCE`]. The families kept with the
 /// unexplained terms must then each still lower the criterion by
 /// [`STRONG_EVIDENCE`] (a backward pass, the terms refitted without each):
-/// a structured residual can fake an actuator family too. It runs when the
-/// selection found a family it can stand in for (hull, thrust map), and when it
-/// found none at all: a truth no family has may leave every family short of
-/// strong evidence (a sway force `c u^2` was once not even flagged as a
-/// mismatch). Next to environment or actuator-dynamics families alone it does
-/// not run: there it fitted what a varying current's fit left as a yaw term.
+/// a structured residual can fake an actuator family too. It runs unless every
+/// family found is environment (current, wind, waves) or actuator dynamics
+/// (lag, delay): next to those alone it fitted what a varying current's fit
+/// left as a yaw term. It runs when no family was found at all: a truth no
+/// family has may leave every family short of strong evidence (a sway force
+/// `c u^2` was once not even flagged as a mismatch); and next to a thrust map
+/// no dictionary term is (a saturation faked by a surge drag `-c |v| u` on the
+/// catamaran).
 pub fn replace(problem: &Problem, fitted: &Fitted) -> Option<Replacement> {
     let model = problem.ctx.model;
     // Next to environment and actuator-dynamics families alone, the terms would
-    // only mop up what their own fit leaves (a varying current's, once).
-    if !fitted.terms.is_empty() && !fitted.terms.iter().any(|t| t.effect.is_representable()) {
+    // only mop up what their fit leaves (a varying current's, once).
+    let dynamics = |e: Effect| {
+        matches!(e, Effect::Current | Effect::Wind | Effect::Waves | Effect::ActuatorLag | Effect::InputDelay)
+    };
+    if !fitted.terms.is_empty() && fitted.terms.iter().all(|t| dynamics(t.effect)) {
         return None;
     }
     let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
