@@ -200,7 +200,14 @@ pub struct TrainSummary {
     pub dataset_seconds: f64,
     /// Files written.
     pub files: Vec<PathBuf>,
+    /// The fraction of the model's thrust gain the net cancels through the
+    /// newest thrusts ([`learn::authority::cancelled_thrust_gain`]).
+    pub cancelled_thrust_gain: Option<f64>,
 }
+
+/// Above this [`TrainSummary::cancelled_thrust_gain`], `asv train` warns: the
+/// plan would keep less than half the model's thrust authority.
+pub const CANCELLED_THRUST_WARNING: f64 = 0.5;
 
 /// `asv train`: pretrains the spec's residual on recordings.
 pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
@@ -283,7 +290,9 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     let dir = req.out.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
     let stem = format!("{}_loss", req.out.file_stem().and_then(|s| s.to_str()).unwrap_or("weights"));
     files.extend(plots::line_chart(dir, &stem, &chart).map_err(|e| failed(e.to_string()))?);
-    let summary = TrainSummary { report, config: cfg, recordings: count, dataset_seconds, files };
+    let cancelled_thrust_gain = learn::authority::cancelled_on_dataset(&weights, &spec, &ds, 400);
+    let summary =
+        TrainSummary { report, config: cfg, recordings: count, dataset_seconds, files, cancelled_thrust_gain };
     let json = dir.join(format!("{}_train.json", req.out.file_stem().and_then(|s| s.to_str()).unwrap_or("weights")));
     let text = serde_json::to_string_pretty(&summary).map_err(|e| failed(e.to_string()))?;
     std::fs::write(&json, text + "\n").map_err(|e| failed(format!("{}: {e}", json.display())))?;

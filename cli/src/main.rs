@@ -506,6 +506,16 @@ fn train(args: TrainArgs) -> ExitCode {
                 fmt(&r.validation_rms_nominal),
                 fmt(&r.validation_rms_trained)
             );
+            if let Some(c) = s.cancelled_thrust_gain.filter(|c| *c > learning::CANCELLED_THRUST_WARNING) {
+                eprintln!(
+                    "asv train: warning: the net cancels {:.0} % of the model's thrust gain through the newest thrusts, so the plan \
+                     keeps {:.0} % of its authority and the closed loop will suffer. A thruster lag the spec lacks teaches \
+                     a net this: identify it (asv diagnose) and set [parameters] actuator_lag in the spec, or [train] \
+                     actuator_lag; or leave the thrusts out of [residual] newest.",
+                    100.0 * c,
+                    100.0 * (1.0 - c).max(0.0)
+                );
+            }
             for f in &s.files {
                 println!("  wrote {}", f.display());
             }

@@ -546,3 +546,75 @@ fn online_learning_in_track_and_compare() {
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("lr must be a positive number"), "{}", text(&o));
 }
+
+/// `asv train` warns when the trained net cancels the model's thrust gain
+/// through the newest thrusts (what a thruster lag the spec lacks teaches it,
+/// and what leaves the plan without authority), and not when the vessel has
+/// no lag: the same three-thruster boat and recipe, with a 0.2 s lag in the
+/// truth or none.
+#[test]
+fn train_warns_when_the_net_cancels_the_thrust_gain() {
+    let dir = temp("authority");
+    let target = Path::new(env!("CARGO_BIN_EXE_asv")).ancestors().nth(2).unwrap().to_path_buf();
+    let spec = dir.join("boat.toml");
+    std::fs::write(
+        &spec,
+        "[solver]\nname = \"authority_boat\"\nhorizon = 40\ndt = 0.1\n\n\
+         [vehicle]\nmass = [26.25, 40.0, 3.25]\ndamping = [8.0, 30.0, 3.0]\n\n\
+         [vehicle.thrusters]\nlayout = [{ x = -0.5, y = -0.15, angle_deg = 0.0 }, { x = -0.5, y = 0.15, angle_deg = 0.0 }, { x = 0.45, y = 0.0, angle_deg = 90.0 }]\n\n\
+         [cost]\nstate = [20.0, 20.0, 10.0, 5.0, 1.0, 5.0]\nterminal = [100.0, 100.0, 50.0, 25.0, 5.0, 25.0]\n\n\
+         [bounds.input]\nlower = [-10.0, -10.0, -6.0]\nupper = [20.0, 20.0, 6.0]\n\n\
+         [residual]\nhistory = 2.2\nhidden = [64, 64]\nfeatures = [\"u\", \"v\", \"r\", \"f1\", \"f2\", \"f3\"]\nnewest = [\"f1\", \"f2\", \"f3\"]\n",
+    )
+    .unwrap();
+    let recipe = dir.join("recipe.toml");
+    std::fs::write(&recipe, "[dataset]\nruns = 40\nduration = 60.0\nseed = 1000\n").unwrap();
+    let mut gains = Vec::new();
+    for lag in [0.2, 0.0] {
+        let truth = dir.join(format!("truth-{lag}.toml"));
+        std::fs::write(
+            &truth,
+            format!(
+                "[vessel]\nmass = [[26.25, 0.0, 0.0], [0.0, 40.0, 0.0], [0.0, 0.0, 3.25]]\ndamping = [8.0, 30.0, 3.0]\n\
+                 damping_quadratic = [6.0, 40.0, 2.0]\n\n[vessel.thrusters]\n\
+                 layout = [{{ x = -0.5, y = -0.15, angle_deg = 0.0 }}, {{ x = -0.5, y = 0.15, angle_deg = 0.0 }}, {{ x = 0.45, y = 0.0, angle_deg = 90.0 }}]\n\n\
+                 [vessel.actuators]\nlag = {lag}\nthrust_min = [-10.0, -10.0, -6.0]\nthrust_max = [20.0, 20.0, 6.0]\n"
+            ),
+        )
+        .unwrap();
+        let data = dir.join(format!("data-{lag}"));
+        let weights = dir.join(format!("w-{lag}.safetensors"));
+        let cache = |c: &mut Command| {
+            c.env("ASV_CACHE_DIR", Path::new(env!("CARGO_TARGET_TMPDIR")).join("asv-cache"))
+                .env("ASV_CACHE_TARGET_DIR", &target);
+        };
+        let mut c = asv();
+        cache(&mut c);
+        let out = c
+            .args(["dataset", "-q", "--config", recipe.to_str().unwrap(), "--spec", spec.to_str().unwrap()])
+            .args(["--scenario", truth.to_str().unwrap(), "--out", data.to_str().unwrap()])
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", text(&out));
+        let out = run(&[
+            "train",
+            "-q",
+            "--quick",
+            "--data",
+            data.to_str().unwrap(),
+            "--spec",
+            spec.to_str().unwrap(),
+            "--out",
+            weights.to_str().unwrap(),
+        ]);
+        assert!(out.status.success(), "{}", text(&out));
+        let warned = String::from_utf8_lossy(&out.stderr).contains("warning: the net cancels");
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join(format!("w-{lag}_train.json"))).unwrap()).unwrap();
+        let c = json["cancelled_thrust_gain"].as_f64().unwrap();
+        assert_eq!(warned, c > 0.5, "lag {lag}: cancelled {c}, warned {warned}: {}", text(&out));
+        gains.push(c);
+    }
+    // Measured: 0.92 with the lag and 0.015 without.
+    assert!(gains[0] > 0.5 && gains[1] < 0.2, "cancelled thrust gain with the lag {}, without {}", gains[0], gains[1]);
+}

@@ -15,6 +15,7 @@
 //! controller reads files without this crate.
 #![deny(missing_docs)]
 
+pub mod authority;
 pub mod dataset;
 pub mod deploy;
 pub mod net;
