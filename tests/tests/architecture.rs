@@ -85,7 +85,7 @@ fn crates_depend_only_on_what_their_job_allows() {
         let extra: Vec<&String> = deps.iter().filter(|d| !ok.contains(&d.as_str())).collect();
         assert!(extra.is_empty(), "{name} depends on {extra:?}, outside its allowed {ok:?}");
     }
-    // The rules the README states, by name.
+    // The rules the book states (docs/src/explanation/architecture.md), by name.
     for quiet in ["runtime", "asv", "asv_nominal", "asv_coupled", "sim"] {
         assert!(edges[quiet].is_empty(), "{quiet} must depend on no crate of ours: {:?}", edges[quiet]);
     }
