@@ -93,10 +93,19 @@ fn after_every_swap_the_model_computes_with_exactly_the_new_set() {
     // The version in use and what the model must compute with it.
     let (mut last, mut expected) = (0, zero);
     let (mut taken, mut worst, mut smallest_change) = (0, 0.0f64, f64::INFINITY);
-    // A fixed number of control steps (how many of them find a new set depends
-    // on how the machine schedules the publisher; at least one in 25 must).
+    // At least STEPS control steps and at least SWAPS swaps taken: how many
+    // steps find a new set depends on how the machine schedules the publisher
+    // (on a loaded 2-core machine 41 of 2500 did), so a busy machine runs more
+    // steps rather than fewer swaps; MAX_STEPS bounds a publisher that never runs.
     const STEPS: usize = 2500;
-    for step in 1..=STEPS {
+    const SWAPS: usize = 100;
+    const MAX_STEPS: usize = 200_000;
+    let mut steps = 0;
+    for step in 1..=MAX_STEPS {
+        if step > STEPS && taken >= SWAPS {
+            break;
+        }
+        steps = step;
         if let Some(set) = rx.poll() {
             assert!(set.version > last, "versions go forwards: {} after {last}", set.version);
             let v = set.version;
@@ -129,10 +138,10 @@ fn after_every_swap_the_model_computes_with_exactly_the_new_set() {
     stop.store(true, Ordering::Relaxed);
     let published = publisher.join().unwrap();
     eprintln!(
-        "{published} sets published, {taken} taken by {STEPS} control steps; model vs reference MLP within {worst:e}, \
+        "{published} sets published, {taken} taken by {steps} control steps; model vs reference MLP within {worst:e}, \
          each swap moved the probe by at least {smallest_change:e}"
     );
-    assert!(taken >= STEPS / 25, "only {taken} swaps taken in {STEPS} steps");
+    assert!(taken >= SWAPS, "only {taken} swaps taken in {steps} steps");
     // Each swap is visible: far above the agreement with the reference.
     assert!(smallest_change > 1e-6, "a swap moved the model step by only {smallest_change:e}");
 }
