@@ -288,3 +288,143 @@ fn the_link_checker_finds_links_and_anchors() {
         (vec!["a.toml"], true, vec!["out/p.png"])
     );
 }
+
+/// One row of a key table of `reference/scenario.md`: the table it documents
+/// (`vessel.actuators`; `[[change]]` is `change`), its key and its default cell.
+struct KeyRow {
+    line: usize,
+    table: String,
+    key: String,
+    default: String,
+}
+
+/// The key tables of the scenario page: the rows under each heading that names a
+/// table (`` ## `[vessel.actuators]` ``), outside code blocks.
+fn key_rows(page: &str) -> Vec<KeyRow> {
+    let (mut fenced, mut table, mut out) = (false, None::<String>, Vec::new());
+    for (i, line) in page.lines().enumerate() {
+        if line.trim_start().starts_with("```") {
+            fenced = !fenced;
+        } else if fenced {
+        } else if line.starts_with('#') {
+            // The heading's first code span, when it is `[name]` or `[[name]]`.
+            let span = line.split('`').nth(1).unwrap_or("");
+            table = (span.starts_with('[') && span.ends_with(']')).then(|| span.trim_matches(['[', ']']).to_string());
+        } else if let (Some(t), Some(rest)) = (&table, line.strip_prefix("| `")) {
+            let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+            let key = rest.split('`').next().unwrap().to_string();
+            out.push(KeyRow { line: i + 1, table: t.clone(), key, default: cells[3].to_string() });
+        }
+    }
+    out
+}
+
+/// The table at a dotted path of a TOML document (an array of tables: its first).
+fn table_at<'a>(doc: &'a mut toml::Table, path: &str) -> Option<&'a mut toml::Table> {
+    let mut t = doc;
+    for part in path.split('.') {
+        t = match t.get_mut(part)? {
+            toml::Value::Table(next) => next,
+            toml::Value::Array(a) => a.first_mut()?.as_table_mut()?,
+            _ => return None,
+        };
+    }
+    Some(t)
+}
+
+/// The keys of `t` (under `prefix`) that no row documents.
+fn undocumented(t: &toml::Table, prefix: &str, documented: &BTreeSet<String>, out: &mut Vec<String>) {
+    for (k, v) in t {
+        let path = if prefix.is_empty() { k.clone() } else { format!("{prefix}.{k}") };
+        if documented.contains(&path) {
+            continue;
+        }
+        match v {
+            toml::Value::Table(sub) => undocumented(sub, &path, documented, out),
+            toml::Value::Array(a) if !a.is_empty() && a.iter().all(toml::Value::is_table) => {
+                for sub in a {
+                    undocumented(sub.as_table().unwrap(), &path, documented, out);
+                }
+            }
+            _ => out.push(path),
+        }
+    }
+}
+
+/// The scenario reference is the parser's: its example files parse and run in
+/// the simulator; every key its tables name is in an example (which the
+/// parser, refusing unknown keys, accepts) and every key of the examples is in
+/// a table; and each default written as a TOML value is the parser's default:
+/// the example with the key set to it parses to the example without the key.
+#[test]
+fn the_scenario_reference_is_the_parser() {
+    use sim::scenario::{Scenario, Simulator};
+    let page = std::fs::read_to_string(book().join("reference/scenario.md")).unwrap();
+    let rows = key_rows(&page);
+    assert!(rows.len() >= 85, "only {} key rows found", rows.len());
+    let mut examples: Vec<(String, toml::Table)> = Vec::new();
+    for b in blocks(&page).iter().filter(|b| b.lang == "toml") {
+        let files = b.attr("file");
+        let name = *files.first().unwrap_or_else(|| panic!("scenario.md:{}: a toml block without file=", b.line));
+        let s = Scenario::parse(&b.text, name).unwrap_or_else(|e| panic!("scenario.md:{}: {e}", b.line));
+        // It runs: the vessel is valid for the simulator too.
+        let mut world = Simulator::new(&s, Simulator::start(&s, [0.0; 6]));
+        for _ in 0..100 {
+            world.step(&vec![1.0; s.vessel.nu()]);
+        }
+        assert!(world.state().iter().all(|x| x.is_finite()), "{name}: {:?}", world.state());
+        examples.push((name.to_string(), b.text.parse::<toml::Table>().unwrap()));
+    }
+    assert!(examples.iter().any(|(n, _)| n == "example-scenario.toml"), "no complete example");
+    let documented: BTreeSet<String> = rows.iter().map(|r| format!("{}.{}", r.table, r.key)).collect();
+    let mut problems = Vec::new();
+    for (name, doc) in &examples {
+        let mut extra = Vec::new();
+        undocumented(doc, "", &documented, &mut extra);
+        problems.extend(extra.into_iter().map(|k| format!("{name}: `{k}` is in no table")));
+    }
+    let mut checked = 0;
+    for r in &rows {
+        let holder = examples.iter().find(|(_, d)| {
+            let mut d = d.clone();
+            table_at(&mut d, &r.table).is_some_and(|t| t.contains_key(&r.key))
+        });
+        let Some((name, doc)) = holder else {
+            problems.push(format!("scenario.md:{}: `{}.{}` is in no example", r.line, r.table, r.key));
+            continue;
+        };
+        // A default of one code span is a TOML value, or the name of another key of the table.
+        let Some(value) = r.default.strip_prefix('`').and_then(|d| d.strip_suffix('`')).filter(|d| !d.contains('`'))
+        else {
+            continue;
+        };
+        if rows.iter().any(|o| o.table == r.table && o.key == value) {
+            continue;
+        }
+        let Ok(literal) = format!("v = {value}").parse::<toml::Table>() else {
+            problems.push(format!("scenario.md:{}: default `{value}` is not a TOML value", r.line));
+            continue;
+        };
+        let (mut with, mut without) = (doc.clone(), doc.clone());
+        table_at(&mut with, &r.table).unwrap().insert(r.key.clone(), literal["v"].clone());
+        table_at(&mut without, &r.table).unwrap().remove(&r.key);
+        let parse = |d: &toml::Table| Scenario::parse(&toml::to_string(d).unwrap(), name);
+        match (parse(&with), parse(&without)) {
+            (Ok(a), Ok(b)) if a == b => checked += 1,
+            (a, b) => problems.push(format!(
+                "scenario.md:{}: `{}.{}` = {value} is not the default ({:?} vs {:?})",
+                r.line,
+                r.table,
+                r.key,
+                a.map(|_| "parses").map_err(|e| e.to_string()),
+                b.map(|_| "parses").map_err(|e| e.to_string())
+            )),
+        }
+    }
+    assert!(problems.is_empty(), "{}", problems.join("\n"));
+    assert!(checked >= 70, "only {checked} defaults checked");
+    // "Integers are accepted where numbers are expected."
+    let s =
+        Scenario::parse("[simulation]\nduration = 180\n[vessel.actuators]\nlag = [0, 0, 1, 0]\n", "i.toml").unwrap();
+    assert_eq!((s.simulation.duration, s.vessel.actuators.lag.get(2)), (180.0, 1.0));
+}
