@@ -15,6 +15,47 @@
 //! [`expr`] is the expression language of `[[vehicle.force]]` terms and
 //! [`diagnostics`] the error rendering. Generation ([`generate`]) is a pure
 //! function from spec text to files.
+//!
+//! **May depend on:** no crate of this workspace (the generated crates, the
+//! generic solver, the diagnosis and the learner build on it, so it builds on
+//! none of them; `tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! A spec as text to the files of its crate: the constants carry the horizon
+//! and the spec's semantic hash.
+//!
+//! ```
+//! let src = r#"
+//! [solver]
+//! name = "demo"
+//! horizon = 10
+//! dt = 0.1
+//!
+//! [vehicle]
+//! mass = [18.0, 36.0, 2.25]
+//! damping = [4.0, 5.33, 0.90]
+//!
+//! [vehicle.thrusters]
+//! a = 0.45
+//! b = 0.90
+//!
+//! [cost]
+//! state = [20.0, 20.0, 5.0, 40.0, 40.0, 20.0]
+//! input = [1.0, 1.0, 1.0, 1.0]
+//! terminal = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0]
+//!
+//! [bounds.input]
+//! lower = [-6.0, -6.0, -6.0, -6.0]
+//! upper = [6.0, 6.0, 6.0, 6.0]
+//! "#;
+//! let (spec, files) = codegen::generate(src, "demo.toml").unwrap();
+//! assert_eq!((spec.name.as_str(), spec.horizon, spec.nu()), ("demo", 10, 4));
+//! let consts = files.iter().find(|f| f.path.ends_with("src/consts.rs")).unwrap();
+//! assert!(consts.contents.contains("pub const N: usize = 10;"));
+//! assert!(consts.contents.contains(&format!("{:#018x}", spec.semantic_hash)));
+//! assert!(files.iter().any(|f| f.path.ends_with("Cargo.toml")));
+//! ```
 #![deny(missing_docs)]
 
 pub mod diagnostics;
