@@ -18,16 +18,38 @@
 //!   fast path) and Clarabel on the dense condensed QP or the sparse
 //!   multiple-shooting QP (the oracle, and the one for soft state bounds).
 //!
-//! ```ignore
-//! runtime::generated_model!(pub Paper = asv_nominal);
-//! let mut mpc = runtime::Rti::<Paper>::new(runtime::Settings::default())?;
-//! mpc.initialize(&x0)?;
-//! loop {
-//!     mpc.set_reference(&x_ref, &u_ref)?;
-//!     mpc.prepare();                  // before the measurement
-//!     let report = mpc.feedback(&x_hat);
-//!     apply(mpc.input());
-//! }
+//! **May depend on:** no crate of this workspace. The runtime is what a vessel
+//! embeds, and the solver cache builds it from its sources alone; a generated
+//! crate comes in through [`generated_model!`] in the crate that uses both
+//! (`tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! The nominal model's controller (`generated/asv_nominal`, thrust bounds
+//! ±6 N) one step from rest, asked to hold a point 5 m ahead: both surge
+//! thrusters (`B`'s first row is `[1, 1, 0, 0]`) push forward, within the
+//! bounds. [`Rti`] splits the same step into `prepare` (before the measurement)
+//! and `feedback`.
+//!
+//! ```
+//! use runtime::Model;
+//! runtime::generated_model!(Nominal = asv_nominal);
+//!
+//! let (n, nx, nu) = (Nominal::N, Nominal::NX, Nominal::NU);
+//! let mut mpc = runtime::Mpc::<Nominal>::new(runtime::Settings::default()).unwrap();
+//! let x0 = [0.0; 6]; // x, y, psi, u, v, r
+//! mpc.initialize(&x0).unwrap();
+//!
+//! let mut x_ref = vec![0.0; (n + 1) * nx];
+//! x_ref.chunks_mut(nx).for_each(|x| x[0] = 5.0);
+//! let u_ref = vec![0.0; n * nu];
+//! let report = mpc.step(&x_ref, &u_ref, &x0).unwrap();
+//! let f = mpc.input().to_vec();
+//! mpc.applied(&x0, &f).unwrap();
+//!
+//! assert_eq!(report.status, runtime::Status::Solved);
+//! assert!(f.iter().all(|fi| fi.abs() <= 6.0 + 1e-9), "{f:?}");
+//! assert!(f[0] > 1.0 && f[1] > 1.0, "surge thrust forward: {f:?}");
 //! ```
 #![deny(missing_docs)]
 
