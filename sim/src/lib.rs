@@ -25,6 +25,32 @@
 //! truth must not share code with the models it checks, or a bug in that code
 //! would be in both and invisible. Tests in `tests/tests/front_end.rs` check the
 //! copies agree where they should.
+//!
+//! **May depend on:** no crate of this workspace (it uses `codegen` only in its
+//! tests; `tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! The paper's scenario with the waves and wind switched off, the vessel at
+//! rest with its four thrusters idle for 5 s: the current (towards 0.5 rad, at
+//! most 0.15 m/s) carries it downstream, into the first quadrant and no
+//! faster than the current's limit.
+//!
+//! ```
+//! use sim::scenario::{Scenario, Simulator};
+//!
+//! let mut scenario = Scenario::paper();
+//! scenario.waves.enabled = false;
+//! scenario.wind.enabled = false;
+//! let mut sim = Simulator::new(&scenario, [0.0; 6]);
+//! while sim.time() < 5.0 - 1e-9 {
+//!     sim.step(&[0.0; 4]);
+//! }
+//! let [x, y, ..] = sim.state();
+//! let drift = x.hypot(y);
+//! assert!(x > 0.0 && y > 0.0, "downstream: ({x}, {y})");
+//! assert!(drift > 0.01 && drift < 0.15 * 5.0, "{drift} m");
+//! ```
 
 #![deny(missing_docs)]
 // The numerics index small fixed-size matrices by row and column as the equations
