@@ -188,6 +188,83 @@ pub const MAX_THRUSTERS: usize = 64;
 
 /// Checks `[vessel.thrusters]` and returns the thruster count K, or the key
 /// path to point at and what is wrong.
+/// Whether `m` is symmetric (to 1e-9 of its largest entry) with positive
+/// leading principal minors (Sylvester's criterion): a mass matrix.
+fn symmetric_positive_definite(m: &[[f64; 3]; 3]) -> bool {
+    let scale = m.iter().flatten().fold(0.0f64, |a, v| a.max(v.abs()));
+    let symmetric = (0..3).all(|i| (0..3).all(|j| (m[i][j] - m[j][i]).abs() <= 1e-9 * scale));
+    let d1 = m[0][0];
+    let d2 = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+    let d3 = m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1]) - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
+        + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0]);
+    m.iter().flatten().all(|v| v.is_finite()) && symmetric && d1 > 0.0 && d2 > 0.0 && d3 > 0.0
+}
+
+/// The vessel's extra force terms, thrust loss and drift against its `nu`
+/// thrusters (0-based indices), and its mass matrix: what [`Vessel::new`]
+/// refuses, as a located error rather than a panic in [`Simulator::new`].
+fn check_vessel_terms(v: &VesselParams, nu: usize) -> Result<(), (Vec<&'static str>, String)> {
+    use crate::vessel::Factor;
+    for (i, e) in v.extra.iter().enumerate() {
+        if e.axis > 2 {
+            return Err((
+                vec!["vessel", "extra"],
+                format!(
+                    "[[vessel.extra]] number {}: axis must be 0 (surge), 1 (sway) or 2 (yaw), found {}",
+                    i + 1,
+                    e.axis
+                ),
+            ));
+        }
+        if let Some(k) = e.factors.iter().find_map(|f| match f {
+            Factor::Thrust(k) | Factor::AbsThrust(k) if *k >= nu => Some(*k),
+            _ => None,
+        }) {
+            return Err((
+                vec!["vessel", "extra"],
+                format!(
+                    "[[vessel.extra]] number {}: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
+                    i + 1,
+                    nu - 1
+                ),
+            ));
+        }
+        if !e.coefficient.is_finite() {
+            return Err((
+                vec!["vessel", "extra"],
+                format!("[[vessel.extra]] number {}: coefficient must be a finite number", i + 1),
+            ));
+        }
+    }
+    if let Some(l) = &v.thrust_loss {
+        if l.coefficient.len() != nu || l.coefficient.iter().any(|c| !c.is_finite()) {
+            return Err((
+                vec!["vessel", "thrust_loss", "coefficient"],
+                format!(
+                    "vessel.thrust_loss.coefficient needs {nu} finite numbers (one per thruster), found {}",
+                    l.coefficient.len()
+                ),
+            ));
+        }
+    }
+    if let Some(k) = v.drift.loss_thruster.filter(|k| *k >= nu) {
+        return Err((
+            vec!["vessel", "drift", "loss_thruster"],
+            format!(
+                "vessel.drift.loss_thruster: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
+                nu - 1
+            ),
+        ));
+    }
+    if crate::vessel::Vessel::new(v.clone(), [0.0; 6]).is_none() {
+        return Err((
+            vec!["vessel", "mass"],
+            "the vessel cannot be built: its mass matrix is singular (vessel.mass must be invertible)".to_string(),
+        ));
+    }
+    Ok(())
+}
+
 fn check_thrusters(v: &VesselParams) -> Result<usize, (Vec<&'static str>, String)> {
     let here = |key: &'static str| vec!["vessel", "thrusters", key];
     let Some(t) = &v.thrusters else { return Ok(4) };
@@ -300,7 +377,7 @@ impl Scenario {
                 "simulation.substeps must be between 1 and 1000",
             ),
             (
-                crate::vessel::inverse3(&s.vessel.mass).is_some(),
+                symmetric_positive_definite(&s.vessel.mass),
                 "vessel",
                 "mass",
                 "vessel.mass must be symmetric positive definite",
@@ -379,6 +456,7 @@ impl Scenario {
             }
             previous = c.at;
         }
+        check_vessel_terms(&s.vessel, nu).map_err(|(path, message)| located(&path, message))?;
         Ok(s)
     }
 
@@ -519,6 +597,42 @@ mod tests {
         s.wind.frontal_area = 0.45 * 0.14;
         s.wind.lateral_area = 0.90 * 0.14;
         assert_eq!(s, Scenario::paper());
+    }
+
+    /// What the simulator cannot build is refused by the parser, located,
+    /// rather than a panic when the run starts; what it can build runs.
+    #[test]
+    fn vessel_terms_the_simulator_cannot_build_are_located_errors() {
+        let ok = "[[vessel.extra]]\naxis = 2\ncoefficient = -0.2\nfactors = [\"v\", { thrust = 3 }]\n\n\
+                  [vessel.thrust_loss]\nform = \"deduction\"\ncoefficient = [0.1, 0.1, 0.0, 0.0]\n\n\
+                  [vessel.drift]\nloss_thruster = 3\nloss_at = 1.0\nloss_efficiency = 0.5\n";
+        let s = Scenario::parse(ok, "ok.toml").unwrap();
+        let mut world = Simulator::new(&s, [0.0; 6]);
+        world.step(&[1.0, 1.0, 0.5, -0.5]);
+        assert!(world.vessel.q.iter().all(|v| v.is_finite()));
+        for (bad, line, says) in [
+            (ok.replace("axis = 2", "axis = 3"), 1, "axis must be 0 (surge), 1 (sway) or 2 (yaw), found 3"),
+            (
+                ok.replace("{ thrust = 3 }", "{ abs_thrust = 4 }"),
+                1,
+                "thruster 4 does not exist (0-based, the vessel has 4: 0..3)",
+            ),
+            (ok.replace("[0.1, 0.1, 0.0, 0.0]", "[0.1, 0.1]"), 8, "needs 4 finite numbers (one per thruster), found 2"),
+            (ok.replace("loss_thruster = 3", "loss_thruster = 4"), 11, "loss_thruster: thruster 4 does not exist"),
+            (
+                "[vessel]\nmass = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]\n".to_string(),
+                2,
+                "symmetric positive definite",
+            ),
+            (
+                "[vessel]\nmass = [[20.0, 1.0, 0.0], [0.0, 30.0, 0.0], [0.0, 0.0, 2.0]]\n".to_string(),
+                2,
+                "symmetric positive definite",
+            ),
+        ] {
+            let e = Scenario::parse(&bad, "bad.toml").unwrap_err().to_string();
+            assert!(e.starts_with(&format!("bad.toml:{line}:")) && e.contains(says), "{e}\n{bad}");
+        }
     }
 
     #[test]
