@@ -71,6 +71,53 @@
 //! ..., found ...`; a bad log `RAW.csv:LINE: column 'X': expected a number, found "..."`;
 //! a mapped column the log lacks names the map's line, the closest header name, and the
 //! names found. What the reader accepts is in [`raw`].
+//!
+//! **May depend on:** `sim` only (for the recording format it writes;
+//! `tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! Twelve rows at 100 ms of a vessel heading east (compass 90 deg) at 0.5 m/s,
+//! one thruster logged in kN: one recording, in SI units, with the heading in
+//! radians and the surge speed derived from the positions.
+//!
+//! ```
+//! let map = log_import::Map::parse(
+//!     r#"
+//! [time]
+//! column = "ms"
+//! unit = "ms"
+//!
+//! [position]
+//! north = { column = "n", unit = "m" }
+//! east = { column = "e", unit = "m" }
+//!
+//! [heading]
+//! column = "hdg"
+//! unit = "deg"
+//!
+//! [[thruster]]
+//! column = "thrust"
+//! unit = "kN"
+//! "#,
+//!     "map.toml",
+//! )
+//! .unwrap();
+//! let mut csv = String::from("ms,n,e,hdg,thrust\n");
+//! for i in 0..12 {
+//!     csv += &format!("{},0.0,{},90.0,0.002\n", 100 * i, 0.05 * i as f64);
+//! }
+//! let import = log_import::import(&map, csv.as_bytes(), "log.csv").unwrap();
+//!
+//! assert_eq!(import.recordings.len(), 1);
+//! let rec = &import.recordings[0];
+//! assert_eq!((rec.samples.len(), rec.dt), (12, 0.1));
+//! let s = &rec.samples[5];
+//! assert!((s.q[1] - 0.25).abs() < 1e-9 && s.q[0].abs() < 1e-9, "{:?}", s.q);
+//! assert!((s.q[2] - std::f64::consts::FRAC_PI_2).abs() < 1e-9);
+//! assert!((s.q[3] - 0.5).abs() < 1e-6 && s.q[4].abs() < 1e-6, "u, v: {:?}", s.q);
+//! assert!((s.f[0] - 2.0).abs() < 1e-9);
+//! ```
 
 pub mod geo;
 pub mod map;
