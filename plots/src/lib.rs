@@ -19,6 +19,38 @@
 //! (`plots/assets/DejaVuSans.ttf`, license in `plots/assets/DejaVuSans-LICENSE.txt`), so PNG output does not
 //! depend on the fonts installed on the machine. Non-finite samples are skipped (lines break there); a
 //! series with no finite sample at all, empty input and mismatched lengths are errors.
+//!
+//! **May depend on:** no crate of this workspace (plain data in, files out;
+//! `tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! A loss curve on a log axis with a marker, into a temporary folder: an SVG that
+//! carries the title and the series' label, and a 1200x800 PNG.
+//!
+//! ```
+//! let dir = std::env::temp_dir().join(format!("plots-doc-{}", std::process::id()));
+//! let epoch: Vec<f64> = (0..20).map(f64::from).collect();
+//! let loss: Vec<f64> = epoch.iter().map(|e| (-0.3 * e).exp()).collect();
+//! let chart = plots::LineChart {
+//!     title: "Training loss",
+//!     x_label: "epoch",
+//!     y_label: "loss",
+//!     series: &[("validation", &epoch, &loss)],
+//!     log_y: true,
+//!     markers: &[plots::Marker { x: 10.0, label: "decay" }],
+//! };
+//! let written = plots::line_chart(&dir, "loss", &chart).unwrap();
+//! assert_eq!(written, [dir.join("loss.svg"), dir.join("loss.png")]);
+//!
+//! let svg = std::fs::read_to_string(dir.join("loss.svg")).unwrap();
+//! assert!(svg.contains("Training loss") && svg.contains("validation"));
+//! let png = std::fs::read(dir.join("loss.png")).unwrap();
+//! assert_eq!(&png[1..4], b"PNG");
+//! let size = |at: usize| u32::from_be_bytes(png[at..at + 4].try_into().unwrap());
+//! assert_eq!((size(16), size(20)), (1200, 800)); // the IHDR chunk's width and height
+//! std::fs::remove_dir_all(&dir).unwrap();
+//! ```
 
 #![deny(missing_docs)]
 
