@@ -19,6 +19,57 @@
 //!   end is in both, so generic-vs-generated tests cannot catch it; the checks of
 //!   the front end against the hand-written model of eq. 1-5
 //!   (`tests/tests/front_end.rs`, `tests/tests/sensitivities.rs`) do.
+//!
+//! **May depend on:** `codegen` (the spec and its model graph) and `runtime`
+//! (the Clarabel wrapper, the condensed-QP layout and the converged mode);
+//! nothing else of this workspace (`tests/tests/architecture.rs` checks the edges).
+//!
+//! # Example
+//!
+//! A spec read at run time (the paper's nominal model, 10 steps): one model step
+//! against the closed form of surge under linear damping, `u(t) = F/d (1 -
+//! e^(-d t / m))`, then one real-time iteration towards a point 5 m ahead.
+//!
+//! ```
+//! let src = r#"
+//! [solver]
+//! name = "demo"
+//! horizon = 10
+//! dt = 0.1
+//!
+//! [vehicle]
+//! mass = [18.0, 36.0, 2.25]
+//! damping = [4.0, 5.33, 0.90]
+//!
+//! [vehicle.thrusters]
+//! a = 0.45
+//! b = 0.90
+//!
+//! [cost]
+//! state = [20.0, 20.0, 5.0, 40.0, 40.0, 20.0]
+//! input = [1.0, 1.0, 1.0, 1.0]
+//! terminal = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0]
+//!
+//! [bounds.input]
+//! lower = [-6.0, -6.0, -6.0, -6.0]
+//! upper = [6.0, 6.0, 6.0, 6.0]
+//! "#;
+//! let spec = codegen::Spec::parse(src, "demo.toml").unwrap();
+//! let mut solver = generic::GenericSolver::new(&spec, Default::default()).unwrap();
+//!
+//! // 1 N on each surge thruster for one period from rest.
+//! let q = solver.step(&[0.0; 6], &[1.0, 1.0, 0.0, 0.0]);
+//! let u = 2.0 / 4.0 * (1.0 - (-4.0 * 0.1 / 18.0_f64).exp());
+//! assert!((q[3] - u).abs() < 1e-9, "{} against {u}", q[3]);
+//!
+//! let mut x_ref = vec![0.0; 11 * 6];
+//! x_ref.chunks_mut(6).for_each(|x| x[0] = 5.0);
+//! solver.set_reference(&x_ref, &[0.0; 10 * 4]).unwrap();
+//! let (status, f) = solver.rti(&[0.0; 6]).unwrap();
+//! assert_eq!(status, runtime::QpStatus::Solved);
+//! assert!(f.iter().all(|fi| fi.abs() <= 6.0 + 1e-6), "{f:?}");
+//! assert!(f[0] > 1.0 && f[1] > 1.0, "surge thrust forward: {f:?}");
+//! ```
 
 #![deny(missing_docs)]
 
