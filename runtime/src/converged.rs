@@ -183,25 +183,31 @@ pub enum Outcome {
 }
 
 impl Outcome {
-    /// The name `asv solve` reports: `solved`, `max_iterations`,
-    /// `line_search_failed`, or the QP's status in lower case.
+    /// The name `asv solve` reports: `solved`, `max_iterations` (of the SQP),
+    /// `line_search_failed`, or a QP's failure as `qp_` and its
+    /// [`qp_status_name`] (`qp_max_iterations`, `qp_infeasible`,
+    /// `qp_numerical_error`).
     pub fn name(&self) -> String {
         match self {
             Outcome::Solved => "solved".into(),
             Outcome::MaxIterations => "max_iterations".into(),
             Outcome::LineSearchFailed => "line_search_failed".into(),
-            Outcome::Qp(s) => qp_status_name(*s),
+            Outcome::Qp(QpStatus::Solved) => "solved".into(),
+            Outcome::Qp(s) => format!("qp_{}", qp_status_name(*s)),
         }
     }
 }
 
-/// A QP status as `asv solve` names it: `solved`, or its variant in lower case.
+/// A QP status as `asv solve` and the C ABI name it: `solved`,
+/// `max_iterations`, `infeasible`, `numerical_error`.
 pub fn qp_status_name(s: QpStatus) -> String {
-    if s == QpStatus::Solved {
-        "solved".to_string()
-    } else {
-        format!("{s:?}").to_lowercase()
+    match s {
+        QpStatus::Solved => "solved",
+        QpStatus::MaxIterations => "max_iterations",
+        QpStatus::Infeasible => "infeasible",
+        QpStatus::NumericalError => "numerical_error",
     }
+    .to_string()
 }
 
 /// The converged solution.
