@@ -7,6 +7,38 @@
 //! the same loop. The controllers are the generated solver of any
 //! [`runtime::Model`] ([`Generated`]) and the generic solver for any spec
 //! ([`GenericController`]).
+//!
+//! **May depend on:** `codegen`, `generic`, `learn`, `runtime`, `sim` and
+//! `solver_cache`; never on a generated crate (the caller picks the compiled-in
+//! model: `solvers`, `asv`) nor on `cli` (`tests/tests/architecture.rs` checks
+//! the edges).
+//!
+//! # Example
+//!
+//! The nominal model's generated solver (`generated/asv_nominal`) on the paper's
+//! scenario for 10 s: it starts the scenario's 0.5 m off the sinusoid, at least
+//! halves that distance without a fallback, and never leaves the spec's ±6 N.
+//!
+//! ```
+//! runtime::generated_model!(Nominal = asv_nominal);
+//!
+//! let src = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../specs/nominal.toml"));
+//! let spec = codegen::Spec::parse(src, "nominal.toml").unwrap();
+//! let mut scenario = sim::scenario::Scenario::paper();
+//! scenario.simulation.duration = 10.0;
+//! let settings = runtime::Settings::default();
+//! let mut controller = closed_loop::Generated::<Nominal>::new(settings, "nominal".into()).unwrap();
+//! let run = closed_loop::run(&spec, &scenario, &mut controller, Default::default()).unwrap();
+//!
+//! let distance = |k: usize| {
+//!     let (q, r) = (run.states[k], run.reference[k]);
+//!     (q[0] - r[0]).hypot(q[1] - r[1])
+//! };
+//! assert_eq!((run.t.len(), run.fallbacks), (100, 0));
+//! assert!((distance(0) - 0.5).abs() < 1e-9);
+//! assert!(distance(99) < 0.5 * distance(0), "{} m after 10 s", distance(99));
+//! assert!(run.commands.iter().all(|f| f.abs() <= 6.0 + 1e-9));
+//! ```
 
 #![deny(missing_docs)]
 
