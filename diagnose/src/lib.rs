@@ -18,6 +18,69 @@
 //! 7. [`report`]: the JSON and Markdown reports.
 //!
 //! [`diagnose`] runs them in order and returns an [`Analysis`].
+//!
+//! **May depend on:** `codegen` (the model's front end) and `sim` (the
+//! recording format); nothing of the controller side (`tests/tests/architecture.rs`
+//! checks the edges).
+//!
+//! # Example
+//!
+//! The locate step on a 60 s recording of the nominal model going straight ahead
+//! with its surge speed swinging, the commands those of a vessel that also feels
+//! a steady 1 N push forward the model lacks: the residual is in surge alone,
+//! `1 N / m11 = 1/18 m/s^2`.
+//!
+//! ```
+//! use diagnose::{data::Data, locate, model::VesselModel, replay};
+//! use sim::recording::{Recording, Sample};
+//!
+//! let model = VesselModel::parse(
+//!     r#"
+//! [solver]
+//! name = "demo"
+//! horizon = 10
+//! dt = 0.1
+//!
+//! [vehicle]
+//! mass = [18.0, 36.0, 2.25]
+//! damping = [4.0, 5.33, 0.90]
+//!
+//! [vehicle.thrusters]
+//! a = 0.45
+//! b = 0.90
+//!
+//! [cost]
+//! state = [20.0, 20.0, 5.0, 40.0, 40.0, 20.0]
+//! input = [1.0, 1.0, 1.0, 1.0]
+//! terminal = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0]
+//!
+//! [bounds.input]
+//! lower = [-6.0, -6.0, -6.0, -6.0]
+//! upper = [6.0, 6.0, 6.0, 6.0]
+//! "#,
+//!     "demo.toml",
+//! )
+//! .unwrap();
+//! let (m, d, dt, push) = (18.0, 4.0, 0.1, 1.0);
+//! let speed = |k: usize| 0.5 + 0.2 * (0.5 * k as f64 * dt).sin();
+//! let (mut x, mut samples) = (0.0, vec![]);
+//! for k in 0..=600 {
+//!     let (u, u_next) = (speed(k), speed(k + 1));
+//!     // The surge thrust that, with the push, takes u to u_next over the period.
+//!     let f = m * (u_next - u) / dt + d * 0.5 * (u + u_next) - push;
+//!     samples.push(Sample { t: k as f64 * dt, q: [x, 0.0, 0.0, u, 0.0, 0.0], f: vec![f / 2.0, f / 2.0, 0.0, 0.0] });
+//!     x += 0.5 * (u + u_next) * dt;
+//! }
+//! let data = Data::new(&Recording::new(samples).unwrap(), "push.csv", "training").unwrap();
+//!
+//! let acc = replay::residual_acceleration(&model, &data);
+//! let force: Vec<[f64; 3]> = acc.iter().map(|a| [m * a[0], 36.0 * a[1], 2.25 * a[2]]).collect();
+//! let location = locate::locate(&model, &data, &acc, &force);
+//! let [surge, sway, yaw] = [0, 1, 2].map(|i| &location.axes[i]);
+//! assert!(surge.significant && (surge.rms - push / m).abs() < 1e-9, "{surge:?}");
+//! assert!(!sway.significant && !yaw.significant);
+//! assert!(location.spectrum.peak.is_none(), "a steady push has no spectral peak");
+//! ```
 #![deny(missing_docs)]
 
 pub mod cases;
