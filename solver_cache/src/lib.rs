@@ -25,6 +25,56 @@
 //! sources). A later run whose stamp matches loads the library without
 //! running cargo; any change rebuilds, incrementally, in a target folder that
 //! all entries share (so the runtime's dependencies are compiled once).
+//!
+//! **May depend on:** `codegen` only: it generates crates and loads libraries,
+//! and links no solver (not `runtime`, whose sources it builds from, nor a
+//! generated crate; `tests/tests/architecture.rs` checks the edge).
+//!
+//! # Example
+//!
+//! Where a spec's library lives, without building it (a build takes a minute):
+//! the entry is named by the semantic hash, so a spec that differs only in
+//! comments and number spelling (`4` for `4.0`) shares it, and one with another
+//! damping value does not.
+//!
+//! ```
+//! let spec = |damping: &str, comment: &str| {
+//!     let src = format!(
+//!         r#"{comment}
+//! [solver]
+//! name = "demo"
+//! horizon = 10
+//! dt = 0.1
+//!
+//! [vehicle]
+//! damping = [{damping}]
+//! mass = [18.0, 36.0, 2.25]
+//!
+//! [vehicle.thrusters]
+//! a = 0.45
+//! b = 0.90
+//!
+//! [cost]
+//! state = [20.0, 20.0, 5.0, 40.0, 40.0, 20.0]
+//! input = [1.0, 1.0, 1.0, 1.0]
+//! terminal = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0]
+//!
+//! [bounds.input]
+//! lower = [-6.0, -6.0, -6.0, -6.0]
+//! upper = [6.0, 6.0, 6.0, 6.0]
+//! "#
+//!     );
+//!     codegen::Spec::parse(&src, "demo.toml").unwrap()
+//! };
+//! let root = std::env::temp_dir().join("asv-doc-cache");
+//! let cache = solver_cache::Cache::at(&root);
+//!
+//! let paper = spec("4.0, 5.33, 0.90", "");
+//! let entry = cache.entry(&paper);
+//! assert_eq!(entry, root.join(format!("demo-{:016x}", paper.semantic_hash)));
+//! assert_eq!(cache.entry(&spec("4, 5.33, 0.9", "# the same model")), entry);
+//! assert_ne!(cache.entry(&spec("4.5, 5.33, 0.90", "")), entry);
+//! ```
 
 #![deny(missing_docs)]
 
