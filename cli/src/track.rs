@@ -153,7 +153,7 @@ pub fn run(
         distance_error: &dist,
         heading_error: &head,
         forces: &forces.iter().map(Vec::as_slice).collect::<Vec<_>>(),
-        force_bound: spec.input_upper.iter().cloned().fold(0.0, f64::max),
+        force_bounds: &spec.input_lower.iter().zip(&spec.input_upper).map(|(l, u)| [*l, *u]).collect::<Vec<_>>(),
         convergence_time: scenario.simulation.convergence_time,
         switch_time: switch_at,
     };

@@ -363,15 +363,25 @@ pub fn interpolate(points: &[(f64, f64)], level: f64) -> Option<f64> {
     p.iter().find(|(f, _)| *f == level).map(|(_, v)| *v)
 }
 
-/// Every curve at the F_RMS `levels`; `levels` empty: a 0.1 N grid over the
-/// range the curves span together.
+/// Most levels of the default grid of [`at_equal_f_rms`].
+pub const MAX_DEFAULT_LEVELS: usize = 20;
+
+/// Every curve at the F_RMS `levels`; `levels` empty: a grid over the range
+/// the curves span together, of the finest step among 0.1, 0.2, 0.5, 1, 2, 5,
+/// 10 ... N that gives at most [`MAX_DEFAULT_LEVELS`] levels (0.1 N for the
+/// paper's vessel; 10 or 20 N for a vessel of hundreds of newtons).
 pub fn at_equal_f_rms(curves: &BTreeMap<String, Vec<EffortPoint>>, levels: &[f64]) -> AtEqual {
     let levels: Vec<f64> = if levels.is_empty() {
         let all = curves.values().flatten().map(|p| p.f_rms).filter(|f| f.is_finite());
         let (lo, hi) = all.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), f| (lo.min(f), hi.max(f)));
         if lo.is_finite() {
-            let (a, b) = ((lo * 10.0).ceil() as i64, (hi * 10.0).floor() as i64);
-            (a..=b).map(|i| i as f64 / 10.0).collect()
+            // The step as a whole number of tenths of a newton, so the levels are exact decimals.
+            let tenths = (0..)
+                .flat_map(|e: u32| [1u64, 2, 5].map(|m| m * 10u64.pow(e)))
+                .find(|&t| ((hi - lo) * 10.0 / t as f64).floor() as usize + 1 <= MAX_DEFAULT_LEVELS)
+                .unwrap_or(1);
+            let (a, b) = ((lo * 10.0 / tenths as f64).ceil() as i64, (hi * 10.0 / tenths as f64).floor() as i64);
+            (a..=b).map(|i| (i * tenths as i64) as f64 / 10.0).collect()
         } else {
             vec![]
         }
@@ -747,6 +757,27 @@ mod tests {
         assert_eq!(a[4], None);
         assert_eq!(e.distance["b"][0], None);
         assert!((e.heading["b"][6].unwrap() - 0.5 * (0.05 - 0.04 * 0.45 / 0.47)).abs() < 1e-12);
+    }
+
+    /// A vessel of hundreds of newtons gets a coarser grid, not thousands of levels.
+    #[test]
+    fn the_default_grid_has_at_most_twenty_levels() {
+        let pt = |f: f64| EffortPoint { scale: 1.0, distance_mean: 0.1, heading_mean: 0.1, f_rms: f };
+        for (lo, hi, want) in
+            [(41.7, 253.0, vec![60.0, 80.0, 240.0]), (0.93, 41.2, vec![5.0, 10.0, 40.0]), (0.0, 0.0, vec![0.0])]
+        {
+            let mut curves = BTreeMap::new();
+            curves.insert("a".to_string(), vec![pt(lo), pt(hi)]);
+            let e = at_equal_f_rms(&curves, &[]);
+            assert!(!e.levels.is_empty() && e.levels.len() <= MAX_DEFAULT_LEVELS, "{lo}-{hi}: {:?}", e.levels);
+            assert!(e.levels.iter().all(|l| (lo..=hi).contains(l)), "{lo}-{hi}: {:?}", e.levels);
+            assert_eq!(
+                (e.levels[0], e.levels.get(1).copied(), *e.levels.last().unwrap()),
+                (want[0], want.get(1).copied(), want[want.len() - 1]),
+                "{lo}-{hi}: {:?}",
+                e.levels
+            );
+        }
     }
 
     #[test]

@@ -37,8 +37,9 @@ pub struct TrackingPlot<'a> {
     /// Thruster commands, N: one series per thruster (at least one), plotted as `f1`..`fK` in stacked
     /// panels, coloured in palette order.
     pub forces: &'a [&'a [f64]],
-    /// Thruster command bound, N: dashed lines at +/- this value.
-    pub force_bound: f64,
+    /// Each thruster's command bounds `[lower, upper]`, N (one pair per series
+    /// of `forces`): dashed lines in its panel.
+    pub force_bounds: &'a [[f64; 2]],
     /// Initial span excluded from the statistics, s: shaded in the time plots, lighter in the trajectory.
     pub convergence_time: f64,
     /// When the controller switched (e.g. nominal to learned MPC, Fig. 6): a
@@ -96,12 +97,15 @@ impl<'a> Run<'a> {
         for (name, values) in &named {
             check_len(name, values.len(), "t", n)?;
         }
-        if !(data.force_bound.is_finite() && data.force_bound > 0.0) {
-            return Err(PlotError::InvalidValue {
-                name: "force_bound".into(),
-                value: data.force_bound,
-                reason: "must be finite and positive",
-            });
+        check_len("force_bounds", data.force_bounds.len(), "forces", data.forces.len())?;
+        for (k, [lo, hi]) in data.force_bounds.iter().enumerate() {
+            if !(lo.is_finite() && hi.is_finite() && lo < hi) {
+                return Err(PlotError::InvalidValue {
+                    name: format!("force_bounds[{k}]"),
+                    value: if lo.is_finite() { *hi } else { *lo },
+                    reason: "must be finite, lower below upper",
+                });
+            }
         }
         if !(data.convergence_time.is_finite() && data.convergence_time >= 0.0) {
             return Err(PlotError::InvalidValue {
@@ -189,7 +193,7 @@ mod tests {
                 distance_error: &self.dist,
                 heading_error: &self.heading,
                 forces,
-                force_bound: 6.0,
+                force_bounds: &[[-6.0, 6.0]; 16][..forces.len()],
                 convergence_time: 10.0,
                 switch_time: Some(30.0),
             }
@@ -301,7 +305,7 @@ mod tests {
         assert!(matches!(&err, PlotError::NoFiniteData(name) if name == "distance_error"), "{err}");
 
         let mut plot = run.plot(&forces);
-        plot.force_bound = f64::NAN;
+        plot.force_bounds = &[[f64::NAN, 6.0]; 16][..forces.len()];
         assert!(matches!(write_tracking_plots(&dir, "bad", &plot), Err(PlotError::InvalidValue { .. })));
         let mut plot = run.plot(&forces);
         plot.convergence_time = -1.0;
