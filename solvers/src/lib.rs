@@ -3,6 +3,36 @@
 //! for any other spec into the solver cache and loaded (`solver_cache`), or the
 //! generic solver. The controllers themselves live in `closed_loop`; this is the
 //! choice among them, which needs the generated crates compiled in here.
+//!
+//! **May depend on:** `closed_loop`, `solver_cache`, `codegen`, `runtime` and the
+//! compiled-in generated crates (`asv`, `asv_nominal`, `asv_coupled`); only `cli`
+//! and the Python package depend on it (`tests/tests/architecture.rs` checks the
+//! edges).
+//!
+//! # Example
+//!
+//! The choice for two specs, with no library built: `specs/nominal.toml`, with a
+//! comment added, is still `asv_nominal`'s spec by its semantic hash and gets the
+//! compiled-in solver; the same spec with another damping is not compiled in
+//! (asking for it as [`SolverChoice::Generated`] would build it into the solver
+//! cache, a minute), and the generic solver takes any spec.
+//!
+//! ```
+//! use solvers::{for_spec, is_compiled_in, QpChoice, SolverChoice};
+//!
+//! let nominal = include_str!(concat!(env!("CARGO_MANIFEST_DIR"), "/../specs/nominal.toml"));
+//! let spec = codegen::Spec::parse(&format!("# a comment\n{nominal}"), "nominal.toml").unwrap();
+//! assert_eq!(spec.semantic_hash, asv_nominal::SPEC_HASH);
+//! assert!(is_compiled_in(&spec));
+//! let controller = for_spec(&spec, SolverChoice::Generated, QpChoice::Spec).unwrap();
+//! assert_eq!(controller.name(), "generated asv_nominal (ActiveSet QP)");
+//!
+//! let other = nominal.replace("damping = [4.0,", "damping = [4.5,");
+//! let other = codegen::Spec::parse(&other, "other.toml").unwrap();
+//! assert!(!is_compiled_in(&other));
+//! let controller = for_spec(&other, SolverChoice::Generic, QpChoice::Spec).unwrap();
+//! assert_eq!(controller.name(), "generic solver (asv_nominal, Clarabel)");
+//! ```
 
 #![deny(missing_docs)]
 
