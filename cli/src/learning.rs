@@ -699,9 +699,28 @@ pub fn table(c: &Comparison) -> String {
     s
 }
 
-/// The effort sweep's curves at equal F_RMS, as a table.
+/// The effort sweep: each scale's points (the error and the thrust it cost),
+/// then the curves at equal F_RMS, as tables.
 fn at_equal_table(e: &closed_loop::experiment::EffortSweep) -> String {
     let mut s = String::new();
+    s.push_str(
+        "  each scale of W_R (the spec's input weights times it): distance error (m) @ F_RMS (N), mean over seeds:\n",
+    );
+    s.push_str(&format!("  {:<9}", "scale"));
+    for name in e.controllers.keys() {
+        s.push_str(&format!(" {name:>19}"));
+    }
+    s.push('\n');
+    for scale in &e.scales {
+        s.push_str(&format!("  {:<9}", scale.to_string()));
+        for points in e.controllers.values() {
+            match points.iter().find(|p| p.scale == *scale) {
+                Some(p) => s.push_str(&format!(" {:>19}", format!("{:.4} @ {:.3}", p.distance_mean, p.f_rms))),
+                None => s.push_str(&format!(" {:>19}", "-")),
+            }
+        }
+        s.push('\n');
+    }
     let a = &e.at_equal_f_rms;
     s.push_str(&format!(
         "  at equal thrust (W_R x {}), distance error (m), mean over seeds; - where a curve does not reach:\n",
