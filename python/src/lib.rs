@@ -10,6 +10,29 @@
 //!
 //! Long work (a simulation, a sweep, a diagnosis, building a solver) runs with
 //! the GIL released.
+//!
+//! **May depend on:** every library crate `cli` uses for the same work
+//! (`closed_loop`, `codegen`, `diagnose`, `learn`, `runtime`, `sim`,
+//! `solver_cache`, `solvers`), and nothing depends on it
+//! (`tests/tests/architecture.rs` checks the edges).
+//!
+//! # Example
+//!
+//! No Rust doctest here (`doctest = false` in `Cargo.toml`, on purpose): the
+//! crate is an extension module that does not link libpython (the interpreter
+//! that imports it provides the symbols), so a doctest binary fails to link,
+//! with pyo3's `Py*` symbols undefined. The examples are Python's, run by
+//! pytest (`python/tests`) against the built wheel; a closed loop of the
+//! nominal controller, as `python/tests/test_controller.py` runs it:
+//!
+//! ```python
+//! import asv_nmpc as a
+//!
+//! spec = a.Spec.load("specs/nominal.toml")
+//! scenario = a.Scenario.from_dict({"simulation": {"duration": 2.0, "convergence_time": 1.0}})
+//! run = a.simulate(scenario, a.Controller(spec, "nominal"), seed=4)
+//! assert run["fallbacks"] == 0 and run["metrics"]["samples"] > 0
+//! ```
 
 #![deny(missing_docs)]
 
