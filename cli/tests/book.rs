@@ -85,11 +85,15 @@ fn bin_dir() -> PathBuf {
     Path::new(env!("CARGO_BIN_EXE_asv")).parent().unwrap().to_path_buf()
 }
 
-/// The tutorials in the order of `SUMMARY.md` (a later one continues in the
-/// folder of the earlier ones).
+/// The tutorials and how-to pages in the order of `SUMMARY.md` (a later one
+/// continues in the folder of the earlier ones).
 fn tutorials() -> Vec<PathBuf> {
     let summary = std::fs::read_to_string(book().join("SUMMARY.md")).unwrap();
-    links(&summary).into_iter().map(|(_, t)| PathBuf::from(t)).filter(|p| p.starts_with("tutorials")).collect()
+    links(&summary)
+        .into_iter()
+        .map(|(_, t)| PathBuf::from(t))
+        .filter(|p| p.starts_with("tutorials") || p.starts_with("howto"))
+        .collect()
 }
 
 #[test]
@@ -148,7 +152,7 @@ fn the_tutorials_run_as_written() {
         }
     }
     std::fs::remove_dir_all(&dir).ok();
-    assert!(ran >= 14, "only {ran} tested blocks ran");
+    assert!(ran >= 18, "only {ran} tested blocks ran");
 }
 
 /// The command-line reference as the programs print it.

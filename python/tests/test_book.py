@@ -32,7 +32,7 @@ def blocks(text):
 
 def tutorials():
     summary = (BOOK / "SUMMARY.md").read_text()
-    return [BOOK / p for p in re.findall(r"\]\((tutorials/[^)]+)\)", summary)]
+    return [BOOK / p for p in re.findall(r"\]\(((?:tutorials|howto)/[^)]+)\)", summary)]
 
 
 def test_the_tutorials_python_blocks_run(tmp_path):
