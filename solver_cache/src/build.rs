@@ -20,6 +20,10 @@ pub struct Cache {
     root: PathBuf,
     target: PathBuf,
     runtime: PathBuf,
+    /// Whether `runtime` was named (`ASV_RUNTIME_DIR`, [`Cache::with_runtime`]):
+    /// then a missing folder is an error. Otherwise it is the checkout `asv`
+    /// was built from, and when that is gone the embedded copy is used.
+    runtime_named: bool,
     cargo: OsString,
 }
 
@@ -124,11 +128,13 @@ impl Cache {
     /// from (or `ASV_RUNTIME_DIR`) with the cargo that runs us (`CARGO`) or the
     /// one on the path, in the target folder `ASV_CACHE_TARGET_DIR` or `<root>/target`.
     pub fn at(root: impl Into<PathBuf>) -> Self {
-        let runtime = std::env::var_os("ASV_RUNTIME_DIR").map(PathBuf::from).unwrap_or_else(|| RUNTIME_DIR.into());
+        let named = std::env::var_os("ASV_RUNTIME_DIR").map(PathBuf::from);
+        let runtime_named = named.is_some();
+        let runtime = named.unwrap_or_else(|| RUNTIME_DIR.into());
         let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
         let root = root.into();
         let target = std::env::var_os("ASV_CACHE_TARGET_DIR").map(PathBuf::from).unwrap_or_else(|| root.join("target"));
-        Self { target, root, runtime, cargo }
+        Self { target, root, runtime, runtime_named, cargo }
     }
 
     /// Builds in this cargo target folder instead of `<root>/target` (e.g. a
@@ -159,10 +165,42 @@ impl Cache {
         self
     }
 
-    /// Builds against the runtime crate in this folder instead.
+    /// Builds against the runtime crate in this folder instead (an error if
+    /// it is not there).
     pub fn with_runtime(mut self, runtime: impl Into<PathBuf>) -> Self {
         self.runtime = runtime.into();
+        self.runtime_named = true;
         self
+    }
+
+    /// Builds against the runtime crate of the checkout at `runtime`, as for
+    /// the one `asv` was built from: when that folder is gone (an installed
+    /// wheel or binary whose clone was deleted), against the copy of the
+    /// runtime's sources embedded in `codegen`, written once into the cache.
+    pub fn with_checkout_runtime(mut self, runtime: impl Into<PathBuf>) -> Self {
+        self.runtime = runtime.into();
+        self.runtime_named = false;
+        self
+    }
+
+    /// The runtime sources to build against (see [`Cache::with_checkout_runtime`]).
+    fn runtime_sources(&self) -> Result<PathBuf, CacheError> {
+        match self.runtime.canonicalize() {
+            Ok(r) if r.join("Cargo.toml").is_file() => return Ok(r),
+            Ok(r) if self.runtime_named => return Err(CacheError::RuntimeMissing { path: r }),
+            Err(_) if self.runtime_named => return Err(CacheError::RuntimeMissing { path: self.runtime.clone() }),
+            _ => {}
+        }
+        let files = codegen::emit::bundle::runtime_crate()?;
+        let mut h = 0xcbf2_9ce4_8422_2325;
+        for f in &files {
+            fnv1a(&mut h, f.path.to_string_lossy().as_bytes());
+            fnv1a(&mut h, f.contents.as_bytes());
+        }
+        // Named by its contents: another asv version's copy sits beside it.
+        let dir = self.root.join(format!("runtime-{h:016x}"));
+        codegen::output::write(&dir, &files).map_err(CacheError::Write)?;
+        dir.canonicalize().map_err(io(&dir))
     }
 
     /// The cache's folder.
@@ -184,11 +222,7 @@ impl Cache {
         let package = format!("{}_capi_{:016x}", spec.name, spec.semantic_hash);
         let library = dir.join(format!("{}{package}{}", std::env::consts::DLL_PREFIX, std::env::consts::DLL_SUFFIX));
         let log = dir.join("build.log");
-        let runtime =
-            self.runtime.canonicalize().map_err(|_| CacheError::RuntimeMissing { path: self.runtime.clone() })?;
-        if !runtime.join("Cargo.toml").is_file() {
-            return Err(CacheError::RuntimeMissing { path: runtime });
-        }
+        let runtime = self.runtime_sources()?;
 
         let mut model = codegen::emit::generate(spec)?;
         // Every entry's crates get their own package names: entries share the

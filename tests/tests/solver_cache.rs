@@ -22,7 +22,7 @@ fn root() -> PathBuf {
 }
 
 mod cache;
-use cache::{library, test_cache as cache};
+use cache::{cache_target, library, test_cache as cache};
 
 fn spec_from(src: &str, name: &str) -> codegen::Spec {
     codegen::Spec::parse(src, name).unwrap_or_else(|e| panic!("{name}: {e}"))
@@ -173,6 +173,55 @@ fn a_second_build_reuses_and_failures_say_why() {
 
     // Runtime sources that are not there.
     let e = cache().with_runtime("/nonexistent/runtime").build(&fresh, |_| {}).unwrap_err();
+    assert!(e.to_string().contains("ASV_RUNTIME_DIR"), "{e}");
+}
+
+/// With the checkout `asv` was built from gone (an installed wheel or binary
+/// whose clone was deleted), the cache builds against the runtime sources
+/// embedded in codegen, written once into the cache: the library's commands
+/// are the compiled-in solver's, bit for bit. A folder named with
+/// `with_runtime` stays an error when it is missing.
+#[test]
+fn without_the_checkout_the_embedded_runtime_builds_the_same_solver() {
+    let src = std::fs::read_to_string(root().join("specs/nominal.toml")).unwrap();
+    let spec = spec_from(&src, "specs/nominal.toml");
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache-embedded-runtime");
+    let _ = std::fs::remove_dir_all(&dir);
+    let target = cache_target();
+    let gone = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("a-deleted-clone/runtime");
+    let cache = solver_cache::Cache::at(&dir).with_target(&target).with_checkout_runtime(&gone);
+    let built = cache.build(&spec, |_| {}).unwrap_or_else(|e| panic!("{e}"));
+    let copies: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.file_name().unwrap().to_string_lossy().starts_with("runtime-"))
+        .collect();
+    assert_eq!(copies.len(), 1, "{copies:?}");
+    assert!(copies[0].join("Cargo.toml").is_file() && copies[0].join("src/lib.rs").is_file());
+    let again = cache.build(&spec, |_| {}).unwrap();
+    assert!(again.build_time.is_none(), "the embedded copy's entry is rebuilt");
+
+    // The same commands as the normally built library's.
+    let run = |lib: &solver_cache::Library| {
+        let s = lib.sizes();
+        let mut solver = lib.solver(solver_cache::Qp::ActiveSet).unwrap();
+        let x0 = [0.1, -0.2, 0.05, 0.4, 0.02, -0.01];
+        solver.initialize(&x0).unwrap();
+        let x_ref: Vec<f64> = (0..=s.n).flat_map(|k| [0.06 * k as f64, 0.0, 0.0, 0.6, 0.0, 0.0]).collect();
+        let u_ref = vec![0.5; s.n * s.nu];
+        let mut u = vec![0.0; s.nu];
+        (0..3)
+            .flat_map(|_| {
+                solver.step(&x_ref, &u_ref, &x0, &mut u).unwrap();
+                u.clone()
+            })
+            .collect::<Vec<f64>>()
+    };
+    let embedded = run(&solver_cache::Library::open(&built).unwrap());
+    let normal = run(&library(&spec));
+    assert_eq!(embedded, normal);
+
+    let e = solver_cache::Cache::at(&dir).with_target(&target).with_runtime(&gone).build(&spec, |_| {}).unwrap_err();
     assert!(e.to_string().contains("ASV_RUNTIME_DIR"), "{e}");
 }
 

@@ -4,11 +4,15 @@
 
 use std::path::PathBuf;
 
+/// The workspace's target folder (the test runs from `<target>/<profile>/deps`).
+pub fn cache_target() -> PathBuf {
+    let exe = std::env::current_exe().unwrap();
+    exe.ancestors().nth(3).expect("the test runs from <target>/<profile>/deps").to_path_buf()
+}
+
 /// The tests' cache.
 pub fn test_cache() -> solver_cache::Cache {
-    let exe = std::env::current_exe().unwrap();
-    let target = exe.ancestors().nth(3).expect("the test runs from <target>/<profile>/deps").to_path_buf();
-    solver_cache::Cache::at(PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache")).with_target(target)
+    solver_cache::Cache::at(PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("asv-cache")).with_target(cache_target())
 }
 
 /// The opened library of `spec`'s generated solver, built on first use.
