@@ -12,15 +12,36 @@
 //! delay and lag as the runtime parameters `input_delay` and `actuator_lag`
 //! (seconds), which [`ActuatorPredictor::for_model`] reads.
 //!
-//! ```ignore
-//! let mut act = ActuatorPredictor::for_model(mpc.model())?;
-//! loop {
-//!     act.predict(&x_hat, &mut x_ahead, |q, f, q_next| mpc.model().rk4_step(q, f, q_next));
-//!     // ... plan from x_ahead, with the reference taken act.lead() periods later ...
-//!     mpc.feedback(&x_ahead);
-//!     act.record(mpc.input());
-//!     apply(mpc.input());
+//! In the control loop: predict from the measurement, plan from the predicted
+//! state (with the reference taken `lead()` periods later), record the command
+//! sent. With a pure delay of three periods the prediction is the model run
+//! through the three commands in flight, oldest first:
+//!
+//! ```
+//! use runtime::delay::ActuatorPredictor;
+//! use runtime::Model;
+//! runtime::generated_model!(Nominal = asv_nominal);
+//!
+//! let rti = runtime::Rti::<Nominal>::new(runtime::Settings::default()).unwrap();
+//! let model = rti.model();
+//! // 0.3 s of transport delay at the model's 0.1 s period, no lag.
+//! let mut act = ActuatorPredictor::new(Nominal::NX, Nominal::NU, Nominal::DT, 0.3, 0.0).unwrap();
+//! assert_eq!(act.lead(), 3);
+//! let sent = [[1.0, 1.0, 0.0, 0.0], [2.0, 0.5, 0.3, -0.3], [0.0, 0.0, 1.0, 1.0]];
+//! for u in &sent {
+//!     act.record(u).unwrap();
 //! }
+//! let x_hat = [0.0, 0.0, 0.1, 0.3, 0.0, 0.0];
+//! let mut x_ahead = [0.0; 6];
+//! act.predict(&x_hat, &mut x_ahead, |q, f, q_next| model.rk4_step(q, f, q_next).unwrap()).unwrap();
+//!
+//! let mut x = x_hat;
+//! for u in &sent {
+//!     let mut next = [0.0; 6];
+//!     model.rk4_step(&x, u, &mut next).unwrap();
+//!     x = next;
+//! }
+//! assert!(x.iter().zip(&x_ahead).all(|(a, b)| (a - b).abs() < 1e-12), "{x:?} against {x_ahead:?}");
 //! ```
 //!
 //! **How far ahead** ([`ActuatorPredictor::lead`]): `round((D + tau) / dt)`

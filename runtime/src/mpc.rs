@@ -9,14 +9,32 @@
 //! solver (`<name>_capi`) both run this type, so a C caller and the Rust tests
 //! take the same steps.
 //!
-//! ```ignore
-//! let mut mpc = runtime::Mpc::<Paper>::new(runtime::Settings::default())?;
-//! mpc.initialize(&x0)?;
-//! loop {
-//!     let report = mpc.step(&x_ref, &u_ref, &x_hat)?;
-//!     apply(mpc.input());
-//!     mpc.applied(&x_hat, mpc.input());
+//! A closed loop of 20 steps onto a line at 0.5 m/s, the vessel here being the
+//! model itself (on a vessel, `x_hat` is the measurement and the command goes
+//! to the thrusters):
+//!
+//! ```
+//! use runtime::Model;
+//! runtime::generated_model!(Nominal = asv_nominal);
+//!
+//! let (n, nx, nu) = (Nominal::N, Nominal::NX, Nominal::NU);
+//! let mut mpc = runtime::Mpc::<Nominal>::new(runtime::Settings::default()).unwrap();
+//! let mut x_hat = vec![0.0, 0.3, 0.0, 0.0, 0.0, 0.0]; // 0.3 m off the line, at rest
+//! mpc.initialize(&x_hat).unwrap();
+//! let u_ref = vec![0.0; n * nu];
+//! for k in 0..20 {
+//!     let x_ref: Vec<f64> =
+//!         (0..=n).flat_map(|i| [0.05 * (k + i) as f64, 0.0, 0.0, 0.5, 0.0, 0.0]).collect();
+//!     let report = mpc.step(&x_ref, &u_ref, &x_hat).unwrap();
+//!     assert_eq!(report.status, runtime::Status::Solved);
+//!     let u = mpc.input().to_vec();
+//!     mpc.applied(&x_hat, &u).unwrap();
+//!     let mut next = vec![0.0; nx];
+//!     mpc.rti().model().rk4_step(&x_hat, &u, &mut next).unwrap();
+//!     x_hat = next;
 //! }
+//! assert!(x_hat[3] > 0.2, "under way: u = {}", x_hat[3]);
+//! assert!(x_hat[1].abs() < 0.3, "closer to the line: y = {}", x_hat[1]);
 //! ```
 
 use crate::{HistoryWindow, InputError, LearnerLink, Model, Rti, Settings, SetupError, StepReport};
