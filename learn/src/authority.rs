@@ -69,22 +69,9 @@ pub fn cancelled_thrust_gain(
 /// The model's thrust gain `M^-1 B` of `spec` (acceleration per newton; rows
 /// surge, sway, yaw, one column per thruster). `None` for a singular mass matrix.
 pub fn thrust_gain(spec: &codegen::Spec) -> Option<[Vec<f64>; 3]> {
-    let m = &spec.mass;
-    // The inverse by cofactors (3 x 3): adj(M) / det(M).
-    let cof = |i: usize, j: usize| {
-        let (r0, r1) = ((i + 1) % 3, (i + 2) % 3);
-        let (c0, c1) = ((j + 1) % 3, (j + 2) % 3);
-        m[r0][c0] * m[r1][c1] - m[r0][c1] * m[r1][c0]
-    };
-    let det: f64 = (0..3).map(|j| m[0][j] * cof(0, j)).sum();
-    if !(det.abs() > 1e-300 && det.is_finite()) {
-        return None;
-    }
-    // inv[i][j] = cof(j, i) / det
+    let inv = codegen::numerics::try_inverse3(&spec.mass)?;
     let k = spec.thrust_matrix[0].len();
-    Some(std::array::from_fn(|i| {
-        (0..k).map(|c| (0..3).map(|j| cof(j, i) / det * spec.thrust_matrix[j][c]).sum()).collect()
-    }))
+    Some(std::array::from_fn(|i| (0..k).map(|c| (0..3).map(|j| inv[i][j] * spec.thrust_matrix[j][c]).sum()).collect()))
 }
 
 /// [`cancelled_thrust_gain`] of `weights` for `spec`'s model on up to

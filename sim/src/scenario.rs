@@ -200,71 +200,6 @@ fn symmetric_positive_definite(m: &[[f64; 3]; 3]) -> bool {
     m.iter().flatten().all(|v| v.is_finite()) && symmetric && d1 > 0.0 && d2 > 0.0 && d3 > 0.0
 }
 
-/// The vessel's extra force terms, thrust loss and drift against its `nu`
-/// thrusters (0-based indices), and its mass matrix: what [`Vessel::new`]
-/// refuses, as a located error rather than a panic in [`Simulator::new`].
-fn check_vessel_terms(v: &VesselParams, nu: usize) -> Result<(), (Vec<&'static str>, String)> {
-    use crate::vessel::Factor;
-    for (i, e) in v.extra.iter().enumerate() {
-        if e.axis > 2 {
-            return Err((
-                vec!["vessel", "extra"],
-                format!(
-                    "[[vessel.extra]] number {}: axis must be 0 (surge), 1 (sway) or 2 (yaw), found {}",
-                    i + 1,
-                    e.axis
-                ),
-            ));
-        }
-        if let Some(k) = e.factors.iter().find_map(|f| match f {
-            Factor::Thrust(k) | Factor::AbsThrust(k) if *k >= nu => Some(*k),
-            _ => None,
-        }) {
-            return Err((
-                vec!["vessel", "extra"],
-                format!(
-                    "[[vessel.extra]] number {}: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
-                    i + 1,
-                    nu - 1
-                ),
-            ));
-        }
-        if !e.coefficient.is_finite() {
-            return Err((
-                vec!["vessel", "extra"],
-                format!("[[vessel.extra]] number {}: coefficient must be a finite number", i + 1),
-            ));
-        }
-    }
-    if let Some(l) = &v.thrust_loss {
-        if l.coefficient.len() != nu || l.coefficient.iter().any(|c| !c.is_finite()) {
-            return Err((
-                vec!["vessel", "thrust_loss", "coefficient"],
-                format!(
-                    "vessel.thrust_loss.coefficient needs {nu} finite numbers (one per thruster), found {}",
-                    l.coefficient.len()
-                ),
-            ));
-        }
-    }
-    if let Some(k) = v.drift.loss_thruster.filter(|k| *k >= nu) {
-        return Err((
-            vec!["vessel", "drift", "loss_thruster"],
-            format!(
-                "vessel.drift.loss_thruster: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
-                nu - 1
-            ),
-        ));
-    }
-    if crate::vessel::Vessel::new(v.clone(), [0.0; 6]).is_none() {
-        return Err((
-            vec!["vessel", "mass"],
-            "the vessel cannot be built: its mass matrix is singular (vessel.mass must be invertible)".to_string(),
-        ));
-    }
-    Ok(())
-}
-
 fn check_thrusters(v: &VesselParams) -> Result<usize, (Vec<&'static str>, String)> {
     let here = |key: &'static str| vec!["vessel", "thrusters", key];
     let Some(t) = &v.thrusters else { return Ok(4) };
@@ -456,7 +391,7 @@ impl Scenario {
             }
             previous = c.at;
         }
-        check_vessel_terms(&s.vessel, nu).map_err(|(path, message)| located(&path, message))?;
+        crate::vessel::check_terms(&s.vessel, nu).map_err(|(path, message)| located(&path, message))?;
         Ok(s)
     }
 

@@ -338,6 +338,65 @@ pub fn thrust_matrix(a: f64, b: f64) -> [[f64; 4]; 3] {
     [[1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 1.0], [a / 2.0, -a / 2.0, b / 2.0, -b / 2.0]]
 }
 
+/// The vessel's extra force terms, thrust loss and drift against its `nu`
+/// thrusters (0-based indices): the key path and the reason of the first that
+/// does not fit. [`Vessel::new`] refuses what fails here, and
+/// `Scenario::parse` reports it at the key.
+pub fn check_terms(v: &VesselParams, nu: usize) -> Result<(), (Vec<&'static str>, String)> {
+    for (i, e) in v.extra.iter().enumerate() {
+        if e.axis > 2 {
+            return Err((
+                vec!["vessel", "extra"],
+                format!(
+                    "[[vessel.extra]] number {}: axis must be 0 (surge), 1 (sway) or 2 (yaw), found {}",
+                    i + 1,
+                    e.axis
+                ),
+            ));
+        }
+        if let Some(k) = e.factors.iter().find_map(|f| match f {
+            Factor::Thrust(k) | Factor::AbsThrust(k) if *k >= nu => Some(*k),
+            _ => None,
+        }) {
+            return Err((
+                vec!["vessel", "extra"],
+                format!(
+                    "[[vessel.extra]] number {}: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
+                    i + 1,
+                    nu - 1
+                ),
+            ));
+        }
+        if !e.coefficient.is_finite() {
+            return Err((
+                vec!["vessel", "extra"],
+                format!("[[vessel.extra]] number {}: coefficient must be a finite number", i + 1),
+            ));
+        }
+    }
+    if let Some(l) = &v.thrust_loss {
+        if l.coefficient.len() != nu || l.coefficient.iter().any(|c| !c.is_finite()) {
+            return Err((
+                vec!["vessel", "thrust_loss", "coefficient"],
+                format!(
+                    "vessel.thrust_loss.coefficient needs {nu} finite numbers (one per thruster), found {}",
+                    l.coefficient.len()
+                ),
+            ));
+        }
+    }
+    if let Some(k) = v.drift.loss_thruster.filter(|k| *k >= nu) {
+        return Err((
+            vec!["vessel", "drift", "loss_thruster"],
+            format!(
+                "vessel.drift.loss_thruster: thruster {k} does not exist (0-based, the vessel has {nu}: 0..{})",
+                nu - 1
+            ),
+        ));
+    }
+    Ok(())
+}
+
 impl Vessel {
     /// A vessel at `q0`, thrusters idle. `None` if the mass matrix is not
     /// positive definite, the layout has no thruster or rows of different
@@ -351,12 +410,7 @@ impl Vessel {
             || b_true.iter().any(|row| row.len() != nu)
             || params.actuators.check(nu).is_err()
             || params.propellers.as_ref().is_some_and(|p| p.check(nu).is_err())
-            || params.extra.iter().any(|e| {
-                e.axis > 2
-                    || e.factors.iter().any(|f| matches!(f, Factor::Thrust(k) | Factor::AbsThrust(k) if *k >= nu))
-            })
-            || params.thrust_loss.as_ref().is_some_and(|l| l.coefficient.len() != nu)
-            || params.drift.loss_thruster.is_some_and(|k| k >= nu)
+            || check_terms(&params, nu).is_err()
         {
             return None;
         }
