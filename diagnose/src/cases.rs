@@ -704,6 +704,50 @@ impl Case {
 
 /// The scenario of a case with seed `seed`, and the truths drawn into it.
 pub fn scenario(case: &Case, seed: u64) -> (Scenario, Vec<Truth>) {
+    let (s, mut truths) = scenario_drawn(case, seed);
+    combine_wind_drift(&mut truths, &s);
+    (s, truths)
+}
+
+/// A wind and a wave drift concealed together are scored on what a recording
+/// determines of them ([`crate::split`]): the wind's direction, `N_wind`, its
+/// heading-dependent part `Y_wind - X_wind` and the sum of the two steady
+/// pushes, in place of `X_wind`, `Y_wind` and the drift's force and direction.
+/// The tolerances are the parts' own, combined as independent errors.
+fn combine_wind_drift(truths: &mut Vec<Truth>, s: &Scenario) {
+    let get =
+        |e: Effect, p: &str| truths.iter().find(|t| t.effect == e && t.parameter == p).map(|t| (t.value, t.tolerance));
+    let (Some((x, tx)), Some((y, ty)), Some((f, tf)), Some((d, td))) = (
+        get(Effect::Wind, "X_wind"),
+        get(Effect::Wind, "Y_wind"),
+        get(Effect::Waves, "drift_force"),
+        get(Effect::Waves, "drift_direction"),
+    ) else {
+        return;
+    };
+    let m = 0.5 * (x + y);
+    let beta = s.wind.direction;
+    let (fx, fy) = (f * d.cos() + m * beta.cos(), f * d.sin() + m * beta.sin());
+    let steady = fx.hypot(fy);
+    // The steady push's error: the drift's magnitude and direction errors and the wind mean's.
+    let tolerance = (tf * tf + (f * td).powi(2) + 0.25 * (tx * tx + ty * ty)).sqrt();
+    truths.retain(|t| {
+        !matches!(
+            (t.effect, t.parameter),
+            (Effect::Wind, "X_wind" | "Y_wind") | (Effect::Waves, "drift_force" | "drift_direction")
+        )
+    });
+    truths.push(t(Effect::Wind, "anisotropy", y - x, (tx * tx + ty * ty).sqrt()));
+    truths.push(t(Effect::Wind, "steady_force", steady, tolerance));
+    truths.push(t(
+        Effect::Wind,
+        "steady_direction",
+        fy.atan2(fx),
+        (tolerance / steady.max(1e-9)).min(std::f64::consts::PI),
+    ));
+}
+
+fn scenario_drawn(case: &Case, seed: u64) -> (Scenario, Vec<Truth>) {
     if case.vessel != Vessel::Paper {
         return vessel_scenario(case, &Setup::of(case.vessel), seed);
     }
@@ -901,7 +945,13 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
                 .and_then(|f| f.parameters.get(tr.parameter))
                 .copied()
                 .unwrap_or(f64::NAN);
-            (tr.effect.id(), tr.parameter, tr.value, fitted, (fitted - tr.value).abs() <= tr.tolerance)
+            // Directions compare on the circle.
+            let error = if tr.parameter.ends_with("direction") {
+                sim::metrics::wrap(fitted - tr.value)
+            } else {
+                fitted - tr.value
+            };
+            (tr.effect.id(), tr.parameter, tr.value, fitted, error.abs() <= tr.tolerance)
         })
         .collect();
     let mut extra_parameters = Vec::new();

@@ -452,6 +452,25 @@ pub fn bounds(effect: Effect, i: usize, model: &VesselModel) -> (f64, f64) {
     }
 }
 
+/// Projects `term` onto the constraints that tie its parameters together
+/// (the per-parameter ones are [`term_bounds`]): a wind's beam force at
+/// least its head force, `Y_wind >= X_wind`. Any hull longer than it is wide
+/// shows the wind more lateral than frontal area, and beam-wind coefficients
+/// are no smaller than head-wind ones (Blendermann's and Isherwood's data), so
+/// a beam wind pushes harder. Without it, a half-turned wind direction with
+/// `X > Y` plus a wave drift that cancels the difference fits as well as the
+/// truth: the heading-independent part of the wind is the same force as a
+/// drift, and only the
+/// anisotropic part `Y - X` fixes the direction. The projection is the
+/// Euclidean one onto the half-plane: both set to their mean.
+pub fn project_joint(term: &mut Term) {
+    if term.effect == Effect::Wind && term.theta[2] > term.theta[3] {
+        let m = 0.5 * (term.theta[2] + term.theta[3]);
+        term.theta[2] = m;
+        term.theta[3] = m;
+    }
+}
+
 /// Bounds of parameter `i` of `term` (form-aware).
 pub fn term_bounds(term: &Term, i: usize, model: &VesselModel) -> (f64, f64) {
     if term.effect == Effect::ThrusterGeometry && model.paper_arms().is_none() {

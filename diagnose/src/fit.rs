@@ -270,6 +270,7 @@ impl<'a> Problem<'a> {
                     let (lo, hi) = term_bounds(&trial[t], i, model);
                     trial[t].theta[i] = (trial[t].theta[i] + step[k]).clamp(lo, hi);
                 }
+                trial.iter_mut().for_each(crate::family::project_joint);
                 let rt = self.objective(&trial, subset);
                 let st: f64 = rt.iter().map(|x| x * x).sum();
                 if st < sse {

@@ -94,6 +94,7 @@ pub mod patch;
 pub mod replay;
 pub mod report;
 pub mod sparse;
+pub mod split;
 pub mod time_forms;
 
 use data::Data;
@@ -377,6 +378,7 @@ pub fn diagnose_with(
     let evidence = problem.evidence(&fitted);
     let cov = problem.covariance(&fitted.terms);
     let se: Vec<f64> = (0..cov.len()).map(|i| cov[i][i].max(0.0).sqrt()).collect();
+    let wind_drift = split::split(&fitted.terms, &cov);
     let mut ranges = Vec::new();
     let mut start = 0;
     for term in &fitted.terms {
@@ -409,6 +411,9 @@ pub fn diagnose_with(
                 .map(|a| format!("{} {:.2}", locate::AXES[a], r2[a]))
                 .collect();
             f.explanation.push_str(&format!(" R\u{b2} of the residual: {}.", per_axis.join(", ")));
+        }
+        if let Some(w) = wind_drift {
+            add_wind_drift_split(&mut f, term.effect, &w);
         }
         f.confounded_with = confounded(i);
         if !f.confounded_with.is_empty() {
@@ -470,6 +475,42 @@ pub fn diagnose_with(
         window_seconds: data.window as f64 * data.dt,
     };
     Ok(Analysis { diagnosis, terms: fitted.terms, patched_source, series })
+}
+
+/// What a wind found with a wave drift can and cannot say ([`split`]): the
+/// determined combinations go into the wind's parameters, and both findings
+/// say how the steady push is shared.
+fn add_wind_drift_split(f: &mut Finding, effect: Effect, w: &split::WindDriftSplit) {
+    match effect {
+        Effect::Wind => {
+            for (name, value, se) in [
+                ("anisotropy", w.anisotropy, w.anisotropy_se),
+                ("steady_force", w.steady_force, w.steady_force_se),
+                ("steady_direction", w.steady_direction, w.steady_direction_se),
+            ] {
+                f.parameters.insert(name.into(), value);
+                f.uncertainty.insert(name.into(), se);
+            }
+            f.explanation.push_str(&format!(
+                " Found with a wave drift, which pushes as the wind's heading-independent part (X_wind + Y_wind) / 2 \
+                 does: the recording determines the heading-dependent part, Y_wind - X_wind = {:.3} ± {:.3} N \
+                 (`anisotropy`) and N_wind, and the two steady pushes together, {:.3} ± {:.3} N towards {:.0}° \
+                 in the world frame (`steady_force`, `steady_direction`); of it the wind is given {:.3} ± {:.3} N, \
+                 the drift the rest.",
+                w.anisotropy,
+                w.anisotropy_se,
+                w.steady_force,
+                w.steady_force_se,
+                w.steady_direction.to_degrees(),
+                w.wind_mean,
+                w.wind_mean_se
+            ));
+        }
+        Effect::Waves => f.explanation.push_str(
+            " Its steady drift shares its push with the wind's heading-independent part; the wind finding gives their sum.",
+        ),
+        _ => {}
+    }
 }
 
 /// The model with `terms` written into its spec, the spec's text and the

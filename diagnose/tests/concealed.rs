@@ -124,6 +124,22 @@ pair! {
     linear_damping_error_and_asymmetric_thrust: Effect::LinearDampingError, Effect::ThrusterAsymmetry;
 }
 
+/// Wind, current and waves together. The wind's heading-independent part
+/// pushes as a wave drift does, so the case is scored on what a recording
+/// determines of the two (`diagnose::split`): the wind's direction, `N_wind`,
+/// `Y_wind - X_wind` and their summed steady push; the finding must say so.
+#[test]
+fn wind_current_and_waves_together() {
+    let case = Case::combined([Effect::Wind, Effect::Current, Effect::Waves].into_iter().map(Concealed::of).collect());
+    for o in check(&case) {
+        assert!(
+            o.explanations.iter().any(|e| e.contains("Found with a wave drift")),
+            "the wind finding must say what the recording splits: {:?}",
+            o.explanations
+        );
+    }
+}
+
 /// Only measurement noise: no finding, no mismatch, no patch.
 #[test]
 fn a_clean_recording_gives_no_finding() {
