@@ -245,22 +245,50 @@ pub fn train(req: &TrainRequest<'_>) -> Result<TrainSummary, Failure> {
     }
     let mut ds = learn::Dataset::new(layout);
     let mut seeds = Vec::new();
-    let mut count = 0;
+    let mut files = Vec::new();
     for dir in req.data {
-        let (files, s) = recordings_of(dir)?;
+        let (f, s) = recordings_of(dir)?;
         seeds.extend(s);
-        for f in files {
-            let rec = sim::recording::Recording::load(&f).map_err(|e| bad(e.to_string()))?;
-            ds.add_recording(&rec, &f.display().to_string(), &mut nominal).map_err(|e| bad(e.to_string()))?;
-            count += 1;
-        }
+        files.extend(f);
     }
+    let recordings: Vec<sim::recording::Recording> = files
+        .iter()
+        .map(|f| sim::recording::Recording::load(f).map_err(|e| bad(e.to_string())))
+        .collect::<Result<_, _>>()?;
+    // `[train.observer]`: the deployed observer's filter over each recording
+    // (with its sensor noise), in parallel; none when inactive.
+    let observations: Vec<learn::Observation> = if cfg.observer.active() {
+        use rayon::prelude::*;
+        let obs = &cfg.observer;
+        // The filter steps the spec's generated solver; have it (or build it
+        // into the solver cache) before starting the threads.
+        controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
+        recordings
+            .par_iter()
+            .enumerate()
+            .map(|(i, rec)| {
+                let inner = controller::for_spec(&spec, SolverChoice::Generated, QpChoice::Spec)?;
+                closed_loop::observer::observe_for_training(inner, &spec, rec, obs, i as u64)
+                    .map_err(|e| bad(format!("{}: the observer's pass: {e}", files[i].display())))
+            })
+            .collect::<Result<_, Failure>>()?
+    } else {
+        vec![learn::Observation::default(); recordings.len()]
+    };
+    for ((rec, f), o) in recordings.iter().zip(&files).zip(&observations) {
+        ds.add_observed(rec, &f.display().to_string(), &mut nominal, o).map_err(|e| bad(e.to_string()))?;
+    }
+    let count = recordings.len();
     let dataset_seconds = t0.elapsed().as_secs_f64();
     seeds.sort_unstable();
     seeds.dedup();
     let mut extra = BTreeMap::new();
     extra.insert("train_scenario_seeds".to_string(), serde_json::to_string(&seeds).expect("numbers serialise"));
     extra.insert("spec".to_string(), spec.source_name.clone());
+    if cfg.observer.active() {
+        let o = serde_json::to_string(&cfg.observer).expect("settings serialise");
+        extra.insert("train_observer".to_string(), o);
+    }
     let pb =
         bar(cfg.epochs as u64, "asv train [{bar:40}] epoch {pos}/{len}, {msg}, {elapsed} (eta {eta})", req.progress);
     let mut on_epoch = |s: &learn::EpochStats| {

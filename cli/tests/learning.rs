@@ -300,6 +300,26 @@ fn bad_learning_inputs_exit_2_with_a_message() {
         assert!(text(&o).contains(expected), "{}", text(&o));
     }
 
+    // So is a negative sensor noise for the observer's pass.
+    let cfg = dir.join("observer.toml");
+    std::fs::write(
+        &cfg,
+        "[train]\n[train.observer]\nwindow = true\nsensor_noise = [0.01, 0.01, 0.005, -0.01, 0.01, 0.005]\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "train",
+        "-q",
+        "--data",
+        empty.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        dir.join("x.safetensors").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(text(&o).contains("observer.toml:4: [train] observer.sensor_noise must hold six"), "{}", text(&o));
+
     // Weights files: missing, garbage, for another model.
     let garbage = dir.join("garbage.safetensors");
     std::fs::write(&garbage, b"not weights").unwrap();
@@ -617,4 +637,53 @@ fn train_warns_when_the_net_cancels_the_thrust_gain() {
     }
     // Measured: 0.92 with the lag and 0.015 without.
     assert!(gains[0] > 0.5 && gains[1] < 0.2, "cancelled thrust gain with the lag {}, without {}", gains[0], gains[1]);
+}
+
+/// `[train.observer]` end to end: the same pairs (as many), the targets
+/// changed by the observer's forecast, the window by its estimate, the
+/// settings in the weights' metadata, and reproducible from its seed.
+#[test]
+fn train_runs_the_observer_over_the_recordings() {
+    let dir = temp("observer");
+    let cfg = dir.join("data.toml");
+    std::fs::write(&cfg, "[dataset]\nruns = 3\nduration = 30.0\nseed = 600\n").unwrap();
+    let data = dir.join("data");
+    let o = run(&["dataset", "-q", "--config", cfg.to_str().unwrap(), "--out", data.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    let train = |name: &str, table: &str| -> (serde_json::Value, runtime::WeightsFile) {
+        let cfg = dir.join(format!("{name}.toml"));
+        std::fs::write(&cfg, format!("[train]\nepochs = 1\n{table}")).unwrap();
+        let w = dir.join(format!("{name}.safetensors"));
+        let o = run(&[
+            "train",
+            "-q",
+            "--data",
+            data.to_str().unwrap(),
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            w.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", text(&o));
+        let summary = std::fs::read_to_string(dir.join(format!("{name}_train.json"))).unwrap();
+        (serde_json::from_str(&summary).unwrap(), runtime::WeightsFile::load(&w).unwrap())
+    };
+    let (plain, plain_w) = train("plain", "");
+    let (target, target_w) = train("target", "[train.observer]\ntarget = \"bias+waves\"\n");
+    let (window, _) = train("window", "[train.observer]\nwindow = true\n");
+    let (again, again_w) = train("again", "[train.observer]\ntarget = \"bias+waves\"\n");
+    let pairs = |s: &serde_json::Value| s["report"]["train_pairs"].as_u64().unwrap();
+    let nominal = |s: &serde_json::Value| s["report"]["validation_rms_nominal"].clone();
+    assert!(pairs(&plain) > 0);
+    assert_eq!((pairs(&target), pairs(&window)), (pairs(&plain), pairs(&plain)));
+    // The observer's forecast changes the targets; the window leaves them alone.
+    assert_ne!(nominal(&target), nominal(&plain));
+    assert_eq!(nominal(&window), nominal(&plain));
+    assert!(!plain_w.extra.contains_key("train_observer"));
+    let meta: serde_json::Value = serde_json::from_str(&target_w.extra["train_observer"]).unwrap();
+    assert_eq!((meta["target"].as_str(), meta["window"].as_bool()), (Some("bias+waves"), Some(false)));
+    assert_eq!(target["config"]["observer"]["target"], "bias+waves");
+    assert_eq!(target_w.flat(), again_w.flat());
+    assert_eq!(nominal(&again), nominal(&target));
+    std::fs::remove_dir_all(&dir).ok();
 }

@@ -503,6 +503,64 @@ impl Observed {
         Some([c * body[0] - s * body[1], s * body[0] + c * body[1]])
     }
 
+    /// The step's filter work before the MPC plans: the measurement update
+    /// with `x_hat`, the wave frequency, the forecast handed to the model as
+    /// stage offsets, and the state the plan starts from.
+    fn update(&mut self, x_ref: &[f64], x_hat: &[f64]) -> Result<(), Error> {
+        // The filter is the 3-DOF vessel's: six states.
+        let x_hat: [f64; 6] =
+            x_hat.try_into().map_err(|_| Error::Size { what: "measured state", got: x_hat.len(), expected: 6 })?;
+        let finite = x_hat.iter().all(|v| v.is_finite());
+        if finite {
+            if !self.started {
+                self.start(&x_hat);
+            } else {
+                self.correct(&x_hat);
+            }
+            if self.cfg.estimate_frequency && self.cfg.waves {
+                if let Some(r) = self.residual_force(&x_hat) {
+                    if let Some(omega) = self.tracker.push(r) {
+                        self.set_frequency(omega);
+                    }
+                }
+            }
+        }
+        self.forecast(x_ref);
+        self.inner.require_model()?.set_stage_offsets(&self.offsets)?;
+        self.estimate =
+            if self.cfg.estimate_state && self.started && finite { std::array::from_fn(|i| self.z[i]) } else { x_hat };
+        Ok(())
+    }
+
+    /// The state estimate the last step planned from (the filtered state
+    /// with [`ObserverConfig::estimate_state`], else the measurement).
+    pub fn estimate(&self) -> [f64; 6] {
+        self.estimate
+    }
+
+    /// The body-frame acceleration `[surge, sway, yaw]` the forecast adds
+    /// over the plan's first period, split into the bias's and the wave
+    /// oscillators' parts (zero without waves): `M^-1 R(psi)^T tau` with
+    /// `tau` the held bias and the oscillators' mean force over the period,
+    /// at the heading `psi` of the filter's state. The velocity rows of the
+    /// first stage offset divided by `dt`, when the reference's heading is the
+    /// filter's.
+    pub fn first_stage_acceleration(&self) -> ([f64; 3], [f64; 3]) {
+        let (s, c) = self.z[2].sin_cos();
+        let rot = Matrix3::new(c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0);
+        let body = self.mass_inv * rot.transpose();
+        let b = body * SVector::<f64, 3>::from_fn(|j, _| self.z[BIAS + j]);
+        let mut w = SVector::<f64, 3>::zeros();
+        if self.cfg.waves {
+            for j in 0..3 {
+                let pw = nalgebra::Vector2::new(self.z[WAVE + 2 * j], self.z[WAVE + 2 * j + 1]);
+                w[j] = 0.5 * (pw[1] + (self.wave_step * pw)[1]);
+            }
+            w = body * w;
+        }
+        ([b[0], b[1], b[2]], [w[0], w[1], w[2]])
+    }
+
     /// The stage offsets of the forecast, along the references' headings.
     fn forecast(&mut self, x_ref: &[f64]) {
         let b = SVector::<f64, 3>::from_fn(|j, _| self.z[BIAS + j]);
@@ -533,28 +591,7 @@ impl Controller for Observed {
         self.inner.initialize(q0)
     }
     fn step(&mut self, x_ref: &[f64], u_ref: &[f64], x_hat: &[f64], f: &mut [f64]) -> Result<(), Error> {
-        // The filter is the 3-DOF vessel's: six states.
-        let x_hat: [f64; 6] =
-            x_hat.try_into().map_err(|_| Error::Size { what: "measured state", got: x_hat.len(), expected: 6 })?;
-        let finite = x_hat.iter().all(|v| v.is_finite());
-        if finite {
-            if !self.started {
-                self.start(&x_hat);
-            } else {
-                self.correct(&x_hat);
-            }
-            if self.cfg.estimate_frequency && self.cfg.waves {
-                if let Some(r) = self.residual_force(&x_hat) {
-                    if let Some(omega) = self.tracker.push(r) {
-                        self.set_frequency(omega);
-                    }
-                }
-            }
-        }
-        self.forecast(x_ref);
-        self.inner.require_model()?.set_stage_offsets(&self.offsets)?;
-        self.estimate =
-            if self.cfg.estimate_state && self.started && finite { std::array::from_fn(|i| self.z[i]) } else { x_hat };
+        self.update(x_ref, x_hat)?;
         let start = self.estimate;
         self.inner.step(x_ref, u_ref, &start, f)
     }
@@ -594,6 +631,96 @@ impl Controller for Observed {
     fn reference_lead(&self) -> usize {
         self.inner.reference_lead()
     }
+}
+
+/// What the observer made of a recorded run, one entry per sample: the
+/// state estimate after the sample's measurement, and the body-frame
+/// accelerations of its forecast for the period that follows
+/// ([`Observed::first_stage_acceleration`]).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Track {
+    /// The filtered state, `[x, y, psi, u, v, r]`.
+    pub states: Vec<[f64; 6]>,
+    /// The bias's acceleration, `[surge, sway, yaw]`, m/s^2 and rad/s^2.
+    pub bias: Vec<[f64; 3]>,
+    /// The wave oscillators' acceleration over the period.
+    pub waves: Vec<[f64; 3]>,
+}
+
+impl Track {
+    /// The [`learn::Observation`] that `[train.observer]` asks for: the
+    /// estimate as the window's states with `window`, the bias (and the
+    /// waves') acceleration as the targets' offset with `target`.
+    pub fn observation(&self, training: &learn::ObserverTraining) -> learn::Observation {
+        use learn::ObserverTarget as T;
+        let disturbance = match training.target {
+            T::None => None,
+            T::Bias => Some(self.bias.clone()),
+            T::BiasWaves => {
+                Some(self.bias.iter().zip(&self.waves).map(|(b, w)| std::array::from_fn(|j| b[j] + w[j])).collect())
+            }
+        };
+        learn::Observation { states: training.window.then(|| self.states.clone()), disturbance }
+    }
+}
+
+/// Runs the filter of [`Observed`] alone over `measured` (the states a
+/// vessel's sensors reported and the commands applied after them): each
+/// sample is a control step's measurement update and forecast, then the time
+/// update with its command, as in the closed loop. The forecast's rotation
+/// uses the filter's own heading (there is no reference). `inner` gives the
+/// model it filters with (`observer`'s: the spec's model with zero residual
+/// weights) and is never asked to plan.
+pub fn observe(
+    inner: Box<dyn Controller>,
+    spec: &codegen::Spec,
+    cfg: ObserverConfig,
+    measured: &sim::recording::Recording,
+) -> Result<Track, Error> {
+    let mut o = Observed::new(inner, spec, cfg)?;
+    let n = measured.samples.len();
+    let mut track = Track { states: Vec::with_capacity(n), bias: Vec::with_capacity(n), waves: Vec::with_capacity(n) };
+    for smp in &measured.samples {
+        o.update(&[], &smp.q)?;
+        track.states.push(o.estimate());
+        let (b, w) = o.first_stage_acceleration();
+        track.bias.push(b);
+        track.waves.push(w);
+        o.applied(&smp.q, &smp.f);
+    }
+    Ok(track)
+}
+
+/// `rec` as sensors with Gaussian noise of standard deviation `sd` (per
+/// state, `[x, y, psi, u, v, r]`) would have reported it, from a generator
+/// seeded with `seed`.
+pub fn with_sensor_noise(rec: &sim::recording::Recording, sd: [f64; 6], seed: u64) -> sim::recording::Recording {
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut out = rec.clone();
+    for smp in &mut out.samples {
+        for (q, s) in smp.q.iter_mut().zip(sd) {
+            let w: f64 = StandardNormal.sample(&mut rng);
+            *q += s * w;
+        }
+    }
+    out
+}
+
+/// The observation `[train.observer]` asks for of recording number `index`
+/// of a training run: the recording with its sensor noise (seeded `seed +
+/// index`), filtered by the deployed observer's default settings on the
+/// model of `inner`.
+pub fn observe_for_training(
+    inner: Box<dyn Controller>,
+    spec: &codegen::Spec,
+    rec: &sim::recording::Recording,
+    training: &learn::ObserverTraining,
+    index: u64,
+) -> Result<learn::Observation, Error> {
+    let measured = with_sensor_noise(rec, training.sensor_noise, training.seed.wrapping_add(index));
+    Ok(observe(inner, spec, ObserverConfig::default(), &measured)?.observation(training))
 }
 
 #[cfg(test)]

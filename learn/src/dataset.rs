@@ -153,6 +153,20 @@ pub struct Dataset {
     pub sources: Vec<String>,
 }
 
+/// What an observer made of a recording, one entry per sample (see
+/// `closed_loop::observer::observe`): what [`Dataset::add_observed`] builds the
+/// pairs from instead of the recording alone.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Observation {
+    /// The state estimate after sample `k`'s measurement, `[x, y, psi, u, v,
+    /// r]`: the window's states instead of the recorded ones.
+    pub states: Option<Vec<[f64; 6]>>,
+    /// The body-frame acceleration `[surge, sway, yaw]` (m/s^2, rad/s^2) the
+    /// observer expects over the period from sample `k` to `k + 1`, as of
+    /// sample `k`: taken off the target of that period.
+    pub disturbance: Option<Vec<[f64; 3]>>,
+}
+
 /// A recording that cannot be used for training.
 #[derive(Debug, thiserror::Error)]
 pub enum DatasetError {
@@ -175,6 +189,18 @@ pub enum DatasetError {
         samples: usize,
         /// Needed.
         needed: usize,
+    },
+    /// An observation does not have one entry per sample.
+    #[error("{file}: the observer's {what} hold {len} entries for {samples} samples")]
+    Observation {
+        /// The recording.
+        file: String,
+        /// Which part.
+        what: &'static str,
+        /// Its entries.
+        len: usize,
+        /// The recording's samples.
+        samples: usize,
     },
     /// The model's thruster count differs from the recording's commands.
     #[error("{file}: the recording carries {recording} thruster commands (f1..f{recording}) but the model has {model} thrusters")]
@@ -211,6 +237,20 @@ impl Dataset {
         name: &str,
         nominal: &mut NominalModel,
     ) -> Result<usize, DatasetError> {
+        self.add_observed(rec, name, nominal, &Observation::default())
+    }
+
+    /// [`Self::add_recording`] with an observer's pass over the recording
+    /// ([`Observation`]): the window's states from its estimate, and its
+    /// disturbance acceleration taken off each target. With an empty
+    /// observation the pairs are [`Self::add_recording`]'s, bit for bit.
+    pub fn add_observed(
+        &mut self,
+        rec: &Recording,
+        name: &str,
+        nominal: &mut NominalModel,
+        observed: &Observation,
+    ) -> Result<usize, DatasetError> {
         let l = &self.layout;
         if nominal.nu() != rec.nu() {
             return Err(DatasetError::Thrusters { file: name.to_string(), model: nominal.nu(), recording: rec.nu() });
@@ -223,13 +263,23 @@ impl Dataset {
         if s.len() < t + 2 {
             return Err(DatasetError::TooShort { file: name.to_string(), samples: s.len(), needed: t + 2 });
         }
+        for (what, len) in [
+            ("states", observed.states.as_ref().map(Vec::len)),
+            ("disturbance", observed.disturbance.as_ref().map(Vec::len)),
+        ] {
+            if let Some(len) = len.filter(|&n| n != s.len()) {
+                return Err(DatasetError::Observation { file: name.to_string(), what, len, samples: s.len() });
+            }
+        }
         let window = runtime::HistoryWindow::new(&l.features, 0).expect("layout features are states or inputs");
         let nf = l.features.len();
         let feats: Vec<f64> = s
             .iter()
-            .flat_map(|smp| {
+            .enumerate()
+            .flat_map(|(k, smp)| {
                 let mut row = vec![0.0; nf];
-                window.features_of(&smp.q, &smp.f, &mut row);
+                let q = observed.states.as_ref().map_or(&smp.q, |e| &e[k]);
+                window.features_of(q, &smp.f, &mut row);
                 row
             })
             .collect();
@@ -248,7 +298,11 @@ impl Dataset {
         for k in (t + 1)..s.len() {
             let pred = nominal.predict(&s[k - 1].q, acting.period(&s[k - 1].f));
             for &row in &rows {
-                self.targets.push((s[k].q[row] - pred[row]) / l.dt);
+                let eps = (s[k].q[row] - pred[row]) / l.dt;
+                self.targets.push(match &observed.disturbance {
+                    Some(d) => eps - d[k - 1][row - 3],
+                    None => eps,
+                });
             }
             for j in 0..=t {
                 let idx = k - 1 - j;

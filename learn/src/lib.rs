@@ -88,5 +88,9 @@ pub mod net;
 pub mod online;
 pub mod train;
 
+pub use dataset::Observation;
 pub use dataset::{layout_of, ActingThrust, Dataset, DatasetError, NominalError, NominalModel};
-pub use train::{train, EpochStats, InvalidSetting, TrainConfig, TrainError, TrainReport, WindowMode};
+pub use train::{
+    train, EpochStats, InvalidSetting, ObserverTarget, ObserverTraining, TrainConfig, TrainError, TrainReport,
+    WindowMode,
+};

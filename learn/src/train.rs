@@ -88,6 +88,72 @@ pub struct TrainConfig {
     /// gain (`d eps / d f` of the own sample near `-B / M`), and with the
     /// window held inside the horizon the plan is left without authority.
     pub actuator_lag: Option<f64>,
+    /// `[train.observer]`: pairs built with the Kalman observer of the
+    /// `observer` and `net+observer` controllers run over each recording
+    /// (`closed_loop::observer::observe`). Inactive by default (the pairs as
+    /// [`Dataset::add_recording`] builds them). `asv train` applies it.
+    pub observer: ObserverTraining,
+}
+
+/// `[train.observer]`: what the observer's pass over a recording changes in its pairs.
+///
+/// The pass feeds the filter (the deployed observer's default settings, on
+/// the spec's nominal model) each recorded state with [`Self::sensor_noise`]
+/// added, as a vessel's sensors would report it, and the recorded commands.
+#[derive(Clone, Debug, PartialEq, serde::Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ObserverTraining {
+    /// What of the observer's disturbance estimate is taken off each target
+    /// (`none`, the default; `bias`; `bias+waves`): the acceleration its
+    /// forecast for the pair's period adds to the plan's first stage (world
+    /// bias, and the wave force's mean over the period, rotated into the body
+    /// frame at the estimated heading), so the net learns what the observer
+    /// leaves rather than the bias it already carries.
+    pub target: ObserverTarget,
+    /// The window's state features (`u`, `v`, `r`) from the filter's state
+    /// estimate instead of the recording, as `net+observer` builds its window
+    /// at run time (default false).
+    pub window: bool,
+    /// Standard deviation of the Gaussian noise added to each recorded state
+    /// before the filter sees it, `[x, y, psi, u, v, r]` in m, rad, m/s, rad/s
+    /// (default the paper vessel's sensors, `[noise]` of `scenarios/paper.toml`:
+    /// 0.01, 0.01, 0.005, 0.01, 0.01, 0.005; zeros for recordings that are
+    /// already measured). The targets stay those of the recording.
+    pub sensor_noise: [f64; 6],
+    /// Seeds that noise (recording `i` of the run draws from `seed + i`).
+    pub seed: u64,
+}
+
+impl Default for ObserverTraining {
+    fn default() -> Self {
+        Self {
+            target: ObserverTarget::None,
+            window: false,
+            sensor_noise: [0.01, 0.01, 0.005, 0.01, 0.01, 0.005],
+            seed: 1,
+        }
+    }
+}
+
+impl ObserverTraining {
+    /// Whether the observer changes anything (else no pass is run).
+    pub fn active(&self) -> bool {
+        self.target != ObserverTarget::None || self.window
+    }
+}
+
+/// What of the observer's disturbance estimate a target loses ([`ObserverTraining::target`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, Serialize)]
+pub enum ObserverTarget {
+    /// Nothing: the measured residual.
+    #[serde(rename = "none")]
+    None,
+    /// The world-frame bias.
+    #[serde(rename = "bias")]
+    Bias,
+    /// The bias and the wave oscillators' force.
+    #[serde(rename = "bias+waves")]
+    BiasWaves,
 }
 
 /// How the residual's window is built inside the horizon.
@@ -123,6 +189,7 @@ impl Default for TrainConfig {
             input_noise: BTreeMap::new(),
             masked_own: None,
             actuator_lag: None,
+            observer: ObserverTraining::default(),
         }
     }
 }
@@ -180,6 +247,18 @@ impl TrainConfig {
             return bad(
                 &["actuator_lag"],
                 format!("actuator_lag must be a time constant (finite, at least 0 s), found {lag}"),
+            );
+        }
+        if let Some(sd) = self.observer.sensor_noise.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+            return bad(
+                &["observer", "sensor_noise"],
+                format!("observer.sensor_noise must hold six standard deviations (finite, at least 0), found {sd}"),
+            );
+        }
+        if self.observer.window && !layout.features.iter().any(|f| STATE_FEATURES.contains(&f.as_str())) {
+            return bad(
+                &["observer", "window"],
+                "observer.window: the residual's window has no state feature for the estimate to replace".to_string(),
             );
         }
         if let Some(masked) = &self.masked_own {
