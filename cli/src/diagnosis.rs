@@ -242,6 +242,11 @@ pub fn summary(a: &Analysis, written: &[PathBuf]) -> String {
             o.horizon, o.position_rmse, p.position_rmse, o.heading_rmse, p.heading_rmse
         ));
     }
+    let c = &d.fit.conditioned;
+    s.push_str(&format!(
+        "    open loop {} s, windows weighted by predictability: position {:.3} -> {:.3} m ({:.0} of {} windows in effect; start-state noise alone leaves {:.3} m)\n",
+        c.horizon, c.before, c.after, c.effective_windows, c.windows, c.floor
+    ));
     for w in written {
         s.push_str(&format!("  wrote {}\n", w.display()));
     }

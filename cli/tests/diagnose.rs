@@ -102,6 +102,12 @@ fn concealed_quadratic_damping_is_named_patched_and_the_fit_improves() {
     assert_eq!(d["fit"]["evaluated_on"], "held-out");
     let five = |which: &str| d["fit"][which]["open_loop"][1]["position_rmse"].as_f64().unwrap();
     assert!(five("after") < 0.5 * five("before"), "{} -> {}", five("before"), five("after"));
+    // Weighted by predictability, on the same windows: the patched model within 20 % of the
+    // floor start-state noise leaves (the truth here is the patched family itself).
+    let c = &d["fit"]["conditioned"];
+    let (after, floor) = (c["after"].as_f64().unwrap(), c["floor"].as_f64().unwrap());
+    assert_eq!(c["windows"], d["fit"]["after"]["open_loop"][1]["windows"], "{c}");
+    assert!(after < 1.2 * floor && after < 0.5 * c["before"].as_f64().unwrap(), "{c}");
     // The patched model is where the JSON says, and the code generator accepts it.
     let patched = PathBuf::from(d["patched_model"].as_str().unwrap());
     assert_eq!(patched, out.join("sim_hull.diagnosed.toml"));

@@ -27,7 +27,9 @@ pub const SIM_HULL: &str = include_str!("../tests/fixtures/sim_hull.toml");
 /// The Table I "Model" spec (`specs/nominal.toml`).
 pub const TABLE_I_MODEL: &str = include_str!("../../specs/nominal.toml");
 
+mod outcome;
 mod vessels;
+pub use outcome::Outcome;
 use vessels::vessel_scenario;
 pub use vessels::{draw_scaled, vessel_recordings, yaw_authority, Setup, Vessel};
 
@@ -789,110 +791,6 @@ pub fn recordings(scenario: &Scenario, seed: u64) -> (Recording, Recording) {
     (train, heldout)
 }
 
-/// What a case's diagnosis got right and wrong.
-#[derive(Clone, Debug)]
-pub struct Outcome {
-    /// The families named.
-    pub named: Vec<&'static str>,
-    /// The form named for each family with forms: `(family, form)`.
-    pub forms: Vec<(&'static str, &'static str)>,
-    /// Whether every concealed form was named as its own form.
-    pub forms_correct: bool,
-    /// Hull findings dropped as compensation for another family's form.
-    pub dropped: Vec<&'static str>,
-    /// The findings' explanations.
-    pub explanations: Vec<String>,
-    /// Whether they are the true set (plus allowed extras).
-    pub set_correct: bool,
-    /// Each truth: (family, parameter, true, fitted or NaN, within tolerance).
-    pub parameters: Vec<(&'static str, &'static str, f64, f64, bool)>,
-    /// Per-axis or per-thruster parameters reported that the truth does not
-    /// change (e.g. a healthy thruster's efficiency): `family.parameter`.
-    pub extra_parameters: Vec<String>,
-    /// Held-out 5 s open-loop position error before and after.
-    pub open_loop: (f64, f64),
-    /// The model's held-out 5 s open-loop error on the same vessel, seed, crew
-    /// and environment without the concealed effects: what noise and the
-    /// disturbances leave, which no patch removes. NaN where the base truth is
-    /// not the model's own hull (Table I's "Model" against "Sim", a vessel's
-    /// whole truth) or the case is scored on the one-step residual.
-    pub open_loop_floor: f64,
-    /// Held-out one-step residual RMS per axis before and after.
-    pub one_step: ([f64; 3], [f64; 3]),
-    /// The mismatch flag.
-    pub mismatch: bool,
-    /// Wall time of the diagnosis, s.
-    pub seconds: f64,
-}
-
-impl Outcome {
-    /// Whether the fit improves as the case demands: the held-out 5 s
-    /// open-loop error at most half of what it was, or the one-step residual
-    /// lower on every axis (always true without findings to make).
-    pub fn improves(&self, case: &Case) -> bool {
-        case.effects.is_empty() && case.beyond.is_none()
-            || match case.score {
-                Score::OpenLoop => self.open_loop.1 <= 0.5 * self.open_loop.0,
-                Score::OneStep => (0..3).all(|i| self.one_step.1[i] < self.one_step.0[i]),
-            }
-    }
-
-    /// [`Outcome::improves`] with the noise floor taken off: the open-loop error
-    /// the effects add over [`Outcome::open_loop_floor`] at most halves,
-    /// `after - floor <= (before - floor) / 2`. Where the floor is NaN, the
-    /// plain criterion. On a hull whose clean 5 s error is already most of the
-    /// error with the effect (X4's 36 s surge time constant), halving the whole
-    /// error asks for more than any model can predict.
-    pub fn improves_over_floor(&self, case: &Case) -> bool {
-        let (before, after, floor) = (self.open_loop.0, self.open_loop.1, self.open_loop_floor);
-        if (case.effects.is_empty() && case.beyond.is_none()) || case.score != Score::OpenLoop || floor.is_nan() {
-            return self.improves(case);
-        }
-        after - floor <= 0.5 * (before - floor)
-    }
-
-    /// Whether a hull family (inertia, damping) was named that the truth does not have.
-    pub fn hull_extra(&self, case: &Case) -> bool {
-        self.named.iter().any(|n| {
-            Effect::from_id(n)
-                .is_some_and(|e| e.is_hull() && !case.effects.contains(&e) && !case.allowed_extra.contains(&e))
-        })
-    }
-
-    /// Everything the proof demands: the set and the forms, the values, and
-    /// (with findings) the fit improving. For a truth outside the library:
-    /// its family named and no hull change with it.
-    pub fn passed(&self, case: &Case) -> bool {
-        self.passed_by(case, self.improves(case))
-    }
-
-    /// [`Outcome::passed`] with [`Outcome::improves_over_floor`] as the fit criterion.
-    pub fn passed_over_floor(&self, case: &Case) -> bool {
-        self.passed_by(case, self.improves_over_floor(case))
-    }
-
-    /// For a truth no family has: whether a family was named at all (a fake one).
-    pub fn fake_family(&self) -> bool {
-        self.named.iter().any(|n| *n != Effect::Unexplained.id())
-    }
-
-    fn passed_by(&self, case: &Case, improves: bool) -> bool {
-        if case.beyond.is_some() {
-            return !self.fake_family() && self.mismatch;
-        }
-        if !case.excluded_forms.is_empty() {
-            return case.effects.iter().all(|e| self.named.contains(&e.id())) && !self.hull_extra(case);
-        }
-        let flag = self.mismatch == !case.effects.is_empty();
-        self.set_correct
-            && self.forms_correct
-            && self.parameters.iter().all(|p| p.4)
-            && self.extra_parameters.is_empty()
-            && improves
-            && flag
-    }
-}
-
 /// Runs a case with `seed`: draws the truths, records, writes and reads the
 /// CSV, diagnoses with only the model and the recordings, and compares with
 /// the truth.
@@ -925,6 +823,7 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         .expect("the diagnosis runs");
     let seconds = t0.elapsed().as_secs_f64();
     let d = &a.diagnosis;
+    let open_loop_conditioned = d.fit.conditioned.clone();
     if std::env::var_os("DIAGNOSE_TRACE").is_some() {
         for f in &d.findings {
             eprintln!("  finding {} {:?} confounded with {:?}", f.effect, f.parameters, f.confounded_with);
@@ -1000,6 +899,7 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         parameters,
         extra_parameters,
         open_loop: (five(&d.fit.before), five(&d.fit.after)),
+        open_loop_conditioned,
         open_loop_floor,
         mismatch: d.mismatch,
         seconds,

@@ -106,6 +106,9 @@ use replay::FitStats;
 use serde::Serialize;
 use std::collections::BTreeMap;
 
+/// Window length of [`Fit::conditioned`], s.
+pub const CONDITIONED_HORIZON: f64 = 5.0;
+
 /// Parameter correlation above which two findings are reported as confounded.
 pub const CONFOUNDED_CORRELATION: f64 = 0.9;
 
@@ -159,6 +162,12 @@ pub struct Fit {
     pub before: FitStats,
     /// The patched model.
     pub after: FitStats,
+    /// The 5 s open-loop position error of both, each window weighted by how
+    /// well start-state noise lets it be predicted at all
+    /// ([`replay::conditioned_open_loop`]): where the hull is directionally
+    /// unstable at speed, a few windows end metres off for any model, even the
+    /// truth's, and decide the plain RMS.
+    pub conditioned: replay::Conditioned,
 }
 
 /// Facts about a recording.
@@ -443,6 +452,7 @@ pub fn diagnose_with(
     progress("measuring the fit before and after");
     let before = replay::fit_stats(model, eval);
     let after = replay::fit_stats(&patched, eval);
+    let conditioned = replay::conditioned_open_loop(model, &patched, eval, CONDITIONED_HORIZON);
     let (acc1, force1) = acc_residual(&patched, train);
     let location_after = locate::locate(&patched, train, &acc1, &force1);
     let unexplained_axes = location_after.axes.iter().filter(|a| a.significant).map(|a| a.axis).collect();
@@ -463,7 +473,7 @@ pub fn diagnose_with(
         mismatch,
         findings,
         compensation,
-        fit: Fit { evaluated_on, before, after },
+        fit: Fit { evaluated_on, before, after, conditioned },
         patched_model: None,
         patch: patch_changes,
         unexplained_axes,

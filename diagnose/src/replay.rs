@@ -89,6 +89,113 @@ pub fn open_loop(model: &VesselModel, data: &Data, horizon: f64) -> OpenLoop {
     OpenLoop { horizon, windows: count, position_rmse: (sp / n).sqrt(), heading_rmse: (sh / n).sqrt() }
 }
 
+/// Per-channel white-noise standard deviation of the measured state
+/// `[x, y, psi, u, v, r]`: the robust spread (median absolute value, scaled to
+/// a normal's s.d.) of third differences, which a white sequence of s.d. `s`
+/// gives variance `20 s^2` and a smooth motion only `O(dt^3)`.
+pub fn measurement_noise(data: &Data) -> [f64; 6] {
+    std::array::from_fn(|i| {
+        let mut d: Vec<f64> =
+            data.q.windows(4).map(|w| (w[3][i] - 3.0 * w[2][i] + 3.0 * w[1][i] - w[0][i]).abs()).collect();
+        if d.is_empty() {
+            return 0.0;
+        }
+        d.sort_by(f64::total_cmp);
+        1.4826 * d[d.len() / 2] / 20f64.sqrt()
+    })
+}
+
+/// The open-loop position error of two models on the same windows, each window
+/// weighted by how well it can be predicted at all.
+///
+/// Measurement noise on a window's start state (and end position) gives its
+/// endpoint error a variance `s^2` even for a model without error; where the
+/// hull is directionally unstable (the Munk moment `(m22 - m11) u v` at speed)
+/// the start's velocity noise grows several-fold per second, and a window's `s`
+/// reaches metres. The plain RMS over windows is then decided by which side of
+/// the noise the recording fell on in those few windows, not by the model.
+/// Here each window's squared error is weighted by `1 / s^2` (inverse-variance
+/// weighting), with `s` the larger of the two models' spreads so that both are
+/// scored with the same weights.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct Conditioned {
+    /// Window length, s.
+    pub horizon: f64,
+    /// Windows replayed.
+    pub windows: usize,
+    /// `(sum w)^2 / sum w^2`: how many windows the weights amount to.
+    pub effective_windows: f64,
+    /// Weighted RMS of the first model's final position errors, m.
+    pub before: f64,
+    /// Weighted RMS of the second model's, m.
+    pub after: f64,
+    /// What a model whose only error is the start-state noise scores in
+    /// expectation, `sqrt(n / sum 1/s^2)`, m.
+    pub floor: f64,
+}
+
+/// The final position error of `model` over the window of `steps` intervals
+/// from sample `start`, and its spread under measurement noise `sd`: the end
+/// position's noise and the start state's, carried through the model by sigma
+/// points at `+-sd` on each state.
+fn window_error(
+    model: &VesselModel,
+    thrust: &[Vec<f64>],
+    data: &Data,
+    start: usize,
+    steps: usize,
+    sd: &[f64; 6],
+) -> (f64, f64) {
+    let run = |q0: [f64; 6]| {
+        let mut q = q0;
+        for th in &thrust[start..start + steps] {
+            q = model.advance(&q, th, data.dt);
+        }
+        q
+    };
+    let end = &data.q[start + steps];
+    let q = run(data.q[start]);
+    let error = (q[0] - end[0]).hypot(q[1] - end[1]);
+    let mut var = sd[0] * sd[0] + sd[1] * sd[1];
+    for i in 0..6 {
+        let (mut plus, mut minus) = (data.q[start], data.q[start]);
+        plus[i] += sd[i];
+        minus[i] -= sd[i];
+        let (p, m) = (run(plus), run(minus));
+        var += 0.25 * ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2));
+    }
+    (error, var.sqrt())
+}
+
+/// [`Conditioned`] of `before` and `after` on `data` over `horizon` seconds,
+/// with the measurement noise [`measurement_noise`] estimates from `data`.
+pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &Data, horizon: f64) -> Conditioned {
+    let sd = measurement_noise(data);
+    let steps = (horizon / data.dt).round() as usize;
+    let every = ((RESTART_SECONDS / data.dt).round() as usize).max(1);
+    let (tb, ta) = (before.actuators.delivered(&data.f, data.dt), after.actuators.delivered(&data.f, data.dt));
+    let (mut eb, mut ea, mut w) = (Vec::new(), Vec::new(), Vec::new());
+    let mut start = 0;
+    while start + steps < data.q.len() {
+        let (e0, s0) = window_error(before, &tb, data, start, steps, &sd);
+        let (e1, s1) = window_error(after, &ta, data, start, steps, &sd);
+        eb.push(e0);
+        ea.push(e1);
+        w.push(1.0 / s0.max(s1).max(f64::MIN_POSITIVE).powi(2));
+        start += every;
+    }
+    let sum: f64 = w.iter().sum();
+    let mean = |e: &[f64]| (e.iter().zip(&w).map(|(e, w)| w * e * e).sum::<f64>() / sum).sqrt();
+    Conditioned {
+        horizon,
+        windows: w.len(),
+        effective_windows: sum * sum / w.iter().map(|w| w * w).sum::<f64>(),
+        before: mean(&eb),
+        after: mean(&ea),
+        floor: (w.len() as f64 / sum).sqrt(),
+    }
+}
+
 /// The fit of `model` to `data`.
 pub fn fit_stats(model: &VesselModel, data: &Data) -> FitStats {
     let smooth = data.smooth(&residual_acceleration(model, data));
@@ -97,5 +204,109 @@ pub fn fit_stats(model: &VesselModel, data: &Data) -> FitStats {
     FitStats {
         one_step_rmse: Axes::from_array(rms),
         open_loop: HORIZONS.iter().map(|&h| open_loop(model, data, h)).collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+
+    /// The sweep's `thruster_efficiency/step` seed 5 held-out recording, made
+    /// here with the efficiency constant (the step is long past): quiet water,
+    /// the paper's noise, campaign seed 1005. At 34-36 s of it the vessel turns
+    /// at 1.1 m/s, where the hull is directionally unstable.
+    fn recording(noise: bool) -> (sim::scenario::Scenario, sim::recording::Recording) {
+        let mut s = sim::scenario::Scenario::paper();
+        s.waves.enabled = false;
+        s.wind.enabled = false;
+        s.current.enabled = false;
+        s.noise.enabled = noise;
+        s.simulation.seed = 1005;
+        s.vessel.actuators.efficiency = [1.0, 1.0, 1.0, 0.4496].into();
+        let c = sim::campaign::Campaign { seed: 1005, excitation: 60.0, tracking: 60.0, ..Default::default() };
+        let r = sim::campaign::record(&s, &c);
+        (s, r)
+    }
+
+    fn model(efficiency: f64) -> VesselModel {
+        let mut m = VesselModel::parse(include_str!("../tests/fixtures/sim_hull.toml"), "m.toml").unwrap();
+        m.actuators.efficiency = vec![1.0, 1.0, 1.0, efficiency];
+        m
+    }
+
+    /// The noise estimate finds the simulator's s.d. (1 cm, 5 mrad, 1 cm/s, 5 mrad/s).
+    #[test]
+    fn measurement_noise_is_the_simulators() {
+        let (s, r) = recording(true);
+        let data = Data::new(&r, "h.csv", "held-out").unwrap();
+        let n = &s.noise;
+        let truth = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+        let est = measurement_noise(&data);
+        for i in 0..6 {
+            assert!(est[i] > 0.8 * truth[i] && est[i] < 1.4 * truth[i], "{i}: {} for {}", est[i], truth[i]);
+        }
+    }
+
+    /// Against the simulator: the truth's own model (the simulator's hull with
+    /// its efficiency) misses the 5 s endpoints by 0.27 m RMS on this
+    /// recording, a wrong efficiency (0.7) by less, because two windows of a
+    /// directionally unstable turn end metres off for any model: the
+    /// simulator itself, started from the measured states, misses them by 2 m.
+    /// Weighted by the spread start-state noise gives each window, the true
+    /// model scores its noise floor and the wrong one three times that.
+    #[test]
+    fn conditioned_open_loop_scores_the_true_model_at_its_floor() {
+        let (s, r) = recording(true);
+        let data = Data::new(&r, "h.csv", "held-out").unwrap();
+        let (given, exact, wrong) = (model(1.0), model(0.4496), model(0.7));
+        let plain = |m: &VesselModel| open_loop(m, &data, 5.0).position_rmse;
+        assert!(plain(&exact) > 0.2 && plain(&wrong) < plain(&exact), "{} {}", plain(&exact), plain(&wrong));
+        // The simulator itself from the measured start of the window at 35 s.
+        let (_, clean) = recording(false);
+        let mut world = sim::scenario::Simulator::new(&s, [0.0; 6]);
+        for k in 0..350 {
+            world.step(&clean.samples[k].f);
+        }
+        assert_eq!(world.state(), clean.samples[350].q, "the noise-free recording is the true path");
+        let from = |q0: [f64; 6]| {
+            let mut w = world.clone();
+            w.vessel.q = q0;
+            for k in 350..400 {
+                w.step(&r.samples[k].f);
+            }
+            w.state()
+        };
+        let end = from(data.q[350]);
+        let miss = (end[0] - r.samples[400].q[0]).hypot(end[1] - r.samples[400].q[1]);
+        assert!(miss > 1.0, "the truth from the measured start misses by {miss} m");
+        // The model's spread at that window against the simulator's over start-noise draws.
+        let sd = measurement_noise(&data);
+        let thrust = exact.actuators.delivered(&data.f, data.dt);
+        let (_, spread) = window_error(&exact, &thrust, &data, 350, 50, &sd);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(7);
+        let n = &s.noise;
+        let true_sd = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+        let truth_end = clean.samples[400].q;
+        let ms = (0..200)
+            .map(|_| {
+                let q0: [f64; 6] = std::array::from_fn(|i| {
+                    let z: f64 = StandardNormal.sample(&mut rng);
+                    clean.samples[350].q[i] + true_sd[i] * z
+                });
+                let e = from(q0);
+                (e[0] - truth_end[0]).powi(2) + (e[1] - truth_end[1]).powi(2)
+            })
+            .sum::<f64>()
+            / 200.0;
+        let mc = (ms + 2.0 * n.position * n.position).sqrt();
+        assert!(spread > 0.5 * mc && spread < 2.0 * mc, "spread {spread} m, the simulator's {mc} m");
+        let c = conditioned_open_loop(&given, &exact, &data, 5.0);
+        assert!(c.after < 1.2 * c.floor, "{c:?}");
+        assert!(c.after < 0.25 * c.before, "{c:?}");
+        assert!(c.effective_windows > 0.7 * c.windows as f64, "{c:?}");
+        let w = conditioned_open_loop(&given, &wrong, &data, 5.0);
+        assert!(w.after > 2.0 * w.floor, "{w:?}");
     }
 }

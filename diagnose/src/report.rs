@@ -324,7 +324,9 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
         row(&mut s, &format!("open loop {} s, position (m)", ob.horizon), ob.position_rmse, oa.position_rmse);
         row(&mut s, &format!("open loop {} s, heading (rad)", ob.horizon), ob.heading_rmse, oa.heading_rmse);
     }
-    let _ = writeln!(s, "\nOne-step residuals are the measured minus the predicted acceleration, averaged over 1 s (measurement noise alone leaves the noise floor below). Open-loop errors are at the end of windows restarted every second from the measured state.\n");
+    let c = &d.fit.conditioned;
+    row(&mut s, &format!("open loop {} s, position, weighted by predictability (m)", c.horizon), c.before, c.after);
+    let _ = writeln!(s, "\nOne-step residuals are the measured minus the predicted acceleration, averaged over 1 s (measurement noise alone leaves the noise floor below). Open-loop errors are at the end of windows restarted every second from the measured state. The weighted row counts each window by the inverse of the spread the start state's measurement noise gives its end (the larger of the two models'): {:.0} of its {} windows in effect; a model whose only error is that noise scores {} m.\n", c.effective_windows, c.windows, short(c.floor));
     let _ = writeln!(s, "## Where the mismatch is (training recording, model as given)\n");
     let _ = writeln!(s, "| axis | residual RMS | noise floor | mismatched | after the patch |\n|---|---|---|---|---|");
     for (x, y) in d.location.axes.iter().zip(&d.location_after.axes) {
