@@ -125,6 +125,9 @@ pub struct Conditioned {
     pub windows: usize,
     /// `(sum w)^2 / sum w^2`: how many windows the weights amount to.
     pub effective_windows: f64,
+    /// The same with the first model's own spreads alone: what the recording
+    /// allows. Well below it, the second model's sensitivity decides the weights.
+    pub effective_windows_given: f64,
     /// Weighted RMS of the first model's final position errors, m.
     pub before: f64,
     /// Weighted RMS of the second model's, m.
@@ -167,6 +170,16 @@ fn window_error(
     (error, var.sqrt())
 }
 
+impl Conditioned {
+    /// Whether the weights are still the recording's: the pair's amount to at
+    /// least half the windows the first model's own do. Otherwise the second
+    /// model's sensitivity, not the recording, sets them (a model very
+    /// sensitive in the windows it gets wrong would weigh its own errors down).
+    pub fn weights_hold(&self) -> bool {
+        self.effective_windows >= 0.5 * self.effective_windows_given
+    }
+}
+
 /// [`Conditioned`] of `before` and `after` on `data` over `horizon` seconds,
 /// with the measurement noise [`measurement_noise`] estimates from `data`.
 pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &Data, horizon: f64) -> Conditioned {
@@ -174,7 +187,7 @@ pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &D
     let steps = (horizon / data.dt).round() as usize;
     let every = ((RESTART_SECONDS / data.dt).round() as usize).max(1);
     let (tb, ta) = (before.actuators.delivered(&data.f, data.dt), after.actuators.delivered(&data.f, data.dt));
-    let (mut eb, mut ea, mut w) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut eb, mut ea, mut w, mut w0) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut start = 0;
     while start + steps < data.q.len() {
         let (e0, s0) = window_error(before, &tb, data, start, steps, &sd);
@@ -182,14 +195,17 @@ pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &D
         eb.push(e0);
         ea.push(e1);
         w.push(1.0 / s0.max(s1).max(f64::MIN_POSITIVE).powi(2));
+        w0.push(1.0 / s0.max(f64::MIN_POSITIVE).powi(2));
         start += every;
     }
     let sum: f64 = w.iter().sum();
+    let effective = |w: &[f64]| w.iter().sum::<f64>().powi(2) / w.iter().map(|w| w * w).sum::<f64>();
     let mean = |e: &[f64]| (e.iter().zip(&w).map(|(e, w)| w * e * e).sum::<f64>() / sum).sqrt();
     Conditioned {
         horizon,
         windows: w.len(),
-        effective_windows: sum * sum / w.iter().map(|w| w * w).sum::<f64>(),
+        effective_windows: effective(&w),
+        effective_windows_given: effective(&w0),
         before: mean(&eb),
         after: mean(&ea),
         floor: (w.len() as f64 / sum).sqrt(),
@@ -306,6 +322,7 @@ mod tests {
         assert!(c.after < 1.2 * c.floor, "{c:?}");
         assert!(c.after < 0.25 * c.before, "{c:?}");
         assert!(c.effective_windows > 0.7 * c.windows as f64, "{c:?}");
+        assert!(c.effective_windows <= c.effective_windows_given * 1.2 && c.weights_hold(), "{c:?}");
         let w = conditioned_open_loop(&given, &wrong, &data, 5.0);
         assert!(w.after > 2.0 * w.floor, "{w:?}");
     }

@@ -44,7 +44,7 @@ fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String 
         .collect();
     let forms: Vec<String> = o.forms.iter().map(|(e, f)| format!("{e}/{f}")).collect();
     format!(
-        "{}{} {name} seed {seed}: named [{}]{}{}{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %; clean {:.3} m; conditioned {:.3} -> {:.3} m, floor {:.3} m, {:.0} of {} windows); one-step {:.4?} -> {:.4?}; {}; {:.1} s",
+        "{}{} {name} seed {seed}: named [{}]{}{}{}{}; open loop 5 s {:.3} -> {:.3} m ({:.0} %; clean {:.3} m; conditioned {:.3} -> {:.3} m, floor {:.3} m, {:.0} of {} windows, {:.0} by the given model); one-step {:.4?} -> {:.4?}; {}; {:.1} s",
         if ok { "PASS" } else { "FAIL" },
         if ok == ok_floor { "" } else if ok_floor { " (passes over the floor)" } else { " (fails over the floor)" },
         o.named.join(", "),
@@ -65,6 +65,7 @@ fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String 
         o.open_loop_conditioned.floor,
         o.open_loop_conditioned.effective_windows,
         o.open_loop_conditioned.windows,
+        o.open_loop_conditioned.effective_windows_given,
         o.one_step.0,
         o.one_step.1,
         params.join(", "),
@@ -163,7 +164,10 @@ fn main() {
             beyond.2 += mine.iter().filter(|r| r.2.named.contains(&"unexplained_terms")).count();
             beyond.3 += mine
                 .iter()
-                .filter(|r| r.2.open_loop_conditioned.after <= 0.5 * r.2.open_loop_conditioned.before)
+                .filter(|r| {
+                    let c = &r.2.open_loop_conditioned;
+                    c.after <= 0.5 * c.before && c.weights_hold()
+                })
                 .count();
         }
         total.0 += passed;

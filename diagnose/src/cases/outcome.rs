@@ -52,7 +52,7 @@ impl Outcome {
             || match case.score {
                 Score::OpenLoop => {
                     let c = &self.open_loop_conditioned;
-                    c.after <= 0.5 * c.before && c.effective_windows >= 0.5 * c.windows as f64
+                    c.after <= 0.5 * c.before && c.weights_hold()
                 }
                 Score::OneStep => (0..3).all(|i| self.one_step.1[i] < self.one_step.0[i]),
             }
@@ -71,7 +71,7 @@ impl Outcome {
         // The conditioned error over the floor start-state noise leaves on the same windows, in quadrature.
         let c = &self.open_loop_conditioned;
         let excess = |e: f64| (e * e - c.floor * c.floor).max(0.0).sqrt();
-        excess(c.after) <= 0.5 * excess(c.before) && c.effective_windows >= 0.5 * c.windows as f64
+        excess(c.after) <= 0.5 * excess(c.before) && c.weights_hold()
     }
 
     /// Whether a hull family (inertia, damping) was named that the truth does not have.
