@@ -245,9 +245,10 @@ pub struct TrackArgs {
     /// `observer`: the nominal model with a Kalman observer (bias and wave
     /// oscillators, its forecast in the plan, the MPC started from its
     /// estimate); `net-observer`: the pretrained residual with the observer.
-    /// Default: `observer`, the best controller measured at equal thrust (see
-    /// the README's headline); `nominal` with --solver generic, --dump or
-    /// --switch-at, which the observer does not support.
+    /// Default: `observer`, the best controller measured at equal thrust over
+    /// the held-out scenario suite (see the README's headline); `nominal` with
+    /// --solver generic, --dump or --switch-at, which the observer does not
+    /// support.
     #[arg(long, value_enum)]
     pub controller: Option<ControllerKind>,
     /// With --controller online: where the learner runs. Default: its own

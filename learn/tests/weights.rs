@@ -228,6 +228,7 @@ fn weights_that_see_a_masked_feature_are_refused() {
         ("asv.toml", "weights/sensor_noise.safetensors"),
         ("specs/catamaran.toml", "weights/catamaran.safetensors"),
         ("specs/x4.toml", "weights/x4.safetensors"),
+        ("specs/own_velocity.toml", "weights/own_velocity.safetensors"),
     ] {
         let w = WeightsFile::load(&root.join(weights)).unwrap();
         w.check(&layout_of(spec), weights).unwrap_or_else(|e| panic!("{e}"));
