@@ -278,11 +278,16 @@ fn bad_learning_inputs_exit_2_with_a_message() {
     ]);
     assert_eq!(o.status.code(), Some(2));
     assert!(text(&o).contains("b.csv"), "{}", text(&o));
-    // Training noise on a feature the net does not have, or a negative one, is
-    // named with its file and line before any recording is read.
+    // Training noise on a feature the net does not have, or a negative one, and
+    // a negative sensor noise for the observer's pass, are named with their file
+    // and line before any recording is read.
     for (table, expected) in [
         ("[train.input_noise]\nu = 0.01\nw = 0.01\n", "noise.toml:4: [train] input_noise.w: `w` is not one of"),
         ("[train.input_noise]\nr = -0.01\n", "noise.toml:3: [train] input_noise.r must be a standard deviation"),
+        (
+            "[train.observer]\nwindow = true\nsensor_noise = [0.01, 0.01, 0.005, -0.01, 0.01, 0.005]\n",
+            "noise.toml:4: [train] observer.sensor_noise must hold six",
+        ),
     ] {
         let cfg = dir.join("noise.toml");
         std::fs::write(&cfg, format!("[train]\n{table}")).unwrap();
@@ -299,26 +304,6 @@ fn bad_learning_inputs_exit_2_with_a_message() {
         assert_eq!(o.status.code(), Some(2));
         assert!(text(&o).contains(expected), "{}", text(&o));
     }
-
-    // So is a negative sensor noise for the observer's pass.
-    let cfg = dir.join("observer.toml");
-    std::fs::write(
-        &cfg,
-        "[train]\n[train.observer]\nwindow = true\nsensor_noise = [0.01, 0.01, 0.005, -0.01, 0.01, 0.005]\n",
-    )
-    .unwrap();
-    let o = run(&[
-        "train",
-        "-q",
-        "--data",
-        empty.to_str().unwrap(),
-        "--config",
-        cfg.to_str().unwrap(),
-        "--out",
-        dir.join("x.safetensors").to_str().unwrap(),
-    ]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(text(&o).contains("observer.toml:4: [train] observer.sensor_noise must hold six"), "{}", text(&o));
 
     // Weights files: missing, garbage, for another model.
     let garbage = dir.join("garbage.safetensors");
