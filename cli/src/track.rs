@@ -29,7 +29,7 @@ pub struct TrackReport {
     pub metrics: TrackingMetrics,
     /// Steps whose QP failed and fell back to the previous plan.
     pub fallbacks: u64,
-    /// Median and largest controller time per step, microseconds.
+    /// Median controller time per step, microseconds.
     pub step_time_median_us: f64,
     /// 99th percentile of the controller time per step, microseconds.
     pub step_time_p99_us: f64,

@@ -550,7 +550,8 @@ pub struct Comparison {
     pub weights: String,
     /// Per controller.
     pub controllers: BTreeMap<String, ControllerResult>,
-    /// Per learned controller, against nominal.
+    /// Per controller other than nominal (learned and classical alike), its
+    /// reduction against nominal; empty when nominal is not in the line-up.
     pub reduction_vs_nominal: BTreeMap<String, Reduction>,
     /// The online learner's settings, when it ran.
     pub online: Option<OnlineConfig>,
