@@ -426,7 +426,7 @@ fn the_scenario_reference_is_the_parser() {
         }
     }
     assert!(problems.is_empty(), "{}", problems.join("\n"));
-    assert!(checked >= 70, "only {checked} defaults checked");
+    assert!(checked >= 69, "only {checked} defaults checked");
     // "Integers are accepted where numbers are expected."
     let s =
         Scenario::parse("[simulation]\nduration = 180\n[vessel.actuators]\nlag = [0, 0, 1, 0]\n", "i.toml").unwrap();

@@ -182,6 +182,20 @@ pub fn toml_key_offset(src: &str, path: &[&str]) -> usize {
     offset
 }
 
+/// Whether the TOML text `src` holds the key at `path` (tables, then the key).
+fn toml_has_key(src: &str, path: &[&str]) -> bool {
+    let Ok(root) = toml::de::DeTable::parse(src) else { return false };
+    let Some((last, tables)) = path.split_last() else { return false };
+    let mut table = root.get_ref();
+    for key in tables {
+        match table.get(*key).map(|v| v.get_ref()) {
+            Some(toml::de::DeValue::Table(t)) => table = t,
+            _ => return false,
+        }
+    }
+    table.contains_key(*last)
+}
+
 /// The most thrusters a scenario's vessel may have: far more than any surface
 /// vessel carries, few enough that a mistyped matrix stays small.
 pub const MAX_THRUSTERS: usize = 64;
@@ -392,6 +406,24 @@ impl Scenario {
             previous = c.at;
         }
         crate::vessel::check_terms(&s.vessel, nu).map_err(|(path, message)| located(&path, message))?;
+        // `loss_efficiency` defaults to 0, so a `loss_thruster` alone would take the
+        // thruster away from the start: the fraction it keeps must be written out.
+        let drift = &s.vessel.drift;
+        if drift.loss_thruster.is_some() && !toml_has_key(src, &["vessel", "drift", "loss_efficiency"]) {
+            return Err(located(
+                &["vessel", "drift", "loss_thruster"],
+                "vessel.drift.loss_thruster needs loss_efficiency, the fraction of its thrust the thruster keeps from loss_at on (0 removes it)".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&drift.loss_efficiency) {
+            return Err(located(
+                &["vessel", "drift", "loss_efficiency"],
+                format!(
+                    "vessel.drift.loss_efficiency must be a fraction of the thrust, 0 to 1, found {}",
+                    drift.loss_efficiency
+                ),
+            ));
+        }
         Ok(s)
     }
 
@@ -554,6 +586,8 @@ mod tests {
             ),
             (ok.replace("[0.1, 0.1, 0.0, 0.0]", "[0.1, 0.1]"), 8, "needs 4 finite numbers (one per thruster), found 2"),
             (ok.replace("loss_thruster = 3", "loss_thruster = 4"), 11, "loss_thruster: thruster 4 does not exist"),
+            (ok.replace("loss_efficiency = 0.5\n", ""), 11, "loss_thruster needs loss_efficiency"),
+            (ok.replace("loss_efficiency = 0.5", "loss_efficiency = 1.5"), 13, "loss_efficiency must be a fraction"),
             (
                 "[vessel]\nmass = [[-1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, 1.0]]\n".to_string(),
                 2,
