@@ -66,6 +66,11 @@ pub fn residual_acceleration(model: &VesselModel, data: &Data) -> Vec<[f64; 3]> 
         .collect()
 }
 
+/// `model` integrated from `q0` through the delivered `thrust`, one sample each.
+fn run_from(model: &VesselModel, thrust: &[Vec<f64>], dt: f64, q0: [f64; 6]) -> [f64; 6] {
+    thrust.iter().fold(q0, |q, th| model.advance(&q, th, dt))
+}
+
 /// Open-loop replay: from the measured state at each restart, the model
 /// integrated with the recorded commands for `horizon` seconds.
 pub fn open_loop(model: &VesselModel, data: &Data, horizon: f64) -> OpenLoop {
@@ -75,10 +80,7 @@ pub fn open_loop(model: &VesselModel, data: &Data, horizon: f64) -> OpenLoop {
     let (mut sp, mut sh, mut count) = (0.0, 0.0, 0usize);
     let mut start = 0;
     while start + steps < data.q.len() {
-        let mut q = data.q[start];
-        for k in start..start + steps {
-            q = model.advance(&q, &thrust[k], data.dt);
-        }
+        let q = run_from(model, &thrust[start..start + steps], data.dt, data.q[start]);
         let m = &data.q[start + steps];
         sp += (q[0] - m[0]).powi(2) + (q[1] - m[1]).powi(2);
         sh += sim::metrics::wrap(q[2] - m[2]).powi(2);
@@ -149,13 +151,7 @@ fn window_error(
     steps: usize,
     sd: &[f64; 6],
 ) -> (f64, f64) {
-    let run = |q0: [f64; 6]| {
-        let mut q = q0;
-        for th in &thrust[start..start + steps] {
-            q = model.advance(&q, th, data.dt);
-        }
-        q
-    };
+    let run = |q0: [f64; 6]| run_from(model, &thrust[start..start + steps], data.dt, q0);
     let end = &data.q[start + steps];
     let q = run(data.q[start]);
     let error = (q[0] - end[0]).hypot(q[1] - end[1]);
@@ -257,8 +253,7 @@ mod tests {
     fn measurement_noise_is_the_simulators() {
         let (s, r) = recording(true);
         let data = Data::new(&r, "h.csv", "held-out").unwrap();
-        let n = &s.noise;
-        let truth = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+        let truth = s.noise.standard_deviations();
         let est = measurement_noise(&data);
         for i in 0..6 {
             assert!(est[i] > 0.8 * truth[i] && est[i] < 1.4 * truth[i], "{i}: {} for {}", est[i], truth[i]);
@@ -303,7 +298,7 @@ mod tests {
         let (_, spread) = window_error(&exact, &thrust, &data, 350, 50, &sd);
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let n = &s.noise;
-        let true_sd = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+        let true_sd = n.standard_deviations();
         let truth_end = clean.samples[400].q;
         let ms = (0..200)
             .map(|_| {

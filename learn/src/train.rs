@@ -129,7 +129,7 @@ impl Default for ObserverTraining {
         Self {
             target: ObserverTarget::None,
             window: false,
-            sensor_noise: [0.01, 0.01, 0.005, 0.01, 0.01, 0.005],
+            sensor_noise: sim::scenario::NoiseParams::default().standard_deviations(),
             seed: 1,
         }
     }

@@ -51,6 +51,13 @@ pub struct NoiseParams {
     pub yaw_rate: f64,
 }
 
+impl NoiseParams {
+    /// The standard deviations per measured state `[x, y, psi, u, v, r]`.
+    pub fn standard_deviations(&self) -> [f64; 6] {
+        [self.position, self.position, self.heading, self.velocity, self.velocity, self.yaw_rate]
+    }
+}
+
 impl Default for NoiseParams {
     fn default() -> Self {
         Self { enabled: false, position: 0.01, heading: 0.005, velocity: 0.01, yaw_rate: 0.005 }
@@ -501,8 +508,7 @@ impl Simulator {
     pub fn measure(&mut self) -> [f64; 6] {
         let mut q = self.vessel.q;
         if self.noise.enabled {
-            let n = &self.noise;
-            let sd = [n.position, n.position, n.heading, n.velocity, n.velocity, n.yaw_rate];
+            let sd = self.noise.standard_deviations();
             for i in 0..6 {
                 let w: f64 = StandardNormal.sample(&mut self.rng);
                 q[i] += sd[i] * w;

@@ -33,7 +33,9 @@ pub struct Outcome {
     /// and environment without the concealed effects: what noise and the
     /// disturbances leave, which no patch removes. NaN where the base truth is
     /// not the model's own hull (Table I's "Model" against "Sim", a vessel's
-    /// whole truth) or the case is scored on the one-step residual.
+    /// whole truth) or the case is scored on the one-step residual. Printed
+    /// beside [`crate::replay::Conditioned::floor`] as an independent check of
+    /// it (a second recording, not the model's sigma points); no criterion reads it.
     pub open_loop_floor: f64,
     /// Held-out one-step residual RMS per axis before and after.
     pub one_step: ([f64; 3], [f64; 3]),
