@@ -39,6 +39,10 @@ pub struct Instance {
     /// controller starts).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub history: Option<Vec<Vec<f64>>>,
+    /// The input applied before the horizon, `u_{-1}` of the input-rate cost
+    /// (`[cost] input_rate`; default: zero thrust).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub previous_input: Option<Vec<f64>>,
 }
 
 /// States and inputs, row by row.
@@ -175,6 +179,8 @@ pub struct Problem {
     pub history: Vec<f64>,
     /// The weights file named by the instance, resolved against its folder.
     pub weights: Option<std::path::PathBuf>,
+    /// `u_{-1}` of the input-rate cost, `NU`.
+    pub previous_input: Vec<f64>,
 }
 
 impl Instance {
@@ -224,8 +230,16 @@ impl Instance {
         if inst.weights.is_some() && spec.residual.is_none() {
             return Err(err("`weights` is given, but the spec has no [residual]".into()));
         }
+        let previous_input = match &inst.previous_input {
+            Some(u) => {
+                shape(file, "previous_input", std::slice::from_ref(u), 1, nu)?;
+                u.clone()
+            }
+            None => vec![0.0; nu],
+        };
         let dir = std::path::Path::new(file).parent().unwrap_or(std::path::Path::new(""));
         let problem = Problem {
+            previous_input,
             history,
             weights: inst.weights.as_ref().map(|w| dir.join(w)),
             q0: inst.q0.clone(),
@@ -245,6 +259,8 @@ trait SolveSolver {
     fn name(&self) -> String;
     /// Sets the references.
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError>;
+    /// Sets `u_{-1}` of the input-rate cost.
+    fn set_previous_input(&mut self, u: &[f64]) -> Result<(), SolveError>;
     /// Loads residual weights (folded, flat layout) and the history window.
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError>;
     /// The solver as the converged mode drives it.
@@ -263,6 +279,9 @@ impl<M: Model> SolveSolver for GeneratedOcp<M> {
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
         Ok(self.rti.set_reference(x_ref, u_ref)?)
     }
+    fn set_previous_input(&mut self, u: &[f64]) -> Result<(), SolveError> {
+        Ok(self.rti.set_previous_input(u)?)
+    }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
         self.rti.set_weights(flat)?;
         Ok(self.rti.set_history(history)?)
@@ -278,6 +297,9 @@ impl SolveSolver for generic::GenericSolver {
     }
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
         Ok(generic::GenericSolver::set_reference(self, x_ref, u_ref)?)
+    }
+    fn set_previous_input(&mut self, u: &[f64]) -> Result<(), SolveError> {
+        Ok(generic::GenericSolver::set_previous_input(self, u)?)
     }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
         self.set_weights(flat)?;
@@ -324,6 +346,9 @@ impl SolveSolver for LoadedOcp {
     }
     fn set_reference(&mut self, x_ref: &[f64], u_ref: &[f64]) -> Result<(), SolveError> {
         Ok(self.solver.set_reference(x_ref, u_ref)?)
+    }
+    fn set_previous_input(&mut self, u: &[f64]) -> Result<(), SolveError> {
+        Ok(self.solver.set_previous_input(u)?)
     }
     fn set_residual(&mut self, flat: &[f64], history: &[f64]) -> Result<(), SolveError> {
         self.solver.set_weights(flat)?;
@@ -387,6 +412,7 @@ fn solver_for(spec: &codegen::Spec, o: &SolveOptions, pr: &Problem) -> Result<Bo
         }
     };
     s.set_reference(&pr.x_ref, &pr.u_ref)?;
+    s.set_previous_input(&pr.previous_input)?;
     s.as_ocp().set_guess(&pr.x_guess, &pr.u_guess);
     if let Some(r) = &spec.residual {
         let mut flat = vec![0.0; learn::layout_of(spec).map(|l| l.flat_len()).unwrap_or(0)];
@@ -411,6 +437,8 @@ fn problem<'a>(spec: &'a codegen::Spec, pr: &'a Problem) -> converged::Problem<'
         weight_state: &spec.weight_state,
         weight_terminal: &spec.weight_terminal,
         weight_input: &spec.weight_input,
+        weight_input_rate: &spec.weight_input_rate,
+        previous_input: &pr.previous_input,
         input_lower: &spec.input_lower,
         input_upper: &spec.input_upper,
         horizon: spec.horizon,
@@ -462,5 +490,6 @@ pub fn instance(q0: &[f64], x_ref: &[f64], u_ref: &[f64], guess: Option<(&[f64],
         parameters: BTreeMap::new(),
         weights: None,
         history: None,
+        previous_input: None,
     }
 }

@@ -400,12 +400,13 @@ pub fn at_equal_f_rms(curves: &BTreeMap<String, Vec<EffortPoint>>, levels: &[f64
     AtEqual { distance: read(|p| p.distance_mean), heading: read(|p| p.heading_mean), levels }
 }
 
-/// `spec` with its input weight `W_R` times `scale`, as a solver of its own
-/// (name and semantic hash), so the solver cache builds one per scale.
+/// `spec` with its input weight `W_R` (and its input-rate weight `W_D`, so the
+/// two keep their ratio) times `scale`, as a solver of its own (name and
+/// semantic hash), so the solver cache builds one per scale.
 pub fn scaled_spec(spec: &codegen::Spec, scale: f64) -> codegen::Spec {
     let mut s = spec.clone();
     if scale != 1.0 {
-        for w in &mut s.weight_input {
+        for w in s.weight_input.iter_mut().chain(&mut s.weight_input_rate) {
             *w *= scale;
         }
         let tag: String = format!("{scale}").chars().map(|c| if c.is_ascii_alphanumeric() { c } else { 'p' }).collect();
@@ -792,6 +793,10 @@ mod tests {
         assert_eq!(half.weight_input, vec![0.5; 4]);
         assert_ne!(half.semantic_hash, spec.semantic_hash);
         assert_eq!(half.semantic_hash, half.semantic_hash());
+        let src = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/../specs/input_rate.toml")).unwrap();
+        let rate = codegen::Spec::parse(&src, "input_rate.toml").unwrap();
+        let half = scaled_spec(&rate, 0.5);
+        assert_eq!((half.weight_input.clone(), half.weight_input_rate.clone()), (vec![0.5; 4], vec![1.0; 4]));
     }
 
     #[test]

@@ -51,6 +51,7 @@ fn every_computed_value_changes_it() {
         ASV.replacen("hidden = [64, 64]", "hidden = [64, 32]", 1),
         ASV.replacen("history = 2.2", "history = 2.0", 1),
         ASV.replacen("qp = \"active_set\"", "qp = \"clarabel\"", 1),
+        ASV.replacen("input = [1.0, 1.0, 1.0, 1.0]", "input = [1.0, 1.0, 1.0, 1.0]\ninput_rate = [0.0, 0.0, 0.0, 0.1]", 1),
     ];
     for (i, v) in variants.iter().enumerate() {
         assert_ne!(v.as_str(), ASV, "variant {i} did not apply");
@@ -59,6 +60,14 @@ fn every_computed_value_changes_it() {
     // And the specs of the three generated crates all differ.
     let nominal = hash(include_str!("../../specs/nominal.toml"));
     assert!(base != nominal && base != hash(COUPLED) && nominal != hash(COUPLED));
+}
+
+/// An all-zero `input_rate` is no rate cost: the solver and its hash are the
+/// ones without the key.
+#[test]
+fn a_zero_input_rate_keeps_it() {
+    let input = "input = [1.0, 1.0, 1.0, 1.0]";
+    assert_eq!(hash(&ASV.replacen(input, &format!("{input}\ninput_rate = [0.0, 0.0, 0.0, 0.0]"), 1)), hash(ASV));
 }
 
 #[test]

@@ -75,6 +75,6 @@ fn every_c_abi_function_documents_its_safety() {
             }
         }
     }
-    // ABI 3: 24 exported in ffi.rs and 2 helpers, 7 exported in queries.rs.
-    assert_eq!(functions, 33, "the C ABI's unsafe functions");
+    // ABI 4: 25 exported in ffi.rs and 2 helpers, 8 exported in queries.rs.
+    assert_eq!(functions, 35, "the C ABI's unsafe functions");
 }

@@ -155,6 +155,8 @@ pub struct GenericSolver {
     u: Vec<DVector<f64>>,
     x_ref: Vec<DVector<f64>>,
     u_ref: Vec<DVector<f64>>,
+    /// `u_{-1}` of the input-rate cost.
+    u_prev: DVector<f64>,
     p: Vec<f64>,
     a: Vec<DMatrix<f64>>,
     b: Vec<DMatrix<f64>>,
@@ -219,6 +221,7 @@ impl GenericSolver {
             u: vec![DVector::zeros(nu); n],
             x_ref: vec![DVector::zeros(NX); n + 1],
             u_ref: vec![DVector::zeros(nu); n],
+            u_prev: DVector::zeros(nu),
             p: spec.parameters.iter().map(|p| p.default).collect(),
             a: vec![DMatrix::zeros(NX, NX); n],
             b: vec![DMatrix::zeros(NX, nu); n],
@@ -279,6 +282,14 @@ impl GenericSolver {
         for (k, row) in u_ref.chunks_exact(self.nu).enumerate() {
             self.u_ref[k].copy_from_slice(row);
         }
+        Ok(())
+    }
+
+    /// Sets the input applied before the horizon, `u_{-1}` of the input-rate cost
+    /// (`[cost] input_rate`; zero until set).
+    pub fn set_previous_input(&mut self, u: &[f64]) -> Result<(), GenericError> {
+        Self::check("previous input", u, self.nu)?;
+        self.u_prev.copy_from_slice(u);
         Ok(())
     }
 
@@ -438,8 +449,25 @@ impl GenericSolver {
             }
         }
         let qg = DMatrix::from_diagonal(&q) * &gamma;
-        let h = (gamma.transpose() * &qg) * 2.0;
-        let g = gamma.transpose() * q.component_mul(&res) * 2.0;
+        let mut h = (gamma.transpose() * &qg) * 2.0;
+        let mut g = gamma.transpose() * q.component_mul(&res) * 2.0;
+        // The input rate: the difference operator `D` (`(D u)_k = u_k - u_{k-1}`)
+        // as a matrix, `u_{-1}` moved into the residual.
+        if self.spec.has_input_rate() {
+            let mut d = DMatrix::<f64>::identity(nv, nv);
+            for v in nu..nv {
+                d[(v, v - nu)] = -1.0;
+            }
+            let wd = DVector::from_iterator(nv, (0..nv).map(|v| self.spec.weight_input_rate[v % nu]));
+            let u = DVector::from_iterator(nv, self.u.iter().flat_map(|u| u.iter().copied()));
+            let mut rate = &d * u;
+            for r in 0..nu {
+                rate[r] -= self.u_prev[r];
+            }
+            let wdd = DMatrix::from_diagonal(&wd) * &d;
+            h += d.transpose() * &wdd * 2.0;
+            g += d.transpose() * wd.component_mul(&rate) * 2.0;
+        }
         let gx = gamma.transpose() * DMatrix::from_diagonal(&q) * &e * 2.0;
         for v in 0..nv {
             let (k, r) = (v / nu, v % nu);

@@ -47,6 +47,11 @@ pub struct Problem<'a> {
     pub weight_terminal: &'a [f64; 6],
     /// Input weights `R` (diagonal), `NU`.
     pub weight_input: &'a [f64],
+    /// Input-rate weights `W_D` (diagonal), `NU`, on `u_k - u_{k-1}`: zeros
+    /// without `[cost] input_rate`.
+    pub weight_input_rate: &'a [f64],
+    /// The input applied before the horizon, `u_{-1}` of the rate cost, `NU`.
+    pub previous_input: &'a [f64],
     /// Input lower bounds, `NU`.
     pub input_lower: &'a [f64],
     /// Input upper bounds, `NU`.
@@ -71,7 +76,7 @@ impl Problem<'_> {
 }
 
 /// Eq. 11 as written (no 1/2, no dt, heading error wrapped to (-pi, pi]) for
-/// states `x` and inputs `u`.
+/// states `x` and inputs `u`, with the input-rate cost `||u_k - u_{k-1}||^2_{W_D}`.
 pub fn cost(p: &Problem<'_>, x: &[f64], u: &[f64]) -> f64 {
     let (n, nu) = (p.horizon, p.nu());
     let mut c = 0.0;
@@ -88,6 +93,9 @@ pub fn cost(p: &Problem<'_>, x: &[f64], u: &[f64]) -> f64 {
     for v in 0..n * nu {
         let d = u[v] - p.u_ref[v];
         c += p.weight_input[v % nu] * d * d;
+        let prev = if v < nu { p.previous_input[v] } else { u[v - nu] };
+        let e = u[v] - prev;
+        c += p.weight_input_rate[v % nu] * e * e;
     }
     c
 }

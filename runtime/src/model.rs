@@ -65,6 +65,12 @@ pub trait Model {
     fn reference(&self) -> (&[f64], &[f64]);
     /// Mutable references.
     fn reference_mut(&mut self) -> (&mut [f64], &mut [f64]);
+    /// The input applied before the horizon, `u_{-1}` of the input-rate cost
+    /// (`NU`; the generated `ocp::Linearization::u_prev`). [`crate::Rti`] keeps it
+    /// at the last command it emitted.
+    fn previous_input(&self) -> &[f64];
+    /// Mutable previous input.
+    fn previous_input_mut(&mut self) -> &mut [f64];
     /// The runtime parameters.
     fn params(&self) -> &[f64];
     /// Mutable runtime parameters.
@@ -112,9 +118,11 @@ pub trait Model {
     fn horizon(&self) -> Horizon<'_>;
     /// The Gauss-Newton cost gradients at the guess: `grad_x` (`(N + 1) * NX`,
     /// `2 W_Q r_k` for stages `0..N`, `2 W_NQ r_N` at `N`, the heading
-    /// difference wrapped) and `grad_u` (`N * NU`, `2 W_R (u_k - u_ref_k)`).
+    /// difference wrapped) and `grad_u` (`N * NU`, `2 W_R (u_k - u_ref_k)` plus the
+    /// input-rate cost's gradient, see [`CostHessian::input_rate`]).
     fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), crate::InputError>;
-    /// The constant diagonal Gauss-Newton Hessian blocks `2 W_Q`, `2 W_R`, `2 W_NQ`.
+    /// The constant diagonal Gauss-Newton Hessian blocks `2 W_Q`, `2 W_R`, `2 W_NQ`
+    /// and the input rate's `2 W_D`.
     fn cost_hessian() -> CostHessian;
     /// The soft state bounds (`[bounds.state]`): the bounded components and
     /// every component's bounds (`NX` each, infinite where unbounded).
@@ -140,7 +148,8 @@ pub trait Model {
     /// The states of the last prediction: guess plus corrections.
     fn predicted_states(&self, x: &mut [f64]) -> Result<(), crate::InputError>;
 
-    /// Eq. 11 for a trajectory, against the stored references.
+    /// Eq. 11 for a trajectory, against the stored references, plus the input-rate
+    /// cost from [`Model::previous_input`].
     fn cost(&self, x: &[f64], u: &[f64]) -> Result<f64, crate::InputError>;
     /// One RK4 step of the model with the stored parameters (and residual).
     fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), crate::InputError>;
@@ -198,6 +207,8 @@ pub struct Horizon<'a> {
     pub b: &'a [f64],
     /// The defects `d_k = Phi(x_k, u_k) - x_{k+1}`, `N * NX`.
     pub defect: &'a [f64],
+    /// The input applied before stage 0, `u_{-1}` of the input-rate cost, `NU`.
+    pub u_prev: &'a [f64],
 }
 
 /// The diagonal Gauss-Newton Hessian blocks of eq. 11 (the generated
@@ -210,6 +221,17 @@ pub struct CostHessian {
     pub input: &'static [f64],
     /// `2 W_NQ`, `NX`.
     pub terminal: &'static [f64],
+    /// `2 W_D`, `NU`: the input-rate cost `sum_k ||u_k - u_{k-1}||^2_{W_D}`
+    /// (`u_{-1}` the previous input) adds `2 W_D` to the diagonal blocks of
+    /// `du_k` and `du_{k-1}` and `-2 W_D` between them. Zero without `[cost] input_rate`.
+    pub input_rate: &'static [f64],
+}
+
+impl CostHessian {
+    /// Whether any input-rate weight is above zero.
+    pub fn has_input_rate(&self) -> bool {
+        self.input_rate.iter().any(|&w| w != 0.0)
+    }
 }
 
 /// The soft state bounds of a spec (`[bounds.state]`), on stages `1..=N`.
@@ -457,6 +479,12 @@ macro_rules! generated_model {
             fn reference_mut(&mut self) -> (&mut [f64], &mut [f64]) {
                 (self.x_ref.as_flattened_mut(), self.u_ref.as_flattened_mut())
             }
+            fn previous_input(&self) -> &[f64] {
+                &self.lin.u_prev
+            }
+            fn previous_input_mut(&mut self) -> &mut [f64] {
+                &mut self.lin.u_prev
+            }
             fn params(&self) -> &[f64] {
                 &self.p
             }
@@ -510,18 +538,22 @@ macro_rules! generated_model {
                     a: self.lin.a.as_flattened().as_flattened(),
                     b: self.lin.b.as_flattened().as_flattened(),
                     defect: self.lin.defect.as_flattened(),
+                    u_prev: &self.lin.u_prev,
                 }
             }
             fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), $crate::InputError> {
                 $crate::model::fixed_mut::<{ ($krate::N + 1) * $krate::NX }>("grad_x", grad_x)?;
                 $crate::model::fixed_mut::<{ $krate::N * $krate::NU }>("grad_u", grad_u)?;
-                let (gx, gu) = (grad_x.chunks_exact_mut($krate::NX), grad_u.chunks_exact_mut($krate::NU));
-                for (k, (gx, gu)) in gx.zip(gu).enumerate() {
-                    let (mut q, mut f) = ([0.0; $krate::NX], [0.0; $krate::NU]);
-                    $krate::ocp::cost_stage_gn(&self.lin.x[k], &self.lin.u[k], &self.x_ref[k], &self.u_ref[k], &mut q, &mut f);
+                let mut gu_all = [[0.0; $krate::NU]; $krate::N];
+                for (k, (gx, gu)) in grad_x.chunks_exact_mut($krate::NX).zip(&mut gu_all).enumerate() {
+                    let mut q = [0.0; $krate::NX];
+                    $krate::ocp::cost_stage_gn(&self.lin.x[k], &self.lin.u[k], &self.x_ref[k], &self.u_ref[k], &mut q, gu);
                     gx.copy_from_slice(&q);
-                    gu.copy_from_slice(&f);
                 }
+                if Self::cost_hessian().has_input_rate() {
+                    $krate::ocp::cost_rate_gn(&self.lin.u_prev, &self.lin.u, &mut gu_all);
+                }
+                grad_u.copy_from_slice(gu_all.as_flattened());
                 let mut q = [0.0; $krate::NX];
                 $krate::ocp::cost_terminal_gn(&self.lin.x[$krate::N], &self.x_ref[$krate::N], &mut q);
                 grad_x[$krate::N * $krate::NX..].copy_from_slice(&q);
@@ -532,6 +564,7 @@ macro_rules! generated_model {
                     state: &$krate::ocp::HESSIAN_STATE,
                     input: &$krate::ocp::HESSIAN_INPUT,
                     terminal: &$krate::ocp::HESSIAN_TERMINAL,
+                    input_rate: &$krate::ocp::HESSIAN_INPUT_RATE,
                 }
             }
             fn soft_state_bounds() -> $crate::model::SoftStateBounds {
@@ -593,7 +626,10 @@ macro_rules! generated_model {
                     total += $krate::ocp::cost_stage(q, f, &self.x_ref[k], &self.u_ref[k]);
                 }
                 let qn = $crate::model::fixed::<{ $krate::NX }>("states", &x[$krate::N * $krate::NX..])?;
-                Ok(total + $krate::ocp::cost_terminal(qn, &self.x_ref[$krate::N]))
+                let mut inputs = [[0.0; $krate::NU]; $krate::N];
+                inputs.as_flattened_mut().copy_from_slice(u);
+                let rate = $krate::ocp::cost_rate(&self.lin.u_prev, &inputs);
+                Ok(total + $krate::ocp::cost_terminal(qn, &self.x_ref[$krate::N]) + rate)
             }
             fn rk4_step(&self, q: &[f64], u: &[f64], q_next: &mut [f64]) -> Result<(), $crate::InputError> {
                 let q = $crate::model::fixed::<{ $krate::NX }>("q", q)?;

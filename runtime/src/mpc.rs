@@ -154,6 +154,8 @@ impl<M: Model> Mpc<M> {
             return Err(e);
         }
         self.window.push(x_hat, f);
+        // What reached the thrusters is the input-rate cost's `u_{-1}` of the next step.
+        self.rti.set_previous_input(f)?;
         if let Some(link) = &mut self.link {
             link.samples.send(self.applied, x_hat, f);
         }

@@ -187,6 +187,9 @@ pub struct Rti<M: Model> {
     du: Vec<f64>,
     dx0: Vec<f64>,
     input: Vec<f64>,
+    /// The input applied over the last period (the last command unless
+    /// [`Rti::set_previous_input`] says otherwise): the next QP's `u_{-1}`.
+    applied: Vec<f64>,
     x_plan: Vec<f64>,
     /// Known per-interval state increments added to the defects ([`Rti::set_stage_offsets`]), `N * NX`.
     stage_offsets: Vec<f64>,
@@ -234,6 +237,8 @@ impl<M: Model> Rti<M> {
         for (i, u) in model.guess_u_mut().iter_mut().enumerate() {
             *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
         }
+        let rest: Vec<f64> = (0..M::NU).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
+        model.previous_input_mut().copy_from_slice(&rest);
         let backend = match settings.qp {
             QpBackend::ActiveSet => {
                 if M::NSB > 0 {
@@ -258,6 +263,7 @@ impl<M: Model> Rti<M> {
             du: vec![0.0; M::NV],
             dx0: vec![0.0; M::NX],
             input: vec![0.0; M::NU],
+            applied: rest,
             x_plan: vec![0.0; (M::N + 1) * M::NX],
             stage_offsets: vec![0.0; M::N * M::NX],
             offsets_on: false,
@@ -285,9 +291,39 @@ impl<M: Model> Rti<M> {
             *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
         }
         self.model.active_mut().fill(0);
+        self.set_resting_input();
         self.shift_pending = false;
         self.prepared = false;
         Ok(())
+    }
+
+    /// The input-rate cost's `u_{-1}` back at rest: zero thrust, clipped into the bounds.
+    fn set_resting_input(&mut self) {
+        let (lo, hi) = (M::input_lower(), M::input_upper());
+        for (i, u) in self.applied.iter_mut().enumerate() {
+            *u = 0.0f64.clamp(lo[i], hi[i]);
+        }
+        self.model.previous_input_mut().copy_from_slice(&self.applied);
+    }
+
+    /// The input that was really applied over the last period, for the input-rate
+    /// cost (`[cost] input_rate`) of the next step. By default it is the command
+    /// [`Rti::input`] emitted; call this after [`Rti::feedback`] when something
+    /// else reached the thrusters (a manual override, an allocator of your own).
+    pub fn set_previous_input(&mut self, u: &[f64]) -> Result<(), InputError> {
+        check("previous input", u, M::NU)?;
+        self.applied.copy_from_slice(u);
+        if !self.shift_pending {
+            // The next QP is built on the unshifted plan: it takes the input now.
+            self.model.previous_input_mut().copy_from_slice(u);
+            self.prepared = false;
+        }
+        Ok(())
+    }
+
+    /// The input the input-rate cost of the next QP counts from, `u_{-1}`.
+    pub fn previous_input(&self) -> &[f64] {
+        &self.applied
     }
 
     /// Sets the reference window for the next step: `(N + 1) * NX` states and `N * NU` inputs.
@@ -404,6 +440,7 @@ impl<M: Model> Rti<M> {
         let start = Instant::now();
         if self.shift_pending {
             self.model.shift();
+            self.model.previous_input_mut().copy_from_slice(&self.applied);
             if let Backend::ActiveSet(_) = self.backend {
                 ActiveSet::shift(&mut self.model);
             }
@@ -512,6 +549,7 @@ impl<M: Model> Rti<M> {
             // Input bounds hold in the emitted command whatever the solver returned.
             self.input[i] = u0[i].clamp(lo[i], hi[i]);
         }
+        self.applied.copy_from_slice(&self.input);
         self.shift_pending = true;
         self.prepared = false;
         if report.fallback {
@@ -540,6 +578,9 @@ impl<M: Model> Rti<M> {
             *u = 0.0f64.clamp(lo[i % M::NU], hi[i % M::NU]);
         }
         self.model.active_mut().fill(0);
+        // No shift follows, so the fallback's command, which was applied, is the
+        // input-rate cost's `u_{-1}` now.
+        self.model.previous_input_mut().copy_from_slice(&self.applied);
         self.shift_pending = false;
         self.consecutive_fallbacks = 0;
         self.reinitializations += 1;

@@ -198,6 +198,7 @@ struct Api {
     applied: unsafe extern "C" fn(Handle, *const f64, *const f64) -> Status,
     set_reference: unsafe extern "C" fn(Handle, *const f64, *const f64) -> Status,
     set_guess: unsafe extern "C" fn(Handle, *const f64, *const f64) -> Status,
+    set_previous_input: unsafe extern "C" fn(Handle, *const f64) -> Status,
     set_history: unsafe extern "C" fn(Handle, *const f64) -> Status,
     set_stage_offsets: unsafe extern "C" fn(Handle, *const f64) -> Status,
     clear_stage_offsets: unsafe extern "C" fn(Handle) -> Status,
@@ -290,6 +291,7 @@ impl Library {
                 applied: symbol(&lib, &path, prefix, "applied")?,
                 set_reference: symbol(&lib, &path, prefix, "set_reference")?,
                 set_guess: symbol(&lib, &path, prefix, "set_guess")?,
+                set_previous_input: symbol(&lib, &path, prefix, "set_previous_input")?,
                 set_history: symbol(&lib, &path, prefix, "set_history")?,
                 set_stage_offsets: symbol(&lib, &path, prefix, "set_stage_offsets")?,
                 clear_stage_offsets: symbol(&lib, &path, prefix, "clear_stage_offsets")?,
@@ -476,6 +478,14 @@ impl LoadedSolver {
         check("the applied command", u.len(), self.sizes.nu)?;
         // SAFETY: the handle is live; `x_hat` holds NX and `u` NU numbers (checked above).
         self.status(unsafe { (self.api.applied)(self.h(), x_hat.as_ptr(), u.as_ptr()) }).map(drop)
+    }
+
+    /// Sets the input applied before the horizon, `u_{-1}` of the input-rate
+    /// cost (converged mode; a step sets its own).
+    pub fn set_previous_input(&mut self, u: &[f64]) -> Result<(), CallError> {
+        check("previous input", u.len(), self.sizes.nu)?;
+        // SAFETY: the handle is live; `u` holds NU numbers (checked above).
+        self.status(unsafe { (self.api.set_previous_input)(self.h(), u.as_ptr()) }).map(drop)
     }
 
     /// Sets the references without stepping (converged mode).

@@ -13,6 +13,7 @@ fn allowed() -> BTreeMap<&'static str, &'static [&'static str]> {
         ("asv", &[][..]),
         ("asv_nominal", &[][..]),
         ("asv_coupled", &[][..]),
+        ("asv_rate", &[][..]),
         ("asv_capi", &["asv", "runtime"][..]),
         ("codegen", &[][..]),
         ("sim", &[][..]),
@@ -86,7 +87,7 @@ fn crates_depend_only_on_what_their_job_allows() {
         assert!(extra.is_empty(), "{name} depends on {extra:?}, outside its allowed {ok:?}");
     }
     // The rules the book states (docs/src/explanation/architecture.md), by name.
-    for quiet in ["runtime", "asv", "asv_nominal", "asv_coupled", "sim"] {
+    for quiet in ["runtime", "asv", "asv_nominal", "asv_coupled", "asv_rate", "sim"] {
         assert!(edges[quiet].is_empty(), "{quiet} must depend on no crate of ours: {:?}", edges[quiet]);
     }
     for (name, deps) in &edges {

@@ -135,6 +135,12 @@ impl Model for Faulty {
     fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), InputError> {
         self.inner.cost_gradients(grad_x, grad_u)
     }
+    fn previous_input(&self) -> &[f64] {
+        self.inner.previous_input()
+    }
+    fn previous_input_mut(&mut self) -> &mut [f64] {
+        self.inner.previous_input_mut()
+    }
     fn cost_hessian() -> runtime::model::CostHessian {
         Paper::cost_hessian()
     }

@@ -201,6 +201,8 @@ fn the_converged_cost_is_the_generated_cost() {
             weight_state: &s.weight_state,
             weight_terminal: &s.weight_terminal,
             weight_input: &s.weight_input,
+            weight_input_rate: &s.weight_input_rate,
+            previous_input: rti.previous_input(),
             input_lower: &s.input_lower,
             input_upper: &s.input_upper,
             horizon: n,

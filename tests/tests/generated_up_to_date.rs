@@ -13,6 +13,7 @@ const SPECS: &[(&str, &str)] = &[
     ("asv.toml", "generated/asv"),
     ("specs/nominal.toml", "generated/asv_nominal"),
     ("specs/coupled.toml", "generated/asv_coupled"),
+    ("specs/input_rate.toml", "generated/asv_rate"),
 ];
 
 #[test]

@@ -12,6 +12,7 @@ use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Statu
 use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
+use crate::models::Rate;
 
 fn spec(path: &str) -> codegen::Spec {
     let full = format!("{}/../{path}", env!("CARGO_MANIFEST_DIR"));
@@ -36,7 +37,7 @@ fn problem<M: Model>(t0: f64, offset: [f64; 3]) -> (Vec<f64>, Vec<f64>, Vec<f64>
     (x0, x_ref, u_ref)
 }
 
-fn compare<M: Model>(spec_path: &str, backend: QpBackend, setup: impl Fn(&mut Rti<M>, &mut GenericSolver), seed: u64) {
+fn compare<M: Model>(spec_path: &str, backend: QpBackend, mut setup: impl FnMut(&mut Rti<M>, &mut GenericSolver), seed: u64) {
     let spec = spec(spec_path);
     let mut r = rng(seed);
     let mut worst: f64 = 0.0;
@@ -45,8 +46,8 @@ fn compare<M: Model>(spec_path: &str, backend: QpBackend, setup: impl Fn(&mut Rt
         let (x0, x_ref, u_ref) = problem::<M>(trial as f64 * 7.0, offset);
         let mut gen = Rti::<M>::new(Settings { qp: backend, clarabel: tight(), ..Default::default() }).unwrap();
         let mut oracle = GenericSolver::new(&spec, tight()).unwrap();
-        setup(&mut gen, &mut oracle);
         gen.initialize(&x0).unwrap();
+        setup(&mut gen, &mut oracle);
         gen.set_reference(&x_ref, &u_ref).unwrap();
         let guess_x: Vec<f64> = gen.model().guess_x().to_vec();
         let guess_u: Vec<f64> = gen.model().guess_u().to_vec();
@@ -77,6 +78,26 @@ fn compare<M: Model>(spec_path: &str, backend: QpBackend, setup: impl Fn(&mut Rt
 #[test]
 fn nominal_generated_active_set_equals_generic() {
     compare::<Nominal>("specs/nominal.toml", QpBackend::ActiveSet, |_, _| {}, 31);
+}
+
+/// The input-rate cost: the generated condensing and the augmented Riccati
+/// recursion against the generic solver's difference-operator matrices, from a
+/// previous input drawn at random (both backends).
+#[test]
+fn input_rate_generated_equals_generic() {
+    for (backend, seed) in [(QpBackend::ActiveSet, 36), (QpBackend::Clarabel, 37)] {
+        let mut r = rng(seed);
+        compare::<Rate>(
+            "specs/input_rate.toml",
+            backend,
+            |gen, oracle| {
+                let prev: Vec<f64> = (0..asv_rate::NU).map(|_| r.random_range(-4.0..4.0)).collect();
+                gen.set_previous_input(&prev).unwrap();
+                oracle.set_previous_input(&prev).unwrap();
+            },
+            seed,
+        );
+    }
 }
 
 #[test]

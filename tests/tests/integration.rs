@@ -16,6 +16,7 @@ mod models {
     runtime::generated_model!(pub Nominal = asv_nominal);
     runtime::generated_model!(pub Paper = asv, residual);
     runtime::generated_model!(pub Coupled = asv_coupled, residual);
+    runtime::generated_model!(pub Rate = asv_rate);
 }
 
 mod architecture;
@@ -28,6 +29,7 @@ mod faults;
 mod front_end;
 mod generated_up_to_date;
 mod generic;
+mod input_rate;
 mod learning;
 mod observer;
 mod online;

@@ -13,6 +13,7 @@ use runtime::{ClarabelSettings, Model, QpBackend, QpStatus, Rti, Settings, Statu
 use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
+use crate::models::Rate;
 
 /// Fills a model with a random, inconsistent guess and references far enough
 /// away that some inputs saturate.
@@ -119,6 +120,15 @@ fn active_set_matches_clarabel_nominal() {
     active_set_matches_clarabel::<Nominal>(21, |_| {});
 }
 
+/// With the input-rate cost, the Riccati recursion on the augmented state
+/// against Clarabel on the condensed QP, from a previous input drawn at random.
+#[test]
+fn active_set_matches_clarabel_with_input_rate() {
+    let mut r = rng(24);
+    let prev: Vec<f64> = (0..Rate::NU).map(|_| r.random_range(-5.0..5.0)).collect();
+    active_set_matches_clarabel::<Rate>(25, |m| m.previous_input_mut().copy_from_slice(&prev));
+}
+
 #[test]
 fn active_set_matches_clarabel_with_residual() {
     let mut r = rng(22);
@@ -189,8 +199,8 @@ fn converged_sqp_satisfies_the_nonlinear_kkt_conditions() {
 /// The stationarity residual of eq. 11 at the inputs `u` from `x0` by central
 /// differences of simulated costs (zero on free inputs, pointing outward on
 /// bounded ones), relative to `max(1, cost)`, and how many inputs are at a bound.
-fn fd_stationarity(model: &Nominal, x0: &[f64], u: &[f64]) -> (f64, usize) {
-    let (n, nx, nu) = (asv_nominal::N, asv_nominal::NX, asv_nominal::NU);
+pub(crate) fn fd_stationarity<M: Model>(model: &M, x0: &[f64], u: &[f64]) -> (f64, usize) {
+    let (n, nx, nu) = (M::N, M::NX, M::NU);
     let simulate = |u: &[f64]| {
         let mut x = vec![0.0; (n + 1) * nx];
         x[..nx].copy_from_slice(x0);
@@ -201,7 +211,7 @@ fn fd_stationarity(model: &Nominal, x0: &[f64], u: &[f64]) -> (f64, usize) {
         x
     };
     let u = u.to_vec();
-    let (lo, hi) = (asv_nominal::INPUT_LOWER, asv_nominal::INPUT_UPPER);
+    let (lo, hi) = (M::input_lower(), M::input_upper());
     let cost = |u: &[f64]| model.cost(&simulate(u), u).unwrap();
     let scale = cost(&u).abs().max(1.0);
     let mut worst: f64 = 0.0;
@@ -254,6 +264,8 @@ fn the_converged_mode_solves_to_the_nonlinear_kkt_conditions() {
         weight_state: &asv_nominal::WEIGHT_STATE,
         weight_terminal: &asv_nominal::WEIGHT_TERMINAL,
         weight_input: &asv_nominal::WEIGHT_INPUT,
+        weight_input_rate: &asv_nominal::WEIGHT_INPUT_RATE,
+        previous_input: &[0.0; asv_nominal::NU],
         input_lower: &lo,
         input_upper: &hi,
         horizon: n,

@@ -16,6 +16,7 @@ use runtime::{ClarabelForm, ClarabelSettings, Model, QpBackend, QpStatus, Rti, S
 use crate::models::Coupled;
 use crate::models::Nominal;
 use crate::models::Paper;
+use crate::models::Rate;
 
 fn tight(form: ClarabelForm) -> ClarabelSettings {
     ClarabelSettings { tolerance: 1e-11, max_iterations: 200, form, ..Default::default() }
@@ -126,6 +127,10 @@ fn sparse_equals_dense<M: Model>(seed: u64, speed: f64, setup: impl Fn(&mut M)) 
 #[test]
 fn sparse_equals_dense_on_random_linearisations() {
     sparse_equals_dense::<Nominal>(41, 1.0, |_| {});
+    // The input rate: P's off-diagonal blocks and its gradient in g_u.
+    let mut r = rng(43);
+    let prev: Vec<f64> = (0..Rate::NU).map(|_| r.random_range(-5.0..5.0)).collect();
+    sparse_equals_dense::<Rate>(44, 1.0, |m| m.previous_input_mut().copy_from_slice(&prev));
     let mut r = rng(42);
     let mut flat: Vec<f64> = (0..asv::RESIDUAL_WEIGHTS).map(|_| r.random_range(-0.05..0.05)).collect();
     common::fit_asv_structure(&mut flat);

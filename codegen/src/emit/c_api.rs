@@ -13,7 +13,7 @@ use serde::Serialize;
 
 /// The version of the C interface, in the header and returned by `<name>_abi_version()`.
 /// Raised whenever a function's signature or meaning changes.
-pub const ABI_VERSION: u32 = 3;
+pub const ABI_VERSION: u32 = 4;
 
 /// Where the C ABI crate finds its dependencies, and what it is called.
 #[derive(Clone, Debug, PartialEq, Eq)]

@@ -264,6 +264,9 @@ pub struct Spec {
     pub weight_input: Vec<f64>,
     /// Terminal state weights (eq. 22).
     pub weight_terminal: [f64; 6],
+    /// Input-rate weights W_D (`cost.input_rate`), on `u_k - u_{k-1}` with
+    /// `u_{-1}` the last applied input; all zero when the key is absent.
+    pub weight_input_rate: Vec<f64>,
     /// Input lower bounds.
     pub input_lower: Vec<f64>,
     /// Input upper bounds.
@@ -282,6 +285,11 @@ pub struct Spec {
 }
 
 impl Spec {
+    /// Whether the cost weighs the input rate (`cost.input_rate` with a weight above zero).
+    pub fn has_input_rate(&self) -> bool {
+        self.weight_input_rate.iter().any(|&w| w != 0.0)
+    }
+
     /// FNV-1a of [`Spec::canonical`]: equal for specs whose generated solvers
     /// compute the same thing, whatever their comments, formatting, key order,
     /// number spelling (`4` or `4.0`) or documentation strings.
@@ -345,6 +353,11 @@ impl Spec {
             nums(&self.weight_input),
             nums(&self.weight_terminal)
         );
+        // Only a rate cost that is there changes the solver, so specs without
+        // one keep the hash they had before the key existed.
+        if self.has_input_rate() {
+            let _ = write!(c, "RD={};", nums(&self.weight_input_rate));
+        }
         let _ = write!(c, "lower={};upper={};", nums(&self.input_lower), nums(&self.input_upper));
         if let Some(b) = &self.state_bounds {
             let _ = write!(c, "state_bounds={}|{}|{};", nums(&b.lower), nums(&b.upper), num(b.penalty));

@@ -79,6 +79,7 @@ pub struct RawForce {
 pub struct RawCost {
     pub state: Vector,
     pub input: Option<Vector>,
+    pub input_rate: Option<Vector>,
     pub terminal: Vector,
 }
 

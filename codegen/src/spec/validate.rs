@@ -147,6 +147,7 @@ impl Validator<'_> {
         let names = variable_names(nu, parameters.iter().map(|p| p.name.as_str()));
         let forces = self.forces_table(&vehicle.force, &names);
         let (weight_state, weight_input, weight_terminal) = self.cost_table(raw.cost.get_ref(), nu, &thrust_matrix);
+        let weight_input_rate = self.input_rate(raw.cost.get_ref(), nu);
         let (input_lower, input_upper, state_bounds) = self.bounds_table(raw.bounds.get_ref(), nu);
         let weight_input = match weight_input {
             Some(w) => w,
@@ -171,6 +172,7 @@ impl Validator<'_> {
             weight_state,
             weight_input,
             weight_terminal,
+            weight_input_rate,
             input_lower,
             input_upper,
             state_bounds,
@@ -473,6 +475,19 @@ impl Validator<'_> {
             self.check_zero_input_weights(input, w, thrust_matrix);
         }
         (weight_state, weight_input, weight_terminal)
+    }
+
+    /// `[cost] input_rate`: a nonnegative weight per input on `u_k - u_{k-1}`,
+    /// zeros without the key.
+    fn input_rate(&mut self, cost: &RawCost, nu: usize) -> Vec<f64> {
+        match &cost.input_rate {
+            None => vec![0.0; nu],
+            Some(v) => {
+                let w = self.vector(v, nu, "cost.input_rate");
+                self.nonnegative(v, &w, "cost.input_rate");
+                w
+            }
+        }
     }
 
     /// The input weights of a spec that gives none: the paper's `W_R = 1` at its

@@ -78,6 +78,10 @@ pub const WEIGHT_INPUT: [f64; NU] = [1.0, 1.0, 1.0, 1.0];
 /// Terminal state weights, the diagonal of W_NQ (`cost.terminal`, eq. 22).
 pub const WEIGHT_TERMINAL: [f64; NX] = [100.0, 100.0, 25.0, 200.0, 200.0, 100.0];
 
+/// Input-rate weights, the diagonal of W_D (`cost.input_rate`): zero, this spec
+/// weighs no input rate.
+pub const WEIGHT_INPUT_RATE: [f64; NU] = [0.0, 0.0, 0.0, 0.0];
+
 /// Input lower bounds, N (`bounds.input.lower`, eq. 23).
 pub const INPUT_LOWER: [f64; NU] = [-6.0, -6.0, -6.0, -6.0];
 

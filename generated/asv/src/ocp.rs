@@ -23,8 +23,8 @@
 
 use crate::rk4::{rk4_step, rk4_step_jac_with_term};
 use crate::{
-    ANGLE_STATES, INPUT_LOWER, INPUT_UPPER, N, NP, NU, NX, WEIGHT_INPUT, WEIGHT_STATE,
-    WEIGHT_TERMINAL,
+    ANGLE_STATES, INPUT_LOWER, INPUT_UPPER, N, NP, NU, NX, WEIGHT_INPUT,
+    WEIGHT_INPUT_RATE, WEIGHT_STATE, WEIGHT_TERMINAL,
 };
 
 use crate::residual::{History, ResidualWeights};
@@ -81,6 +81,40 @@ pub fn cost_stage(
         c += WEIGHT_INPUT[i] * e * e;
     }
     c
+}
+
+/// The input-rate cost `sum_k ||u_k - u_{k-1}||^2_{W_D}` over the horizon, with
+/// `u_{-1} = u_prev`, the input applied before stage 0 (zero when the spec has no
+/// `[cost] input_rate`).
+pub fn cost_rate(u_prev: &[f64; NU], u: &[[f64; NU]; N]) -> f64 {
+    let mut c = 0.0;
+    let mut prev = u_prev;
+    for uk in u {
+        for i in 0..NU {
+            let e = uk[i] - prev[i];
+            c += WEIGHT_INPUT_RATE[i] * e * e;
+        }
+        prev = uk;
+    }
+    c
+}
+
+/// Adds the input-rate cost's gradient `d cost_rate / d u_k` to `grad_u`.
+pub fn cost_rate_gn(
+    u_prev: &[f64; NU],
+    u: &[[f64; NU]; N],
+    grad_u: &mut [[f64; NU]; N],
+) {
+    for k in 0..N {
+        for i in 0..NU {
+            let prev = if k == 0 { u_prev[i] } else { u[k - 1][i] };
+            let e = HESSIAN_INPUT_RATE[i] * (u[k][i] - prev);
+            grad_u[k][i] += e;
+            if k > 0 {
+                grad_u[k - 1][i] -= e;
+            }
+        }
+    }
 }
 
 /// Terminal cost of eq. 11: `||q_N - q_ref_N||^2_{W_NQ}`.
@@ -143,6 +177,9 @@ pub const HESSIAN_INPUT: [f64; NU] = scaled(WEIGHT_INPUT);
 
 /// Diagonal of the terminal Hessian block, `2 W_NQ`.
 pub const HESSIAN_TERMINAL: [f64; NX] = scaled(WEIGHT_TERMINAL);
+
+/// `2 W_D`, the input-rate cost's Hessian weight.
+pub const HESSIAN_INPUT_RATE: [f64; NU] = scaled(WEIGHT_INPUT_RATE);
 const fn scaled<const K: usize>(w: [f64; K]) -> [f64; K] {
     let mut out = [0.0; K];
     let mut i = 0;
@@ -166,6 +203,9 @@ pub struct Linearization {
     pub b: [[[f64; NU]; NX]; N],
     /// `d_k = Phi(x_k, u_k) - x_{k+1}`: zero for a guess consistent with the model.
     pub defect: [[f64; NX]; N],
+    /// The input applied before stage 0, `u_{-1}` of the input-rate cost
+    /// (unused when the spec weighs no input rate).
+    pub u_prev: [f64; NU],
     /// Working storage of the batched linearisation ([`linearize`]).
     pub batch: crate::rk4::StepBatch<N>,
 }
@@ -178,6 +218,7 @@ impl Linearization {
         a: [[[0.0; NX]; NX]; N],
         b: [[[0.0; NU]; NX]; N],
         defect: [[0.0; NX]; N],
+        u_prev: [0.0; NU],
         batch: crate::rk4::StepBatch::ZERO,
     };
 }
@@ -559,12 +600,16 @@ pub fn rollout(
 /// free, -1 when held at its lower bound, +1 at its upper bound.
 pub type ActiveSet = [[i8; NU]; N];
 
+/// The Riccati recursion's state: the state correction `dx_k` (without an
+/// input-rate cost the stages couple only through the dynamics).
+pub const NZ: usize = NX;
+
 /// The backward Riccati pass of the QP for one active set: with it,
-/// `du_k = K_k dx_k + k_k`, fixed inputs having `K = 0` and `k` at their bound.
+/// `du_k = K_k z_k + k_k` ([`NZ`]), fixed inputs having `K = 0` and `k` at their bound.
 #[derive(Clone, Debug, PartialEq)]
 pub struct Riccati {
     /// Feedback gains `K_k`.
-    pub gain: [[[f64; NX]; NU]; N],
+    pub gain: [[[f64; NZ]; NU]; N],
     /// Feedforward terms `k_k`.
     pub feedforward: [[f64; NU]; N],
 }
@@ -572,7 +617,7 @@ pub struct Riccati {
 impl Riccati {
     /// All zeros.
     pub const ZERO: Self = Self {
-        gain: [[[0.0; NX]; NU]; N],
+        gain: [[[0.0; NZ]; NU]; N],
         feedforward: [[0.0; NU]; N],
     };
 }
@@ -639,8 +684,8 @@ pub fn riccati_factor(
     active: &ActiveSet,
     ric: &mut Riccati,
 ) -> Result<(), usize> {
-    let mut p_mat = [[0.0; NX]; NX];
-    let mut p_vec = [0.0; NX];
+    let mut p_mat = [[0.0; NZ]; NZ];
+    let mut p_vec = [0.0; NZ];
     let rho = state_residual(&lin.x[N], &x_ref[N]);
     for i in 0..NX {
         p_mat[i][i] = HESSIAN_TERMINAL[i];
@@ -648,31 +693,31 @@ pub fn riccati_factor(
     }
     for k in (0..N).rev() {
         let (a, b, d) = (&lin.a[k], &lin.b[k], &lin.defect[k]);
-        let mut pb = [[0.0; NU]; NX];
-        let mut pa = [[0.0; NX]; NX];
+        let mut pb = [[0.0; NU]; NZ];
+        let mut pa = [[0.0; NZ]; NZ];
         let mut s = p_vec;
-        for i in 0..NX {
-            for l in 0..NX {
+        for i in 0..NZ {
+            for l in 0..NZ {
                 let pil = p_mat[i][l];
                 for c in 0..NU {
                     pb[i][c] += pil * b[l][c];
                 }
-                for c in 0..NX {
+                for c in 0..NZ {
                     pa[i][c] += pil * a[l][c];
                 }
                 s[i] += pil * d[l];
             }
         }
         let mut quu = [[0.0; NU]; NU];
-        let mut qux = [[0.0; NX]; NU];
+        let mut qux = [[0.0; NZ]; NU];
         let mut qu = [0.0; NU];
         for r in 0..NU {
-            for l in 0..NX {
+            for l in 0..NZ {
                 let blr = b[l][r];
                 for c in 0..NU {
                     quu[r][c] += blr * pb[l][c];
                 }
-                for c in 0..NX {
+                for c in 0..NZ {
                     qux[r][c] += blr * pa[l][c];
                 }
                 qu[r] += blr * s[l];
@@ -692,19 +737,21 @@ pub fn riccati_factor(
                 };
             }
         }
-        let mut qxx = [[0.0; NX]; NX];
-        let mut qx = [0.0; NX];
+        let mut qxx = [[0.0; NZ]; NZ];
+        let mut qx = [0.0; NZ];
         let rho = state_residual(&lin.x[k], &x_ref[k]);
-        for i in 0..NX {
-            for l in 0..NX {
+        for i in 0..NZ {
+            for l in 0..NZ {
                 let ali = a[l][i];
-                for c in 0..NX {
+                for c in 0..NZ {
                     qxx[i][c] += ali * pa[l][c];
                 }
                 qx[i] += ali * s[l];
             }
-            qxx[i][i] += HESSIAN_STATE[i];
-            qx[i] += HESSIAN_STATE[i] * rho[i];
+            if i < NX {
+                qxx[i][i] += HESSIAN_STATE[i];
+                qx[i] += HESSIAN_STATE[i] * rho[i];
+            }
             for r in 0..NU {
                 if fixed[r] {
                     qx[i] += qux[r][i] * beta[r];
@@ -731,7 +778,7 @@ pub fn riccati_factor(
                 }
                 m[r][r] = 1.0;
                 rhs_u[r] = -beta[r];
-                qux[r] = [0.0; NX];
+                qux[r] = [0.0; NZ];
             }
         }
         if small_cholesky(&mut m).is_none() {
@@ -742,8 +789,8 @@ pub fn riccati_factor(
         for r in 0..NU {
             kff[r] = -kff[r];
         }
-        let mut gain = [[0.0; NX]; NU];
-        for c in 0..NX {
+        let mut gain = [[0.0; NZ]; NU];
+        for c in 0..NZ {
             let mut col = [0.0; NU];
             for r in 0..NU {
                 col[r] = qux[r][c];
@@ -755,8 +802,8 @@ pub fn riccati_factor(
         }
         ric.gain[k] = gain;
         ric.feedforward[k] = kff;
-        for i in 0..NX {
-            for c in 0..NX {
+        for i in 0..NZ {
+            for c in 0..NZ {
                 let mut v = qxx[i][c];
                 for r in 0..NU {
                     v += qux[r][i] * gain[r][c];
@@ -769,7 +816,7 @@ pub fn riccati_factor(
             }
             p_vec[i] = v;
         }
-        for i in 0..NX {
+        for i in 0..NZ {
             for c in 0..i {
                 let v = 0.5 * (p_mat[i][c] + p_mat[c][i]);
                 p_mat[i][c] = v;
@@ -780,8 +827,8 @@ pub fn riccati_factor(
     Ok(())
 }
 
-/// The forward pass: from `dx_0`, `du_k = K_k dx_k + k_k` and the linear prediction
-/// `dx_{k+1} = A_k dx_k + B_k du_k + d_k`.
+/// The forward pass: from `dx_0`, `du_k = K_k z_k + k_k` ([`NZ`]) and the linear
+/// prediction `dx_{k+1} = A_k dx_k + B_k du_k + d_k`.
 pub fn riccati_forward(
     lin: &Linearization,
     ric: &Riccati,
@@ -791,10 +838,11 @@ pub fn riccati_forward(
 ) {
     dx[0] = *dx0;
     for k in 0..N {
+        let z = dx[k];
         let mut u = ric.feedforward[k];
         for r in 0..NU {
-            for c in 0..NX {
-                u[r] += ric.gain[k][r][c] * dx[k][c];
+            for c in 0..NZ {
+                u[r] += ric.gain[k][r][c] * z[c];
             }
             du[k * NU + r] = u[r];
         }

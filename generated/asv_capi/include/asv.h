@@ -51,7 +51,7 @@ extern "C" {
 #endif
 
 /* The version of this interface; asv_abi_version() returns the library's. */
-#define ASV_ABI_VERSION 3
+#define ASV_ABI_VERSION 4
 /* The semantic hash of the spec the library was generated from. */
 #define ASV_SPEC_HASH UINT64_C(0x5fae74d7cb2409a0)
 
@@ -111,6 +111,9 @@ double asv_dt(void);
  * Safety: each pointer is NULL or points to that many writable doubles, distinct. */
 int asv_input_bounds(double *lower, double *upper);
 int asv_cost_weights(double *state, double *input, double *terminal);
+/* The input-rate weights W_D (NU numbers, on u_k - u_{k-1}; zeros without
+ * [cost] input_rate). */
+int asv_input_rate_weights(double *rate);
 /* The name of a status code ("solved", "refused_reference", "err_null", ...;
  * "unknown" for others): a static string, never freed. */
 const char *asv_status_name(int code);
@@ -195,6 +198,9 @@ int asv_clear_stage_offsets(asv_solver *s);
 int asv_set_reference(asv_solver *s, const double *x_ref, const double *u_ref);
 int asv_set_guess(asv_solver *s, const double *x, const double *u);
 int asv_set_history(asv_solver *s, const double *h);
+/* The input applied before the horizon, u_{-1} of the input-rate cost (NU
+ * numbers). A step sets it to its command, asv_applied to the applied one. */
+int asv_set_previous_input(asv_solver *s, const double *u);
 int asv_iterate(asv_solver *s, const double *x_hat);
 int asv_gradient(asv_solver *s, double *g);
 

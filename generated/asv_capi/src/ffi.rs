@@ -21,7 +21,7 @@ use std::time::Duration;
 runtime::generated_model!(pub Solver = asv, residual);
 
 /// The version of this interface (the header's `ASV_ABI_VERSION`).
-pub const ABI_VERSION: u32 = 3;
+pub const ABI_VERSION: u32 = 4;
 
 pub(crate) const NX: usize = Solver::NX;
 
@@ -528,6 +528,34 @@ pub unsafe extern "C" fn asv_set_reference(
             return s.refuse(ERR_NULL, "a reference pointer is null");
         };
         match s.mpc.rti_mut().set_reference(x_ref, u_ref) {
+            Ok(()) => SOLVED,
+            Err(e) => s.input_error(e),
+        }
+    })
+}
+
+/// Sets the input applied before the horizon, `u_{-1}` of the input-rate cost
+/// (`[cost] input_rate`). A step sets it to its own command and
+/// `asv_applied` to the applied one; the converged mode sets it here.
+///
+/// # Safety
+/// - `s` is null or a solver from `asv_new` or `asv_new_with` that is not freed and
+///   not in use by another call (the solver is not thread-safe);
+/// - `u` is null or points to `NU` readable numbers.
+#[no_mangle]
+pub unsafe extern "C" fn asv_set_previous_input(
+    s: *mut CSolver,
+    u: *const f64,
+) -> c_int {
+    guarded(|| {
+        let Some(s) = s.as_mut() else { return ERR_NULL };
+        let Some(u) = slice(u, NU) else {
+            return s.refuse(ERR_NULL, "the input pointer is null")
+        };
+        if u.iter().any(|v| !v.is_finite()) {
+            return s.refuse(ERR_INPUT, "the previous input has a NaN or infinity");
+        }
+        match s.mpc.rti_mut().set_previous_input(u) {
             Ok(()) => SOLVED,
             Err(e) => s.input_error(e),
         }

@@ -100,6 +100,20 @@ pub unsafe extern "C" fn asv_cost_weights(
     })
 }
 
+/// The input-rate weights W_D of the spec (`[cost] input_rate`, `NU`; zeros
+/// without the key).
+///
+/// # Safety
+/// `rate` is null or points to `NU` writable numbers.
+#[no_mangle]
+pub unsafe extern "C" fn asv_input_rate_weights(rate: *mut f64) -> c_int {
+    guarded(|| {
+        let Some(rate) = slice_mut(rate, NU) else { return ERR_NULL };
+        rate.copy_from_slice(&asv::WEIGHT_INPUT_RATE);
+        SOLVED
+    })
+}
+
 /// The name of a status code (`"solved"`, `"refused_reference"`, `"err_null"`,
 /// ...; `"unknown"` for a code the header does not define): a static string.
 #[no_mangle]

@@ -13,7 +13,11 @@
 //! sum_k  1/2 du_k' 2W_R du_k + g_u,k' du_k
 //!      + 1/2 dx_k' 2W_Q dx_k + g_x,k' dx_k     (2 W_NQ at k = N)
 //!      + rho (s_k' s_k + 1' s_k)
+//!      + 1/2 (du_k - du_{k-1})' 2W_D (du_k - du_{k-1})   (du_{-1} = 0)
 //! ```
+//!
+//! the last line only with an input-rate cost (whose gradient at the guess is
+//! in `g_u`, [`Model::cost_gradients`]).
 //!
 //! Constraints (Clarabel's `A z + s = b`): the zero cone
 //! `dx_{k+1} - A_k dx_k - B_k du_k = d_k` (with `A_0 dx_0` moved to the right:
@@ -149,14 +153,39 @@ impl Shape {
         }
     }
 
-    /// The diagonal of `P`.
-    fn fill_p(&self, out: &mut Vec<f64>) {
-        out.clear();
-        for k in 0..self.n {
-            out.extend_from_slice(self.hessian.input);
-            out.extend_from_slice(if k + 1 == self.n { self.hessian.terminal } else { self.hessian.state });
-            out.extend(std::iter::repeat_n(2.0 * self.penalty, self.ns()));
+    /// `P`, upper triangle, column by column: the diagonal, and with an
+    /// input-rate cost `-2 W_D` between `du_{k-1}` and `du_k` (above the
+    /// diagonal of `du_k`'s column) and `2 W_D` once more on every `du_k` but the
+    /// last (it appears in stage `k`'s rate and in stage `k + 1`'s).
+    fn p_matrix(&self) -> CscMatrix<f64> {
+        let (n, nu, w) = (self.n, self.nu, self.width());
+        let rate = self.hessian.has_input_rate();
+        let (mut colptr, mut rowval, mut values) = (vec![0], Vec::new(), Vec::new());
+        for k in 0..n {
+            for r in 0..nu {
+                let mut diagonal = self.hessian.input[r];
+                if rate {
+                    let d = self.hessian.input_rate[r];
+                    diagonal += if k + 1 < n { 2.0 * d } else { d };
+                    if k > 0 {
+                        rowval.push((k - 1) * w + r);
+                        values.push(-d);
+                    }
+                }
+                rowval.push(k * w + r);
+                values.push(diagonal);
+                colptr.push(rowval.len());
+            }
+            let state = if k + 1 == n { self.hessian.terminal } else { self.hessian.state };
+            let diagonals = state.iter().copied().chain(std::iter::repeat_n(2.0 * self.penalty, self.ns()));
+            for (j, v) in diagonals.enumerate() {
+                rowval.push(k * w + nu + j);
+                values.push(v);
+                colptr.push(rowval.len());
+            }
         }
+        let nv = self.variables();
+        CscMatrix::new(nv, nv, colptr, rowval, values)
     }
 
     fn fill_q(&self, grad_x: &[f64], grad_u: &[f64], q: &mut [f64]) {
@@ -221,9 +250,7 @@ impl SparseClarabelQp {
         };
         let (nv, m) = (shape.variables(), shape.rows());
         let h = model.horizon();
-        let mut p_values = Vec::with_capacity(nv);
-        shape.fill_p(&mut p_values);
-        let p = CscMatrix::new(nv, nv, (0..=nv).collect(), (0..nv).collect(), p_values);
+        let p = shape.p_matrix();
         let (mut colptr, mut rowval, mut a_values) = (vec![0], Vec::new(), Vec::new());
         // Entries so far, read by the column ends while the entries are pushed.
         let entries = std::cell::Cell::new(0);
