@@ -51,7 +51,11 @@ fn every_computed_value_changes_it() {
         ASV.replacen("hidden = [64, 64]", "hidden = [64, 32]", 1),
         ASV.replacen("history = 2.2", "history = 2.0", 1),
         ASV.replacen("qp = \"active_set\"", "qp = \"clarabel\"", 1),
-        ASV.replacen("input = [1.0, 1.0, 1.0, 1.0]", "input = [1.0, 1.0, 1.0, 1.0]\ninput_rate = [0.0, 0.0, 0.0, 0.1]", 1),
+        ASV.replacen(
+            "input = [1.0, 1.0, 1.0, 1.0]",
+            "input = [1.0, 1.0, 1.0, 1.0]\ninput_rate = [0.0, 0.0, 0.0, 0.1]",
+            1,
+        ),
     ];
     for (i, v) in variants.iter().enumerate() {
         assert_ne!(v.as_str(), ASV, "variant {i} did not apply");

@@ -128,8 +128,18 @@ fn negative_weights() {
         &["cost.terminal[2] = -25 is negative"],
     );
     let input = "input = [1.0, 1.0, 1.0, 1.0]";
-    assert_error(input, &format!("{input}\ninput_rate = [1.0, -2.0, 1.0, 1.0]"), "-2.0", &["cost.input_rate[1] = -2 is negative"]);
-    assert_error(input, &format!("{input}\ninput_rate = [1.0, 2.0]"), "[1.0, 2.0]", &["cost.input_rate needs 4 numbers, found 2"]);
+    assert_error(
+        input,
+        &format!("{input}\ninput_rate = [1.0, -2.0, 1.0, 1.0]"),
+        "-2.0",
+        &["cost.input_rate[1] = -2 is negative"],
+    );
+    assert_error(
+        input,
+        &format!("{input}\ninput_rate = [1.0, 2.0]"),
+        "[1.0, 2.0]",
+        &["cost.input_rate needs 4 numbers, found 2"],
+    );
 }
 
 #[test]

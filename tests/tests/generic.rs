@@ -37,7 +37,12 @@ fn problem<M: Model>(t0: f64, offset: [f64; 3]) -> (Vec<f64>, Vec<f64>, Vec<f64>
     (x0, x_ref, u_ref)
 }
 
-fn compare<M: Model>(spec_path: &str, backend: QpBackend, mut setup: impl FnMut(&mut Rti<M>, &mut GenericSolver), seed: u64) {
+fn compare<M: Model>(
+    spec_path: &str,
+    backend: QpBackend,
+    mut setup: impl FnMut(&mut Rti<M>, &mut GenericSolver),
+    seed: u64,
+) {
     let spec = spec(spec_path);
     let mut r = rng(seed);
     let mut worst: f64 = 0.0;
