@@ -598,7 +598,8 @@ pub fn riccati_factor(
         p_vec[i] = HESSIAN_TERMINAL[i] * rho[i];
     }
     for k in (0..N).rev() {
-        let (a, b, d) = (&lin.a[k], &lin.b[k], &lin.defect[k]);
+        let b = &lin.b[k];
+        let (a, d) = (&lin.a[k], &lin.defect[k]);
         let mut pb = [[0.0; NU]; NZ];
         let mut pa = [[0.0; NZ]; NZ];
         let mut s = p_vec;
@@ -608,10 +609,12 @@ pub fn riccati_factor(
                 for c in 0..NU {
                     pb[i][c] += pil * b[l][c];
                 }
-                for c in 0..NZ {
-                    pa[i][c] += pil * a[l][c];
+                if l < NX {
+                    for c in 0..NX {
+                        pa[i][c] += pil * a[l][c];
+                    }
+                    s[i] += pil * d[l];
                 }
-                s[i] += pil * d[l];
             }
         }
         let mut quu = [[0.0; NU]; NU];
@@ -623,7 +626,7 @@ pub fn riccati_factor(
                 for c in 0..NU {
                     quu[r][c] += blr * pb[l][c];
                 }
-                for c in 0..NZ {
+                for c in 0..NX {
                     qux[r][c] += blr * pa[l][c];
                 }
                 qu[r] += blr * s[l];
@@ -647,14 +650,14 @@ pub fn riccati_factor(
         let mut qx = [0.0; NZ];
         let rho = state_residual(&lin.x[k], &x_ref[k]);
         for i in 0..NZ {
-            for l in 0..NZ {
-                let ali = a[l][i];
-                for c in 0..NZ {
-                    qxx[i][c] += ali * pa[l][c];
-                }
-                qx[i] += ali * s[l];
-            }
             if i < NX {
+                for l in 0..NX {
+                    let ali = a[l][i];
+                    for c in 0..NX {
+                        qxx[i][c] += ali * pa[l][c];
+                    }
+                    qx[i] += ali * s[l];
+                }
                 qxx[i][i] += HESSIAN_STATE[i];
                 qx[i] += HESSIAN_STATE[i] * rho[i];
             }

@@ -558,26 +558,18 @@ impl Riccati {
     };
 }
 
-/// Stage `k`'s dynamics in the Riccati state `z = [dx, du_prev]`:
-/// `z_{k+1} = [A_k dx_k + B_k du_k + d_k, du_k]`.
+/// Stage `k`'s input matrix in the Riccati state `z = [dx, du_prev]`, whose
+/// dynamics are `z_{k+1} = [A_k dx_k + B_k du_k + d_k, du_k]`: `[B_k; I]`. (The
+/// state matrix `[A_k 0; 0 0]` and the defect `[d_k; 0]` are used in place: the
+/// recursion reads only their `A_k` and `d_k` blocks.)
 #[inline(always)]
-#[allow(clippy::type_complexity)]
-fn augmented(
-    lin: &Linearization,
-    k: usize,
-) -> ([[f64; NZ]; NZ], [[f64; NU]; NZ], [f64; NZ]) {
-    let mut a = [[0.0; NZ]; NZ];
+fn augmented_input(lin: &Linearization, k: usize) -> [[f64; NU]; NZ] {
     let mut b = [[0.0; NU]; NZ];
-    let mut d = [0.0; NZ];
-    for i in 0..NX {
-        a[i][..NX].copy_from_slice(&lin.a[k][i]);
-        b[i] = lin.b[k][i];
-        d[i] = lin.defect[k][i];
-    }
+    b[..NX].copy_from_slice(&lin.b[k]);
     for r in 0..NU {
         b[NX + r][r] = 1.0;
     }
-    (a, b, d)
+    b
 }
 
 /// In-place Cholesky of a small SPD matrix and solve of `m x = rhs` for several
@@ -650,8 +642,8 @@ pub fn riccati_factor(
         p_vec[i] = HESSIAN_TERMINAL[i] * rho[i];
     }
     for k in (0..N).rev() {
-        let (a, b, d) = augmented(lin, k);
-        let (a, b, d) = (&a, &b, &d);
+        let b = &augmented_input(lin, k);
+        let (a, d) = (&lin.a[k], &lin.defect[k]);
         let mut pb = [[0.0; NU]; NZ];
         let mut pa = [[0.0; NZ]; NZ];
         let mut s = p_vec;
@@ -661,10 +653,12 @@ pub fn riccati_factor(
                 for c in 0..NU {
                     pb[i][c] += pil * b[l][c];
                 }
-                for c in 0..NZ {
-                    pa[i][c] += pil * a[l][c];
+                if l < NX {
+                    for c in 0..NX {
+                        pa[i][c] += pil * a[l][c];
+                    }
+                    s[i] += pil * d[l];
                 }
-                s[i] += pil * d[l];
             }
         }
         let mut quu = [[0.0; NU]; NU];
@@ -676,7 +670,7 @@ pub fn riccati_factor(
                 for c in 0..NU {
                     quu[r][c] += blr * pb[l][c];
                 }
-                for c in 0..NZ {
+                for c in 0..NX {
                     qux[r][c] += blr * pa[l][c];
                 }
                 qu[r] += blr * s[l];
@@ -708,14 +702,14 @@ pub fn riccati_factor(
         let mut qx = [0.0; NZ];
         let rho = state_residual(&lin.x[k], &x_ref[k]);
         for i in 0..NZ {
-            for l in 0..NZ {
-                let ali = a[l][i];
-                for c in 0..NZ {
-                    qxx[i][c] += ali * pa[l][c];
-                }
-                qx[i] += ali * s[l];
-            }
             if i < NX {
+                for l in 0..NX {
+                    let ali = a[l][i];
+                    for c in 0..NX {
+                        qxx[i][c] += ali * pa[l][c];
+                    }
+                    qx[i] += ali * s[l];
+                }
                 qxx[i][i] += HESSIAN_STATE[i];
                 qx[i] += HESSIAN_STATE[i] * rho[i];
             }
