@@ -544,16 +544,17 @@ macro_rules! generated_model {
             fn cost_gradients(&self, grad_x: &mut [f64], grad_u: &mut [f64]) -> Result<(), $crate::InputError> {
                 $crate::model::fixed_mut::<{ ($krate::N + 1) * $krate::NX }>("grad_x", grad_x)?;
                 $crate::model::fixed_mut::<{ $krate::N * $krate::NU }>("grad_u", grad_u)?;
-                let mut gu_all = [[0.0; $krate::NU]; $krate::N];
-                for (k, (gx, gu)) in grad_x.chunks_exact_mut($krate::NX).zip(&mut gu_all).enumerate() {
-                    let mut q = [0.0; $krate::NX];
-                    $krate::ocp::cost_stage_gn(&self.lin.x[k], &self.lin.u[k], &self.x_ref[k], &self.u_ref[k], &mut q, gu);
+                let (gx, gu) = (grad_x.chunks_exact_mut($krate::NX), grad_u.chunks_exact_mut($krate::NU));
+                for (k, (gx, gu)) in gx.zip(gu).enumerate() {
+                    let (mut q, mut f) = ([0.0; $krate::NX], [0.0; $krate::NU]);
+                    $krate::ocp::cost_stage_gn(&self.lin.x[k], &self.lin.u[k], &self.x_ref[k], &self.u_ref[k], &mut q, &mut f);
                     gx.copy_from_slice(&q);
+                    gu.copy_from_slice(&f);
                 }
                 if Self::cost_hessian().has_input_rate() {
-                    $krate::ocp::cost_rate_gn(&self.lin.u_prev, &self.lin.u, &mut gu_all);
+                    let gu = $crate::model::fixed_mut::<{ $krate::ocp::NV }>("grad_u", grad_u)?;
+                    $krate::ocp::cost_rate_gn(&self.lin.u_prev, &self.lin.u, gu);
                 }
-                grad_u.copy_from_slice(gu_all.as_flattened());
                 let mut q = [0.0; $krate::NX];
                 $krate::ocp::cost_terminal_gn(&self.lin.x[$krate::N], &self.x_ref[$krate::N], &mut q);
                 grad_x[$krate::N * $krate::NX..].copy_from_slice(&q);

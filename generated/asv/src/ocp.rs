@@ -99,19 +99,16 @@ pub fn cost_rate(u_prev: &[f64; NU], u: &[[f64; NU]; N]) -> f64 {
     c
 }
 
-/// Adds the input-rate cost's gradient `d cost_rate / d u_k` to `grad_u`.
-pub fn cost_rate_gn(
-    u_prev: &[f64; NU],
-    u: &[[f64; NU]; N],
-    grad_u: &mut [[f64; NU]; N],
-) {
+/// Adds the input-rate cost's gradient `d cost_rate / d u` to `grad_u` (`NV`,
+/// stage by stage): `2 W_D (u_k - u_{k-1})` on `u_k`, its negative on `u_{k-1}`.
+pub fn cost_rate_gn(u_prev: &[f64; NU], u: &[[f64; NU]; N], grad_u: &mut [f64; NV]) {
     for k in 0..N {
         for i in 0..NU {
             let prev = if k == 0 { u_prev[i] } else { u[k - 1][i] };
             let e = HESSIAN_INPUT_RATE[i] * (u[k][i] - prev);
-            grad_u[k][i] += e;
+            grad_u[k * NU + i] += e;
             if k > 0 {
-                grad_u[k - 1][i] -= e;
+                grad_u[(k - 1) * NU + i] -= e;
             }
         }
     }

@@ -104,19 +104,16 @@ pub fn cost_rate(u_prev: &[f64; NU], u: &[[f64; NU]; N]) -> f64 {
     c
 }
 
-/// Adds the input-rate cost's gradient `d cost_rate / d u_k` to `grad_u`.
-pub fn cost_rate_gn(
-    u_prev: &[f64; NU],
-    u: &[[f64; NU]; N],
-    grad_u: &mut [[f64; NU]; N],
-) {
+/// Adds the input-rate cost's gradient `d cost_rate / d u` to `grad_u` (`NV`,
+/// stage by stage): `2 W_D (u_k - u_{k-1})` on `u_k`, its negative on `u_{k-1}`.
+pub fn cost_rate_gn(u_prev: &[f64; NU], u: &[[f64; NU]; N], grad_u: &mut [f64; NV]) {
     for k in 0..N {
         for i in 0..NU {
             let prev = if k == 0 { u_prev[i] } else { u[k - 1][i] };
             let e = HESSIAN_INPUT_RATE[i] * (u[k][i] - prev);
-            grad_u[k][i] += e;
+            grad_u[k * NU + i] += e;
             if k > 0 {
-                grad_u[k - 1][i] -= e;
+                grad_u[(k - 1) * NU + i] -= e;
             }
         }
     }
@@ -377,13 +374,7 @@ pub fn condense(
             cost0 += WEIGHT_INPUT[i] * s * s;
         }
     }
-    for k in 0..N {
-        let prev = if k == 0 { &lin.u_prev } else { &lin.u[k - 1] };
-        for i in 0..NU {
-            let s = lin.u[k][i] - prev[i];
-            cost0 += WEIGHT_INPUT_RATE[i] * s * s;
-        }
-    }
+    cost0 += cost_rate(&lin.u_prev, &lin.u);
     qp.cost0 = cost0;
     let mut l = [[0.0; NX]; N + 1];
     let mut p = [[[0.0; NX]; NX]; N + 1];
@@ -475,20 +466,15 @@ pub fn condense(
             }
         }
     }
-    for k in 0..N {
-        for i in 0..NU {
-            let v = k * NU + i;
-            let prev = if k == 0 { lin.u_prev[i] } else { lin.u[k - 1][i] };
-            let e = HESSIAN_INPUT_RATE[i] * (lin.u[k][i] - prev);
-            qp.g[v] += e;
-            qp.h[v][v] += HESSIAN_INPUT_RATE[i];
-            if k > 0 {
-                let w = v - NU;
-                qp.g[w] -= e;
-                qp.h[w][w] += HESSIAN_INPUT_RATE[i];
-                qp.h[v][w] -= HESSIAN_INPUT_RATE[i];
-                qp.h[w][v] -= HESSIAN_INPUT_RATE[i];
-            }
+    cost_rate_gn(&lin.u_prev, &lin.u, &mut qp.g);
+    for v in 0..NV {
+        let d = HESSIAN_INPUT_RATE[v % NU];
+        qp.h[v][v] += d;
+        if v >= NU {
+            let w = v - NU;
+            qp.h[w][w] += d;
+            qp.h[v][w] -= d;
+            qp.h[w][v] -= d;
         }
     }
     for k in 1..=N {
@@ -865,15 +851,11 @@ pub fn qp_gradient(
             lambda = next;
         }
     }
-    for k in 0..N {
+    let mut planned = lin.u;
+    for (k, row) in planned.iter_mut().enumerate() {
         for r in 0..NU {
-            let v = k * NU + r;
-            let prev = if k == 0 { lin.u_prev[r] } else { lin.u[k - 1][r] + du[v - NU] };
-            let e = HESSIAN_INPUT_RATE[r] * (lin.u[k][r] + du[v] - prev);
-            grad[v] += e;
-            if k > 0 {
-                grad[v - NU] -= e;
-            }
+            row[r] += du[k * NU + r];
         }
     }
+    cost_rate_gn(&lin.u_prev, &planned, grad);
 }
