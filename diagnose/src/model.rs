@@ -193,12 +193,13 @@ pub const PAPER_BOUND: f64 = 6.0;
 /// The yaw row of the paper's thrust matrix (eq. 2, `a = 0.45 m`, `b = 0.9 m`).
 const PAPER_YAW_ROW: [f64; 4] = [0.225, -0.225, 0.45, -0.45];
 
-/// The largest yaw moment commands within `lower..upper` give through the yaw
-/// row `yaw`: `max |sum_k yaw_k f_k|` over the box, N m.
-fn yaw_authority(yaw: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+/// The largest force (or moment) commands within `lower..upper` give along
+/// one axis through that axis's row `row` of the thrust matrix:
+/// `max |sum_k row_k f_k|` over the box (N, or N m for the yaw row).
+pub fn axis_authority(row: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
     let (mut hi, mut lo) = (0.0, 0.0);
-    for k in 0..yaw.len() {
-        let (a, c) = (yaw[k] * lower[k], yaw[k] * upper[k]);
+    for k in 0..row.len() {
+        let (a, c) = (row[k] * lower[k], row[k] * upper[k]);
         hi += a.max(c);
         lo += a.min(c);
     }
@@ -417,8 +418,8 @@ impl VesselModel {
     /// moment prior scales with it.
     pub fn yaw_scale(&self) -> f64 {
         let spec = &self.spec;
-        let paper = yaw_authority(&PAPER_YAW_ROW, &[-PAPER_BOUND; 4], &[PAPER_BOUND; 4]);
-        let own = yaw_authority(&spec.thrust_matrix[2], &spec.input_lower, &spec.input_upper);
+        let paper = axis_authority(&PAPER_YAW_ROW, &[-PAPER_BOUND; 4], &[PAPER_BOUND; 4]);
+        let own = axis_authority(&spec.thrust_matrix[2], &spec.input_lower, &spec.input_upper);
         if own.is_finite() && own > 0.0 {
             own / paper
         } else {

@@ -63,3 +63,39 @@ fn a_vessel_campaign_respects_its_bounds_and_scales() {
     let rmax = train.samples.iter().map(|x| x.q[5].abs()).fold(0.0, f64::max);
     assert!(umax > 0.3 && rmax > 0.2, "max |u| {umax} m/s, max |r| {rmax} rad/s");
 }
+
+/// The largest `|row . f|` over the corners of the box `lower..upper`, by
+/// enumerating all 2^K corners (a linear function's extremes over a box sit
+/// at corners): an independent check of `axis_authority`'s per-thruster sum.
+fn corner_authority(row: &[f64], lower: &[f64], upper: &[f64]) -> f64 {
+    let k = row.len();
+    (0..1u32 << k)
+        .map(|corner| {
+            (0..k).map(|j| row[j] * if corner >> j & 1 == 1 { upper[j] } else { lower[j] }).sum::<f64>().abs()
+        })
+        .fold(0.0, f64::max)
+}
+
+/// The crew's walk is scaled by each axis's authority against the paper's
+/// (12 N, 12 N, 8.1 N m): by corner enumeration on both vessels, and X4's by
+/// hand (four 2.5 N thrusters at 45 degrees: 4 x 2.5 cos 45 = 7.07 N in surge
+/// and sway). The catamaran's sway scale is zero (no sway force).
+#[test]
+fn the_walk_scales_with_each_axis_authority() {
+    let paper = Setup::of(Vessel::Paper);
+    assert_eq!(paper.walk_scale, [1.0, 1.0, 1.0]);
+    let p = &paper.model.spec;
+    for vessel in [Vessel::Catamaran, Vessel::X4] {
+        let v = Setup::of(vessel);
+        let s = &v.model.spec;
+        for i in 0..3 {
+            let own = corner_authority(&s.thrust_matrix[i], &s.input_lower, &s.input_upper);
+            let theirs = corner_authority(&p.thrust_matrix[i], &p.input_lower, &p.input_upper);
+            assert!((v.walk_scale[i] - own / theirs).abs() < 1e-12, "{} axis {i}: {:?}", vessel.id(), v.walk_scale);
+        }
+    }
+    let x4 = Setup::of(Vessel::X4);
+    let surge = 4.0 * 2.5 * std::f64::consts::FRAC_1_SQRT_2 / 12.0;
+    assert!((x4.walk_scale[0] - surge).abs() < 1e-12 && (x4.walk_scale[1] - surge).abs() < 1e-12, "{:?}", x4.walk_scale);
+    assert_eq!(Setup::of(Vessel::Catamaran).walk_scale[1], 0.0);
+}

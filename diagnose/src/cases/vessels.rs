@@ -70,13 +70,7 @@ impl Vessel {
 /// The largest yaw moment the thrusters can give within their limits, N m:
 /// `max |sum_k B_3k f_k|` over the box `lower <= f <= upper`.
 pub fn yaw_authority(b: &[Vec<f64>; 3], lower: &[f64], upper: &[f64]) -> f64 {
-    let (mut hi, mut lo) = (0.0, 0.0);
-    for k in 0..b[2].len() {
-        let (a, c) = (b[2][k] * lower[k], b[2][k] * upper[k]);
-        hi += a.max(c);
-        lo += a.min(c);
-    }
-    f64::max(hi, -lo)
+    crate::model::axis_authority(&b[2], lower, upper)
 }
 
 /// A vessel's model, base truth and the scales its truths are drawn at.
@@ -96,6 +90,10 @@ pub struct Setup {
     pub thrust_scale: f64,
     /// Yaw authority against the paper's 8.1 N m ([`yaw_authority`]).
     pub yaw_scale: f64,
+    /// Each axis's authority against the paper's (12 N in surge and sway,
+    /// 8.1 N m in yaw; [`crate::model::axis_authority`]): the scale of the
+    /// crew's random walk ([`Setup::crew`]).
+    pub walk_scale: [f64; 3],
 }
 
 impl Setup {
@@ -115,7 +113,12 @@ impl Setup {
         let paper = crate::model::VesselModel::parse(SIM_HULL, "sim_hull.toml").expect("the fixture is valid");
         let paper_yaw = yaw_authority(&paper.spec.thrust_matrix, &paper.spec.input_lower, &paper.spec.input_upper);
         let yaw_scale = yaw_authority(&model.spec.thrust_matrix, lo, hi) / paper_yaw;
-        Setup { vessel, model, truth, range, bound, thrust_scale: range / 12.0, yaw_scale }
+        let walk_scale = std::array::from_fn(|i| {
+            let (own, theirs) = (&model.spec, &paper.spec);
+            crate::model::axis_authority(&own.thrust_matrix[i], &own.input_lower, &own.input_upper)
+                / crate::model::axis_authority(&theirs.thrust_matrix[i], &theirs.input_lower, &theirs.input_upper)
+        });
+        Setup { vessel, model, truth, range, bound, thrust_scale: range / 12.0, yaw_scale, walk_scale }
     }
 
     /// The base truth: the vessel's scenario with the model's own hull
@@ -143,19 +146,19 @@ impl Setup {
     /// The crew of the vessel's campaigns. It commands within the spec's
     /// bounds and allocates through the spec's thrust matrix (least squares,
     /// `B^+`, for the catamaran's rank-2 layout); its tracker's feedforward is
-    /// the spec's hull. The random walk (eq. 32, the paper's 3, 3 N/sqrt(s)
-    /// and 0.6 N m/sqrt(s) decaying at `gamma` = 0.3/s) is scaled per axis by
-    /// the smaller of the vessel's authority against the paper's
-    /// (`thrust_scale` in surge and sway, `yaw_scale` in yaw) and the factor
-    /// that gives the paper's velocity spread on this hull: a force of that
-    /// spectrum drives a hull of inertia `m` and damping `d` to a speed of
-    /// standard deviation `sd(F) / sqrt(d (d + gamma m))`, so the factor is
-    /// that root's ratio to Table I "Sim"'s (12, 24, 1.5 and 6, 8, 1.35). The
-    /// walk spans the thrust range without driving the hull faster than the
-    /// paper's walk drives the paper's. The per-thruster dither is the paper's
-    /// 1 N times `thrust_scale`. A layout without sway authority is steered
-    /// onto the path by line of sight (4 s of the reference's speed). `None`
-    /// for the paper's vessel ([`record`]'s crew).
+    /// the spec's hull. The random walk (eq. 32: the paper's 3, 3 N/sqrt(s)
+    /// and 0.6 N m/sqrt(s) decaying at `gamma` = 0.3/s, a stationary spread
+    /// of 3.9 N and 0.77 N m, 32 % and 9.6 % of the paper's authority along
+    /// each axis) is scaled per axis by [`Setup::walk_scale`], the vessel's
+    /// authority along the axis against the paper's: each hull is driven
+    /// with the same share of what its thrusters can give. No cap at the
+    /// paper's speed spread: on a lightly damped hull (X4's surge time
+    /// constant is 36 s) such a cap holds the forces, and every effect that
+    /// scales with them, near the measurement noise. The
+    /// per-thruster dither is the paper's 1 N times `thrust_scale`. A layout
+    /// without sway authority is steered onto the path by line of sight
+    /// (4 s of the reference's speed). `None` for the paper's vessel
+    /// ([`record`]'s crew).
     pub fn crew(&self) -> Option<Crew> {
         if self.vessel == Vessel::Paper {
             return None;
@@ -164,13 +167,7 @@ impl Setup {
         let sim::excitation::Kind::RandomWalk { intensity, decay } = sim::excitation::Kind::WALK else {
             unreachable!("the campaign's walk is a random walk")
         };
-        let (paper_mass, paper_damping) = ([12.0, 24.0, 1.5], [6.0, 8.0, 1.35]);
-        let admittance = |m: f64, d: f64| (d * (d + decay * m)).sqrt();
-        let authority = [self.thrust_scale, self.thrust_scale, self.yaw_scale];
-        let k: [f64; 3] = std::array::from_fn(|i| {
-            let speed = admittance(spec.mass[i][i], spec.damping[i]) / admittance(paper_mass[i], paper_damping[i]);
-            authority[i].min(speed)
-        });
+        let k = self.walk_scale;
         let b = &spec.thrust_matrix;
         let lookahead = (!sim::allocation::has_sway_authority(&[b[0].clone(), b[1].clone(), b[2].clone()]))
             .then(|| 4.0 * self.truth.reference.speed.abs().max(0.1));
