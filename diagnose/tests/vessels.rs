@@ -96,6 +96,10 @@ fn the_walk_scales_with_each_axis_authority() {
     }
     let x4 = Setup::of(Vessel::X4);
     let surge = 4.0 * 2.5 * std::f64::consts::FRAC_1_SQRT_2 / 12.0;
-    assert!((x4.walk_scale[0] - surge).abs() < 1e-12 && (x4.walk_scale[1] - surge).abs() < 1e-12, "{:?}", x4.walk_scale);
+    assert!(
+        (x4.walk_scale[0] - surge).abs() < 1e-12 && (x4.walk_scale[1] - surge).abs() < 1e-12,
+        "{:?}",
+        x4.walk_scale
+    );
     assert_eq!(Setup::of(Vessel::Catamaran).walk_scale[1], 0.0);
 }
