@@ -103,3 +103,18 @@ fn the_walk_scales_with_each_axis_authority() {
     );
     assert_eq!(Setup::of(Vessel::Catamaran).walk_scale[1], 0.0);
 }
+
+/// The training campaign is long enough for the hull: ten of its slowest
+/// time constants where that exceeds the paper's 120 s (X4's sway,
+/// 33.8 kg / 0.88965 kg/s = 38.0 s, gives 380 s), and the recording is that
+/// long plus the 60 s of tracking.
+#[test]
+fn the_campaign_spans_ten_slowest_time_constants() {
+    assert_eq!(Setup::of(Vessel::X4).excitation, 380.0);
+    assert_eq!(Setup::of(Vessel::Catamaran).excitation, 120.0);
+    let v = Setup::of(Vessel::X4);
+    let (s, _) = diagnose::cases::scenario(&Case::clean().on(Vessel::X4), 2);
+    let (train, heldout) = diagnose::cases::vessel_recordings(&v, &s, 2);
+    assert_eq!(train.samples.len(), ((380.0 + 60.0) / 0.1f64).round() as usize);
+    assert_eq!(heldout.samples.len(), ((60.0 + 60.0) / 0.1f64).round() as usize);
+}

@@ -70,6 +70,35 @@ pub struct Crew {
     /// line of sight (the paper's crew; a sway error the layout cannot push
     /// out is left to the damping).
     pub lookahead: Option<f64>,
+    /// A heading hold during the excitation (`None`: the hull turns as the
+    /// walk's yaw moment and its own dynamics take it; the paper's crew).
+    pub heading_hold: Option<HeadingHold>,
+}
+
+/// A heading hold under the excitation: a PD yaw moment towards a slowly
+/// wandering reference heading, added to the walk's yaw moment and allocated
+/// with it. It keeps the walk's surge and sway forces on the body axes
+/// they were drawn for: a lightly damped hull with a larger sway than surge
+/// mass is turned broadside by its own Munk moment `(m22 - m11) u v`, and
+/// then a surge walk drives mostly sway.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct HeadingHold {
+    /// Bandwidth of the heading loop, rad/s: gains `I w^2` and `2 I w`
+    /// (critically damped on the crew's yaw inertia `I`, its own yaw damping
+    /// neglected).
+    pub bandwidth: f64,
+    /// Stationary standard deviation of the reference heading, rad.
+    pub wander: f64,
+    /// Correlation time of the reference heading, s.
+    pub wander_time: f64,
+}
+
+impl Default for HeadingHold {
+    /// 2 rad/s (well above the walk's 0.3 1/s decay, well below the 31 rad/s
+    /// Nyquist rate of 0.1 s sampling), a reference wandering 0.5 rad over 20 s.
+    fn default() -> Self {
+        HeadingHold { bandwidth: 2.0, wander: 0.5, wander_time: 20.0 }
+    }
 }
 
 impl Crew {
@@ -83,6 +112,7 @@ impl Crew {
             walk: Kind::WALK,
             dither: 1.0,
             lookahead: None,
+            heading_hold: None,
         }
     }
 }
@@ -171,12 +201,25 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
     };
     let mut world = Simulator::new(scenario, [0.0; 6]);
     let mut samples = Vec::with_capacity(steps_excite + steps_track);
+    // The heading hold's reference, from its own random source (the walk's and the dither's draws are unchanged).
+    let mut hold_rng = StdRng::seed_from_u64(campaign.seed.wrapping_add(0x401d));
+    let mut heading_ref = 0.0f64;
     // The path is laid out from wherever the excitation left the vessel.
     let mut origin = [0.0; 3];
     for i in 0..steps_excite + steps_track {
         let q = world.measure();
         let f = if i < steps_excite {
-            let base = excitation.next(dt);
+            let mut base = excitation.next(dt);
+            if let Some(h) = &crew.heading_hold {
+                let w: f64 = StandardNormal.sample(&mut hold_rng);
+                heading_ref += -heading_ref / h.wander_time * dt + h.wander * (2.0 / h.wander_time * dt).sqrt() * w;
+                let inertia = crew.hull.mass[2][2];
+                let (kp, kd) = (inertia * h.bandwidth.powi(2), 2.0 * inertia * h.bandwidth);
+                let moment = kp * wrap(heading_ref - q[2]) - kd * q[5];
+                for (k, fk) in base.iter_mut().enumerate() {
+                    *fk += tracker.pinv[k][2] * moment;
+                }
+            }
             base.iter()
                 .zip(dither.iter_mut())
                 .enumerate()
@@ -226,5 +269,54 @@ mod tests {
         let r = path.state(last.t - 30.0);
         let d = ((last.q[0] - origin[0] - r[0]).powi(2) + (last.q[1] - origin[1] - r[1]).powi(2)).sqrt();
         assert!(d < 0.5, "tracking error at the end {d} m");
+    }
+
+    /// The heading hold against linear theory: with the reference held at
+    /// zero (no wander) on a hull without Munk moment (`m11 = m22`), the yaw
+    /// loop is `I psi'' + (N_r + k_d) psi' + k_p psi = N`, `N` the walk's and
+    /// the dither's yaw moments: two independent Ornstein-Uhlenbeck processes
+    /// (the walk's 0.6 N m/sqrt(s) at 0.3 1/s, the dither's 1 N per thruster
+    /// at 0.5 1/s through the yaw row). The heading's variance is the integral
+    /// of their spectra through the loop, computed here in the frequency
+    /// domain. Without the hold the same hull turns freely, many times further.
+    #[test]
+    fn the_heading_hold_matches_the_linear_yaw_loop() {
+        let mut s = Scenario::paper();
+        s.waves.enabled = false;
+        s.wind.enabled = false;
+        s.current.enabled = false;
+        s.noise.enabled = false;
+        s.vessel.mass = [[12.0, 0.0, 0.0], [0.0, 12.0, 0.0], [0.0, 0.0, 1.5]];
+        s.vessel.damping_quadratic = [0.0; 3];
+        let c = Campaign { excitation: 600.0, tracking: 0.0, ..Default::default() };
+        let mut crew = Crew::paper(6.0, 4);
+        crew.hull.mass = s.vessel.mass;
+        let sd = |x: &[f64]| {
+            let m = x.iter().sum::<f64>() / x.len() as f64;
+            (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
+        };
+        let heading = |r: &Recording| r.samples[100..].iter().map(|x| x.q[2]).collect::<Vec<_>>();
+        let free = sd(&heading(&record_by(&s, &c, &crew)));
+        let hold = HeadingHold { wander: 0.0, ..HeadingHold::default() };
+        crew.heading_hold = Some(hold);
+        let held = sd(&heading(&record_by(&s, &c, &crew)));
+        let (inertia, w) = (1.5, hold.bandwidth);
+        let (kp, c_yaw) = (inertia * w * w, s.vessel.damping[2] + 2.0 * inertia * w);
+        let yaw_row = s.vessel.nominal_thrust_matrix()[2].clone();
+        let sources = [(0.3, 0.6f64.powi(2) / 0.6), (0.5, yaw_row.iter().map(|b| b * b).sum::<f64>())];
+        // var = (1/pi) int_0^inf S(w) |H(iw)|^2 dw, S(w) = 2 g var / (g^2 + w^2).
+        let (n, top) = (200_000, 200.0);
+        let variance: f64 = (0..n)
+            .map(|i| {
+                let om = (i as f64 + 0.5) * top / n as f64;
+                let h2 = 1.0 / ((kp - inertia * om * om).powi(2) + (c_yaw * om).powi(2));
+                let spectrum: f64 = sources.iter().map(|(g, v)| 2.0 * g * v / (g * g + om * om)).sum();
+                spectrum * h2 * top / n as f64
+            })
+            .sum::<f64>()
+            / std::f64::consts::PI;
+        let expected = variance.sqrt();
+        assert!((held / expected - 1.0).abs() < 0.1, "heading sd {held} rad, linear theory {expected} rad");
+        assert!(free > 5.0 * held, "free heading sd {free} rad against held {held} rad");
     }
 }

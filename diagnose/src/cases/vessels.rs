@@ -73,6 +73,10 @@ pub fn yaw_authority(b: &[Vec<f64>; 3], lower: &[f64], upper: &[f64]) -> f64 {
     crate::model::axis_authority(&b[2], lower, upper)
 }
 
+/// The training campaign's excitation spans at least this many of the hull's
+/// slowest time constants ([`Setup::excitation`]).
+pub const EXCITATION_TIME_CONSTANTS: f64 = 10.0;
+
 /// A vessel's model, base truth and the scales its truths are drawn at.
 #[derive(Clone, Debug)]
 pub struct Setup {
@@ -94,6 +98,13 @@ pub struct Setup {
     /// 8.1 N m in yaw; [`crate::model::axis_authority`]): the scale of the
     /// crew's random walk ([`Setup::crew`]).
     pub walk_scale: [f64; 3],
+    /// Seconds of random-walk excitation in the training campaign: the
+    /// paper's 120 s, or ten of the hull's slowest time constants
+    /// (`M_ii / D_ii`) where that is longer, so that each of the five
+    /// cross-validation folds ([`crate::fit::FOLDS`]) spans two of them
+    /// (X4: sway 33.8 / 0.89 = 38 s, so 380 s; the catamaran's 1.1 s and the
+    /// paper's 3 s leave 120 s).
+    pub excitation: f64,
 }
 
 impl Setup {
@@ -118,7 +129,9 @@ impl Setup {
             crate::model::axis_authority(&own.thrust_matrix[i], &own.input_lower, &own.input_upper)
                 / crate::model::axis_authority(&theirs.thrust_matrix[i], &theirs.input_lower, &theirs.input_upper)
         });
-        Setup { vessel, model, truth, range, bound, thrust_scale: range / 12.0, yaw_scale, walk_scale }
+        let slowest = (0..3).map(|i| model.spec.mass[i][i] / model.spec.damping[i]).fold(0.0, f64::max);
+        let excitation = f64::max(Campaign::default().excitation, (EXCITATION_TIME_CONSTANTS * slowest).round());
+        Setup { vessel, model, truth, range, bound, thrust_scale: range / 12.0, yaw_scale, walk_scale, excitation }
     }
 
     /// The base truth: the vessel's scenario with the model's own hull
@@ -156,9 +169,14 @@ impl Setup {
     /// constant is 36 s) such a cap holds the forces, and every effect that
     /// scales with them, near the measurement noise. The
     /// per-thruster dither is the paper's 1 N times `thrust_scale`. A layout
-    /// without sway authority is steered onto the path by line of sight
-    /// (4 s of the reference's speed). `None` for the paper's vessel
-    /// ([`record`]'s crew).
+    /// with sway authority holds a wandering heading under the walk
+    /// ([`sim::campaign::HeadingHold`]'s default): X4, whose sway mass is 1.3
+    /// times its surge mass, otherwise turns broadside and a surge walk
+    /// drives mostly sway (seed 1: a surge speed spread of 0.15 m/s against
+    /// 0.80 m/s in sway; 0.44 and 0.59 m/s with the hold). A layout without
+    /// sway authority turns freely, since its turns are what excites sway,
+    /// and is steered onto the path by line of sight (4 s of the reference's
+    /// speed). `None` for the paper's vessel ([`record`]'s crew).
     pub fn crew(&self) -> Option<Crew> {
         if self.vessel == Vessel::Paper {
             return None;
@@ -169,8 +187,8 @@ impl Setup {
         };
         let k = self.walk_scale;
         let b = &spec.thrust_matrix;
-        let lookahead = (!sim::allocation::has_sway_authority(&[b[0].clone(), b[1].clone(), b[2].clone()]))
-            .then(|| 4.0 * self.truth.reference.speed.abs().max(0.1));
+        let sway = sim::allocation::has_sway_authority(&[b[0].clone(), b[1].clone(), b[2].clone()]);
+        let lookahead = (!sway).then(|| 4.0 * self.truth.reference.speed.abs().max(0.1));
         Some(Crew {
             lower: spec.input_lower.clone(),
             upper: spec.input_upper.clone(),
@@ -183,6 +201,8 @@ impl Setup {
             walk: sim::excitation::Kind::RandomWalk { intensity: std::array::from_fn(|i| intensity[i] * k[i]), decay },
             dither: self.thrust_scale,
             lookahead,
+            // Only a layout with sway authority: without it, the turns are what excites sway.
+            heading_hold: sway.then(sim::campaign::HeadingHold::default),
         })
     }
 }
@@ -356,11 +376,12 @@ pub(super) fn vessel_scenario(case: &Case, v: &Setup, seed: u64) -> (Scenario, V
 
 /// [`recordings`] on another vessel: its crew ([`Setup::crew`]) allocating
 /// through the spec's thrust matrix (the layout the crew believes in, whatever
-/// the truth's).
+/// the truth's), [`Setup::excitation`] seconds of walk and 60 s of tracking;
+/// the held-out recording 60 + 60 s, as the paper's.
 pub fn vessel_recordings(v: &Setup, scenario: &Scenario, seed: u64) -> (Recording, Recording) {
     let Some(crew) = v.crew() else { return recordings(scenario, seed) };
     let b = v.model.spec.thrust_matrix.clone();
-    let campaign = Campaign { seed, thrust_matrix: Some(b), ..Default::default() };
+    let campaign = Campaign { seed, thrust_matrix: Some(b), excitation: v.excitation, ..Default::default() };
     let train = record_by(scenario, &campaign, &crew);
     let mut other = scenario.clone();
     other.simulation.seed = seed.wrapping_add(1000);
