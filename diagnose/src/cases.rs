@@ -281,7 +281,8 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
     use sim::vessel::{DeadzoneForm, Response, SaturationForm};
     use Effect::*;
     let e = c.effect;
-    if let Some(truths) = draw_new(c, s, r, [6.0, 8.0, 1.35], 4, 1.0) {
+    let campaign = Campaign::default();
+    if let Some(truths) = draw_new(c, s, r, [6.0, 8.0, 1.35], 4, 1.0, campaign.excitation + campaign.tracking) {
         return truths;
     }
     let a = &mut s.vessel.actuators;
@@ -425,8 +426,8 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
 }
 
 /// The truths of issue 24 on a hull of linear damping `d` with `nu`
-/// thrusters at `thrust_scale` times the paper's thrust (`None` for the
-/// others), drawn alike on every vessel:
+/// thrusters at `thrust_scale` times the paper's thrust, in a training
+/// recording of `seconds` (`None` for the others), drawn alike on every vessel:
 ///
 /// | truth | drawn from |
 /// |---|---|
@@ -434,8 +435,8 @@ pub fn draw(c: Concealed, s: &mut Scenario, r: &mut Draws) -> Vec<Truth> {
 /// | `cross_quadratic_damping` | `Y_\|r\|v` 1-2 `D_22`, `N_\|v\|r` 1-2 `D_33`, `Y_\|u\|v` 0.5-1 `D_22` (per m/s, rad/s) |
 /// | `thrust_speed_loss/deduction` | each thruster's `c` 0.2-0.45 s/m |
 /// | `thrust_speed_loss/advance` | each thruster's `c` 0.3-0.7 `sqrt(thrust scale)` sqrt(N) s/m |
-/// | `thruster_efficiency/step` | one thruster falls to 0.4-0.65 at t = 50-130 s of the 180 s recording; the held-out recording continues after it |
-/// | `linear_damping_error/trend` | every linear damping coefficient rising 0.1-0.3 %/s of its value (clock from the training recording's start; the held-out recording continues the clock) |
+/// | `thruster_efficiency/step` | one thruster falls to 0.4-0.65 at t = 50-130 s of the training recording (180 s on the paper's vessel); the held-out recording continues after it |
+/// | `linear_damping_error/trend` | every linear damping coefficient rising 0.1-0.3 %/s of its value (clock from the training recording's start, scored at its end; the held-out recording continues the clock) |
 pub fn draw_new(
     c: Concealed,
     s: &mut Scenario,
@@ -443,6 +444,7 @@ pub fn draw_new(
     d: [f64; 3],
     nu: usize,
     thrust_scale: f64,
+    seconds: f64,
 ) -> Option<Vec<Truth>> {
     use sim::vessel::{ExtraForce, Factor, ThrustLoss, ThrustLossForm};
     use Effect::*;
@@ -488,8 +490,8 @@ pub fn draw_new(
             let rate = r.uniform(0.001, 0.003);
             s.vessel.drift.damping_rate = [rate; 3];
             let base = s.vessel.damping;
-            // The values at the end of the 180 s training recording, and the rates.
-            let end = |i: usize| base[i] * (1.0 + rate * 180.0);
+            // The values at the end of the training recording, and the rates.
+            let end = |i: usize| base[i] * (1.0 + rate * seconds);
             vec![
                 t(e, "X_u", end(0), 0.1 * end(0)),
                 t(e, "Y_v", end(1), 0.1 * end(1)),

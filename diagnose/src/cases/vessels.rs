@@ -234,7 +234,8 @@ pub fn draw_scaled(c: Concealed, s: &mut Scenario, r: &mut Draws, v: &Setup) -> 
     let spec = &v.model.spec;
     let (m, d) = (spec.mass, spec.damping);
     let (sf, sn) = v.vessel.environment_scale();
-    if let Some(truths) = draw_new(c, s, r, d, v.model.nu(), v.thrust_scale) {
+    let seconds = v.excitation + Campaign::default().tracking;
+    if let Some(truths) = draw_new(c, s, r, d, v.model.nu(), v.thrust_scale, seconds) {
         return truths;
     }
     match e {
