@@ -204,17 +204,19 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
     // The heading hold's reference, from its own random source (the walk's and the dither's draws are unchanged).
     let mut hold_rng = StdRng::seed_from_u64(campaign.seed.wrapping_add(0x401d));
     let mut heading_ref = 0.0f64;
+    let hold_gains = crew.heading_hold.map(|h| {
+        let inertia = crew.hull.mass[2][2];
+        (inertia * h.bandwidth.powi(2), 2.0 * inertia * h.bandwidth)
+    });
     // The path is laid out from wherever the excitation left the vessel.
     let mut origin = [0.0; 3];
     for i in 0..steps_excite + steps_track {
         let q = world.measure();
         let f = if i < steps_excite {
             let mut base = excitation.next(dt);
-            if let Some(h) = &crew.heading_hold {
+            if let (Some(h), Some((kp, kd))) = (&crew.heading_hold, hold_gains) {
                 let w: f64 = StandardNormal.sample(&mut hold_rng);
                 heading_ref += -heading_ref / h.wander_time * dt + h.wander * (2.0 / h.wander_time * dt).sqrt() * w;
-                let inertia = crew.hull.mass[2][2];
-                let (kp, kd) = (inertia * h.bandwidth.powi(2), 2.0 * inertia * h.bandwidth);
                 let moment = kp * wrap(heading_ref - q[2]) - kd * q[5];
                 for (k, fk) in base.iter_mut().enumerate() {
                     *fk += tracker.pinv[k][2] * moment;
@@ -249,14 +251,20 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
 mod tests {
     use super::*;
 
-    /// The tracking stretch follows the path: in calm water the vessel ends within
-    /// half a metre of the reference, and every command respects the bound.
-    #[test]
-    fn a_campaign_excites_then_tracks() {
+    /// The paper's scenario in calm water: no waves, wind or current.
+    fn calm() -> Scenario {
         let mut s = Scenario::paper();
         s.waves.enabled = false;
         s.wind.enabled = false;
         s.current.enabled = false;
+        s
+    }
+
+    /// The tracking stretch follows the path: in calm water the vessel ends within
+    /// half a metre of the reference, and every command respects the bound.
+    #[test]
+    fn a_campaign_excites_then_tracks() {
+        let s = calm();
         let c = Campaign { excitation: 30.0, tracking: 40.0, ..Default::default() };
         let rec = record(&s, &c);
         assert_eq!(rec.samples.len(), 700);
@@ -281,10 +289,7 @@ mod tests {
     /// domain. Without the hold the same hull turns freely, many times further.
     #[test]
     fn the_heading_hold_matches_the_linear_yaw_loop() {
-        let mut s = Scenario::paper();
-        s.waves.enabled = false;
-        s.wind.enabled = false;
-        s.current.enabled = false;
+        let mut s = calm();
         s.noise.enabled = false;
         s.vessel.mass = [[12.0, 0.0, 0.0], [0.0, 12.0, 0.0], [0.0, 0.0, 1.5]];
         s.vessel.damping_quadratic = [0.0; 3];

@@ -122,13 +122,12 @@ impl Setup {
         let range = (0..nu).map(|k| hi[k] - lo[k]).sum::<f64>() / nu as f64;
         let bound = lo.iter().chain(hi.iter()).fold(0.0f64, |m, x| m.max(x.abs()));
         let paper = crate::model::VesselModel::parse(SIM_HULL, "sim_hull.toml").expect("the fixture is valid");
-        let paper_yaw = yaw_authority(&paper.spec.thrust_matrix, &paper.spec.input_lower, &paper.spec.input_upper);
-        let yaw_scale = yaw_authority(&model.spec.thrust_matrix, lo, hi) / paper_yaw;
-        let walk_scale = std::array::from_fn(|i| {
+        let walk_scale: [f64; 3] = std::array::from_fn(|i| {
             let (own, theirs) = (&model.spec, &paper.spec);
             crate::model::axis_authority(&own.thrust_matrix[i], &own.input_lower, &own.input_upper)
                 / crate::model::axis_authority(&theirs.thrust_matrix[i], &theirs.input_lower, &theirs.input_upper)
         });
+        let yaw_scale = walk_scale[2];
         let slowest = (0..3).map(|i| model.spec.mass[i][i] / model.spec.damping[i]).fold(0.0, f64::max);
         let excitation = f64::max(Campaign::default().excitation, (EXCITATION_TIME_CONSTANTS * slowest).round());
         Setup { vessel, model, truth, range, bound, thrust_scale: range / 12.0, yaw_scale, walk_scale, excitation }
