@@ -69,24 +69,26 @@ pub enum Effect {
     Unexplained,
 }
 
-/// Knots of the slowly varying current: its velocity is piecewise linear in
-/// time between this many equally spaced knots over the recording.
-pub const CURRENT_KNOTS: usize = 6;
+/// Seconds between the knots of the slowly varying current: its velocity is
+/// piecewise linear in time between equally spaced knots about this far apart
+/// ([`current_knots`]), so that a current with the paper's 50 s correlation
+/// time is followed on a recording of any length.
+pub const CURRENT_KNOT_SECONDS: f64 = 36.0;
 
-const CURRENT_VARYING_NAMES: [&str; 2 * CURRENT_KNOTS] = [
-    "velocity_x_0",
-    "velocity_x_1",
-    "velocity_x_2",
-    "velocity_x_3",
-    "velocity_x_4",
-    "velocity_x_5",
-    "velocity_y_0",
-    "velocity_y_1",
-    "velocity_y_2",
-    "velocity_y_3",
-    "velocity_y_4",
-    "velocity_y_5",
-];
+/// The fewest knots of the slowly varying current (a 180 s recording's).
+pub const CURRENT_MIN_KNOTS: usize = 6;
+
+/// Knots of the slowly varying current on a recording of `seconds`: one per
+/// [`CURRENT_KNOT_SECONDS`], at least [`CURRENT_MIN_KNOTS`].
+pub fn current_knots(seconds: f64) -> usize {
+    ((seconds / CURRENT_KNOT_SECONDS).round().max(0.0) as usize).max(CURRENT_MIN_KNOTS - 1) + 1
+}
+
+/// Names of the varying current's parameters with `knots` knots: the x
+/// velocities at the knots, then the y velocities.
+pub fn current_varying_names(knots: usize) -> Vec<String> {
+    ["x", "y"].iter().flat_map(|c| (0..knots).map(move |j| format!("velocity_{c}_{j}"))).collect()
+}
 
 impl Effect {
     /// Every family, in the order they are reported.
@@ -160,7 +162,7 @@ impl Effect {
     pub fn parameter_names_of(self, form: usize, model: &VesselModel) -> Vec<String> {
         let per_thruster = |prefix: &str| (1..=model.nu()).map(|k| format!("{prefix}{k}")).collect();
         match (self, form) {
-            (Effect::Current, 1) => CURRENT_VARYING_NAMES.iter().map(|n| n.to_string()).collect(),
+            (Effect::Current, 1) => current_varying_names(CURRENT_MIN_KNOTS),
             (Effect::ActuatorLag, 1) => vec!["time_constant".into(), "damping_ratio".into()],
             (Effect::ThrusterAsymmetry, 1) => per_thruster("r"),
             (Effect::ThrusterEfficiency, 1) => {
@@ -356,7 +358,7 @@ impl Term {
             Effect::Unexplained => vec![0.0; crate::sparse::dictionary(model).len()],
         };
         let theta = match (effect, form) {
-            (Effect::Current, 1) => vec![0.0; 2 * CURRENT_KNOTS],
+            (Effect::Current, 1) => vec![0.0; 2 * CURRENT_MIN_KNOTS],
             (Effect::ActuatorLag, 1) => vec![theta[0], model.actuators.damping_ratio.unwrap_or(1.0)],
             (Effect::ThrusterAsymmetry, 1) => vec![1.0; model.nu()],
             (Effect::ThrusterEfficiency, 1) => {
@@ -375,6 +377,10 @@ impl Term {
 
     /// The value parameter `i` of form `form` takes when it is not fitted.
     pub fn neutral_value(effect: Effect, form: usize, model: &VesselModel, i: usize) -> f64 {
+        if (effect, form) == (Effect::Current, 1) {
+            // No current at any knot, however many the recording has.
+            return 0.0;
+        }
         Term::neutral_form(effect, form, model).theta[i]
     }
 
@@ -503,10 +509,11 @@ pub fn current_at(term: &Term, k: usize, n: usize) -> [f64; 2] {
     if term.form != 1 {
         return [term.theta[0], term.theta[1]];
     }
-    let x = k as f64 / (n.max(2) - 1) as f64 * (CURRENT_KNOTS - 1) as f64;
-    let j = (x.floor() as usize).min(CURRENT_KNOTS - 2);
+    let knots = term.theta.len() / 2;
+    let x = k as f64 / (n.max(2) - 1) as f64 * (knots - 1) as f64;
+    let j = (x.floor() as usize).min(knots - 2);
     let a = x - j as f64;
-    let knot = |c: usize, j: usize| term.theta[c * CURRENT_KNOTS + j];
+    let knot = |c: usize, j: usize| term.theta[c * knots + j];
     [(1.0 - a) * knot(0, j) + a * knot(0, j + 1), (1.0 - a) * knot(1, j) + a * knot(1, j + 1)]
 }
 

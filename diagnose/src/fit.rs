@@ -7,8 +7,9 @@
 //! inside physical bounds. Threshold-like parameters (dead-zone, saturation,
 //! lag, delay, wind direction) are started from a grid.
 //!
-//! Selection is forward stepwise on a cross-validated criterion: five
-//! contiguous folds, each fitted without the fold and a window either side,
+//! Selection is forward stepwise on a cross-validated criterion: contiguous
+//! folds (five on a recording of up to 180 s, one per 36 s beyond, see
+//! [`folds`]), each fitted without the fold and a window either side,
 //! scored on the fold; the criterion is `n ln(cv_mse) + p ln(n)` with `n` the
 //! number of independent windows, so a family must predict unseen data better
 //! by more than its parameters cost. Parameter uncertainty is the
@@ -17,8 +18,19 @@
 
 use crate::family::{term_bounds, Context, Effect, Term};
 
-/// Folds of the cross-validation.
-pub const FOLDS: usize = 5;
+/// The fewest folds of the cross-validation.
+pub const MIN_FOLDS: usize = 5;
+
+/// Folds of the cross-validation on a recording of `seconds`: one per knot
+/// interval of the slowly varying current ([`crate::family::current_knots`]),
+/// at least [`MIN_FOLDS`]. A contiguous fold leaves the current's knots inside
+/// it to their neighbours, so a fold longer than the current's correlation
+/// time scores the varying form on a current it cannot know, however well
+/// the form fits: on X4's 440 s recording five 88 s folds made a 50 s current
+/// cost more than a wind and a thruster family. A 180 s recording keeps five.
+pub fn folds(seconds: f64) -> usize {
+    (crate::family::current_knots(seconds) - 1).max(MIN_FOLDS)
+}
 /// A family is named only when it lowers the criterion by this much: "strong"
 /// evidence on the usual BIC scale (Kass and Raftery: a difference above 6),
 /// so that a small systematic misfit of one family is not patched by another.
@@ -56,6 +68,8 @@ pub struct Problem<'a> {
     pub points: Vec<usize>,
     /// Number of independent windows, the `n` of the criterion.
     pub n_eff: f64,
+    /// Folds of the cross-validation ([`folds`]).
+    pub folds: usize,
     /// Newey-West lag in points.
     pub hac_lag: usize,
     /// Forms left out of the library `(family, form)`: to test what the
@@ -106,7 +120,7 @@ fn prior(terms: &[Term], model: &crate::model::VesselModel) -> Vec<f64> {
             Effect::Wind => out.extend([t.theta[2] / force, t.theta[3] / force, t.theta[4] / moment]),
             Effect::Waves => out.extend([t.theta[0] / force, t.theta[1] / force, t.theta[2] / moment]),
             Effect::Current if t.form == 1 => {
-                let k = crate::family::CURRENT_KNOTS;
+                let k = t.theta.len() / 2;
                 for c in 0..2 {
                     for j in 0..k - 1 {
                         out.push((t.theta[c * k + j + 1] - t.theta[c * k + j]) / PRIOR_CURRENT_STEP);
@@ -183,7 +197,8 @@ impl<'a> Problem<'a> {
         let points: Vec<usize> = (0..target.len()).step_by(stride).collect();
         let n_eff = (ctx.data.intervals() as f64 / w as f64).max(2.0);
         let hac_lag = (2 * w).div_ceil(stride);
-        Problem { ctx, target, weights, points, n_eff, hac_lag, excluded_forms: Vec::new() }
+        let folds = folds(ctx.data.intervals() as f64 * ctx.data.dt);
+        Problem { ctx, target, weights, points, n_eff, folds, hac_lag, excluded_forms: Vec::new() }
     }
 
     /// Weighted residuals `w (target - prediction)` at `subset`, three per point.
@@ -356,8 +371,8 @@ impl<'a> Problem<'a> {
         let w = self.ctx.data.window;
         let mut total = 0.0;
         let mut count = 0usize;
-        for fold in 0..FOLDS {
-            let (lo, hi) = (fold * n / FOLDS, (fold + 1) * n / FOLDS);
+        for fold in 0..self.folds {
+            let (lo, hi) = (fold * n / self.folds, (fold + 1) * n / self.folds);
             let (t_lo, t_hi) = (self.points[lo], self.points[hi - 1]);
             let test: Vec<usize> = self.points[lo..hi].to_vec();
             let train: Vec<usize> = self.points.iter().copied().filter(|&j| j + w <= t_lo || j >= t_hi + w).collect();
@@ -439,8 +454,11 @@ impl<'a> Problem<'a> {
                 }
             };
             let c = &constant.theta;
-            let k = crate::family::CURRENT_KNOTS;
+            let data = self.ctx.data;
+            let k = crate::family::current_knots(data.intervals() as f64 * data.dt);
             term.theta = (0..2 * k).map(|i| c[i / k]).collect();
+            term.active = vec![true; 2 * k];
+            term.names = crate::family::current_varying_names(k);
         }
         let grid: Vec<f64> = match effect {
             Effect::ActuatorLag => vec![0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.45, 0.7, 1.0],

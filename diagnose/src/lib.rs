@@ -586,7 +586,7 @@ fn parameters(term: &Term, se: &[f64], peak: Option<&Peak>) -> (BTreeMap<String,
     match term.effect {
         Effect::Current if term.form == 1 => {
             // The mean velocity over the knots, and how far speed and direction range.
-            let k = family::CURRENT_KNOTS;
+            let k = term.theta.len() / 2;
             let mean = |c: usize| term.theta[c * k..(c + 1) * k].iter().sum::<f64>() / k as f64;
             let mean_se = |c: usize| (raw[c * k..(c + 1) * k].iter().map(|r| r.2 * r.2).sum::<f64>()).sqrt() / k as f64;
             let (r, a, sr, sa) = polar(mean(0), mean(1), mean_se(0), mean_se(1));

@@ -433,7 +433,7 @@ fn patch_current(d: &mut Draft<'_>, hull: &Hull) -> String {
     let Hull { mass, damping, quadratic } = *hull;
     let mut current_note = String::new();
     if let Some(t) = d.find(Effect::Current) {
-        let k = crate::family::CURRENT_KNOTS;
+        let k = t.theta.len() / 2;
         let (cx, cy) = if t.form == 1 {
             let mean = |c: usize| t.theta[c * k..(c + 1) * k].iter().sum::<f64>() / k as f64;
             current_note = "# Current: it varied slowly during the recording; the parameters hold its mean,\n# which a controller should keep updating (they are runtime parameters).\n".into();

@@ -139,27 +139,142 @@ pub struct Conditioned {
     pub floor: f64,
 }
 
+/// Seconds of measurements before each window from which
+/// [`conditioned_open_loop`] estimates the window's start state.
+///
+/// Two seconds: the estimate's velocity noise falls about fivefold from the
+/// single sample's (20 velocity and 20 position samples through the model),
+/// while a model error `da` in acceleration biases the estimate by about
+/// `da * 1 s`, a fifth of what it adds over a 5 s window itself, and in the
+/// same direction (the arc is before the window, so the start cannot absorb
+/// the window's error).
+pub const START_ARC_SECONDS: f64 = 2.0;
+
+/// A window's start: the state `back` samples before it, estimated, and a
+/// square root of that estimate's covariance (its columns are the sigma
+/// directions).
+struct Start {
+    /// The arc's first sample.
+    first: usize,
+    /// The estimated state at `first`.
+    state: [f64; 6],
+    /// Columns `S e_j` with `S S' = P`, the estimate's covariance.
+    sqrt_cov: [[f64; 6]; 6],
+}
+
+/// `model`'s states at samples `first..=first + n` from `q0` at `first`.
+fn trajectory(
+    model: &VesselModel,
+    thrust: &[Vec<f64>],
+    dt: f64,
+    first: usize,
+    n: usize,
+    q0: [f64; 6],
+) -> Vec<[f64; 6]> {
+    let mut out = Vec::with_capacity(n + 1);
+    out.push(q0);
+    for k in 0..n {
+        let q = model.advance(&out[k], &thrust[first + k], dt);
+        out.push(q);
+    }
+    out
+}
+
+/// The state at sample `first` that best explains, through `model` and the
+/// delivered thrust, the measurements at `first..=first + back`, weighted by
+/// the measurement noise `sd` (two Gauss-Newton steps from the measured state;
+/// the problem is nearly linear over two seconds), with the covariance
+/// `(J' W J)^-1` of that fit. Without a positive noise level on every channel
+/// (a noise-free recording) the measured state is the estimate.
+fn estimate_start(
+    model: &VesselModel,
+    thrust: &[Vec<f64>],
+    data: &Data,
+    first: usize,
+    back: usize,
+    sd: &[f64; 6],
+) -> Start {
+    let diagonal = |s: &[f64; 6]| std::array::from_fn(|j| std::array::from_fn(|i| if i == j { s[i] } else { 0.0 }));
+    let mut state = data.q[first];
+    if back == 0 || !sd.iter().all(|s| *s > 0.0 && s.is_finite()) {
+        return Start { first, state, sqrt_cov: diagonal(sd) };
+    }
+    let residuals = |q0: [f64; 6]| -> Vec<f64> {
+        let path = trajectory(model, thrust, data.dt, first, back, q0);
+        path.iter()
+            .zip(&data.q[first..=first + back])
+            .flat_map(|(q, m)| {
+                (0..6).map(move |i| {
+                    let d = if i == 2 { sim::metrics::wrap(q[i] - m[i]) } else { q[i] - m[i] };
+                    d / sd[i]
+                })
+            })
+            .collect()
+    };
+    let mut normal = None;
+    for _ in 0..2 {
+        let r = residuals(state);
+        let jac: Vec<Vec<f64>> = (0..6)
+            .map(|j| {
+                let h = 1e-3 * sd[j];
+                let mut q = state;
+                q[j] += h;
+                residuals(q).iter().zip(&r).map(|(a, b)| (a - b) / h).collect()
+            })
+            .collect();
+        let a: Vec<Vec<f64>> =
+            (0..6).map(|i| (0..6).map(|j| jac[i].iter().zip(&jac[j]).map(|(x, y)| x * y).sum()).collect()).collect();
+        let g: Vec<f64> = (0..6).map(|i| jac[i].iter().zip(&r).map(|(x, y)| x * y).sum()).collect();
+        let Some(l) = codegen::numerics::cholesky(&a) else {
+            return Start { first: first + back, state: data.q[first + back], sqrt_cov: diagonal(sd) };
+        };
+        let step = codegen::numerics::cholesky_substitute(&l, &g);
+        for i in 0..6 {
+            state[i] -= step[i];
+        }
+        normal = Some(l);
+    }
+    // With `J' W J = L L'`, `S = L^-T` has `S S' = (J' W J)^-1`; its columns
+    // solve `L' s_j = e_j`.
+    let l = normal.expect("two steps ran");
+    let mut sqrt_cov = [[0.0; 6]; 6];
+    for (j, col) in sqrt_cov.iter_mut().enumerate() {
+        for i in (0..6).rev() {
+            let e = if i == j { 1.0 } else { 0.0 };
+            col[i] = (e - (i + 1..6).map(|k| l[k][i] * col[k]).sum::<f64>()) / l[i][i];
+        }
+    }
+    Start { first, state, sqrt_cov }
+}
+
 /// The final position error of `model` over the window of `steps` intervals
 /// from sample `start`, and its spread under measurement noise `sd`: the end
 /// position's noise and the start state's, carried through the model by sigma
-/// points at `+-sd` on each state.
+/// points along the square root of the start estimate's covariance. The start
+/// is estimated from the `back` samples before it ([`START_ARC_SECONDS`]),
+/// as an observer running the model would have it.
 fn window_error(
     model: &VesselModel,
     thrust: &[Vec<f64>],
     data: &Data,
     start: usize,
     steps: usize,
+    back: usize,
     sd: &[f64; 6],
 ) -> (f64, f64) {
-    let run = |q0: [f64; 6]| run_from(model, &thrust[start..start + steps], data.dt, q0);
+    let from = estimate_start(model, thrust, data, start - back, back, sd);
+    let n = start + steps - from.first;
+    let run = |q0: [f64; 6]| run_from(model, &thrust[from.first..from.first + n], data.dt, q0);
     let end = &data.q[start + steps];
-    let q = run(data.q[start]);
+    let q = run(from.state);
     let error = (q[0] - end[0]).hypot(q[1] - end[1]);
     let mut var = sd[0] * sd[0] + sd[1] * sd[1];
-    for i in 0..6 {
-        let (mut plus, mut minus) = (data.q[start], data.q[start]);
-        plus[i] += sd[i];
-        minus[i] -= sd[i];
+    for col in &from.sqrt_cov {
+        let (mut plus, mut minus) = (from.state, from.state);
+        for i in 0..6 {
+            plus[i] += col[i];
+            minus[i] -= col[i];
+        }
         let (p, m) = (run(plus), run(minus));
         var += 0.25 * ((p[0] - m[0]).powi(2) + (p[1] - m[1]).powi(2));
     }
@@ -182,12 +297,13 @@ pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &D
     let sd = measurement_noise(data);
     let steps = (horizon / data.dt).round() as usize;
     let every = ((RESTART_SECONDS / data.dt).round() as usize).max(1);
+    let back = (START_ARC_SECONDS / data.dt).round() as usize;
     let (tb, ta) = (before.actuators.delivered(&data.f, data.dt), after.actuators.delivered(&data.f, data.dt));
     let (mut eb, mut ea, mut w, mut w0) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut start = 0;
+    let mut start = back;
     while start + steps < data.q.len() {
-        let (e0, s0) = window_error(before, &tb, data, start, steps, &sd);
-        let (e1, s1) = window_error(after, &ta, data, start, steps, &sd);
+        let (e0, s0) = window_error(before, &tb, data, start, steps, back, &sd);
+        let (e1, s1) = window_error(after, &ta, data, start, steps, back, &sd);
         eb.push(e0);
         ea.push(e1);
         w.push(1.0 / s0.max(s1).max(f64::MIN_POSITIVE).powi(2));
@@ -295,7 +411,7 @@ mod tests {
         // The model's spread at that window against the simulator's over start-noise draws.
         let sd = measurement_noise(&data);
         let thrust = exact.actuators.delivered(&data.f, data.dt);
-        let (_, spread) = window_error(&exact, &thrust, &data, 350, 50, &sd);
+        let (_, spread) = window_error(&exact, &thrust, &data, 350, 50, 0, &sd);
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let n = &s.noise;
         let true_sd = n.standard_deviations();
@@ -320,5 +436,83 @@ mod tests {
         assert!(c.effective_windows <= c.effective_windows_given * 1.2 && c.weights_hold(), "{c:?}");
         let w = conditioned_open_loop(&given, &wrong, &data, 5.0);
         assert!(w.after > 2.0 * w.floor, "{w:?}");
+    }
+
+    /// The start estimated from the 2 s before a window, against noise drawn
+    /// here at the simulator's levels on the noise-free recording, at windows
+    /// drawn at random: nearly unbiased, with the covariance the fit reports
+    /// (per state), a velocity noise well under a sample's, and the true
+    /// model's 5 s endpoint error spread as its sigma points say.
+    #[test]
+    fn the_estimated_start_has_the_covariance_it_reports() {
+        use rand::Rng;
+        let (s, clean) = recording(false);
+        let exact = model(0.4496);
+        let sd = s.noise.standard_deviations();
+        let (back, steps, draws) = (20, 50, 200);
+        let mut rng = rand::rngs::StdRng::seed_from_u64(23);
+        let starts: Vec<usize> = (0..4).map(|_| rng.random_range(back..clean.samples.len() - steps - 1)).collect();
+        let noisy: Vec<Data> = (0..draws)
+            .map(|_| {
+                let mut r = clean.clone();
+                for sample in &mut r.samples {
+                    for i in 0..6 {
+                        let z: f64 = StandardNormal.sample(&mut rng);
+                        sample.q[i] += sd[i] * z;
+                    }
+                }
+                Data::new(&r, "n.csv", "held-out").unwrap()
+            })
+            .collect();
+        let thrust = exact.actuators.delivered(&noisy[0].f, noisy[0].dt);
+        for &start in &starts {
+            let first = start - back;
+            let truth = clean.samples[first].q;
+            let fits: Vec<Start> = noisy.iter().map(|d| estimate_start(&exact, &thrust, d, first, back, &sd)).collect();
+            let cov = |f: &Start, i: usize| f.sqrt_cov.iter().map(|c| c[i] * c[i]).sum::<f64>();
+            for i in 0..6 {
+                let reported = fits.iter().map(|f| cov(f, i)).sum::<f64>() / draws as f64;
+                let errors: Vec<f64> = fits
+                    .iter()
+                    .map(|f| if i == 2 { sim::metrics::wrap(f.state[i] - truth[i]) } else { f.state[i] - truth[i] })
+                    .collect();
+                let mean = errors.iter().sum::<f64>() / draws as f64;
+                let var = errors.iter().map(|e| e * e).sum::<f64>() / draws as f64;
+                assert!(
+                    mean.abs() < 0.3 * reported.sqrt(),
+                    "start {start} state {i}: bias {mean}, s.d. {}",
+                    reported.sqrt()
+                );
+                assert!(var > 0.7 * reported && var < 1.4 * reported, "start {start} state {i}: {var} for {reported}");
+                if i == 3 || i == 4 {
+                    assert!(
+                        reported.sqrt() < 0.5 * sd[i],
+                        "start {start} state {i}: s.d. {} of a sample's {}",
+                        reported.sqrt(),
+                        sd[i]
+                    );
+                }
+                eprintln!(
+                    "start {start} state {i}: s.d. {:.5} ({:.2} of a sample's), bias {mean:.2e}",
+                    reported.sqrt(),
+                    reported.sqrt() / sd[i]
+                );
+            }
+            let (mut square, mut spread, mut raw) = (0.0, 0.0, 0.0);
+            for d in &noisy {
+                let (e, s) = window_error(&exact, &thrust, d, start, steps, back, &sd);
+                square += e * e;
+                spread += s * s;
+                raw += window_error(&exact, &thrust, d, start, steps, 0, &sd).1.powi(2);
+            }
+            let (rms, predicted, raw) =
+                ((square / draws as f64).sqrt(), (spread / draws as f64).sqrt(), (raw / draws as f64).sqrt());
+            eprintln!("start {start}: endpoint RMS {rms:.4} m, sigma points {predicted:.4} m, from the measured start {raw:.4} m");
+            assert!(
+                rms > 0.8 * predicted && rms < 1.25 * predicted,
+                "start {start}: endpoint RMS {rms} m, sigma points {predicted} m"
+            );
+            assert!(predicted < raw, "start {start}: {predicted} m from the estimate, {raw} m from the measured start");
+        }
     }
 }

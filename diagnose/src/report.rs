@@ -84,7 +84,7 @@ pub fn explain(term: &Term, v: &BTreeMap<String, f64>, e: &BTreeMap<String, f64>
         ),
         Effect::Current if term.form == 1 => format!(
             "A slowly varying water current, {} on average flowing towards {:.0} deg (inertial frame), its speed ranging over {} and its direction over {:.0} deg during the recording (form `varying`: the current velocity piecewise linear between {} knots). The hull's forces act on the velocity through the water; the patch writes the mean current as runtime parameters, which a controller should keep updating.",
-            pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), pm(v, e, "speed_range", "m/s"), v["direction_range"].to_degrees(), crate::family::CURRENT_KNOTS
+            pm(v, e, "speed", "m/s"), v["direction"].to_degrees(), pm(v, e, "speed_range", "m/s"), v["direction_range"].to_degrees(), term.theta.len() / 2
         ),
         Effect::Current => format!(
             "A water current of {} flowing towards {:.0} deg (inertial frame, ± {:.0} deg): the hull's damping and Coriolis forces act on the velocity through the water, not over ground, so the vessel drifts with the current and its heading decides how.",

@@ -17,7 +17,7 @@
 //! [`crate::fit::STRONG_EVIDENCE`].
 
 use crate::family::{Effect, Term};
-use crate::fit::{Fitted, Problem, FOLDS, STRONG_EVIDENCE};
+use crate::fit::{Fitted, Problem, STRONG_EVIDENCE};
 use crate::model::VesselModel;
 
 /// Most terms the pursuit takes.
@@ -304,8 +304,9 @@ fn cross_validated(problem: &Problem, x: &[Vec<f64>], y: &[f64]) -> Vec<usize> {
     let all: Vec<usize> = (0..y.len()).collect();
     let path = pursuit(x, y, &all, MAX_TERMS);
     let mut err = vec![0.0; path.len() + 1];
-    for fold in 0..FOLDS {
-        let (lo, hi) = (fold * npts / FOLDS, (fold + 1) * npts / FOLDS);
+    let folds = problem.folds;
+    for fold in 0..folds {
+        let (lo, hi) = (fold * npts / folds, (fold + 1) * npts / folds);
         let (t_lo, t_hi) = (problem.points[lo], problem.points[hi - 1]);
         let point_rows = |p: usize| 3 * p..3 * p + 3;
         let test: Vec<usize> = (lo..hi).flat_map(point_rows).collect();

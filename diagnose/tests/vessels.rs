@@ -118,3 +118,63 @@ fn the_campaign_spans_ten_slowest_time_constants() {
     assert_eq!(train.samples.len(), ((380.0 + 60.0) / 0.1f64).round() as usize);
     assert_eq!(heldout.samples.len(), ((60.0 + 60.0) / 0.1f64).round() as usize);
 }
+
+/// A slowly varying current (speed and direction correlated over 50 s) on
+/// X4's 440 s recording: the varying form has a knot every 36 s (13 knots; a
+/// 180 s recording keeps 6) and cross-validation a fold per knot interval, and
+/// the diagnosis names it, its mean within the case's tolerances of the mean of
+/// the simulator's own current, replayed from the recording's commands. With 6
+/// knots and 5 folds over 440 s (88 s apart) it named a wind, a thruster
+/// efficiency step and an inertia error instead. How closely the knots follow
+/// the current is printed, not asserted: X4's linear damping (0.72 kg/s in
+/// surge) turns a 0.1 m/s current into 0.07 N, so its changes over a knot
+/// interval barely show in the forces.
+#[test]
+fn x4_varying_current_is_named_over_a_long_recording() {
+    assert_eq!(diagnose::family::current_knots(179.9), 6);
+    assert_eq!(diagnose::family::current_knots(439.9), 13);
+    assert_eq!((diagnose::fit::folds(179.9), diagnose::fit::folds(439.9)), (5, 12));
+    let case = Case::concealed(Concealed::form(Effect::Current, "varying")).on(Vessel::X4);
+    let setup = Setup::of(Vessel::X4);
+    let seed = 1;
+    let (s, truths) = diagnose::cases::scenario(&case, seed);
+    let (train, _) = diagnose::cases::vessel_recordings(&setup, &s, seed);
+    // The simulator's current at each sample, replayed through the recorded commands.
+    let mut world = sim::scenario::Simulator::new(&s, [0.0; 6]);
+    let mut truth = Vec::with_capacity(train.samples.len());
+    for sample in &train.samples {
+        let q = world.state();
+        assert!((q[0] - sample.q[0]).abs() < 0.1 && (q[1] - sample.q[1]).abs() < 0.1, "the replay is the recording");
+        let (speed, direction) = (world.disturbances.current_speed(), world.disturbances.current_direction());
+        truth.push([speed * direction.cos(), speed * direction.sin()]);
+        world.step(&sample.f);
+    }
+    let data = diagnose::data::Data::new(&train, "train.csv", "training").unwrap();
+    let a = diagnose::diagnose_with(&setup.model, &data, "train.csv", None, &[], &|_| {}).unwrap();
+    let named: Vec<&str> = a.diagnosis.findings.iter().map(|f| f.effect).collect();
+    let term =
+        a.terms.iter().find(|t| t.effect == Effect::Current).unwrap_or_else(|| panic!("no current in {named:?}"));
+    assert_eq!((term.form, term.theta.len()), (1, 26), "the varying form with 13 knots, in {named:?}");
+    let n = data.intervals();
+    let mean: [f64; 2] = std::array::from_fn(|c| truth[..n].iter().map(|v| v[c]).sum::<f64>() / n as f64);
+    let finding = a.diagnosis.findings.iter().find(|f| f.effect == "current").unwrap();
+    let tolerance = |p: &str| truths.iter().find(|t| t.parameter == p).unwrap().tolerance;
+    let (speed, direction) = (finding.parameters["speed"], finding.parameters["direction"]);
+    let (true_speed, true_direction) = (mean[0].hypot(mean[1]), mean[1].atan2(mean[0]));
+    let (mut error, mut spread) = (0.0, 0.0);
+    for (k, v) in truth[..n].iter().enumerate() {
+        let fit = diagnose::family::current_at(term, k, n);
+        error += (fit[0] - v[0]).powi(2) + (fit[1] - v[1]).powi(2);
+        spread += (mean[0] - v[0]).powi(2) + (mean[1] - v[1]).powi(2);
+    }
+    eprintln!(
+        "named {named:?}; mean {speed:.4} m/s towards {direction:.3} rad for the simulator's {true_speed:.4} m/s towards {true_direction:.3} rad; the knots miss the current by {:.4} m/s RMS, which varies by {:.4} m/s about its mean",
+        (error / n as f64).sqrt(),
+        (spread / n as f64).sqrt()
+    );
+    assert!((speed - true_speed).abs() < tolerance("speed"), "speed {speed} for {true_speed}");
+    assert!(
+        sim::metrics::wrap(direction - true_direction).abs() < tolerance("direction"),
+        "direction {direction} for {true_direction}"
+    );
+}

@@ -100,10 +100,10 @@ pub struct Setup {
     pub walk_scale: [f64; 3],
     /// Seconds of random-walk excitation in the training campaign: the
     /// paper's 120 s, or ten of the hull's slowest time constants
-    /// (`M_ii / D_ii`) where that is longer, so that each of the five
-    /// cross-validation folds ([`crate::fit::FOLDS`]) spans two of them
-    /// (X4: sway 33.8 / 0.89 = 38 s, so 380 s; the catamaran's 1.1 s and the
-    /// paper's 3 s leave 120 s).
+    /// (`M_ii / D_ii`) where that is longer, so that the recording spans the
+    /// slowest mode ten times over, as a 120 s recording spans the paper's
+    /// hull's 3 s forty times (X4: sway 33.8 / 0.89 = 38 s, so 380 s; the
+    /// catamaran's 1.1 s and the paper's 3 s leave 120 s).
     pub excitation: f64,
 }
 
