@@ -244,7 +244,7 @@ pub fn summary(a: &Analysis, written: &[PathBuf]) -> String {
     }
     let c = &d.fit.conditioned;
     s.push_str(&format!(
-        "    open loop {} s, windows weighted by predictability: position {:.3} -> {:.3} m ({:.0} of {} windows in effect; start-state noise alone leaves {:.3} m)\n",
+        "    open loop {} s from the estimated start, windows weighted by predictability: position {:.3} -> {:.3} m ({:.0} of {} windows in effect; start-state noise alone leaves {:.3} m)\n",
         c.horizon, c.before, c.after, c.effective_windows, c.windows, c.floor
     ));
     for w in written {

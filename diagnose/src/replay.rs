@@ -119,6 +119,12 @@ pub fn measurement_noise(data: &Data) -> [f64; 6] {
 /// Here each window's squared error is weighted by `1 / s^2` (inverse-variance
 /// weighting), with `s` the larger of the two models' spreads so that both are
 /// scored with the same weights.
+///
+/// Each model starts a window from the state it estimates from the
+/// [`START_ARC_SECONDS`] of measurements before it (as an observer running the
+/// model would), not from the one noisy sample at the start: on a slow hull
+/// (X4's 36 s surge time constant) a sample's 1 cm/s velocity noise alone
+/// carries 5 cm over 5 s, more than most effects add.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct Conditioned {
     /// Window length, s.

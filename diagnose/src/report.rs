@@ -326,7 +326,7 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
     }
     let c = &d.fit.conditioned;
     row(&mut s, &format!("open loop {} s, position, weighted by predictability (m)", c.horizon), c.before, c.after);
-    let _ = writeln!(s, "\nOne-step residuals are the measured minus the predicted acceleration, averaged over 1 s (measurement noise alone leaves the noise floor below). Open-loop errors are at the end of windows restarted every second from the measured state. The weighted row counts each window by the inverse of the spread the start state's measurement noise gives its end (the larger of the two models'): {:.0} of its {} windows in effect; a model whose only error is that noise scores {} m.\n", c.effective_windows, c.windows, short(c.floor));
+    let _ = writeln!(s, "\nOne-step residuals are the measured minus the predicted acceleration, averaged over 1 s (measurement noise alone leaves the noise floor below). Open-loop errors are at the end of windows restarted every second from the measured state. The weighted row starts each window from the state each model estimates from the 2 s of measurements before it, as an observer running the model would, and counts each window by the inverse of the spread the estimate's noise gives its end (the larger of the two models'): {:.0} of its {} windows in effect; a model whose only error is that noise scores {} m.\n", c.effective_windows, c.windows, short(c.floor));
     let _ = writeln!(s, "## Where the mismatch is (training recording, model as given)\n");
     let _ = writeln!(s, "| axis | residual RMS | noise floor | mismatched | after the patch |\n|---|---|---|---|---|");
     for (x, y) in d.location.axes.iter().zip(&d.location_after.axes) {
