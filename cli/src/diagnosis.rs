@@ -213,6 +213,9 @@ pub fn summary(a: &Analysis, written: &[PathBuf]) -> String {
         s.push_str("asv diagnose: no significant mismatch\n");
     } else if d.findings.is_empty() {
         s.push_str("asv diagnose: mismatch, not explained by the library\n");
+        if d.prediction_mismatch && !d.location.axes.iter().any(|a| a.significant) {
+            s.push_str("  the one-step residual is at the noise on every axis, but the 5 s predictions miss by more than the noise allows\n");
+        }
     } else {
         s.push_str(&format!("asv diagnose: {} finding(s)\n", d.findings.len()));
     }

@@ -106,7 +106,13 @@ fn concealed_quadratic_damping_is_named_patched_and_the_fit_improves() {
     // floor start-state noise leaves (the truth here is the patched family itself).
     let c = &d["fit"]["conditioned"];
     let (after, floor) = (c["after"].as_f64().unwrap(), c["floor"].as_f64().unwrap());
-    assert_eq!(c["windows"], d["fit"]["after"]["open_loop"][1]["windows"], "{c}");
+    // The same windows but the first two: the first start estimate needs the 2 s before it.
+    let arc = (diagnose::replay::START_ARC_SECONDS / diagnose::replay::RESTART_SECONDS).round() as u64;
+    assert_eq!(
+        c["windows"].as_u64().unwrap() + arc,
+        d["fit"]["after"]["open_loop"][1]["windows"].as_u64().unwrap(),
+        "{c}"
+    );
     assert!(after < 1.2 * floor && after < 0.5 * c["before"].as_f64().unwrap(), "{c}");
     // The patched model is where the JSON says, and the code generator accepts it.
     let patched = PathBuf::from(d["patched_model"].as_str().unwrap());

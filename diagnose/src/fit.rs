@@ -705,6 +705,15 @@ impl<'a> Problem<'a> {
             }
             trials.sort_by(|a, b| a.0.total_cmp(&b.0));
             let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
+            if trace {
+                for (sse, terms, _) in &trials {
+                    eprintln!(
+                        "    trial {:?} sse {sse:.1} {:?}",
+                        terms[terms.len() - 1].effect,
+                        terms[terms.len() - 1].theta
+                    );
+                }
+            }
             let mut best: Option<Fitted> = None;
             for (sse, terms, added) in trials.into_iter().take(3) {
                 let which: Vec<usize> = (terms.len() - added..terms.len()).collect();

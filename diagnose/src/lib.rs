@@ -188,6 +188,11 @@ pub struct RecordingInfo {
 pub struct Diagnosis {
     /// Whether the model and the recording differ by more than measurement noise.
     pub mismatch: bool,
+    /// Whether the model as given predicts the evaluation recording's 5 s
+    /// windows worse than measurement noise allows
+    /// ([`replay::Conditioned::exceeds_floor`]): a mismatch even where no axis
+    /// of the one-step residual stands out.
+    pub prediction_mismatch: bool,
     /// The missing physics, strongest evidence first.
     pub findings: Vec<Finding>,
     /// Hull changes found together with an actuator or environment family
@@ -456,7 +461,8 @@ pub fn diagnose_with(
     let (acc1, force1) = acc_residual(&patched, train);
     let location_after = locate::locate(&patched, train, &acc1, &force1);
     let unexplained_axes = location_after.axes.iter().filter(|a| a.significant).map(|a| a.axis).collect();
-    let mismatch = !findings.is_empty() || location.axes.iter().any(|a| a.significant);
+    let prediction_mismatch = conditioned.exceeds_floor();
+    let mismatch = !findings.is_empty() || location.axes.iter().any(|a| a.significant) || prediction_mismatch;
 
     let w = train.window;
     let t: Vec<f64> = (0..acc0.len() + 1 - w.min(acc0.len())).map(|k| train.t[k] + 0.5 * w as f64 * train.dt).collect();
@@ -471,6 +477,7 @@ pub fn diagnose_with(
     };
     let diagnosis = Diagnosis {
         mismatch,
+        prediction_mismatch,
         findings,
         compensation,
         fit: Fit { evaluated_on, before, after, conditioned },

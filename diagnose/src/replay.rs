@@ -287,7 +287,33 @@ fn window_error(
     (error, var.sqrt())
 }
 
+/// The normal quantile of [`Conditioned::exceeds_floor`]'s test: 3.09, a
+/// false alarm on one recording in a thousand.
+pub const PREDICTION_MISMATCH_Z: f64 = 3.09;
+
 impl Conditioned {
+    /// Whether the first model predicts worse than measurement noise allows:
+    /// its weighted error over the floor, squared, above what chance gives a
+    /// model whose only error is that noise, at [`PREDICTION_MISMATCH_Z`].
+    ///
+    /// For such a model each window's `e^2 / s^2` has mean 1 (at most 1 with
+    /// the pair's shared weights, which are never above the first model's own),
+    /// so `(before / floor)^2` is a mean of squared standard normals. Windows
+    /// that share measurements share noise; they are counted as one per
+    /// horizon (`windows * RESTART_SECONDS / horizon`, 22 on 113 windows of
+    /// 5 s), fewer than the arcs and ends actually shared (one per 2 s), which
+    /// leaves room for the floor's own approximation (sigma points through a
+    /// model linear over the noise). The threshold is the chi-square quantile
+    /// over that count (Wilson-Hilferty): 2.2, a weighted error 1.48 times the
+    /// floor, on 22. It assumes white measurement noise: correlated noise
+    /// (a GNSS receiver's smoothing) raises the ratio for any model.
+    pub fn exceeds_floor(&self) -> bool {
+        let n = (self.windows as f64 * RESTART_SECONDS / self.horizon).max(1.0);
+        let k = 2.0 / (9.0 * n);
+        let quantile = (1.0 - k + PREDICTION_MISMATCH_Z * k.sqrt()).powi(3);
+        self.floor > 0.0 && (self.before / self.floor).powi(2) > quantile
+    }
+
     /// Whether the weights are still the recording's: the pair's amount to at
     /// least half the windows the first model's own do. Otherwise the second
     /// model's sensitivity, not the recording, sets them (a model very
@@ -352,14 +378,19 @@ mod tests {
     /// the paper's noise, campaign seed 1005. At 34-36 s of it the vessel turns
     /// at 1.1 m/s, where the hull is directionally unstable.
     fn recording(noise: bool) -> (sim::scenario::Scenario, sim::recording::Recording) {
+        recording_of(noise, 1005)
+    }
+
+    /// [`recording`] with scenario and campaign seed `seed`.
+    fn recording_of(noise: bool, seed: u64) -> (sim::scenario::Scenario, sim::recording::Recording) {
         let mut s = sim::scenario::Scenario::paper();
         s.waves.enabled = false;
         s.wind.enabled = false;
         s.current.enabled = false;
         s.noise.enabled = noise;
-        s.simulation.seed = 1005;
+        s.simulation.seed = seed;
         s.vessel.actuators.efficiency = [1.0, 1.0, 1.0, 0.4496].into();
-        let c = sim::campaign::Campaign { seed: 1005, excitation: 60.0, tracking: 60.0, ..Default::default() };
+        let c = sim::campaign::Campaign { seed, excitation: 60.0, tracking: 60.0, ..Default::default() };
         let r = sim::campaign::record(&s, &c);
         (s, r)
     }
@@ -442,6 +473,36 @@ mod tests {
         assert!(c.effective_windows <= c.effective_windows_given * 1.2 && c.weights_hold(), "{c:?}");
         let w = conditioned_open_loop(&given, &wrong, &data, 5.0);
         assert!(w.after > 2.0 * w.floor, "{w:?}");
+    }
+
+    /// The prediction test against the simulator: on recordings of seeds drawn
+    /// at random, the true model's weighted 5 s error over its floor, squared,
+    /// averages about 1 (a mean of squared standard normals) and never reaches
+    /// the test's threshold; a model 30 % off in one thruster's efficiency
+    /// (0.6 for 0.45) exceeds it on every one.
+    #[test]
+    fn the_true_model_predicts_within_its_floor() {
+        use rand::Rng;
+        let mut rng = rand::rngs::StdRng::seed_from_u64(31);
+        let (exact, wrong) = (model(0.4496), model(0.6));
+        let ratios: Vec<f64> = (0..8)
+            .map(|_| {
+                let seed = rng.random_range(2000..1_000_000u64);
+                let (_, r) = recording_of(true, seed);
+                let data = Data::new(&r, "h.csv", "held-out").unwrap();
+                let c = conditioned_open_loop(&exact, &exact, &data, 5.0);
+                let w = conditioned_open_loop(&wrong, &wrong, &data, 5.0);
+                eprintln!(
+                    "seed {seed}: true model {:.4} m, floor {:.4} m; wrong one {:.4} m, floor {:.4} m",
+                    c.before, c.floor, w.before, w.floor
+                );
+                assert!(!c.exceeds_floor(), "seed {seed}: {c:?}");
+                assert!(w.exceeds_floor(), "seed {seed}: {w:?}");
+                (c.before / c.floor).powi(2)
+            })
+            .collect();
+        let mean = ratios.iter().sum::<f64>() / ratios.len() as f64;
+        assert!(mean > 0.7 && mean < 1.3, "mean squared ratio {mean}: {ratios:?}");
     }
 
     /// The start estimated from the 2 s before a window, against noise drawn

@@ -282,7 +282,12 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
     if !d.mismatch {
         let _ = writeln!(s, "**No significant mismatch.** The residual is at the level of measurement noise on every axis, and no candidate physics predicts unseen data better than its parameters cost.\n");
     } else if d.findings.is_empty() {
-        let _ = writeln!(s, "**Mismatch, not explained.** The residual exceeds measurement noise but no family in the library explains it on data the fit did not see.\n");
+        let why = if d.location.axes.iter().any(|a| a.significant) {
+            "The residual exceeds measurement noise"
+        } else {
+            "No axis of the one-step residual stands out, but the model's 5 s predictions miss by more than measurement noise allows (the weighted row of the fit table against its floor): a disturbance the model does not have (a wandering current, gusts, waves) or an effect too small for any one axis"
+        };
+        let _ = writeln!(s, "**Mismatch, not explained.** {why}, and no family in the library explains it on data the fit did not see.\n");
     } else {
         let ids: Vec<String> = d.findings.iter().map(|f| format!("`{}`", f.effect)).collect();
         let _ = writeln!(s, "**Mismatch found: {}.**\n", ids.join(", "));

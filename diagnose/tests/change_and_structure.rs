@@ -77,3 +77,21 @@ fn a_truth_no_family_has_is_reported_as_unexplained_terms_not_as_hull_errors() {
     // The terms are deterministic: the patched model predicts the held-out recording.
     assert!(o.open_loop.1 <= 0.5 * o.open_loop.0, "{r}");
 }
+
+/// A truth no family has and too small for the one-step residual to stand
+/// out on any axis (the sway force `k D_22 v / u^2` of seed 1, where no family
+/// is named and the location finds nothing): the model's 5 s predictions from
+/// the estimated start still miss by more than measurement noise allows
+/// (weighted 0.056 m against a 0.015 m floor), so the run reports a mismatch
+/// no family explains. Before the prediction test it reported none.
+#[test]
+fn a_small_truth_no_family_has_is_still_a_mismatch_by_its_predictions() {
+    let case = Case::beyond(Beyond::SwaySurgeSquared);
+    let o = run(&case, 1);
+    let r = report(&case, &o);
+    eprintln!("{r}");
+    assert!(o.named.is_empty() && o.mismatch, "{r}");
+    let c = &o.open_loop_conditioned;
+    assert!(c.exceeds_floor() && c.before > 2.0 * c.floor, "{c:?}");
+    assert!(o.passed(&case), "{r}");
+}

@@ -185,9 +185,15 @@ outside! {
 }
 
 /// Diagnosing again with the patched model finds nothing left: the patch
-/// carries the whole mismatch (here a current, written as force expressions
-/// over runtime parameters, so the second pass also runs the model through
-/// the code generator's graph rather than the written-out force balance).
+/// carries the whole systematic mismatch (here a current, written as force
+/// expressions over runtime parameters, so the second pass also runs the model
+/// through the code generator's graph rather than the written-out force
+/// balance): no family, no axis of the one-step residual above its floor.
+/// What it cannot carry is the current's fast 0.01 m/s fluctuation about its
+/// mean, and the prediction test sees that: the 5 s predictions miss by 1.48
+/// times the floor (0.0225 against 0.0152 m over 173 windows), above the
+/// 1.38 that chance allows there, so the run still reports a mismatch no
+/// family explains.
 #[test]
 fn the_patched_model_leaves_nothing_to_find() {
     use diagnose::cases::{recordings, scenario, SIM_HULL};
@@ -203,5 +209,9 @@ fn the_patched_model_leaves_nothing_to_find() {
     assert!(!patched.spec.forces.is_empty());
     let second = diagnose::diagnose(&patched, &train, "train.csv", None, &|_| {}).unwrap();
     let named: Vec<&str> = second.diagnosis.findings.iter().map(|f| f.effect).collect();
-    assert!(named.is_empty() && !second.diagnosis.mismatch, "the patched model still shows {named:?}");
+    let d = &second.diagnosis;
+    assert!(named.is_empty(), "the patched model still shows {named:?}");
+    assert!(d.location.axes.iter().all(|a| !a.significant), "{:?}", d.location.axes);
+    let c = &d.fit.conditioned;
+    assert!(d.prediction_mismatch && c.before < 1.6 * c.floor, "{c:?}");
 }
