@@ -162,8 +162,9 @@ pub struct Fit {
     pub before: FitStats,
     /// The patched model.
     pub after: FitStats,
-    /// The 5 s open-loop position error of both, each window weighted by how
-    /// well start-state noise lets it be predicted at all
+    /// The 5 s open-loop position error of both, each window started from the
+    /// state each model estimates from the 2 s before it and weighted by how
+    /// well that estimate's noise lets it be predicted at all
     /// ([`replay::conditioned_open_loop`]): where the hull is directionally
     /// unstable at speed, a few windows end metres off for any model, even the
     /// truth's, and decide the plain RMS.
