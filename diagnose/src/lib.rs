@@ -91,6 +91,7 @@ pub mod floor;
 pub mod locate;
 pub mod model;
 pub mod patch;
+pub mod rate;
 pub mod replay;
 pub mod report;
 pub mod sparse;
@@ -199,6 +200,10 @@ pub struct Diagnosis {
     /// Hull changes found together with an actuator or environment family
     /// and dropped because they compensated for its form.
     pub compensation: Vec<Dropped>,
+    /// How the lag or delay the selection named was decided again on the
+    /// unsmoothed residual ([`rate::resolve`]); absent without either.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actuator_dynamics: Option<rate::RateDecision>,
     /// One-step and open-loop fit before and after the patch.
     pub fit: Fit,
     /// Path of the patched model, when one was written.
@@ -366,6 +371,8 @@ pub fn diagnose_with(
     } else {
         problem.check_compensation(fitted)
     };
+    progress("deciding the actuator's dynamics at the sampling rate");
+    let (fitted, actuator_dynamics) = rate::resolve(&problem, fitted);
     progress("checking whether terms no family has explain the residual better");
     // DIAGNOSE_NO_SPARSE switches the sparse regression off, to measure what it does.
     let mut r_squared = None;
@@ -481,6 +488,7 @@ pub fn diagnose_with(
         prediction_mismatch,
         findings,
         compensation,
+        actuator_dynamics,
         fit: Fit { evaluated_on, before, after, conditioned },
         patched_model: None,
         patch: patch_changes,

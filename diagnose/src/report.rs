@@ -315,6 +315,24 @@ pub fn markdown(a: &Analysis, plots: &[String]) -> String {
         }
         let _ = writeln!(s);
     }
+    if let Some(a) = &d.actuator_dynamics {
+        let _ = writeln!(s, "## The actuator's dynamics at the sampling rate\n");
+        let verdict = if a.kept == a.selected {
+            format!("`{}` stays, with the time the selection fitted", a.kept)
+        } else {
+            format!("`{}` replaces `{}` (Vuong z = {:.1})", a.kept, a.selected, a.z)
+        };
+        let _ = writeln!(
+            s,
+            "A lag and a delay of the same time differ only in the thrust's fast changes, which the fits' smoothing removes; so the named one was decided again on the {} unsmoothed points, every other family held: {verdict}.\n",
+            a.points
+        );
+        let _ = writeln!(s, "| candidate | weighted sum of squares |\n|---|---|");
+        for (name, sse) in &a.sse {
+            let _ = writeln!(s, "| `{name}` | {} |", short(*sse));
+        }
+        let _ = writeln!(s);
+    }
     let _ = writeln!(s, "## Fit before and after (on the {} recording)\n", d.fit.evaluated_on);
     let _ = writeln!(s, "| measure | before | after | change |\n|---|---|---|---|");
     let row = |s: &mut String, name: &str, b: f64, a: f64| {
