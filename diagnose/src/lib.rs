@@ -376,15 +376,30 @@ pub fn diagnose_with(
     progress("checking whether terms no family has explain the residual better");
     // DIAGNOSE_NO_SPARSE switches the sparse regression off, to measure what it does.
     let mut r_squared = None;
-    let fitted =
-        match std::env::var_os("DIAGNOSE_NO_SPARSE").map_or_else(|| sparse::replace(&problem, &fitted), |_| None) {
-            Some(r) => {
-                dropped.extend(r.dropped);
-                r_squared = Some(r.r_squared);
-                r.fitted
-            }
-            None => fitted,
-        };
+    // A replacement whose patched model runs away in the training recording's
+    // open-loop windows does not explain the recording, however well its
+    // one-step forces fit (a yaw moment in `v r` can feed the turn it grows with).
+    let bounded = |r: &sparse::Replacement| -> Result<bool, Error> {
+        let (_, patched, _) = patched_model(model, &r.fitted.terms, peak.as_ref(), train_file)?;
+        Ok(replay::fit_stats(&patched, train).open_loop.iter().all(|o| o.position_rmse.is_finite()))
+    };
+    let replacement =
+        std::env::var_os("DIAGNOSE_NO_SPARSE").map_or_else(|| sparse::replace(&problem, &fitted), |_| None);
+    let replacement = match replacement {
+        Some(r) if !bounded(&r)? => {
+            progress("the unexplained terms' model runs away in open loop; the families are kept");
+            None
+        }
+        other => other,
+    };
+    let fitted = match replacement {
+        Some(r) => {
+            dropped.extend(r.dropped);
+            r_squared = Some(r.r_squared);
+            r.fitted
+        }
+        None => fitted,
+    };
     let compensation: Vec<Dropped> = dropped
         .iter()
         .map(|(t, why)| {

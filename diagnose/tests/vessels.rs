@@ -178,3 +178,19 @@ fn x4_varying_current_is_named_over_a_long_recording() {
         "direction {direction} for {true_direction}"
     );
 }
+
+/// A replacement by unexplained terms whose patched model runs away in open
+/// loop is not kept: on the catamaran's whole truth, seed 4, the sparse
+/// regression's yaw moment `806 v r` (with `|v| r` in surge) fitted the
+/// one-step forces better than the families, and the patched model diverged
+/// in every 5 s window of the held-out recording. The families stay, and the
+/// patched model's open-loop error is finite and lower than the given model's.
+#[test]
+fn a_replacement_whose_model_runs_away_is_not_kept() {
+    let case = Case::truth(Vessel::Catamaran);
+    let o = run(&case, 4);
+    let r = format!("named {:?}, open loop 5 s {:.3} -> {:.3} m", o.named, o.open_loop.0, o.open_loop.1);
+    eprintln!("{r}");
+    assert!(!o.named.contains(&"unexplained_terms"), "{r}");
+    assert!(o.open_loop.1.is_finite() && o.open_loop.1 < o.open_loop.0, "{r}");
+}
