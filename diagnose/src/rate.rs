@@ -172,8 +172,8 @@ mod tests {
         use rand::{Rng, SeedableRng};
         let mut rng = rand::rngs::StdRng::seed_from_u64(7);
         let n = 4000;
-        let shift = rng.gen_range(0.05..0.15);
-        let a: Vec<f64> = (0..n).map(|_| rng.gen_range(-1.0..1.0) * 3f64.sqrt() + shift).collect();
+        let shift = rng.random_range(0.05..0.15);
+        let a: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0) * 3f64.sqrt() + shift).collect();
         let b = vec![0.0; n];
         let z = vuong(&a, &b, 0);
         let mean = a.iter().sum::<f64>() / n as f64;
