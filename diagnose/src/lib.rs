@@ -376,22 +376,7 @@ pub fn diagnose_with(
     progress("checking whether terms no family has explain the residual better");
     // DIAGNOSE_NO_SPARSE switches the sparse regression off, to measure what it does.
     let mut r_squared = None;
-    // A replacement whose patched model runs away in the training recording's
-    // open-loop windows does not explain the recording, however well its
-    // one-step forces fit (a yaw moment in `v r` can feed the turn it grows with).
-    let bounded = |r: &sparse::Replacement| -> Result<bool, Error> {
-        let (_, patched, _) = patched_model(model, &r.fitted.terms, peak.as_ref(), train_file)?;
-        Ok(replay::fit_stats(&patched, train).open_loop.iter().all(|o| o.position_rmse.is_finite()))
-    };
-    let replacement =
-        std::env::var_os("DIAGNOSE_NO_SPARSE").map_or_else(|| sparse::replace(&problem, &fitted), |_| None);
-    let replacement = match replacement {
-        Some(r) if !bounded(&r)? => {
-            progress("the unexplained terms' model runs away in open loop; the families are kept");
-            None
-        }
-        other => other,
-    };
+    let replacement = bounded_replacement(&problem, &fitted, peak.as_ref(), (train, train_file), progress)?;
     let fitted = match replacement {
         Some(r) => {
             dropped.extend(r.dropped);
@@ -558,6 +543,32 @@ fn add_wind_drift_split(f: &mut Finding, effect: Effect, w: &split::WindDriftSpl
 /// changes in words; the model itself when nothing was found. A time-varying
 /// term goes into the spec at its final value, with a warning. The patched
 /// spec must parse and generate, so it runs on a generated solver.
+/// The sparse regression's replacement of the families ([`sparse::replace`];
+/// none under `DIAGNOSE_NO_SPARSE`, which measures what it does), kept only
+/// when its patched model stays finite in the training recording's open-loop
+/// windows: a replacement that runs away does not explain the recording,
+/// however well its one-step forces fit (a yaw moment in `v r` can feed the
+/// turn it grows with).
+fn bounded_replacement(
+    problem: &Problem,
+    fitted: &fit::Fitted,
+    peak: Option<&locate::Peak>,
+    (train, train_file): (&Data, &str),
+    progress: &dyn Fn(&str),
+) -> Result<Option<sparse::Replacement>, Error> {
+    if std::env::var_os("DIAGNOSE_NO_SPARSE").is_some() {
+        return Ok(None);
+    }
+    let Some(r) = sparse::replace(problem, fitted) else { return Ok(None) };
+    let (_, patched, _) = patched_model(problem.ctx.model, &r.fitted.terms, peak, train_file)?;
+    if replay::fit_stats(&patched, train).open_loop.iter().all(|o| o.position_rmse.is_finite()) {
+        Ok(Some(r))
+    } else {
+        progress("the unexplained terms' model runs away in open loop; the families are kept");
+        Ok(None)
+    }
+}
+
 fn patched_model(
     model: &VesselModel,
     terms: &[Term],
