@@ -377,13 +377,13 @@ pub fn diagnose_with(
     // DIAGNOSE_NO_SPARSE switches the sparse regression off, to measure what it does.
     let mut r_squared = None;
     let replacement = bounded_replacement(&problem, &fitted, peak.as_ref(), (train, train_file), progress)?;
-    let fitted = match replacement {
-        Some(r) => {
+    let (fitted, replacement_patched) = match replacement {
+        Some((r, patched)) => {
             dropped.extend(r.dropped);
             r_squared = Some(r.r_squared);
-            r.fitted
+            (r.fitted, Some(patched))
         }
-        None => fitted,
+        None => (fitted, None),
     };
     let compensation: Vec<Dropped> = dropped
         .iter()
@@ -456,7 +456,10 @@ pub fn diagnose_with(
     let findings: Vec<Finding> = findings.into_iter().map(|(_, f)| f).collect();
 
     progress("writing and validating the patched model");
-    let (patched_source, patched, patch_changes) = patched_model(model, &fitted.terms, peak.as_ref(), train_file)?;
+    let (patched_source, patched, patch_changes) = match replacement_patched {
+        Some(p) => p,
+        None => patched_model(model, &fitted.terms, peak.as_ref(), train_file)?,
+    };
 
     let (eval, evaluated_on) = match heldout {
         Some((d, _)) => (d, "held-out"),
@@ -539,10 +542,6 @@ fn add_wind_drift_split(f: &mut Finding, effect: Effect, w: &split::WindDriftSpl
     }
 }
 
-/// The model with `terms` written into its spec, the spec's text and the
-/// changes in words; the model itself when nothing was found. A time-varying
-/// term goes into the spec at its final value, with a warning. The patched
-/// spec must parse and generate, so it runs on a generated solver.
 /// The sparse regression's replacement of the families ([`sparse::replace`];
 /// none under `DIAGNOSE_NO_SPARSE`, which measures what it does), kept only
 /// when its patched model stays finite in the training recording's open-loop
@@ -555,26 +554,34 @@ fn bounded_replacement(
     peak: Option<&locate::Peak>,
     (train, train_file): (&Data, &str),
     progress: &dyn Fn(&str),
-) -> Result<Option<sparse::Replacement>, Error> {
+) -> Result<Option<(sparse::Replacement, Patched)>, Error> {
     if std::env::var_os("DIAGNOSE_NO_SPARSE").is_some() {
         return Ok(None);
     }
     let Some(r) = sparse::replace(problem, fitted) else { return Ok(None) };
-    let (_, patched, _) = patched_model(problem.ctx.model, &r.fitted.terms, peak, train_file)?;
-    if replay::fit_stats(&patched, train).open_loop.iter().all(|o| o.position_rmse.is_finite()) {
-        Ok(Some(r))
+    let patched = patched_model(problem.ctx.model, &r.fitted.terms, peak, train_file)?;
+    if replay::fit_stats(&patched.1, train).open_loop.iter().all(|o| o.position_rmse.is_finite()) {
+        Ok(Some((r, patched)))
     } else {
         progress("the unexplained terms' model runs away in open loop; the families are kept");
         Ok(None)
     }
 }
 
+/// A patched model: its spec's text (none when nothing was found), the model,
+/// and the changes in words ([`patched_model`]).
+type Patched = (Option<String>, VesselModel, Vec<String>);
+
+/// The model with `terms` written into its spec, the spec's text and the
+/// changes in words; the model itself when nothing was found. A time-varying
+/// term goes into the spec at its final value, with a warning. The patched
+/// spec must parse and generate, so it runs on a generated solver.
 fn patched_model(
     model: &VesselModel,
     terms: &[Term],
     peak: Option<&locate::Peak>,
     train_file: &str,
-) -> Result<(Option<String>, VesselModel, Vec<String>), Error> {
+) -> Result<Patched, Error> {
     if terms.is_empty() {
         return Ok((None, model.clone(), Vec::new()));
     }
