@@ -688,7 +688,12 @@ impl<'a> Problem<'a> {
         let mut current = Fitted { terms: Vec::new(), sse: self.sse(&[], &self.points), cv_mse: cv0, criterion: c0 };
         loop {
             let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
-            let absent = |e: &Effect| !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model);
+            // A family whose every form is left out of the library is not a candidate.
+            let in_library =
+                |e: &Effect| (0..e.forms().len().max(1)).any(|f| !self.excluded_forms.contains(&(*e, f)));
+            let absent = |e: &Effect| {
+                !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model) && in_library(e)
+            };
             for &e in allowed.iter().filter(|e| absent(e)) {
                 progress(&format!("step {}: fitting {}", current.terms.len() + 1, e.id()));
                 let terms = self.add(&current.terms, e);

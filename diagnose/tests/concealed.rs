@@ -215,3 +215,17 @@ fn the_patched_model_leaves_nothing_to_find() {
     let c = &d.fit.conditioned;
     assert!(d.prediction_mismatch && c.before < 1.6 * c.floor, "{c:?}");
 }
+
+/// A family left out of the library in every form (a one-form family and a
+/// two-form one) is no candidate at all: the diagnosis of a recording that
+/// conceals it runs and never names it. (Before, the selection asked the
+/// library for the family's best form and stopped on finding none.)
+#[test]
+fn a_family_left_out_in_every_form_is_never_named() {
+    for (effect, forms) in [(Effect::InertiaError, 1), (Effect::Current, 2)] {
+        let mut case = Case::single(effect);
+        case.excluded_forms = (0..forms).map(|f| (effect, f)).collect();
+        let o = run(&case, 3);
+        assert!(!o.named.contains(&effect.id()), "{} named although left out: {:?}", effect.id(), o.named);
+    }
+}
