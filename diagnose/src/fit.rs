@@ -689,8 +689,7 @@ impl<'a> Problem<'a> {
         loop {
             let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
             // A family whose every form is left out of the library is not a candidate.
-            let in_library =
-                |e: &Effect| (0..e.forms().len().max(1)).any(|f| !self.excluded_forms.contains(&(*e, f)));
+            let in_library = |e: &Effect| (0..e.forms().len().max(1)).any(|f| !self.excluded_forms.contains(&(*e, f)));
             let absent = |e: &Effect| {
                 !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model) && in_library(e)
             };
