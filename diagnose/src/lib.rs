@@ -140,6 +140,13 @@ pub struct Finding {
     /// line); such parameters are not fitted and get no value.
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub not_identifiable: Vec<String>,
+    /// Fitted parameters that sit at the edge of the range the fit searches
+    /// ([`family::term_bounds`]; a physical zero such as no damping or no lag
+    /// is not an edge). The recording asks for more than the range holds:
+    /// a change beyond any plausible one or, more often, a family standing in
+    /// for an effect outside the named ones; a symptom, not a measurement.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub at_bound: Vec<String>,
 }
 
 /// A hull change the selection found but the compensation check dropped
@@ -706,6 +713,21 @@ fn finding(
     if !not_identifiable.is_empty() {
         explanation.push_str(&format!(" Not identifiable, so not given a value: {}.", not_identifiable.join("; ")));
     }
+    let edges = at_bound(term, model);
+    if !edges.is_empty() {
+        let each: Vec<String> = edges
+            .iter()
+            .map(|(name, v, (lo, hi))| {
+                format!("{name} = {} (searched {} to {})", report::short(*v), report::short(*lo), report::short(*hi))
+            })
+            .collect();
+        explanation.push_str(&format!(
+            " At the edge of the range the fit searches: {}. The recording asks for more than the range \
+             holds: either the change is larger than any plausible one or, more often, the family is standing \
+             in for an effect outside the named ones. Read it as a symptom, not a measurement.",
+            each.join(", ")
+        ));
+    }
     Finding {
         effect: term.effect.id(),
         form: term.form_name(),
@@ -716,5 +738,21 @@ fn finding(
         explanation,
         confounded_with: Vec::new(),
         not_identifiable,
+        at_bound: edges.into_iter().map(|e| e.0).collect(),
     }
+}
+
+/// The active parameters of `term` that sit at a nonzero edge of
+/// [`family::term_bounds`], with their values and the range: `(name, value, (lo, hi))`.
+fn at_bound(term: &Term, model: &VesselModel) -> Vec<(String, f64, (f64, f64))> {
+    let names = term.parameter_names();
+    (0..term.theta.len())
+        .filter(|&i| term.active[i])
+        .filter_map(|i| {
+            let (lo, hi) = family::term_bounds(term, i, model);
+            let v = term.theta[i];
+            let at = |b: f64| b != 0.0 && (v - b).abs() <= 1e-6 * b.abs();
+            (at(lo) || at(hi)).then(|| (names[i].to_string(), v, (lo, hi)))
+        })
+        .collect()
 }

@@ -229,3 +229,40 @@ fn a_family_left_out_in_every_form_is_never_named() {
         assert!(!o.named.contains(&effect.id()), "{} named although left out: {:?}", effect.id(), o.named);
     }
 }
+
+/// A truth beyond the range the fit searches is flagged, not passed off as a
+/// measurement: the simulator's yaw inertia at 30 times the model's (the fit
+/// searches 0.05 to 20 times) leaves the fitted `m33` at the edge, and the
+/// finding says so in `at_bound` and in words. An inertia error drawn inside
+/// the range (the concealed case's own) is not flagged.
+#[test]
+fn a_parameter_at_the_edge_of_its_search_range_is_flagged() {
+    use diagnose::cases::{recordings, scenario, SIM_HULL};
+    use diagnose::data::Data;
+    use diagnose::model::VesselModel;
+    let model = VesselModel::parse(SIM_HULL, "sim_hull.toml").unwrap();
+    let m33 = model.spec.mass[2][2];
+    let case = Case::single(Effect::InertiaError);
+    for (seed, factor) in [(4, None), (4, Some(30.0))] {
+        let (mut s, _) = scenario(&case, seed);
+        if let Some(f) = factor {
+            s.vessel.mass[2][2] = f * m33;
+        }
+        let (train, _) = recordings(&s, seed);
+        let train = Data::new(&train, "train.csv", "training").unwrap();
+        let a = diagnose::diagnose(&model, &train, "train.csv", None, &|_| {}).unwrap();
+        let inertia = a.diagnosis.findings.iter().find(|f| f.effect == "inertia_error");
+        let inertia = inertia.unwrap_or_else(|| panic!("no inertia error named: {:?}", a.diagnosis.findings));
+        match factor {
+            None => assert!(inertia.at_bound.is_empty(), "flagged inside the range: {inertia:?}"),
+            Some(_) => {
+                assert_eq!(inertia.parameters["m33"], 20.0 * m33, "{inertia:?}");
+                assert_eq!(inertia.at_bound, vec!["m33".to_string()], "{inertia:?}");
+                assert!(inertia.explanation.contains("symptom, not a measurement"), "{}", inertia.explanation);
+            }
+        }
+        for f in &a.diagnosis.findings {
+            assert!(f.effect == "inertia_error" || f.at_bound.is_empty(), "{f:?}");
+        }
+    }
+}
