@@ -473,11 +473,13 @@ pub fn diagnose_with(
         None => (train, "training"),
     };
     progress("measuring the fit before and after");
+    // Nothing to patch: the patched model is the model, and each replay runs once.
+    let patched = if patched_source.is_none() { model } else { &patched };
     let before = replay::fit_stats(model, eval);
-    let after = replay::fit_stats(&patched, eval);
-    let conditioned = replay::conditioned_open_loop(model, &patched, eval, CONDITIONED_HORIZON);
-    let (acc1, force1) = acc_residual(&patched, train);
-    let location_after = locate::locate(&patched, train, &acc1, &force1);
+    let after = if std::ptr::eq(patched, model) { before.clone() } else { replay::fit_stats(patched, eval) };
+    let conditioned = replay::conditioned_open_loop(model, patched, eval, CONDITIONED_HORIZON);
+    let (acc1, force1) = acc_residual(patched, train);
+    let location_after = locate::locate(patched, train, &acc1, &force1);
     let unexplained_axes = location_after.axes.iter().filter(|a| a.significant).map(|a| a.axis).collect();
     let prediction_mismatch = conditioned.exceeds_floor();
     let mismatch = !findings.is_empty() || location.axes.iter().any(|a| a.significant) || prediction_mismatch;

@@ -333,9 +333,11 @@ pub fn conditioned_open_loop(before: &VesselModel, after: &VesselModel, data: &D
     let (tb, ta) = (before.actuators.delivered(&data.f, data.dt), after.actuators.delivered(&data.f, data.dt));
     let (mut eb, mut ea, mut w, mut w0) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     let mut start = back;
+    // The same model twice (nothing was patched): each window is replayed once.
+    let same = std::ptr::eq(before, after);
     while start + steps < data.q.len() {
         let (e0, s0) = window_error(before, &tb, data, start, steps, back, &sd);
-        let (e1, s1) = window_error(after, &ta, data, start, steps, back, &sd);
+        let (e1, s1) = if same { (e0, s0) } else { window_error(after, &ta, data, start, steps, back, &sd) };
         eb.push(e0);
         ea.push(e1);
         w.push(1.0 / s0.max(s1).max(f64::MIN_POSITIVE).powi(2));
