@@ -28,6 +28,7 @@ pub const SIM_HULL: &str = include_str!("../tests/fixtures/sim_hull.toml");
 pub const TABLE_I_MODEL: &str = include_str!("../../specs/nominal.toml");
 
 mod outcome;
+mod precision;
 mod vessels;
 pub use outcome::Outcome;
 use vessels::vessel_scenario;
@@ -797,6 +798,12 @@ pub fn recordings(scenario: &Scenario, seed: u64) -> (Recording, Recording) {
 /// CSV, diagnoses with only the model and the recordings, and compares with
 /// the truth.
 pub fn run(case: &Case, seed: u64) -> Outcome {
+    run_measuring(case, seed, false)
+}
+
+/// [`run`], and with `precision` also what the training recording determines
+/// of each truth parameter ([`Outcome::truth_se`], one more fit).
+pub fn run_measuring(case: &Case, seed: u64, precision: bool) -> Outcome {
     let (s, truths) = scenario(case, seed);
     let setup = (case.vessel != Vessel::Paper).then(|| Setup::of(case.vessel));
     let (train, heldout) = match &setup {
@@ -905,5 +912,12 @@ pub fn run(case: &Case, seed: u64) -> Outcome {
         open_loop_floor,
         mismatch: d.mismatch,
         seconds,
+        truth_se: if precision {
+            let window = (d.window_seconds / train.dt).round() as usize;
+            let se = precision::truth_standard_errors(case, &truths, &a.terms, &model, &train, window);
+            se.into_iter().zip(&truths).map(|(s, t)| (s, t.tolerance)).collect()
+        } else {
+            Vec::new()
+        },
     }
 }

@@ -17,6 +17,12 @@
 //! over the noise floor ([`Outcome::passed_over_floor`]: the error the effects add
 //! to the clean recording's at least halves), which matters on a hull whose
 //! clean 5 s error is already most of the total (X4).
+//! Each parameter is printed with the standard error the training recording
+//! gives it when the truth's own families are fitted, started at the truth
+//! ([`diagnose::cases::run_measuring`]; nothing is scored by it), and the
+//! summary counts the parameters out of tolerance and, of them, those whose
+//! tolerance is below that error: misses a recording that cannot say them
+//! makes, rather than the diagnosis.
 //! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
 //! family id (all its forms), or several separated by commas.
 //!
@@ -33,14 +39,19 @@
 //! is replaced by the vessel's `truth` case ([`diagnose::cases::Case::truth`]);
 //! cases that cannot run on the vessel are listed as skipped, with the reason.
 
-use diagnose::cases::{run, Beyond, Case, Concealed, Outcome, Vessel, PAIRS};
+use diagnose::cases::{run_measuring, Beyond, Case, Concealed, Outcome, Vessel, PAIRS};
 use diagnose::family::Effect;
 
 fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String {
     let params: Vec<String> = o
         .parameters
         .iter()
-        .map(|(_, p, truth, fit, within)| format!("{p} {fit:.4}/{truth:.4}{}", if *within { "" } else { "!" }))
+        .enumerate()
+        .map(|(k, (_, p, truth, fit, within))| {
+            let se =
+                o.truth_se.get(k).filter(|s| s.0.is_finite()).map_or(String::new(), |s| format!(" (s.e. {:.4})", s.0));
+            format!("{p} {fit:.4}/{truth:.4}{}{se}", if *within { "" } else { "!" })
+        })
         .collect();
     let forms: Vec<String> = o.forms.iter().map(|(e, f)| format!("{e}/{f}")).collect();
     format!(
@@ -128,7 +139,7 @@ fn main() {
             scope.spawn(|| loop {
                 let j = next.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
                 let Some(&(c, seed)) = jobs.get(j) else { break };
-                let o = run(&cases[c], seed);
+                let o = run_measuring(&cases[c], seed, true);
                 let ok = o.passed(&cases[c]);
                 println!("{}", line(&cases[c].name, seed, &o, ok, o.passed_over_floor(&cases[c])));
                 results.lock().expect("no thread panicked holding it").push((c, seed, o, ok));
@@ -177,6 +188,22 @@ fn main() {
     println!(
         "\ntotal: {}/{} runs passed; {}/{} with the fit criterion over the noise floor",
         total.0, total.1, total.2, total.1
+    );
+    // Parameters out of tolerance, and how many of them the recording does not
+    // determine to that tolerance (its standard error at the truth above it).
+    let misses: Vec<bool> = results
+        .iter()
+        .flat_map(|r| {
+            let o = &r.2;
+            (0..o.parameters.len())
+                .filter(|&k| !o.parameters[k].4)
+                .map(|k| o.truth_se.get(k).is_some_and(|s| s.0 > s.1))
+        })
+        .collect();
+    println!(
+        "parameters out of tolerance: {}; of them {} where the recording's standard error at the truth exceeds the tolerance",
+        misses.len(),
+        misses.iter().filter(|m| **m).count()
     );
     if beyond.1 > 0 {
         println!(

@@ -43,6 +43,12 @@ pub struct Outcome {
     pub mismatch: bool,
     /// Wall time of the diagnosis, s.
     pub seconds: f64,
+    /// Per truth parameter (as [`Outcome::parameters`]): its standard error
+    /// with the truth's own families fitted to the training recording, what
+    /// the recording determines (NaN where the family does not fit that
+    /// parameter directly), and the case's tolerance for it. Empty unless
+    /// measured ([`super::run_measuring`]).
+    pub truth_se: Vec<(f64, f64)>,
 }
 
 impl Outcome {
