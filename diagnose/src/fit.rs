@@ -144,8 +144,9 @@ fn margin(term: &Term) -> f64 {
     }
 }
 
-/// Where each free parameter lives: (term, parameter).
-fn free(terms: &[Term]) -> Vec<(usize, usize)> {
+/// Where each free parameter lives: (term, parameter), in the order of
+/// [`Problem::covariance`] and [`Problem::standard_errors`].
+pub fn free(terms: &[Term]) -> Vec<(usize, usize)> {
     let mut out = Vec::new();
     for (t, term) in terms.iter().enumerate() {
         for (i, a) in term.active.iter().enumerate() {

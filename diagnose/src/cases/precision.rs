@@ -59,15 +59,7 @@ pub fn truth_standard_errors(
     let problem = Problem::new(&ctx);
     problem.fit(&mut terms, &problem.points, 30);
     let se = problem.standard_errors(&terms);
-    // The standard errors come in the order of the active parameters, term by term.
-    let mut slot = Vec::new();
-    for (k, t) in terms.iter().enumerate() {
-        for (i, a) in t.active.iter().enumerate() {
-            if *a {
-                slot.push((k, i));
-            }
-        }
-    }
+    let slot = crate::fit::free(&terms);
     truths
         .iter()
         .map(|tr| {
