@@ -20,9 +20,9 @@
 //! Each parameter is printed with the standard error the training recording
 //! gives it when the truth's own families are fitted, started at the truth
 //! ([`diagnose::cases::run_measuring`]; nothing is scored by it), and the
-//! summary counts the parameters out of tolerance and, of them, those whose
-//! tolerance is below that error: misses a recording that cannot say them
-//! makes, rather than the diagnosis.
+//! summary counts the truth parameters missed (fitted outside the tolerance,
+//! or not found) and, of each, those whose tolerance is below that error:
+//! misses a recording that cannot say them makes, rather than the diagnosis.
 //! `--only` takes a case name (`thruster_deadzone/band`, `clean`, ...) or a
 //! family id (all its forms), or several separated by commas.
 //!
@@ -191,19 +191,26 @@ fn main() {
     );
     // Parameters out of tolerance, and how many of them the recording does not
     // determine to that tolerance (its standard error at the truth above it).
-    let misses: Vec<bool> = results
+    // Truth parameters missed, fitted outside the tolerance or not found at
+    // all, and how many of each the recording does not determine to that
+    // tolerance (its standard error at the truth above it).
+    let misses: Vec<(bool, bool)> = results
         .iter()
         .flat_map(|r| {
             let o = &r.2;
             (0..o.parameters.len())
                 .filter(|&k| !o.parameters[k].4)
-                .map(|k| o.truth_se.get(k).is_some_and(|s| s.0 > s.1))
+                .map(|k| (o.parameters[k].3.is_finite(), o.truth_se.get(k).is_some_and(|s| s.0 > s.1)))
         })
         .collect();
+    let count =
+        |fitted: bool, undetermined: bool| misses.iter().filter(|m| m.0 == fitted && (!undetermined || m.1)).count();
     println!(
-        "parameters out of tolerance: {}; of them {} where the recording's standard error at the truth exceeds the tolerance",
-        misses.len(),
-        misses.iter().filter(|m| **m).count()
+        "truth parameters missed: {} fitted outside the tolerance ({} with the recording's standard error at the truth above it), {} not found ({} likewise)",
+        count(true, false),
+        count(true, true),
+        count(false, false),
+        count(false, true)
     );
     if beyond.1 > 0 {
         println!(
