@@ -94,6 +94,7 @@ pub mod patch;
 pub mod rate;
 pub mod replay;
 pub mod report;
+pub mod select;
 pub mod sparse;
 pub mod split;
 pub mod time_forms;

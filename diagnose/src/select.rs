@@ -1,0 +1,187 @@
+//! The forward selection of the families: at each step every absent family
+//! is fitted on top of the explanation so far, and the one that lowers the
+//! criterion most joins if it lowers it by its margin ([`crate::fit::STRONG_EVIDENCE`],
+//! waves none). Then changes too small to matter go, a time-varying form must
+//! beat its constant form, and one backward pass drops what later families
+//! made redundant.
+//!
+//! A greedy path can go wrong where two steps are equally good: the catamaran's
+//! whole truth chooses between a current and the waves at its first step by 0.2
+//! criterion units, and the path through the current ends with a fake inertia
+//! error where the path through the waves names the truth's families. So at the
+//! first [near tie](NEAR_TIE) the selection follows both and keeps the end with
+//! the lower criterion.
+
+use crate::family::{Effect, Term};
+use crate::fit::{margin, Fitted, Problem, MIN_RELATIVE_CHANGE};
+
+/// Two accepted steps whose criteria differ by less than this are a tie: on
+/// the BIC scale a difference below 2 is "not worth more than a bare mention"
+/// (Kass and Raftery), so the recording does not say which family comes first.
+/// The selection then follows both to the end of the forward pass and keeps
+/// the one with the lower criterion. It does so once per selection (the two
+/// paths do not branch again), so that it costs at most one more forward pass.
+pub const NEAR_TIE: f64 = 2.0;
+
+impl Problem<'_> {
+    /// Forward selection from the empty explanation over `allowed` families
+    /// (see the module). Returns the chosen explanation and the criterion of
+    /// the empty one. `progress` hears about each candidate as it is tried.
+    pub fn select(&self, allowed: &[Effect], progress: &dyn Fn(&str)) -> (Fitted, f64) {
+        let (c0, cv0) = self.criterion(&[]);
+        let empty = Fitted { terms: Vec::new(), sse: self.sse(&[], &self.points), cv_mse: cv0, criterion: c0 };
+        let mut current = self.forward(empty, allowed, progress, true);
+        // Changes too small to matter are not findings, whatever the criterion says.
+        let model = self.ctx.model;
+        let mut dropped = false;
+        for t in current.terms.iter_mut().filter(|t| t.effect.prunes_parameters()) {
+            for i in 0..t.theta.len() {
+                let neutral = Term::neutral_value(t.effect, t.form, model, i);
+                if t.active[i] && neutral != 0.0 && (t.theta[i] - neutral).abs() < MIN_RELATIVE_CHANGE * neutral.abs() {
+                    t.active[i] = false;
+                    t.theta[i] = neutral;
+                    dropped = true;
+                }
+            }
+        }
+        current.terms.retain(|t| t.dof() > 0);
+        // A time-varying form whose change was pruned is the constant form.
+        for t in current.terms.iter_mut() {
+            if let Some(c) = crate::time_forms::constant_form(t, model) {
+                *t = c;
+                dropped = true;
+            }
+        }
+        if dropped {
+            self.fit(&mut current.terms, &self.points, 30);
+            let (criterion, cv_mse) = self.criterion(&current.terms);
+            current = Fitted { sse: self.sse(&current.terms, &self.points), terms: current.terms, cv_mse, criterion };
+        }
+        // A time-varying form chosen early must still beat its constant form with the others in.
+        current = crate::time_forms::settle(self, current);
+        // One backward pass: a family made redundant by later ones goes.
+        progress("checking each family is still needed");
+        loop {
+            let mut improved = None;
+            for k in 0..current.terms.len() {
+                let mut terms = current.terms.clone();
+                terms.remove(k);
+                self.fit(&mut terms, &self.points, 30);
+                let (criterion, cv_mse) = self.criterion(&terms);
+                // Drop a family whose evidence is no longer strong.
+                if criterion < current.criterion + margin(&current.terms[k])
+                    && improved.as_ref().is_none_or(|b: &Fitted| criterion < b.criterion)
+                {
+                    let sse = self.sse(&terms, &self.points);
+                    improved = Some(Fitted { terms, sse, cv_mse, criterion });
+                }
+            }
+            match improved {
+                Some(b) => current = b,
+                None => break,
+            }
+        }
+        (current, c0)
+    }
+
+    /// Forward steps from `current` until the best step does not lower the
+    /// criterion by its margin. With `branch`, the first near tie between two
+    /// steps that both clear their margins is followed both ways.
+    fn forward(&self, mut current: Fitted, allowed: &[Effect], progress: &dyn Fn(&str), branch: bool) -> Fitted {
+        let clears = |b: &Fitted, now: f64| b.criterion < now - margin(&b.terms[b.terms.len() - 1]);
+        loop {
+            let mut steps = self.steps(&current, allowed, progress).into_iter();
+            let Some(first) = steps.next().filter(|b| clears(b, current.criterion)) else { break };
+            let tie = steps
+                .next()
+                .filter(|b| branch && clears(b, current.criterion) && b.criterion < first.criterion + NEAR_TIE);
+            if let Some(second) = tie {
+                if std::env::var_os("DIAGNOSE_TRACE").is_some() {
+                    let last = |b: &Fitted| b.terms[b.terms.len() - 1].effect;
+                    eprintln!(
+                        "  near tie: {:?} {:.1} and {:?} {:.1}; following both",
+                        last(&first),
+                        first.criterion,
+                        last(&second),
+                        second.criterion
+                    );
+                }
+                let a = self.forward(self.repruned(first), allowed, progress, false);
+                let b = self.forward(self.repruned(second), allowed, progress, false);
+                if std::env::var_os("DIAGNOSE_TRACE").is_some() {
+                    eprintln!("  near tie: the two paths end at {:.1} and {:.1}", a.criterion, b.criterion);
+                }
+                return if b.criterion < a.criterion { b } else { a };
+            }
+            current = self.repruned(first);
+        }
+        current
+    }
+
+    /// The candidates of one forward step from `current`, by criterion: every
+    /// absent family (and the inertia and damping pair) fitted on top of it,
+    /// the three with the lowest sums of squares pruned and scored.
+    fn steps(&self, current: &Fitted, allowed: &[Effect], progress: &dyn Fn(&str)) -> Vec<Fitted> {
+        let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
+        // A family whose every form is left out of the library is not a candidate.
+        let in_library = |e: &Effect| (0..e.forms().len().max(1)).any(|f| !self.excluded_forms.contains(&(*e, f)));
+        let absent =
+            |e: &Effect| !current.terms.iter().any(|t| t.effect == *e) && e.applies_to(self.ctx.model) && in_library(e);
+        for &e in allowed.iter().filter(|e| absent(e)) {
+            progress(&format!("step {}: fitting {}", current.terms.len() + 1, e.id()));
+            let terms = self.add(&current.terms, e);
+            let sse = self.sse(&terms, &self.points);
+            trials.push((sse, terms, 1));
+        }
+        // Mass and damping errors of a hull usually come together, and either
+        // alone fits the other's signature badly: try the pair as one step.
+        let pair = [Effect::InertiaError, Effect::LinearDampingError];
+        if pair.iter().all(|e| allowed.contains(e) && absent(e)) {
+            let terms = self.add(&self.add(&current.terms, pair[0]), pair[1]);
+            let sse = self.sse(&terms, &self.points);
+            trials.push((sse, terms, 2));
+        }
+        trials.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let trace = std::env::var_os("DIAGNOSE_TRACE").is_some();
+        if trace {
+            for (sse, terms, _) in &trials {
+                eprintln!(
+                    "    trial {:?} sse {sse:.1} {:?}",
+                    terms[terms.len() - 1].effect,
+                    terms[terms.len() - 1].theta
+                );
+            }
+        }
+        let mut scored = Vec::new();
+        for (sse, terms, added) in trials.into_iter().take(3) {
+            let which: Vec<usize> = (terms.len() - added..terms.len()).collect();
+            let Some(terms) = self.prune(terms, &which) else { continue };
+            let (criterion, cv_mse) = self.criterion(&terms);
+            if trace {
+                let last = &terms[terms.len() - 1];
+                eprintln!(
+                    "  try {:?} sse {sse:.1} criterion {criterion:.1} (now {:.1}) {:?}",
+                    last.effect, current.criterion, last.theta
+                );
+            }
+            let sse = self.sse(&terms, &self.points);
+            scored.push(Fitted { terms, sse, cv_mse, criterion });
+        }
+        // Stable: of equal criteria, the lower sum of squares first.
+        scored.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
+        scored
+    }
+
+    /// A chosen step with every per-axis family repruned ([`Problem::reprune`]),
+    /// when that lowers the criterion.
+    fn repruned(&self, b: Fitted) -> Fitted {
+        let terms = self.reprune(&b.terms);
+        let (criterion, cv_mse) = self.criterion(&terms);
+        if criterion < b.criterion {
+            let sse = self.sse(&terms, &self.points);
+            Fitted { terms, sse, cv_mse, criterion }
+        } else {
+            b
+        }
+    }
+}
