@@ -10,8 +10,9 @@
 //! 2. [`model`]: the model read by the code generator's front end and
 //!    interpreted, plus the actuator dynamics it may declare;
 //! 3. [`locate`]: where the residual lives (axes, time, regimes, spectrum);
-//! 4. [`family`] and [`fit`]: the library of candidate physics and the
-//!    cross-validated choice of the smallest set that explains the residual;
+//! 4. [`family`], [`fit`] and [`select`]: the library of candidate physics,
+//!    the cross-validated fit, and the forward selection of the smallest set
+//!    that explains the residual;
 //! 5. [`patch`]: the patched `asv.toml`, read back through the generator;
 //! 6. [`replay`]: one-step and open-loop fit of the original and the patched
 //!    model, on the held-out recording when there is one;
