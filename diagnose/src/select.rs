@@ -5,23 +5,15 @@
 //! beat its constant form, and one backward pass drops what later families
 //! made redundant.
 //!
-//! A greedy path can go wrong where two steps are equally good: the catamaran's
-//! whole truth chooses between a current and the waves at its first step by 0.2
-//! criterion units, and the path through the current ends with a fake inertia
-//! error where the path through the waves names the truth's families. So at the
-//! first [near tie](NEAR_TIE) the selection follows both and keeps the end with
-//! the lower criterion.
+//! A greedy path can go wrong where two steps are nearly equal: the
+//! catamaran's whole truth chooses between a current and the waves at its
+//! first step by 0.2 criterion units. Following both paths at such a near tie
+//! (within 2 units) was tried and is not done: it lowers the criterion, and on
+//! X4's whole truth that means a fake inertia error more often (diagnosis.md,
+//! "The near tie").
 
 use crate::family::{Effect, Term};
 use crate::fit::{margin, Fitted, Problem, MIN_RELATIVE_CHANGE};
-
-/// Two accepted steps whose criteria differ by less than this are a tie: on
-/// the BIC scale a difference below 2 is "not worth more than a bare mention"
-/// (Kass and Raftery), so the recording does not say which family comes first.
-/// The selection then follows both to the end of the forward pass and keeps
-/// the one with the lower criterion. It does so once per selection (the two
-/// paths do not branch again), so that it costs at most one more forward pass.
-pub const NEAR_TIE: f64 = 2.0;
 
 impl Problem<'_> {
     /// Forward selection from the empty explanation over `allowed` families
@@ -30,7 +22,7 @@ impl Problem<'_> {
     pub fn select(&self, allowed: &[Effect], progress: &dyn Fn(&str)) -> (Fitted, f64) {
         let (c0, cv0) = self.criterion(&[]);
         let empty = Fitted { terms: Vec::new(), sse: self.sse(&[], &self.points), cv_mse: cv0, criterion: c0 };
-        let mut current = self.forward(empty, allowed, progress, true);
+        let mut current = self.forward(empty, allowed, progress);
         // Changes too small to matter are not findings, whatever the criterion says.
         let model = self.ctx.model;
         let mut dropped = false;
@@ -85,35 +77,16 @@ impl Problem<'_> {
     }
 
     /// Forward steps from `current` until the best step does not lower the
-    /// criterion by its margin. With `branch`, the first near tie between two
-    /// steps that both clear their margins is followed both ways.
-    fn forward(&self, mut current: Fitted, allowed: &[Effect], progress: &dyn Fn(&str), branch: bool) -> Fitted {
-        let clears = |b: &Fitted, now: f64| b.criterion < now - margin(&b.terms[b.terms.len() - 1]);
+    /// criterion by its margin.
+    fn forward(&self, mut current: Fitted, allowed: &[Effect], progress: &dyn Fn(&str)) -> Fitted {
         loop {
-            let mut steps = self.steps(&current, allowed, progress).into_iter();
-            let Some(first) = steps.next().filter(|b| clears(b, current.criterion)) else { break };
-            let tie = steps
-                .next()
-                .filter(|b| branch && clears(b, current.criterion) && b.criterion < first.criterion + NEAR_TIE);
-            if let Some(second) = tie {
-                if std::env::var_os("DIAGNOSE_TRACE").is_some() {
-                    let last = |b: &Fitted| b.terms[b.terms.len() - 1].effect;
-                    eprintln!(
-                        "  near tie: {:?} {:.1} and {:?} {:.1}; following both",
-                        last(&first),
-                        first.criterion,
-                        last(&second),
-                        second.criterion
-                    );
+            let first = self.steps(&current, allowed, progress).into_iter().next();
+            match first {
+                Some(b) if b.criterion < current.criterion - margin(&b.terms[b.terms.len() - 1]) => {
+                    current = self.repruned(b);
                 }
-                let a = self.forward(self.repruned(first), allowed, progress, false);
-                let b = self.forward(self.repruned(second), allowed, progress, false);
-                if std::env::var_os("DIAGNOSE_TRACE").is_some() {
-                    eprintln!("  near tie: the two paths end at {:.1} and {:.1}", a.criterion, b.criterion);
-                }
-                return if b.criterion < a.criterion { b } else { a };
+                _ => break,
             }
-            current = self.repruned(first);
         }
         current
     }
