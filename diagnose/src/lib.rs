@@ -476,9 +476,10 @@ pub fn diagnose_with(
     };
     progress("measuring the fit before and after");
     // Nothing to patch: the patched model is the model, and each replay runs once.
-    let patched = if patched_source.is_none() { model } else { &patched };
+    let unchanged = patched_source.is_none();
+    let patched = if unchanged { model } else { &patched };
     let before = replay::fit_stats(model, eval);
-    let after = if std::ptr::eq(patched, model) { before.clone() } else { replay::fit_stats(patched, eval) };
+    let after = if unchanged { before.clone() } else { replay::fit_stats(patched, eval) };
     let conditioned = replay::conditioned_open_loop(model, patched, eval, CONDITIONED_HORIZON);
     let (acc1, force1) = acc_residual(patched, train);
     let location_after = locate::locate(patched, train, &acc1, &force1);

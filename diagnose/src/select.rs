@@ -79,22 +79,20 @@ impl Problem<'_> {
     /// Forward steps from `current` until the best step does not lower the
     /// criterion by its margin.
     fn forward(&self, mut current: Fitted, allowed: &[Effect], progress: &dyn Fn(&str)) -> Fitted {
-        loop {
-            let first = self.steps(&current, allowed, progress).into_iter().next();
-            match first {
-                Some(b) if b.criterion < current.criterion - margin(&b.terms[b.terms.len() - 1]) => {
-                    current = self.repruned(b);
-                }
-                _ => break,
+        while let Some(b) = self.best_step(&current, allowed, progress) {
+            if b.criterion >= current.criterion - margin(&b.terms[b.terms.len() - 1]) {
+                break;
             }
+            current = self.repruned(b);
         }
         current
     }
 
-    /// The candidates of one forward step from `current`, by criterion: every
-    /// absent family (and the inertia and damping pair) fitted on top of it,
-    /// the three with the lowest sums of squares pruned and scored.
-    fn steps(&self, current: &Fitted, allowed: &[Effect], progress: &dyn Fn(&str)) -> Vec<Fitted> {
+    /// The best forward step from `current`: every absent family (and the
+    /// inertia and damping pair) fitted on top of it, the three with the
+    /// lowest sums of squares pruned and scored, the lowest criterion kept
+    /// (of equal criteria, the lower sum of squares).
+    fn best_step(&self, current: &Fitted, allowed: &[Effect], progress: &dyn Fn(&str)) -> Option<Fitted> {
         let mut trials: Vec<(f64, Vec<Term>, usize)> = Vec::new();
         // A family whose every form is left out of the library is not a candidate.
         let in_library = |e: &Effect| (0..e.forms().len().max(1)).any(|f| !self.excluded_forms.contains(&(*e, f)));
@@ -125,7 +123,7 @@ impl Problem<'_> {
                 );
             }
         }
-        let mut scored = Vec::new();
+        let mut best: Option<Fitted> = None;
         for (sse, terms, added) in trials.into_iter().take(3) {
             let which: Vec<usize> = (terms.len() - added..terms.len()).collect();
             let Some(terms) = self.prune(terms, &which) else { continue };
@@ -137,12 +135,12 @@ impl Problem<'_> {
                     last.effect, current.criterion, last.theta
                 );
             }
-            let sse = self.sse(&terms, &self.points);
-            scored.push(Fitted { terms, sse, cv_mse, criterion });
+            if best.as_ref().is_none_or(|b| criterion < b.criterion) {
+                let sse = self.sse(&terms, &self.points);
+                best = Some(Fitted { terms, sse, cv_mse, criterion });
+            }
         }
-        // Stable: of equal criteria, the lower sum of squares first.
-        scored.sort_by(|a, b| a.criterion.total_cmp(&b.criterion));
-        scored
+        best
     }
 
     /// A chosen step with every per-axis family repruned ([`Problem::reprune`]),

@@ -189,8 +189,6 @@ fn main() {
         "\ntotal: {}/{} runs passed; {}/{} with the fit criterion over the noise floor",
         total.0, total.1, total.2, total.1
     );
-    // Parameters out of tolerance, and how many of them the recording does not
-    // determine to that tolerance (its standard error at the truth above it).
     // Truth parameters missed, fitted outside the tolerance or not found at
     // all, and how many of each the recording does not determine to that
     // tolerance (its standard error at the truth above it).

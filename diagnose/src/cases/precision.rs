@@ -35,9 +35,9 @@ pub fn truth_standard_errors(
         let form = case.concealed.iter().find(|c| c.effect == tr.effect).map_or(0, |c| c.form);
         let mut term = Term::neutral_form(tr.effect, form, model);
         let mine: Vec<&Truth> = truths.iter().filter(|t| t.effect == tr.effect).collect();
-        for (i, name) in term.names.clone().iter().enumerate() {
+        for (theta, name) in term.theta.iter_mut().zip(&term.names) {
             if let Some(t) = mine.iter().find(|t| t.parameter == name) {
-                term.theta[i] = t.value;
+                *theta = t.value;
             }
         }
         // A per-axis family changes only the truth's axes; the others are the model's.
