@@ -176,16 +176,14 @@ pub fn pinv3_apply(mut m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
             let t = if theta == 0.0 { 1.0 } else { t };
             let c = 1.0 / (t * t + 1.0).sqrt();
             let sn = t * c;
-            for k in 0..3 {
-                let (mkp, mkq) = (m[k][p], m[k][q]);
-                m[k][p] = c * mkp - sn * mkq;
-                m[k][q] = sn * mkp + c * mkq;
+            for row in m.iter_mut() {
+                let (mkp, mkq) = (row[p], row[q]);
+                row[p] = c * mkp - sn * mkq;
+                row[q] = sn * mkp + c * mkq;
             }
-            for k in 0..3 {
-                let (mpk, mqk) = (m[p][k], m[q][k]);
-                m[p][k] = c * mpk - sn * mqk;
-                m[q][k] = sn * mpk + c * mqk;
-            }
+            let (mp, mq) = (m[p], m[q]);
+            m[p] = std::array::from_fn(|k| c * mp[k] - sn * mq[k]);
+            m[q] = std::array::from_fn(|k| sn * mp[k] + c * mq[k]);
             for row in v.iter_mut() {
                 let (vp, vq) = (row[p], row[q]);
                 row[p] = c * vp - sn * vq;
@@ -194,7 +192,8 @@ pub fn pinv3_apply(mut m: [[f64; 3]; 3], rhs: [f64; 3]) -> Option<[f64; 3]> {
         }
     }
     let largest = (0..3).map(|i| m[i][i]).fold(0.0f64, f64::max);
-    if !(largest > 0.0) {
+    // Not positive, or NaN.
+    if largest.is_nan() || largest <= 0.0 {
         return None;
     }
     let mut y = [0.0; 3];

@@ -258,11 +258,10 @@ fn json_list(file: &str, key: &str, text: &str) -> Result<Vec<String>, WeightsEr
         .map_err(|e| content(file, format!("metadata `{key}` must be a JSON list of names, like [\"u\",\"v\"]: {e}")))
 }
 
-fn tensor_values(
-    st: &safetensors::SafeTensors<'_>,
-    file: &str,
-    name: &str,
-) -> Result<Option<(Vec<usize>, Vec<f64>)>, WeightsError> {
+/// A tensor read from a file: its shape and its values, row-major.
+type Tensor = (Vec<usize>, Vec<f64>);
+
+fn tensor_values(st: &safetensors::SafeTensors<'_>, file: &str, name: &str) -> Result<Option<Tensor>, WeightsError> {
     let view = match st.tensor(name) {
         Ok(v) => v,
         Err(_) => return Ok(None),
@@ -566,9 +565,9 @@ impl WeightsFile {
             for o in 0..first.n_out {
                 let row = &mut first.w[o * first.n_in..(o + 1) * first.n_in];
                 let mut shift = 0.0;
-                for j in 0..row.len() {
-                    row[j] /= n.input_std[j];
-                    shift += row[j] * n.input_mean[j];
+                for (w, (std, mean)) in row.iter_mut().zip(n.input_std.iter().zip(&n.input_mean)) {
+                    *w /= std;
+                    shift += *w * mean;
                 }
                 first.b[o] -= shift;
             }

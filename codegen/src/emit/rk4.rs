@@ -324,7 +324,9 @@ fn step_held(calls: &Calls) -> TokenStream {
 /// computes the history term first): the step and its exact sensitivities.
 fn step_jac(has_residual: bool, calls: &Calls) -> TokenStream {
     let Calls { extra_args, eval_jac, .. } = calls;
-    let body = rk4_jac_loop(eval_jac, extra_args, &format_ident!("stage_sensitivity"));
+    // The kernel's `term` is already a reference.
+    let args = if has_residual { quote!(weights, term,) } else { extra_args.clone() };
+    let body = rk4_jac_loop(eval_jac, &args, &format_ident!("stage_sensitivity"));
     // With a residual, the sensitivity kernel takes the history term, so a caller that
     // linearises many intervals with one history (the whole horizon) computes it once.
     let (jac_name, jac_params, jac_doc, wrapper) = if has_residual {

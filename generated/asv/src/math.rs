@@ -29,8 +29,8 @@ pub(crate) fn sin(x: f64) -> f64 {
 #[inline(always)]
 pub fn tanh(x: f64) -> f64 {
     const SHIFT: f64 = 6755399441055744.0;
-    const LN2_HI: f64 = 6.93147180369123816490e-01;
-    const LN2_LO: f64 = 1.90821492927058770002e-10;
+    const LN2_HI: f64 = 6.931471803691238e-1;
+    const LN2_LO: f64 = 1.9082149292705877e-10;
     let a = 2.0 * x.abs();
     let a = if a > 44.0 { 44.0 } else { a };
     let t = a * core::f64::consts::LOG2_E + SHIFT;

@@ -546,7 +546,7 @@ pub fn condense(
             }
         }
         for i in 0..j {
-            for s in 0..NSB_STAGE {
+            for s in 0..STATE_BOUND_INDEX.len() {
                 for cc in 0..NU {
                     qp.state_rows[i * NSB_STAGE + s][j * NU + cc] = 0.0;
                 }
@@ -634,7 +634,7 @@ fn small_cholesky(m: &mut [[f64; NU]; NU]) -> Option<()> {
         for k in 0..j {
             d -= m[j][k] * m[j][k];
         }
-        if !(d > 1e-12 * scale) {
+        if d.is_nan() || d <= 1e-12 * scale {
             return None;
         }
         let d = libm::sqrt(d);

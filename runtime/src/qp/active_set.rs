@@ -153,8 +153,8 @@ impl ActiveSet {
 
     /// Clips rounding off the held inputs and checks the result.
     fn finish(&self, du: &mut [f64], factorizations: u32, active: u32) -> ActiveSetReport {
-        for i in 0..du.len() {
-            du[i] = du[i].clamp(self.lower[i], self.upper[i]);
+        for (d, (lo, hi)) in du.iter_mut().zip(self.lower.iter().zip(&self.upper)) {
+            *d = d.clamp(*lo, *hi);
         }
         let status = if du.iter().all(|v| v.is_finite()) { QpStatus::Solved } else { QpStatus::NumericalError };
         ActiveSetReport { status, factorizations, active }

@@ -369,12 +369,12 @@ impl Layout {
 
     fn fill_q(&self, qp: &CondensedQp<'_>, dx0: &[f64], q: &mut [f64]) {
         let (nv, nx) = (self.nv, self.nx);
-        for v in 0..nv {
+        for (v, qv) in q[..nv].iter_mut().enumerate() {
             let mut s = qp.g[v];
-            for c in 0..nx {
-                s += qp.g_x0[v * nx + c] * dx0[c];
+            for (g, d) in qp.g_x0[v * nx..(v + 1) * nx].iter().zip(&dx0[..nx]) {
+                s += g * d;
             }
-            q[v] = s;
+            *qv = s;
         }
         for s in &mut q[nv..] {
             *s = self.penalty;
@@ -389,8 +389,8 @@ impl Layout {
         }
         for i in 0..nsb {
             let mut value = qp.state_offset[i];
-            for c in 0..nx {
-                value += qp.state_rows_x0[i * nx + c] * dx0[c];
+            for (r, d) in qp.state_rows_x0[i * nx..(i + 1) * nx].iter().zip(&dx0[..nx]) {
+                value += r * d;
             }
             if let Some(r) = self.upper_rows[i] {
                 b[r] = qp.state_upper[i] - value;

@@ -314,8 +314,8 @@ impl SparseClarabelQp {
         let nx = self.shape.nx;
         for i in 0..nx {
             let mut s = self.d0[i];
-            for j in 0..nx {
-                s += self.a0[i * nx + j] * dx0[j];
+            for (a, d) in self.a0[i * nx..(i + 1) * nx].iter().zip(&dx0[..nx]) {
+                s += a * d;
             }
             self.b[i] = s;
         }
