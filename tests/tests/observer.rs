@@ -182,8 +182,8 @@ fn the_observer_finds_a_bias_and_a_wave_it_was_not_told() {
             bias: [r.random_range(-1.0..1.0), r.random_range(-1.0..1.0), r.random_range(-0.05..0.05)],
             amplitude: [r.random_range(1.0..2.0), 0.0, r.random_range(0.05..0.15)],
             omega: 1.6,
-            phase: r.random_range(0.0..6.28),
-            beta: r.random_range(-3.14..3.14),
+            phase: r.random_range(0.0..std::f64::consts::TAU),
+            beta: r.random_range(-std::f64::consts::PI..std::f64::consts::PI),
         };
         for (sensor, wave_share, bias_tol, omega_tol) in
             [(0.0, 0.2, [0.05, 0.05, 0.01], 0.01), (1.0, 0.8, [0.3, 0.3, 0.03], 0.05)]
