@@ -147,7 +147,7 @@ mod tests {
                 let bins: Vec<usize> = bins_in(lo, hi).collect();
                 for i in 0..nu {
                     let k = bins[rng.random_range(0..bins.len())];
-                    let (a, phase) = (rng.random_range(0.1..2.0), rng.random_range(0.0..6.28));
+                    let (a, phase) = (rng.random_range(0.1..2.0), rng.random_range(0.0..std::f64::consts::TAU));
                     expected[b] += a * a / 2.0;
                     for (j, s) in f.iter_mut().enumerate() {
                         s[i] += a * (2.0 * std::f64::consts::PI * k as f64 * j as f64 / n as f64 + phase).cos();
