@@ -283,8 +283,7 @@ fn math_module(math: &MathUse) -> TokenStream {
                 #[inline(always)]
                 pub fn tanh(x: f64) -> f64 {
                     const SHIFT: f64 = 6755399441055744.0; // 1.5 * 2^52: adding it rounds to an integer
-                    // ln 2 split in two (fdlibm's constants, to the digits an f64 holds).
-                    const LN2_HI: f64 = 6.931471803691238e-1;
+                    const LN2_HI: f64 = 6.931471803691238e-1; // ln 2 in two parts (fdlibm's)
                     const LN2_LO: f64 = 1.9082149292705877e-10;
                     let a = 2.0 * x.abs();
                     // A comparison, not f64::min, so that NaN passes through.
