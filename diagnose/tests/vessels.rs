@@ -128,7 +128,9 @@ fn the_campaign_spans_ten_slowest_time_constants() {
 /// efficiency step and an inertia error instead. How closely the knots follow
 /// the current is printed, not asserted: X4's linear damping (0.72 kg/s in
 /// surge) turns a 0.1 m/s current into 0.07 N, so its changes over a knot
-/// interval barely show in the forces.
+/// interval barely show in the forces (seed 1: the knots miss the current by
+/// 0.019 m/s RMS where it varies by 0.040 m/s about its mean; 0.034 m/s with
+/// the crew's heading hold before its wave filter).
 #[test]
 fn x4_varying_current_is_named_over_a_long_recording() {
     assert_eq!(diagnose::family::current_knots(179.9), 6);

@@ -91,13 +91,31 @@ pub struct HeadingHold {
     pub wander: f64,
     /// Correlation time of the reference heading, s.
     pub wander_time: f64,
+    /// Cut-off of the wave filter, rad/s: the loop acts on the heading, yaw
+    /// rate and velocities through a second-order Butterworth low-pass, as a
+    /// DP system acts on its observer's low-frequency estimates, so that its
+    /// commands do not answer the first-order wave motion. `None`: the raw
+    /// measurements.
+    pub wave_filter: Option<f64>,
+    /// Cancel the crew's hull's Munk moment `(m11 - m22) u v` (from the
+    /// filtered velocities), so that a loop slower than that moment's
+    /// negative stiffness still holds the heading.
+    pub cancel_munk: bool,
 }
 
 impl Default for HeadingHold {
-    /// 2 rad/s (well above the walk's 0.3 1/s decay, well below the 31 rad/s
-    /// Nyquist rate of 0.1 s sampling), a reference wandering 0.5 rad over 20 s.
+    /// A DP system's heading loop: 0.5 rad/s, below the wave band (waves of
+    /// 1.6-2.4 rad/s in the diagnosis's cases), on measurements through a
+    /// 1.2 rad/s wave filter, with the Munk moment cancelled (at 0.5 rad/s the
+    /// loop's stiffness `I w^2` is below that moment's negative stiffness
+    /// `(m22 - m11) U^2` on X4 at 0.5 m/s); a reference wandering 0.5 rad over
+    /// 20 s. A hold at the wave frequency (2 rad/s on the raw measurements,
+    /// this default before) answers the wave moment, and in that closed loop
+    /// the commands correlate with a force no family predicts: on X4's whole
+    /// truth the diagnosis then named a fake yaw inertia and lost the yaw drag
+    /// (see the diagnosis chapter, "The campaign each vessel needs").
     fn default() -> Self {
-        HeadingHold { bandwidth: 2.0, wander: 0.5, wander_time: 20.0 }
+        HeadingHold { bandwidth: 0.5, wander: 0.5, wander_time: 20.0, wave_filter: Some(1.2), cancel_munk: true }
     }
 }
 
@@ -208,6 +226,8 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
         let inertia = crew.hull.mass[2][2];
         (inertia * h.bandwidth.powi(2), 2.0 * inertia * h.bandwidth)
     });
+    // The hold's wave filter: one low-pass per signal (heading error, r, u, v).
+    let mut filters = [LowPass::default(); 4];
     // The path is laid out from wherever the excitation left the vessel.
     let mut origin = [0.0; 3];
     for i in 0..steps_excite + steps_track {
@@ -217,7 +237,15 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
             if let (Some(h), Some((kp, kd))) = (&crew.heading_hold, hold_gains) {
                 let w: f64 = StandardNormal.sample(&mut hold_rng);
                 heading_ref += -heading_ref / h.wander_time * dt + h.wander * (2.0 / h.wander_time * dt).sqrt() * w;
-                let moment = kp * wrap(heading_ref - q[2]) - kd * q[5];
+                let raw = [wrap(heading_ref - q[2]), q[5], q[3], q[4]];
+                let [e, r, u, v] = match h.wave_filter {
+                    Some(cutoff) => std::array::from_fn(|j| filters[j].step(raw[j], cutoff, dt)),
+                    None => raw,
+                };
+                let mut moment = kp * e - kd * r;
+                if h.cancel_munk {
+                    moment -= (crew.hull.mass[0][0] - crew.hull.mass[1][1]) * u * v;
+                }
                 for (k, fk) in base.iter_mut().enumerate() {
                     *fk += tracker.pinv[k][2] * moment;
                 }
@@ -245,6 +273,31 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
         samples.push(Sample { t: i as f64 * dt, q, f });
     }
     Recording::new(samples).expect("a simulated log is regular and finite")
+}
+
+/// A second-order Butterworth low-pass (damping ratio 1/sqrt 2), stepped
+/// semi-implicitly: `x'' = wc^2 (input - x) - sqrt(2) wc x'`.
+#[derive(Clone, Copy, Debug, Default)]
+struct LowPass {
+    x: f64,
+    xd: f64,
+    started: bool,
+}
+
+impl LowPass {
+    fn step(&mut self, input: f64, cutoff: f64, dt: f64) -> f64 {
+        if !self.started {
+            self.x = input;
+            self.started = true;
+        }
+        let (wc, n) = (cutoff, 10);
+        let h = dt / n as f64;
+        for _ in 0..n {
+            self.xd += h * (wc * wc * (input - self.x) - std::f64::consts::SQRT_2 * wc * self.xd);
+            self.x += h * self.xd;
+        }
+        self.x
+    }
 }
 
 #[cfg(test)]
@@ -279,14 +332,44 @@ mod tests {
         assert!(d < 0.5, "tracking error at the end {d} m");
     }
 
-    /// The heading hold against linear theory: with the reference held at
-    /// zero (no wander) on a hull without Munk moment (`m11 = m22`), the yaw
-    /// loop is `I psi'' + (N_r + k_d) psi' + k_p psi = N`, `N` the walk's and
-    /// the dither's yaw moments: two independent Ornstein-Uhlenbeck processes
-    /// (the walk's 0.6 N m/sqrt(s) at 0.3 1/s, the dither's 1 N per thruster
-    /// at 0.5 1/s through the yaw row). The heading's variance is the integral
-    /// of their spectra through the loop, computed here in the frequency
-    /// domain. Without the hold the same hull turns freely, many times further.
+    /// The heading's standard deviation under `hold` by linear theory, on
+    /// the yaw loop `I psi'' + (N_r + k_d F) psi' + k_p F psi = N` (`F` the
+    /// wave filter's low-pass, 1 without it, and the half-period delay of
+    /// holding each command over `dt`), `N` the walk's and the dither's yaw
+    /// moments: two independent Ornstein-Uhlenbeck processes (the walk's
+    /// 0.6 N m/sqrt(s) at 0.3 1/s, the dither's 1 N per thruster at 0.5 1/s
+    /// through the yaw row). The heading's variance is the integral of their
+    /// spectra through the loop, computed in the frequency domain.
+    fn linear_heading_sd(s: &Scenario, hold: &HeadingHold) -> f64 {
+        use num_complex::Complex64 as C;
+        let (inertia, w) = (s.vessel.mass[2][2], hold.bandwidth);
+        let (kp, kd) = (inertia * w * w, 2.0 * inertia * w);
+        let yaw_row = s.vessel.nominal_thrust_matrix()[2].clone();
+        let sources = [(0.3, 0.6f64.powi(2) / 0.6), (0.5, yaw_row.iter().map(|b| b * b).sum::<f64>())];
+        // var = (1/pi) int_0^inf S(w) |H(iw)|^2 dw, S(w) = 2 g var / (g^2 + w^2).
+        let (n, top) = (200_000, 200.0);
+        (0..n)
+            .map(|i| {
+                let om = (i as f64 + 0.5) * top / n as f64;
+                let jw = C::new(0.0, om);
+                let filter = hold
+                    .wave_filter
+                    .map_or(C::new(1.0, 0.0), |wc| wc * wc / (jw * jw + std::f64::consts::SQRT_2 * wc * jw + wc * wc));
+                let held = (-jw * s.simulation.dt / 2.0).exp();
+                let loop_ = inertia * jw * jw + s.vessel.damping[2] * jw + filter * held * (kp + kd * jw);
+                let spectrum: f64 = sources.iter().map(|(g, v)| 2.0 * g * v / (g * g + om * om)).sum();
+                spectrum / loop_.norm_sqr() * top / n as f64
+            })
+            .sum::<f64>()
+            .sqrt()
+            / std::f64::consts::PI.sqrt()
+    }
+
+    /// The heading hold against linear theory ([`linear_heading_sd`]): with
+    /// the reference held at zero (no wander) on a hull without Munk moment
+    /// (`m11 = m22`), a hold on the raw measurements at 2 rad/s and the
+    /// default's, 0.5 rad/s through the 1.2 rad/s wave filter. Without the
+    /// hold the same hull turns freely, many times further.
     #[test]
     fn the_heading_hold_matches_the_linear_yaw_loop() {
         let mut s = calm();
@@ -301,27 +384,23 @@ mod tests {
             (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / x.len() as f64).sqrt()
         };
         let heading = |r: &Recording| r.samples[100..].iter().map(|x| x.q[2]).collect::<Vec<_>>();
-        let free = sd(&heading(&record_by(&s, &c, &crew)));
-        let hold = HeadingHold { wander: 0.0, ..HeadingHold::default() };
-        crew.heading_hold = Some(hold);
-        let held = sd(&heading(&record_by(&s, &c, &crew)));
-        let (inertia, w) = (1.5, hold.bandwidth);
-        let (kp, c_yaw) = (inertia * w * w, s.vessel.damping[2] + 2.0 * inertia * w);
-        let yaw_row = s.vessel.nominal_thrust_matrix()[2].clone();
-        let sources = [(0.3, 0.6f64.powi(2) / 0.6), (0.5, yaw_row.iter().map(|b| b * b).sum::<f64>())];
-        // var = (1/pi) int_0^inf S(w) |H(iw)|^2 dw, S(w) = 2 g var / (g^2 + w^2).
-        let (n, top) = (200_000, 200.0);
-        let variance: f64 = (0..n)
-            .map(|i| {
-                let om = (i as f64 + 0.5) * top / n as f64;
-                let h2 = 1.0 / ((kp - inertia * om * om).powi(2) + (c_yaw * om).powi(2));
-                let spectrum: f64 = sources.iter().map(|(g, v)| 2.0 * g * v / (g * g + om * om)).sum();
-                spectrum * h2 * top / n as f64
-            })
-            .sum::<f64>()
-            / std::f64::consts::PI;
-        let expected = variance.sqrt();
-        assert!((held / expected - 1.0).abs() < 0.1, "heading sd {held} rad, linear theory {expected} rad");
-        assert!(free > 5.0 * held, "free heading sd {free} rad against held {held} rad");
+        let raw = HeadingHold { bandwidth: 2.0, wander: 0.0, wave_filter: None, ..HeadingHold::default() };
+        let filtered = HeadingHold { wander: 0.0, ..HeadingHold::default() };
+        // The slower loop on a yaw inertia of 12 kg m^2, so that its heading
+        // stays in the linear range (on 1.5 its theory is 1.6 rad).
+        for (hold, inertia) in [(raw, 1.5), (filtered, 12.0)] {
+            s.vessel.mass[2][2] = inertia;
+            crew.hull.mass = s.vessel.mass;
+            crew.heading_hold = None;
+            let free = sd(&heading(&record_by(&s, &c, &crew)));
+            crew.heading_hold = Some(hold);
+            let held = sd(&heading(&record_by(&s, &c, &crew)));
+            let expected = linear_heading_sd(&s, &hold);
+            assert!(
+                (held / expected - 1.0).abs() < 0.1,
+                "{hold:?}: heading sd {held} rad, linear theory {expected} rad"
+            );
+            assert!(free > 5.0 * held, "free heading sd {free} rad against held {held} rad");
+        }
     }
 }

@@ -86,10 +86,30 @@ fn line(name: &str, seed: u64, o: &Outcome, ok: bool, ok_floor: bool) -> String 
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
+    const USAGE: &str =
+        "usage: diagnose-sweep [--vessel paper|catamaran|x4] [--seeds N] [--first S] [--only NAME[,NAME]] [--threads T]";
+    if args.iter().any(|a| a == "--help" || a == "-h") {
+        println!("{USAGE}");
+        return;
+    }
+    // Every flag takes a value; anything else is refused before a sweep of minutes starts.
+    for pair in args.chunks(2) {
+        if !["--vessel", "--seeds", "--first", "--only", "--threads"].contains(&pair[0].as_str()) || pair.len() < 2 {
+            eprintln!("diagnose-sweep: unexpected argument `{}`\n{USAGE}", pair.join(" "));
+            std::process::exit(2);
+        }
+    }
     let value = |flag: &str| args.iter().position(|a| a == flag).and_then(|i| args.get(i + 1)).cloned();
-    let seeds: u64 = value("--seeds").and_then(|v| v.parse().ok()).unwrap_or(5);
-    let first: u64 = value("--first").and_then(|v| v.parse().ok()).unwrap_or(1);
-    let threads: usize = value("--threads").and_then(|v| v.parse().ok()).unwrap_or(2).max(1);
+    let number = |flag: &str, default: u64| match value(flag) {
+        None => default,
+        Some(v) => v.parse().unwrap_or_else(|_| {
+            eprintln!("diagnose-sweep: {flag} {v}: expected a whole number");
+            std::process::exit(2)
+        }),
+    };
+    let seeds = number("--seeds", 5);
+    let first = number("--first", 1);
+    let threads = (number("--threads", 2) as usize).max(1);
     let only = value("--only");
     let vessel = match value("--vessel") {
         None => Vessel::Paper,

@@ -169,10 +169,14 @@ impl Setup {
     /// scales with them, near the measurement noise. The
     /// per-thruster dither is the paper's 1 N times `thrust_scale`. A layout
     /// with sway authority holds a wandering heading under the walk
-    /// ([`sim::campaign::HeadingHold`]'s default): X4, whose sway mass is 1.3
+    /// ([`sim::campaign::HeadingHold`]'s default, a DP heading loop below the
+    /// wave band on wave-filtered measurements): X4, whose sway mass is 1.3
     /// times its surge mass, otherwise turns broadside and a surge walk
-    /// drives mostly sway (seed 1: a surge speed spread of 0.15 m/s against
-    /// 0.80 m/s in sway; 0.44 and 0.59 m/s with the hold). A layout without
+    /// drives mostly sway (the clean case, seed 1, over the walk: speed
+    /// spreads of 0.19 m/s in surge against 0.72 m/s in sway; 0.47 and
+    /// 0.70 m/s with the hold, the heading's 0.78 rad; the hold before, at
+    /// 2 rad/s on the raw measurements, gave 0.64 and 0.57 m/s and 0.60 rad,
+    /// but its commands answered the waves). A layout without
     /// sway authority turns freely, since its turns are what excites sway,
     /// and is steered onto the path by line of sight (4 s of the reference's
     /// speed). `None` for the paper's vessel ([`record`]'s crew).
