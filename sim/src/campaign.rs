@@ -113,7 +113,7 @@ impl Default for HeadingHold {
     /// this default before) answers the wave moment, and in that closed loop
     /// the commands correlate with a force no family predicts: on X4's whole
     /// truth the diagnosis then named a fake yaw inertia and lost the yaw drag
-    /// (see the diagnosis chapter, "The campaign each vessel needs").
+    /// (the diagnosis chapter, "The heading hold below the wave band").
     fn default() -> Self {
         HeadingHold { bandwidth: 0.5, wander: 0.5, wander_time: 20.0, wave_filter: Some(1.2), cancel_munk: true }
     }
