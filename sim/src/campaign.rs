@@ -227,7 +227,7 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
         (inertia * h.bandwidth.powi(2), 2.0 * inertia * h.bandwidth)
     });
     // The hold's wave filter: one low-pass per signal (heading error, r, u, v).
-    let mut filters = [LowPass::default(); 4];
+    let mut filters = crew.heading_hold.and_then(|h| h.wave_filter).map(|cutoff| [LowPass::new(cutoff); 4]);
     // The path is laid out from wherever the excitation left the vessel.
     let mut origin = [0.0; 3];
     for i in 0..steps_excite + steps_track {
@@ -238,8 +238,19 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
                 let w: f64 = StandardNormal.sample(&mut hold_rng);
                 heading_ref += -heading_ref / h.wander_time * dt + h.wander * (2.0 / h.wander_time * dt).sqrt() * w;
                 let raw = [wrap(heading_ref - q[2]), q[5], q[3], q[4]];
-                let [e, r, u, v] = match h.wave_filter {
-                    Some(cutoff) => std::array::from_fn(|j| filters[j].step(raw[j], cutoff, dt)),
+                let [e, r, u, v] = match filters.as_mut() {
+                    // The heading error is an angle: filtered as a continuous one, so that
+                    // crossing +-pi is not a 2 pi step through the filter (the raw value
+                    // itself wherever it is within pi of the filter's state).
+                    Some([fe, fr, fu, fv]) => [
+                        {
+                            let near = (raw[0] - fe.x).abs() <= std::f64::consts::PI;
+                            wrap(fe.step(if near { raw[0] } else { fe.x + wrap(raw[0] - fe.x) }, dt))
+                        },
+                        fr.step(raw[1], dt),
+                        fu.step(raw[2], dt),
+                        fv.step(raw[3], dt),
+                    ],
                     None => raw,
                 };
                 let mut moment = kp * e - kd * r;
@@ -276,21 +287,27 @@ pub fn record_by(scenario: &Scenario, campaign: &Campaign, crew: &Crew) -> Recor
 }
 
 /// A second-order Butterworth low-pass (damping ratio 1/sqrt 2), stepped
-/// semi-implicitly: `x'' = wc^2 (input - x) - sqrt(2) wc x'`.
-#[derive(Clone, Copy, Debug, Default)]
+/// semi-implicitly in ten substeps per sample: `x'' = wc^2 (input - x) - sqrt(2) wc x'`.
+/// It starts at its first input, at rest.
+#[derive(Clone, Copy, Debug)]
 struct LowPass {
+    cutoff: f64,
     x: f64,
     xd: f64,
     started: bool,
 }
 
 impl LowPass {
-    fn step(&mut self, input: f64, cutoff: f64, dt: f64) -> f64 {
+    fn new(cutoff: f64) -> Self {
+        LowPass { cutoff, x: 0.0, xd: 0.0, started: false }
+    }
+
+    fn step(&mut self, input: f64, dt: f64) -> f64 {
         if !self.started {
             self.x = input;
             self.started = true;
         }
-        let (wc, n) = (cutoff, 10);
+        let (wc, n) = (self.cutoff, 10);
         let h = dt / n as f64;
         for _ in 0..n {
             self.xd += h * (wc * wc * (input - self.x) - std::f64::consts::SQRT_2 * wc * self.xd);
